@@ -1,0 +1,59 @@
+"""Errors a user can cause.
+
+Every exception here carries one sentence that names the file, field or value
+at fault.  The command-line interface prints that sentence and exits with
+code 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+from controllers.errors import ParameterError
+
+__all__ = [
+    "FepBulletError",
+    "URDFError",
+    "PenFrameError",
+    "InputError",
+    "DataError",
+    "ChecksumError",
+    "RepertoireError",
+    "ConfigError",
+    "ParameterError",
+    "USER_ERRORS",
+]
+
+
+class FepBulletError(Exception):
+    """Base class of the errors a user can cause."""
+
+
+class URDFError(FepBulletError):
+    """A URDF file is missing, malformed, or describes an arm we cannot drive."""
+
+
+class PenFrameError(URDFError):
+    """The pen frame is unknown or ambiguous."""
+
+
+class InputError(FepBulletError, ValueError):
+    """An array passed to the API has the wrong shape or non-finite values."""
+
+
+class DataError(FepBulletError):
+    """A data-set file or folder is missing, truncated, corrupt or of the wrong layout."""
+
+
+class ChecksumError(DataError):
+    """A downloaded file does not match its published sha256."""
+
+
+class RepertoireError(FepBulletError):
+    """A repertoire file is damaged or was written by another format version."""
+
+
+class ConfigError(FepBulletError, ValueError):
+    """A configuration file or value is invalid."""
+
+
+#: The exception types the CLI turns into a one-line message and exit code 2.
+USER_ERRORS: tuple[type[BaseException], ...] = (FepBulletError, ParameterError)
