@@ -1,0 +1,419 @@
+"""The arm: a URDF serial chain, its pen frame, its kinematics and its canvas plane.
+
+``Arm.from_urdf`` reads a URDF file three times, each for its own purpose:
+
+1. our own XML pass (``xml.etree``) checks the structure and finds the chain
+   from the root link to the pen, so that every problem gets a sentence that
+   names the file and the element at fault;
+2. yourdfpy checks that the file is a URDF it can load (and serves as an
+   independent forward-kinematics reference in the tests);
+3. Pinocchio builds the kinematic model used for every pen position.
+
+Units: metres, radians, seconds.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError, PenFrameError, URDFError
+
+__all__ = ["Arm", "JointSpec", "default_urdf", "DEFAULT_POSTURE"]
+
+#: Initial posture of the default arm (rad): shoulder -pi/12, elbow 2*pi/3,
+#: as in the authors' notebook.  The pen then starts at (sqrt(2)/2, sqrt(2)/2, 0) m.
+DEFAULT_POSTURE = (-math.pi / 12.0, 2.0 * math.pi / 3.0)
+
+_ACTUATED = ("revolute", "continuous")
+_MAX_URDF_BYTES = 16 * 1024 * 1024
+
+
+def default_urdf() -> Path:
+    """Path of the default arm, ``planar_2dof.urdf``, as installed with the package."""
+    return Path(str(resources.files("fep_bullet.urdf").joinpath("planar_2dof.urdf")))
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    """One joint of the URDF as our XML pass reads it."""
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    axis: tuple[float, float, float]
+    lower: float
+    upper: float
+    effort: float
+    velocity: float
+
+
+def _float(text: str | None, what: str, path: Path, default: float | None = None) -> float:
+    if text is None:
+        if default is None:
+            raise URDFError(f"{path}: {what} is missing.")
+        return default
+    try:
+        value = float(text)
+    except ValueError:
+        raise URDFError(f"{path}: {what} is {text!r}, not a number.") from None
+    if not math.isfinite(value):
+        raise URDFError(f"{path}: {what} is {text!r}, not a finite number.")
+    return value
+
+
+def _vector(text: str | None, what: str, path: Path, default: tuple[float, ...]) -> tuple[float, ...]:
+    if text is None:
+        return default
+    parts = text.split()
+    if len(parts) != len(default):
+        raise URDFError(f"{path}: {what} is {text!r}, expected {len(default)} numbers.")
+    return tuple(_float(p, what, path) for p in parts)
+
+
+def _parse_structure(path: Path) -> tuple[list[str], list[JointSpec]]:
+    """Read links and joints; raise URDFError for anything malformed."""
+    if not path.exists():
+        raise URDFError(f"URDF file {path} does not exist.")
+    if not path.is_file():
+        raise URDFError(f"URDF path {path} is not a file.")
+    size = path.stat().st_size
+    if size > _MAX_URDF_BYTES:
+        raise URDFError(f"{path} is {size} bytes, more than the {_MAX_URDF_BYTES}-byte limit for a URDF.")
+    raw = path.read_bytes()
+    if b"<!ENTITY" in raw or b"<!entity" in raw:
+        raise URDFError(f"{path} declares XML entities, which a URDF never needs; refusing to expand them.")
+    try:
+        root = ET.fromstring(raw)
+    except ET.ParseError as exc:
+        raise URDFError(f"{path} is not well-formed XML ({exc}).") from None
+    except RecursionError:
+        raise URDFError(f"{path} is nested too deeply to be a URDF.") from None
+    if root.tag != "robot":
+        raise URDFError(f"{path} is not a URDF: its root element is <{root.tag}>, not <robot>.")
+
+    links: list[str] = []
+    for el in root.findall("link"):
+        name = el.get("name")
+        if not name:
+            raise URDFError(f"{path}: a <link> has no name.")
+        if name in links:
+            raise URDFError(f"{path}: link name {name!r} is used twice.")
+        links.append(name)
+    if not links:
+        raise URDFError(f"{path} has no <link>.")
+
+    joints: list[JointSpec] = []
+    seen: set[str] = set()
+    for el in root.findall("joint"):
+        name = el.get("name")
+        jtype = el.get("type")
+        if not name:
+            raise URDFError(f"{path}: a <joint> has no name.")
+        if name in seen:
+            raise URDFError(f"{path}: joint name {name!r} is used twice.")
+        seen.add(name)
+        if jtype not in ("revolute", "continuous", "prismatic", "fixed", "floating", "planar"):
+            raise URDFError(f"{path}: joint {name!r} has unknown type {jtype!r}.")
+        parent_el, child_el = el.find("parent"), el.find("child")
+        parent = parent_el.get("link") if parent_el is not None else None
+        child = child_el.get("link") if child_el is not None else None
+        if not parent or not child:
+            raise URDFError(f"{path}: joint {name!r} needs a <parent link=...> and a <child link=...>.")
+        for role, lk in (("parent", parent), ("child", child)):
+            if lk not in links:
+                raise URDFError(f"{path}: joint {name!r} names {role} link {lk!r}, which is not defined.")
+        origin = el.find("origin")
+        if origin is not None:
+            _vector(origin.get("xyz"), f"joint {name!r} origin xyz", path, (0.0, 0.0, 0.0))
+            _vector(origin.get("rpy"), f"joint {name!r} origin rpy", path, (0.0, 0.0, 0.0))
+        axis_el = el.find("axis")
+        axis = _vector(axis_el.get("xyz") if axis_el is not None else None,
+                       f"joint {name!r} axis", path, (1.0, 0.0, 0.0))
+        lower, upper, effort, velocity = -math.inf, math.inf, math.inf, math.inf
+        limit = el.find("limit")
+        if jtype in ("revolute", "prismatic"):
+            if limit is None:
+                raise URDFError(f"{path}: {jtype} joint {name!r} has no <limit>.")
+            lower = _float(limit.get("lower"), f"joint {name!r} limit lower", path, 0.0)
+            upper = _float(limit.get("upper"), f"joint {name!r} limit upper", path, 0.0)
+            if lower > upper:
+                raise URDFError(f"{path}: joint {name!r} has lower limit {lower} above upper limit {upper}.")
+        if limit is not None:
+            effort = _float(limit.get("effort"), f"joint {name!r} limit effort", path, math.inf)
+            velocity = _float(limit.get("velocity"), f"joint {name!r} limit velocity", path, math.inf)
+            if effort < 0 or velocity < 0:
+                raise URDFError(f"{path}: joint {name!r} has a negative effort or velocity limit.")
+        if jtype in _ACTUATED:
+            norm = math.sqrt(sum(a * a for a in axis))
+            if norm < 1e-9:
+                raise URDFError(f"{path}: joint {name!r} has a zero axis.")
+            axis = tuple(a / norm for a in axis)
+        joints.append(JointSpec(name, jtype, parent, child, axis, lower, upper, effort, velocity))
+    return links, joints
+
+
+def _chain_to_pen(path: Path, links: list[str], joints: list[JointSpec],
+                  pen_frame: str | None) -> tuple[str, list[JointSpec]]:
+    """Return the pen link and the joints from the root to it, in chain order."""
+    parent_joint: dict[str, JointSpec] = {}
+    children: dict[str, list[JointSpec]] = {lk: [] for lk in links}
+    for j in joints:
+        if j.child in parent_joint:
+            raise URDFError(f"{path}: link {j.child!r} has two parent joints "
+                            f"({parent_joint[j.child].name!r} and {j.name!r}).")
+        parent_joint[j.child] = j
+        children[j.parent].append(j)
+    roots = [lk for lk in links if lk not in parent_joint]
+    if len(roots) != 1:
+        if not roots:
+            raise URDFError(f"{path}: the joints form a cycle; a URDF needs one root link.")
+        raise URDFError(f"{path} has {len(roots)} root links ({', '.join(roots)}); a URDF needs exactly one.")
+    root = roots[0]
+    # Every link must be reachable from the root (no cycle hidden off the tree).
+    reached, stack = {root}, [root]
+    while stack:
+        for j in children[stack.pop()]:
+            if j.child in reached:
+                raise URDFError(f"{path}: the joints form a cycle through link {j.child!r}.")
+            reached.add(j.child)
+            stack.append(j.child)
+    if len(reached) != len(links):
+        missing = sorted(set(links) - reached)
+        raise URDFError(f"{path}: the joints form a cycle through link {missing[0]!r}.")
+
+    if pen_frame is None:
+        if "pen" in links:
+            pen = "pen"
+        else:
+            pen = root
+            while children[pen]:
+                if len(children[pen]) > 1:
+                    names = ", ".join(repr(j.child) for j in children[pen])
+                    raise PenFrameError(
+                        f"{path}: the chain branches at link {pen!r} (children {names}), so the pen "
+                        f"frame is ambiguous; name it with pen_frame= or --pen-frame.")
+                pen = children[pen][0].child
+    else:
+        if pen_frame not in links:
+            raise PenFrameError(f"{path} has no link named {pen_frame!r} to use as the pen frame "
+                                f"(links: {', '.join(links)}).")
+        pen = pen_frame
+
+    chain: list[JointSpec] = []
+    lk = pen
+    while lk in parent_joint:
+        j = parent_joint[lk]
+        chain.append(j)
+        lk = j.parent
+    chain.reverse()
+    for j in chain:
+        if j.type in ("prismatic", "floating", "planar"):
+            raise URDFError(f"{path}: joint {j.name!r} on the chain to the pen is {j.type}; "
+                            f"fep-bullet drives chains of revolute joints only.")
+    if not any(j.type in _ACTUATED for j in chain):
+        raise URDFError(f"{path} has no revolute joint between the root link {root!r} and the pen {pen!r}.")
+    return pen, chain
+
+
+class Arm:
+    """A serial chain of revolute joints ending in a pen, with its canvas plane.
+
+    Build it with :meth:`Arm.from_urdf`.  Joint vectors ``q`` are in radians, in
+    the order of :attr:`joint_names` (chain order, base to pen).  Joints that are
+    not on the chain to the pen are held at Pinocchio's neutral position.
+    """
+
+    def __init__(self, *, urdf_path: Path, pen_frame: str, joints: list[JointSpec],
+                 initial_posture: np.ndarray, model, pin_joint_ids: list[int],
+                 canvas_normal: np.ndarray | None = None) -> None:
+        import pinocchio as pin
+
+        self._pin = pin
+        self.urdf_path = urdf_path
+        self.pen_frame = pen_frame
+        self.joints = tuple(joints)
+        self.joint_names = tuple(j.name for j in joints)
+        self.n_joints = len(joints)
+        self.lower = np.array([j.lower for j in joints], dtype=float)
+        self.upper = np.array([j.upper for j in joints], dtype=float)
+        self.velocity_limits = np.array([j.velocity for j in joints], dtype=float)
+        self.effort_limits = np.array([j.effort for j in joints], dtype=float)
+        self.model = model
+        self.data = model.createData()
+        self._frame_id = model.getFrameId(pen_frame)
+        self._joint_ids = list(pin_joint_ids)
+        self._idx_q = [model.joints[i].idx_q for i in pin_joint_ids]
+        self._idx_v = [model.joints[i].idx_v for i in pin_joint_ids]
+        self._nq = [model.joints[i].nq for i in pin_joint_ids]
+        self._q_full = pin.neutral(model).copy()
+        # The fast path: every configuration coordinate is one of our joint angles.
+        self._direct = (model.nq == self.n_joints and all(n == 1 for n in self._nq)
+                        and self._idx_q == list(range(self.n_joints)))
+        q0 = np.asarray(initial_posture, dtype=float)
+        self.initial_posture = q0
+        self.pen_start = self.pen_position(q0)
+        if canvas_normal is None:
+            # The first actuated joint's axis, expressed in the world at the start posture.
+            pin.forwardKinematics(model, self.data, self._full(q0))
+            rot = self.data.oMi[self._joint_ids[0]].rotation
+            canvas_normal = rot @ np.asarray(joints[0].axis, dtype=float)
+        n = np.asarray(canvas_normal, dtype=float)
+        n = n / np.linalg.norm(n)
+        u = np.array([1.0, 0.0, 0.0]) - n[0] * n
+        if np.linalg.norm(u) < 1e-6:
+            u = np.array([0.0, 1.0, 0.0]) - n[1] * n
+        u /= np.linalg.norm(u)
+        v = np.cross(n, u)
+        self.canvas_normal, self.canvas_u, self.canvas_v = n, u, v
+        self._basis = np.stack([u, v], axis=1)  # (3, 2)
+
+    # ------------------------------------------------------------------ build
+    @classmethod
+    def from_urdf(cls, path: str | os.PathLike | None = None, pen_frame: str | None = None,
+                  initial_posture: np.ndarray | list[float] | None = None,
+                  canvas_normal: np.ndarray | None = None) -> "Arm":
+        """Load an arm from a URDF file.
+
+        Parameters
+        ----------
+        path
+            URDF file; ``None`` means the default arm (:func:`default_urdf`).
+        pen_frame
+            Name of the link that carries the pen.  By default a link named
+            ``pen``, otherwise the tip of the chain (an error if the tree branches).
+        initial_posture
+            Joint angles (rad) of the start posture, shape (n_joints,).  Default:
+            :data:`DEFAULT_POSTURE` for a 2-joint arm, otherwise each joint at 0
+            clipped into its limits.
+        canvas_normal
+            Normal of the canvas plane in world coordinates; default: the first
+            joint's axis at the start posture.
+        """
+        path = default_urdf() if path is None else Path(path)
+        links, joints = _parse_structure(path)
+        pen, chain = _chain_to_pen(path, links, joints, pen_frame)
+        actuated = [j for j in chain if j.type in _ACTUATED]
+        try:
+            import yourdfpy
+
+            yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False,
+                               build_collision_scene_graph=False, load_collision_meshes=False)
+        except Exception as exc:  # yourdfpy raises many kinds; report them as one
+            raise URDFError(f"{path} is not a URDF that yourdfpy can load ({type(exc).__name__}: {exc}).") from None
+        import pinocchio as pin
+
+        try:
+            model = pin.buildModelFromUrdf(str(path))
+        except Exception as exc:
+            raise URDFError(f"{path} could not be built by Pinocchio ({exc}).") from None
+        if not model.existFrame(pen):
+            raise PenFrameError(f"{path}: Pinocchio has no frame named {pen!r}.")
+        ids = []
+        for j in actuated:
+            if not model.existJointName(j.name):
+                raise URDFError(f"{path}: Pinocchio did not build joint {j.name!r}.")
+            ids.append(model.getJointId(j.name))
+        n = len(actuated)
+        if initial_posture is None:
+            if n == len(DEFAULT_POSTURE):
+                q0 = np.array(DEFAULT_POSTURE)
+            else:
+                q0 = np.zeros(n)
+            lo = np.array([j.lower for j in actuated])
+            hi = np.array([j.upper for j in actuated])
+            q0 = np.clip(q0, lo, hi)
+        else:
+            q0 = np.asarray(initial_posture, dtype=float)
+            if q0.shape != (n,) or not np.all(np.isfinite(q0)):
+                raise InputError(f"initial_posture must be {n} finite angles for {path}, got {q0.tolist()}.")
+            for j, a in zip(actuated, q0):
+                if not j.lower <= a <= j.upper:
+                    raise InputError(f"initial_posture {a} rad of joint {j.name!r} is outside its limits "
+                                     f"[{j.lower}, {j.upper}].")
+        return cls(urdf_path=path, pen_frame=pen, joints=actuated, initial_posture=q0,
+                   model=model, pin_joint_ids=ids, canvas_normal=canvas_normal)
+
+    # ------------------------------------------------------------- kinematics
+    def _full(self, q: np.ndarray) -> np.ndarray:
+        """Pinocchio configuration vector for our joint angles ``q`` (n_joints,)."""
+        if self._direct:
+            return q
+        full = self._q_full
+        for a, iq, nq in zip(q, self._idx_q, self._nq):
+            if nq == 1:
+                full[iq] = a
+            else:  # continuous joint: (cos, sin)
+                full[iq] = math.cos(a)
+                full[iq + 1] = math.sin(a)
+        return full
+
+    def _check_q(self, q: np.ndarray, ndim: int) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.ndim != ndim or q.shape[-1] != self.n_joints:
+            want = "(n_joints,)" if ndim == 1 else "(T, n_joints)"
+            raise InputError(f"joint angles must have shape {want} with n_joints = {self.n_joints}, "
+                             f"got {q.shape}.")
+        if not np.all(np.isfinite(q)):
+            raise InputError("joint angles contain NaN or inf.")
+        return q
+
+    def pen_position(self, q: np.ndarray) -> np.ndarray:
+        """Pen position in world coordinates (m), shape (3,), for joint angles ``q`` (rad)."""
+        q = self._check_q(q, 1)
+        pin = self._pin
+        pin.forwardKinematics(self.model, self.data, self._full(q))
+        return pin.updateFramePlacement(self.model, self.data, self._frame_id).translation.copy()
+
+    def pen_positions(self, qs: np.ndarray) -> np.ndarray:
+        """Pen positions (m), shape (T, 3), for a joint trajectory ``qs`` of shape (T, n_joints)."""
+        qs = self._check_q(qs, 2)
+        return self._pen_positions_unchecked(qs)
+
+    def _pen_positions_unchecked(self, qs: np.ndarray) -> np.ndarray:
+        pin, model, data, fid = self._pin, self.model, self.data, self._frame_id
+        out = np.empty((qs.shape[0], 3))
+        fk, upd, full = pin.forwardKinematics, pin.updateFramePlacement, self._full
+        for t in range(qs.shape[0]):
+            fk(model, data, full(qs[t]))
+            out[t] = upd(model, data, fid).translation
+        return out
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """Jacobian of the pen's linear velocity in world axes (m/rad), shape (3, n_joints)."""
+        q = self._check_q(q, 1)
+        pin = self._pin
+        J = pin.computeFrameJacobian(self.model, self.data, self._full(q), self._frame_id,
+                                     pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return J[:3, self._idx_v].copy()
+
+    # ----------------------------------------------------------------- canvas
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """Canvas coordinates (m) of world points: shape (..., 3) -> (..., 2).
+
+        The origin is the pen's start position; axes are :attr:`canvas_u` and
+        :attr:`canvas_v`, which span the plane normal to :attr:`canvas_normal`.
+        """
+        points = np.asarray(points, dtype=float)
+        return (points - self.pen_start) @ self._basis
+
+    def describe(self) -> str:
+        """A human-readable summary: joints and limits, pen frame, canvas plane, pen start."""
+        lines = [f"URDF: {self.urdf_path}", f"pen frame: {self.pen_frame}",
+                 f"actuated joints ({self.n_joints}, base to pen):"]
+        for j, q0 in zip(self.joints, self.initial_posture):
+            lines.append(f"  {j.name:<16} {j.type:<10} axis {tuple(round(a, 4) for a in j.axis)}  "
+                         f"limits [{j.lower:.4g}, {j.upper:.4g}] rad  velocity {j.velocity:.4g} rad/s  "
+                         f"effort {j.effort:.4g} N m  start {q0:.4f} rad")
+        fmt = lambda v: "(" + ", ".join(f"{x:.4f}" for x in v) + ")"  # noqa: E731
+        lines.append(f"canvas plane: normal {fmt(self.canvas_normal)}, u {fmt(self.canvas_u)}, "
+                     f"v {fmt(self.canvas_v)}, origin at the pen start")
+        lines.append(f"pen start: {fmt(self.pen_start)} m")
+        return "\n".join(lines)

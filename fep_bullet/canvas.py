@@ -1,0 +1,122 @@
+"""The virtual canvas: a pen path in canvas coordinates becomes an image.
+
+Canvas coordinates are metres in the canvas plane, with the pen's start
+position at the origin (see :meth:`fep_bullet.arm.Arm.project`).  The image
+is ``size`` x ``size`` pixels covering ``extent`` metres on each side,
+centred on the origin: pixel (row, col) = (0, 0) is the top-left corner, the
+canvas ``u`` axis points right and ``v`` points up.  Strokes are binary
+(0 = blank, 1 = ink), so each pixel is a Bernoulli observation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers.errors import ParameterError
+
+__all__ = ["CanvasConfig", "Canvas", "rasterize"]
+
+
+@dataclass(frozen=True)
+class CanvasConfig:
+    """Image settings.
+
+    Attributes
+    ----------
+    size
+        Image side in pixels (the paper: 64).
+    extent
+        Canvas side in metres covered by the image (default 2.0 m: one default
+        link length either side of the pen's start).
+    stroke_width
+        Stroke width in pixels (odd numbers keep the stroke centred).
+    """
+
+    size: int = 64
+    extent: float = 2.0
+    stroke_width: int = 1
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.size, int) or isinstance(self.size, bool) or self.size < 2:
+            raise ParameterError(f"canvas.size must be an integer >= 2, got {self.size!r}.")
+        if not (isinstance(self.extent, (int, float)) and math.isfinite(self.extent) and self.extent > 0):
+            raise ParameterError(f"canvas.extent must be a positive length in metres, got {self.extent!r}.")
+        if (not isinstance(self.stroke_width, int) or isinstance(self.stroke_width, bool)
+                or not 1 <= self.stroke_width <= self.size):
+            raise ParameterError(f"canvas.stroke_width must be an integer in [1, size], got {self.stroke_width!r}.")
+
+
+def _brush(width: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel offsets of a round brush of the given width."""
+    if width == 1:
+        return np.zeros(1, dtype=np.intp), np.zeros(1, dtype=np.intp)
+    r = (width - 1) / 2.0
+    lo, hi = -math.floor(r), math.ceil(r)
+    dr, dc = np.mgrid[lo:hi + 1, lo:hi + 1]
+    keep = dr ** 2 + dc ** 2 <= r * r + 0.5
+    return dr[keep].astype(np.intp), dc[keep].astype(np.intp)
+
+
+def _pixels(path: np.ndarray, size: int, extent: float) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous pixel coordinates (col, row) of a path densified to <= 0.5 px steps."""
+    scale = size / extent
+    x = path[:, 0] * scale + size / 2.0
+    y = size / 2.0 - path[:, 1] * scale
+    if x.shape[0] == 1:
+        return x, y
+    dx, dy = np.diff(x), np.diff(y)
+    # Samples per segment so that consecutive samples are at most 0.5 px apart
+    # in each axis: the drawn pixels are then 8-connected, with no gaps.
+    n = np.ceil(2.0 * np.maximum(np.abs(dx), np.abs(dy))).astype(np.intp)
+    np.maximum(n, 1, out=n)
+    seg = np.repeat(np.arange(n.shape[0]), n)
+    start = np.cumsum(n) - n
+    frac = (np.arange(seg.shape[0]) - start[seg]) / n[seg]
+    xs = np.concatenate([x[seg] + frac * dx[seg], x[-1:]])
+    ys = np.concatenate([y[seg] + frac * dy[seg], y[-1:]])
+    return xs, ys
+
+
+class Canvas:
+    """An accumulating image; :meth:`draw` adds strokes until :meth:`clear`."""
+
+    def __init__(self, config: CanvasConfig | None = None) -> None:
+        self.config = config or CanvasConfig()
+        s = self.config.size
+        self.image = np.zeros((s, s))
+        self._flat = self.image.reshape(-1)
+        self._brush = _brush(self.config.stroke_width)
+
+    def clear(self) -> None:
+        """Blank the canvas."""
+        self.image.fill(0.0)
+
+    def draw(self, path: np.ndarray) -> None:
+        """Draw a pen path.
+
+        Parameters
+        ----------
+        path
+            Canvas coordinates (m), shape (T, 2); consecutive points are joined
+            by straight segments.  Parts outside the image are clipped.
+        """
+        size = self.config.size
+        xs, ys = _pixels(path, size, self.config.extent)
+        col = np.floor(xs).astype(np.intp)
+        row = np.floor(ys).astype(np.intp)
+        dr, dc = self._brush
+        if dr.shape[0] > 1:
+            row = (row[:, None] + dr).ravel()
+            col = (col[:, None] + dc).ravel()
+        inside = (col >= 0) & (col < size) & (row >= 0) & (row < size)
+        self._flat[row[inside] * size + col[inside]] = 1.0
+
+
+def rasterize(path: np.ndarray, config: CanvasConfig | None = None) -> np.ndarray:
+    """Image (size, size) of one path on a blank canvas."""
+    canvas = Canvas(config)
+    canvas.draw(np.asarray(path, dtype=float))
+    return canvas.image

@@ -1,0 +1,171 @@
+"""DrawingEnv: the arm, its simulation and its canvas, behind one narrow interface.
+
+The agent sees the world only through :meth:`DrawingEnv.reset`,
+:meth:`DrawingEnv.run` (velocity commands in, image out) and
+:meth:`DrawingEnv.snapshot` / :meth:`DrawingEnv.restore`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controllers.errors import ParameterError
+
+from .arm import Arm
+from .canvas import Canvas, CanvasConfig
+from .errors import InputError
+from .sim import SimConfig, Simulation, Snapshot
+
+__all__ = ["EnvConfig", "DrawingEnv", "Rollout", "EnvSnapshot"]
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Settings of the drawing world.
+
+    Attributes
+    ----------
+    max_joint_speed
+        Joint speed (rad/s) that a command of 1 means.  A joint's URDF velocity
+        limit caps it.  Default 1.2 rad/s, i.e. 0.012 rad per 0.01 s step.
+    sim, canvas
+        :class:`~fep_bullet.sim.SimConfig` and :class:`~fep_bullet.canvas.CanvasConfig`.
+    """
+
+    max_joint_speed: float = 1.2
+    sim: SimConfig = field(default_factory=SimConfig)
+    canvas: CanvasConfig = field(default_factory=CanvasConfig)
+
+    def __post_init__(self) -> None:
+        v = self.max_joint_speed
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ParameterError(f"env.max_joint_speed must be a positive speed in rad/s, got {v!r}.")
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """What one :meth:`DrawingEnv.run` returns.
+
+    Attributes
+    ----------
+    image
+        The canvas after the run, shape (size, size), values in {0, 1}.
+    joint_angles
+        Joint angles (rad) after each control step, shape (T, n_joints).
+    pen_path
+        Pen positions in canvas coordinates (m), shape (T + 1, 2), starting
+        with the position before the run.
+    """
+
+    image: np.ndarray
+    joint_angles: np.ndarray
+    pen_path: np.ndarray
+
+
+@dataclass(frozen=True)
+class EnvSnapshot:
+    """Arm and canvas state, from :meth:`DrawingEnv.snapshot`."""
+
+    sim: Snapshot
+    image: np.ndarray
+    pen: np.ndarray
+
+
+class DrawingEnv:
+    """An arm drawing on a canvas in a headless pybullet world.
+
+    Parameters
+    ----------
+    arm
+        The :class:`~fep_bullet.arm.Arm` (kinematics, pen frame, canvas plane).
+    config
+        :class:`EnvConfig`.
+    """
+
+    def __init__(self, arm: Arm, config: EnvConfig | None = None) -> None:
+        self.arm = arm
+        self.config = config or EnvConfig()
+        self.sim = Simulation(arm.urdf_path, arm.joint_names, arm.initial_posture, self.config.sim)
+        self.canvas = Canvas(self.config.canvas)
+        self.n_joints = arm.n_joints
+        self.speed = np.minimum(self.config.max_joint_speed, arm.velocity_limits)
+        self._start = np.zeros(2)
+        self._pen = self._start.copy()
+
+    @classmethod
+    def from_urdf(cls, path: str | os.PathLike | None = None, pen_frame: str | None = None,
+                  config: EnvConfig | None = None, initial_posture=None) -> "DrawingEnv":
+        """Build the arm from a URDF (default arm when ``path`` is None) and its world."""
+        return cls(Arm.from_urdf(path, pen_frame=pen_frame, initial_posture=initial_posture), config)
+
+    def reset(self) -> None:
+        """Reset the arm to its initial posture and blank the canvas."""
+        self.sim.reset()
+        self.canvas.clear()
+        self._pen = self._start.copy()
+
+    def check_commands(self, velocities: np.ndarray) -> np.ndarray:
+        """Validate commands: shape (T, n_joints), finite, within [-1, 1]."""
+        v = np.asarray(velocities, dtype=float)
+        if v.ndim != 2 or v.shape[1] != self.n_joints:
+            raise InputError(f"velocities must have shape (T, {self.n_joints}), got {v.shape}.")
+        if not np.all(np.isfinite(v)):
+            raise InputError("velocities contain NaN or inf.")
+        if v.size and np.max(np.abs(v)) > 1.0 + 1e-12:
+            raise InputError(f"velocity commands must lie in [-1, 1], got a value of {np.max(np.abs(v)):.6g}.")
+        return v
+
+    def run(self, velocities: np.ndarray) -> Rollout:
+        """Drive the arm with commands in [-1, 1], one per control period, and draw.
+
+        Parameters
+        ----------
+        velocities
+            Shape (T, n_joints); a command of 1 means ``max_joint_speed`` rad/s.
+
+        Returns
+        -------
+        Rollout
+            The canvas image (it keeps accumulating until :meth:`reset`), the
+            joint angles read from pybullet, and the pen path from Pinocchio FK.
+        """
+        v = self.check_commands(velocities)
+        return self._run(v)
+
+    def _run(self, v: np.ndarray) -> Rollout:
+        q = self.sim.run(v * self.speed)
+        pts = self.arm.project(self.arm._pen_positions_unchecked(q))
+        path = np.empty((q.shape[0] + 1, 2))
+        path[0] = self._pen
+        path[1:] = pts
+        self.canvas.draw(path)
+        self._pen = path[-1].copy()
+        return Rollout(self.canvas.image.copy(), q, path)
+
+    def snapshot(self) -> EnvSnapshot:
+        """Save the arm's simulator state, the canvas and the pen position."""
+        return EnvSnapshot(self.sim.snapshot(), self.canvas.image.copy(), self._pen.copy())
+
+    def restore(self, snap: EnvSnapshot) -> None:
+        """Bring back a snapshot exactly (arm, motor command, canvas, pen)."""
+        self.sim.restore(snap.sim)
+        self.canvas.image[...] = snap.image
+        self._pen = snap.pen.copy()
+
+    def release(self, snap: EnvSnapshot) -> None:
+        """Free a snapshot's simulator memory."""
+        self.sim.release(snap.sim)
+
+    def close(self) -> None:
+        """Close the pybullet client."""
+        self.sim.close()
+
+    def __enter__(self) -> "DrawingEnv":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,1 @@
+"""Experiments: wire the agent (``controllers``) to the world and write run folders."""

@@ -1,0 +1,284 @@
+"""Headless pybullet simulation of an arm under joint-velocity control.
+
+Only this module calls pybullet.  Each :class:`Simulation` owns one DIRECT
+client (or GUI, where a display exists) and passes its id to every call, so
+several simulations can live in one process without sharing state.
+
+Timing: the agent sends one velocity command per *control period*
+(default 0.01 s); pybullet advances ``substeps`` physics steps of
+``control_period / substeps`` seconds each (default 1, so the physics
+timestep is also 0.01 s).  With the default arm's 1000 N m motors the joints
+track the command within a step (see ``tests/test_sim.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from controllers.errors import ParameterError
+
+__all__ = ["SimConfig", "Simulation", "Snapshot"]
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Settings of the physics simulation.
+
+    Attributes
+    ----------
+    control_period
+        Seconds between two velocity commands.
+    substeps
+        Physics steps per control period (timestep = control_period / substeps).
+    motor_force
+        Maximum motor torque (N m) of every actuated joint; ``None`` uses each
+        joint's URDF effort limit (or 1000 N m where the URDF gives none).
+    gui
+        Open pybullet's GUI instead of DIRECT mode (needs a display).
+    """
+
+    control_period: float = 0.01
+    substeps: int = 1
+    motor_force: float | None = None
+    gui: bool = False
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.control_period, (int, float)) and math.isfinite(self.control_period)
+                and self.control_period > 0):
+            raise ParameterError(f"sim.control_period must be a positive number of seconds, "
+                                 f"got {self.control_period!r}.")
+        if not isinstance(self.substeps, int) or isinstance(self.substeps, bool) or self.substeps < 1:
+            raise ParameterError(f"sim.substeps must be an integer >= 1, got {self.substeps!r}.")
+        if self.motor_force is not None and not (
+                isinstance(self.motor_force, (int, float)) and math.isfinite(self.motor_force)
+                and self.motor_force > 0):
+            raise ParameterError(f"sim.motor_force must be a positive number of N m, got {self.motor_force!r}.")
+
+    @property
+    def timestep(self) -> float:
+        """Physics timestep in seconds."""
+        return self.control_period / self.substeps
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The simulator's full state at one moment (see :meth:`Simulation.snapshot`)."""
+
+    state_id: int
+    command: tuple[float, ...]
+    q: tuple[float, ...]
+    owner: int
+
+
+class Simulation:
+    """One pybullet world holding one fixed-base arm.
+
+    Parameters
+    ----------
+    urdf_path
+        The arm's URDF (already checked by :class:`fep_bullet.arm.Arm`).
+    joint_names
+        The actuated joints in chain order; their indices are looked up by name.
+    initial_posture
+        Start angles (rad) of those joints.
+    config
+        :class:`SimConfig`.
+    """
+
+    def __init__(self, urdf_path: str | Path, joint_names: tuple[str, ...],
+                 initial_posture: np.ndarray, config: SimConfig | None = None) -> None:
+        import pybullet as p
+
+        self._p = p
+        self.config = config or SimConfig()
+        self._cid = p.connect(p.GUI if self.config.gui else p.DIRECT)
+        if self._cid < 0:
+            raise RuntimeError("pybullet could not open a physics client.")
+        cid = self._cid
+        p.resetSimulation(physicsClientId=cid)
+        p.setGravity(0.0, 0.0, -9.81, physicsClientId=cid)
+        p.setPhysicsEngineParameter(fixedTimeStep=self.config.timestep, numSubSteps=0,
+                                    deterministicOverlappingPairs=1, physicsClientId=cid)
+        self._body = p.loadURDF(str(urdf_path), basePosition=(0.0, 0.0, 0.0), useFixedBase=True,
+                                flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid)
+        by_name: dict[str, int] = {}
+        self._link_index: dict[str, int] = {}
+        limits: dict[str, tuple[float, float, float]] = {}
+        movable: list[int] = []
+        for j in range(p.getNumJoints(self._body, physicsClientId=cid)):
+            info = p.getJointInfo(self._body, j, physicsClientId=cid)
+            name = info[1].decode()
+            by_name[name] = j
+            self._link_index[info[12].decode()] = j
+            limits[name] = (info[8], info[9], info[10])
+            if info[2] != p.JOINT_FIXED:
+                movable.append(j)
+            p.changeDynamics(self._body, j, linearDamping=0.0, angularDamping=0.0,
+                             jointDamping=0.0, physicsClientId=cid)
+        missing = [n for n in joint_names if n not in by_name]
+        if missing:
+            raise RuntimeError(f"pybullet did not load joints {missing} from {urdf_path}.")
+        self.joint_names = tuple(joint_names)
+        self._idx = [by_name[n] for n in joint_names]
+        self._held = [j for j in movable if j not in self._idx]
+        force = []
+        for n in joint_names:
+            effort = limits[n][2]
+            if self.config.motor_force is not None:
+                force.append(float(self.config.motor_force))
+            else:
+                force.append(float(effort) if effort > 0 else 1000.0)
+        self._forces = force
+        self.initial_posture = np.asarray(initial_posture, dtype=float).copy()
+        self._n = len(self._idx)
+        self._zero = [0.0] * self._n
+        self._command: list[float] = list(self._zero)
+        self._states: list[int] = []
+        # Finite joint limits, as (joint position in our order, (lower, upper)).
+        self._bounds = [(i, (limits[n][0], limits[n][1])) for i, n in enumerate(joint_names)
+                        if limits[n][0] < limits[n][1]]
+        self._q = self.initial_posture.tolist()
+        self.reset()
+
+    # ---------------------------------------------------------------- control
+    @property
+    def client_id(self) -> int:
+        """The pybullet physics client id owned by this simulation."""
+        return self._cid
+
+    @property
+    def body_id(self) -> int:
+        """The pybullet body id of the arm."""
+        return self._body
+
+    def link_index(self, link_name: str) -> int:
+        """pybullet's index of a link (the index of its parent joint)."""
+        return self._link_index[link_name]
+
+    def _send(self, velocities) -> None:
+        self._p.setJointMotorControlArray(self._body, self._idx, self._p.VELOCITY_CONTROL,
+                                          targetVelocities=velocities, forces=self._forces,
+                                          physicsClientId=self._cid)
+
+    def reset(self) -> None:
+        """Put the arm back in its initial posture, at rest, with a zero command."""
+        p, cid = self._p, self._cid
+        for j, a in zip(self._idx, self.initial_posture):
+            p.resetJointState(self._body, j, float(a), 0.0, physicsClientId=cid)
+        for j in self._held:
+            p.resetJointState(self._body, j, 0.0, 0.0, physicsClientId=cid)
+        if self._held:
+            p.setJointMotorControlArray(self._body, self._held, p.POSITION_CONTROL,
+                                        targetPositions=[0.0] * len(self._held),
+                                        forces=[1e4] * len(self._held), physicsClientId=cid)
+        self._command = list(self._zero)
+        self._send(self._command)
+        self._q = self.initial_posture.tolist()
+
+    def joint_positions(self) -> np.ndarray:
+        """Current joint angles (rad), shape (n_joints,), read from pybullet."""
+        states = self._p.getJointStates(self._body, self._idx, physicsClientId=self._cid)
+        return np.array([s[0] for s in states])
+
+    def joint_velocities(self) -> np.ndarray:
+        """Current joint speeds (rad/s), shape (n_joints,), read from pybullet."""
+        states = self._p.getJointStates(self._body, self._idx, physicsClientId=self._cid)
+        return np.array([s[1] for s in states])
+
+    def run(self, velocities: np.ndarray) -> np.ndarray:
+        """Apply one velocity command (rad/s) per control period.
+
+        A command that would carry a joint past its limit within the coming
+        control period is reduced so that the joint stops at the limit
+        (pybullet's own limit constraint alone lets it overshoot by ~0.01 rad).
+
+        Parameters
+        ----------
+        velocities
+            Shape (T, n_joints), rad/s, already validated and scaled.
+
+        Returns
+        -------
+        numpy.ndarray
+            Joint angles (rad) after each control period, shape (T, n_joints).
+        """
+        p, cid, body, idx, forces = self._p, self._cid, self._body, self._idx, self._forces
+        setm, step, gets = p.setJointMotorControlArray, p.stepSimulation, p.getJointStates
+        mode = p.VELOCITY_CONTROL
+        substeps = self.config.substeps
+        inv_dt = 1.0 / self.config.control_period
+        bounds = self._bounds
+        T = velocities.shape[0]
+        out = np.empty((T, self._n))
+        cmds = velocities.tolist()
+        q = self._q
+        for t in range(T):
+            cmd = cmds[t]
+            for i, (lo, hi) in bounds:
+                vmax = (hi - q[i]) * inv_dt
+                vmin = (lo - q[i]) * inv_dt
+                c = cmd[i]
+                if c > vmax:
+                    cmd[i] = vmax if vmax > 0.0 else 0.0
+                elif c < vmin:
+                    cmd[i] = vmin if vmin < 0.0 else 0.0
+            setm(body, idx, mode, targetVelocities=cmd, forces=forces, physicsClientId=cid)
+            for _ in range(substeps):
+                step(physicsClientId=cid)
+            q = [s[0] for s in gets(body, idx, physicsClientId=cid)]
+            out[t] = q
+        if T:
+            self._command = cmds[-1]
+            self._q = q
+        return out
+
+    # ------------------------------------------------------- snapshot/restore
+    def snapshot(self) -> Snapshot:
+        """Save the whole simulator state (pybullet ``saveState``) and the motor command."""
+        sid = self._p.saveState(physicsClientId=self._cid)
+        self._states.append(sid)
+        return Snapshot(sid, tuple(self._command), tuple(self._q), self._cid)
+
+    def restore(self, snap: Snapshot) -> None:
+        """Bring back a :class:`Snapshot` exactly, then re-issue its motor command.
+
+        pybullet's ``restoreState`` does not restore motor targets, so the
+        command in force at snapshot time is sent again.
+        """
+        if snap.owner != self._cid:
+            raise ValueError("this snapshot belongs to another simulation.")
+        self._p.restoreState(stateId=snap.state_id, physicsClientId=self._cid)
+        self._command = list(snap.command)
+        self._send(self._command)
+        self._q = list(snap.q)
+
+    def release(self, snap: Snapshot) -> None:
+        """Free the memory pybullet holds for a snapshot."""
+        if snap.state_id in self._states:
+            self._p.removeState(snap.state_id, physicsClientId=self._cid)
+            self._states.remove(snap.state_id)
+
+    def close(self) -> None:
+        """Disconnect the pybullet client."""
+        if self._cid is not None and self._cid >= 0:
+            try:
+                self._p.disconnect(physicsClientId=self._cid)
+            except Exception:  # already disconnected
+                pass
+            self._cid = -1
+
+    def __enter__(self) -> "Simulation":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # pragma: no cover - best effort at interpreter exit
+        try:
+            self.close()
+        except Exception:
+            pass
