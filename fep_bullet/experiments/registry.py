@@ -3,3 +3,12 @@
 from __future__ import annotations
 
 COMMANDS: list = []
+
+
+def _load() -> None:
+    from . import learn
+
+    COMMANDS.append(learn.register)
+
+
+_load()

@@ -1,0 +1,340 @@
+"""The learner of section II: random search on the reservoir's initial states.
+
+Each iteration ``e`` of ``E`` (the paper's algorithm 1):
+
+1. draw a primitive ``k`` uniformly and ``P`` perturbations ``delta ~ N(0, sigma(e)^2)``;
+2. run the reservoir from ``x_k + delta`` and ``x_k - delta`` and let the world
+   turn each command sequence into an image (the ``observe`` callable);
+3. for each image, in order: the Kohonen winner ``i_w`` under the map as it
+   stands, the free energy ``F1`` of that image for goal ``k``, then one Kohonen
+   update with that image (eqs 4-5, standard rule);
+4. move ``x_k`` with the normalised antithetic step (notes, item 8).
+
+The schedules of ``sigma``, the Kohonen width and the Kohonen learning rate are
+functions of ``e / E`` (``controllers.schedules``), so a short run keeps the
+same phases as the full protocol.
+
+This module is numpy only.  The world is reached through ``observe``, which
+takes commands of shape (B, T, n_joints) in (-1, 1) and returns images of
+shape (B, d) with values in {0, 1}.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controllers import schedules
+from controllers.errors import ParameterError
+from controllers.free_energy import BernoulliModel, log_ring_prior
+from controllers.kohonen import KohonenRing
+from controllers.reservoir import Reservoir
+
+__all__ = ["SearchConfig", "KohonenConfig", "FreeEnergyConfig", "Learner", "History", "Observe"]
+
+Observe = Callable[[np.ndarray], np.ndarray]
+
+
+def _positive(name: str, value, integer: bool = False, minimum: float = 0.0, strict: bool = True) -> None:
+    if integer:
+        ok = isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+        ok = ok and (value > minimum if strict else value >= minimum)
+    else:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        ok = ok and (value > minimum if strict else value >= minimum)
+    if not ok:
+        rel = ">" if strict else ">="
+        kind = "an integer" if integer else "a finite number"
+        raise ParameterError(f"{name} must be {kind} {rel} {minimum:g}, got {value!r}.")
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """Random search (algorithm 1 of the paper; notes, items 8-11).
+
+    Attributes
+    ----------
+    primitives
+        n, the number of primitives and of Kohonen filters (paper: 50).
+    iterations
+        E (paper: 20 000).
+    steps
+        T, control steps per primitive (notes item 10: 100).
+    pairs
+        Antithetic pairs per iteration (paper: 1).
+    step_size
+        lambda of the normalised step ``x -= lambda (f+ - f-)/s * delta/sigma``.
+    sigma_high, sigma_low, sigma_switch, sigma_sharpness
+        The search std schedule ``sigma(e/E)`` (see ``schedules.search_std``).
+    x_init_std
+        Std of the initial ``x_k ~ N(0, x_init_std^2)`` (paper: 1).
+    scale_rate
+        Rate of the running mean ``s`` of ``|f+ - f-|``.
+    """
+
+    primitives: int = 50
+    iterations: int = 20_000
+    steps: int = 100
+    pairs: int = 1
+    step_size: float = 0.05
+    sigma_high: float = 1.0
+    sigma_low: float = 0.01
+    sigma_switch: float = 0.75
+    sigma_sharpness: float = 20.0
+    x_init_std: float = 1.0
+    scale_rate: float = 0.01
+
+    def __post_init__(self) -> None:
+        _positive("search.primitives", self.primitives, integer=True, minimum=2, strict=False)
+        _positive("search.iterations", self.iterations, integer=True, minimum=1, strict=False)
+        _positive("search.steps", self.steps, integer=True, minimum=1, strict=False)
+        _positive("search.pairs", self.pairs, integer=True, minimum=1, strict=False)
+        _positive("search.step_size", self.step_size, strict=False)
+        _positive("search.sigma_high", self.sigma_high, strict=False)
+        _positive("search.sigma_low", self.sigma_low, strict=False)
+        _positive("search.sigma_sharpness", self.sigma_sharpness, strict=False)
+        _positive("search.x_init_std", self.x_init_std, strict=False)
+        if not (isinstance(self.sigma_switch, (int, float)) and 0.0 <= self.sigma_switch <= 1.0):
+            raise ParameterError(f"search.sigma_switch must be in [0, 1], got {self.sigma_switch!r}.")
+        if not (isinstance(self.scale_rate, (int, float)) and 0.0 < self.scale_rate <= 1.0):
+            raise ParameterError(f"search.scale_rate must be in (0, 1], got {self.scale_rate!r}.")
+
+    def sigma(self, f: float) -> float:
+        """Search std at training fraction ``f = e/E``."""
+        return schedules.search_std(f, high=self.sigma_high, low=self.sigma_low,
+                                    switch=self.sigma_switch, sharpness=self.sigma_sharpness)
+
+
+@dataclass(frozen=True)
+class KohonenConfig:
+    """The Kohonen ring and its schedules (notes, items 3, 4, 9).
+
+    Attributes
+    ----------
+    learning_rate
+        lambda_k (paper: 0.01).
+    freeze_at
+        Fraction of E after which the map no longer learns (notebook: 0.7).
+    width_start
+        Initial neighbourhood width as a fraction of n (notebook: 10 of 50 = 0.2).
+    width_decay
+        The width is ``width_start * n * exp(-width_decay * e/E)`` neurons.
+    init_low, init_high
+        Filters start uniform in [init_low, init_high] (paper: "random initialisation").
+    """
+
+    learning_rate: float = 0.01
+    freeze_at: float = 0.7
+    width_start: float = 0.2
+    width_decay: float = 6.0
+    init_low: float = 0.0
+    init_high: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.learning_rate, (int, float)) and 0.0 <= self.learning_rate <= 1.0):
+            raise ParameterError(f"kohonen.learning_rate must be in [0, 1], got {self.learning_rate!r}.")
+        if not (isinstance(self.freeze_at, (int, float)) and 0.0 <= self.freeze_at <= 1.0):
+            raise ParameterError(f"kohonen.freeze_at must be in [0, 1], got {self.freeze_at!r}.")
+        _positive("kohonen.width_start", self.width_start, strict=True)
+        _positive("kohonen.width_decay", self.width_decay, strict=False)
+        if not (isinstance(self.init_low, (int, float)) and isinstance(self.init_high, (int, float))
+                and 0.0 <= self.init_low <= self.init_high <= 1.0):
+            raise ParameterError(f"kohonen.init_low/init_high must satisfy 0 <= low <= high <= 1, "
+                                 f"got {self.init_low!r}, {self.init_high!r}.")
+
+    def width(self, f: float, n: int) -> float:
+        """Neighbourhood width (neurons) at training fraction ``f``."""
+        return schedules.kohonen_width(f, n, start_fraction=self.width_start, decay=self.width_decay)
+
+    def rate(self, f: float) -> float:
+        """Kohonen learning rate at training fraction ``f``."""
+        return schedules.kohonen_learning_rate(f, lr=self.learning_rate, freeze_at=self.freeze_at)
+
+
+@dataclass(frozen=True)
+class FreeEnergyConfig:
+    """The free energy F1 (eqs 6-10; notes, items 5-7).
+
+    Attributes
+    ----------
+    beta
+        Prior precision (paper's full protocol: 8).
+    inaccuracy
+        ``"goal"``: -log p(o | s_k) (authors' notebook, default);
+        ``"winner"``: -log p(o | s_iw) (eq 10 as printed).
+    cyclic
+        Cyclic ring distance in the prior (default) or |k - i|.
+    eps
+        Filter clipping margin.
+    """
+
+    beta: float = 8.0
+    inaccuracy: str = "goal"
+    cyclic: bool = True
+    eps: float = 5e-4
+
+    def __post_init__(self) -> None:
+        _positive("free_energy.beta", self.beta, strict=True)
+        if self.inaccuracy not in ("goal", "winner"):
+            raise ParameterError(f"free_energy.inaccuracy must be 'goal' or 'winner', got {self.inaccuracy!r}.")
+        if not isinstance(self.cyclic, bool):
+            raise ParameterError(f"free_energy.cyclic must be true or false, got {self.cyclic!r}.")
+        if not (isinstance(self.eps, (int, float)) and 0.0 < self.eps < 0.5):
+            raise ParameterError(f"free_energy.eps must be in (0, 0.5), got {self.eps!r}.")
+
+
+@dataclass
+class History:
+    """One row per iteration, preallocated (memory stays flat over the run)."""
+
+    k: np.ndarray
+    winners: np.ndarray  # (E, 2P)
+    complexity: np.ndarray
+    inaccuracy: np.ndarray
+    sigma: np.ndarray
+    sigma_k: np.ndarray
+
+    @classmethod
+    def empty(cls, iterations: int, rollouts: int) -> "History":
+        return cls(k=np.full(iterations, -1, dtype=np.int64),
+                   winners=np.full((iterations, rollouts), -1, dtype=np.int64),
+                   complexity=np.full(iterations, np.nan), inaccuracy=np.full(iterations, np.nan),
+                   sigma=np.full(iterations, np.nan), sigma_k=np.full(iterations, np.nan))
+
+
+@dataclass
+class Learner:
+    """State and loop of the random search.
+
+    Build it with :meth:`Learner.create`; call :meth:`step` E times (or
+    :meth:`run`).  Everything that decides the rest of the run is in the
+    attributes: ``x``, the Kohonen filters, ``e``, ``scale``, the generator
+    and the history (see :meth:`state_arrays`).
+    """
+
+    reservoir: Reservoir
+    observe: Observe
+    search: SearchConfig
+    kohonen_config: KohonenConfig
+    fe: FreeEnergyConfig
+    rng: np.random.Generator
+    x: np.ndarray
+    kohonen: KohonenRing
+    history: History
+    e: int = 0
+    scale: float = 0.0
+    _log_priors: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+
+    @classmethod
+    def create(cls, reservoir: Reservoir, observe: Observe, d: int, search: SearchConfig,
+               kohonen: KohonenConfig, fe: FreeEnergyConfig, rng: np.random.Generator) -> "Learner":
+        """Initial state: ``x_k ~ N(0, x_init_std^2)``, then filters ~ U(init_low, init_high)."""
+        n = search.primitives
+        x = rng.normal(0.0, search.x_init_std, size=(n, reservoir.n_units))
+        ring = KohonenRing.random(n, d, rng, low=kohonen.init_low, high=kohonen.init_high)
+        hist = History.empty(search.iterations, 2 * search.pairs)
+        return cls(reservoir, observe, search, kohonen, fe, rng, x, ring, hist)
+
+    def __post_init__(self) -> None:
+        n = self.search.primitives
+        self._log_priors = np.stack([log_ring_prior(k, n, self.fe.beta, self.fe.cyclic) for k in range(n)])
+
+    # ------------------------------------------------------------------ core
+    @property
+    def done(self) -> bool:
+        return self.e >= self.search.iterations
+
+    def score(self, O: np.ndarray, goals: np.ndarray, model: BernoulliModel | None = None,
+              winners: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Winners, complexity and inaccuracy of images ``O`` (B, d) for goals (B,), map unchanged."""
+        model = model or BernoulliModel(self.kohonen.filters, self.fe.eps)
+        iw = self.kohonen.winners(O) if winners is None else winners
+        loglik = model.log_likelihood(O)  # (B, n)
+        rows = np.arange(O.shape[0])
+        comp = -self._log_priors[goals, iw]
+        target = iw if self.fe.inaccuracy == "winner" else goals
+        inacc = -loglik[rows, target]
+        return iw, comp, inacc
+
+    def step(self) -> None:
+        """One iteration of algorithm 1."""
+        s, e = self.search, self.e
+        frac = e / s.iterations
+        sigma = s.sigma(frac)
+        n = s.primitives
+        width = self.kohonen_config.width(frac, n)
+        width_sq = width * width
+        lr_k = self.kohonen_config.rate(frac)
+        k = int(self.rng.integers(n))
+        delta = self.rng.normal(0.0, sigma, size=(s.pairs, self.reservoir.n_units))
+        xk = self.x[k]
+        U = np.concatenate([xk + delta, xk - delta])  # (2P, n_r): + then -
+        O = self.observe(self.reservoir.run(U, s.steps))
+        B = U.shape[0]
+        f = np.empty(B)
+        comp = np.empty(B)
+        inacc = np.empty(B)
+        iws = np.empty(B, dtype=np.int64)
+        ring, eps, winner_form = self.kohonen, self.fe.eps, self.fe.inaccuracy == "winner"
+        log_prior = self._log_priors[k]
+        for b in range(B):
+            o = O[b]
+            iw = ring.winner(o)
+            target = iw if winner_form else k
+            w = np.clip(ring.filters[target], eps, 1.0 - eps)
+            ll = float(o @ (np.log(w) - np.log1p(-w)) + np.log1p(-w).sum())
+            comp[b] = -log_prior[iw]
+            inacc[b] = -ll
+            f[b] = comp[b] + inacc[b]
+            iws[b] = iw
+            if lr_k > 0.0:
+                ring.update(o, iw, width_sq, lr_k)
+        P = s.pairs
+        diff = f[:P] - f[P:]
+        mean_abs = float(np.mean(np.abs(diff)))
+        if self.scale <= 0.0:
+            self.scale = mean_abs
+        else:
+            self.scale += s.scale_rate * (mean_abs - self.scale)
+        self.x[k] = schedules.antithetic_step(xk, delta, f[:P], f[P:], sigma, self.scale, lr=s.step_size)
+        h = self.history
+        h.k[e] = k
+        h.winners[e] = iws
+        h.complexity[e] = comp.mean()
+        h.inaccuracy[e] = inacc.mean()
+        h.sigma[e] = sigma
+        h.sigma_k[e] = width
+        self.e = e + 1
+
+    def run(self, until: int | None = None, callback: Callable[["Learner"], None] | None = None) -> None:
+        """Step until iteration ``until`` (default: E), calling ``callback`` after each step."""
+        stop = self.search.iterations if until is None else min(until, self.search.iterations)
+        while self.e < stop:
+            self.step()
+            if callback is not None:
+                callback(self)
+
+    # ------------------------------------------------------------ evaluation
+    def evaluate(self, x: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """One noise-free rollout of each ``x_k`` scored against the map as it stands.
+
+        Returns arrays: ``images`` (n, d), ``winners``, ``complexity``,
+        ``inaccuracy`` (n,).  The map is not updated.
+        """
+        x = self.x if x is None else x
+        O = self.observe(self.reservoir.run(x, self.search.steps))
+        goals = np.arange(x.shape[0])
+        iw, comp, inacc = self.score(O, goals)
+        return {"images": O, "winners": iw, "complexity": comp, "inaccuracy": inacc}
+
+    # ------------------------------------------------------------- state I/O
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        """Every array that decides the rest of the run (for checkpoints)."""
+        h = self.history
+        return {"x": self.x.copy(), "filters": self.kohonen.filters.copy(), "e": np.array(self.e),
+                "scale": np.array(self.scale), "hist_k": h.k.copy(), "hist_winners": h.winners.copy(),
+                "hist_complexity": h.complexity.copy(), "hist_inaccuracy": h.inaccuracy.copy(),
+                "hist_sigma": h.sigma.copy(), "hist_sigma_k": h.sigma_k.copy()}

@@ -1,0 +1,129 @@
+"""A learned repertoire: activation signals, reservoir, Kohonen filters and config.
+
+Saved as ``.npz`` holding only numeric and unicode arrays, read back with
+``allow_pickle=False``: nothing is ever unpickled.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import os
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from controllers.reservoir import Reservoir, ReservoirConfig
+
+__all__ = ["FORMAT_VERSION", "Repertoire", "RepertoireFileError"]
+
+#: Version of the file layout; a file of another version is refused.
+FORMAT_VERSION = 1
+
+_NUMERIC = {"x": 2, "W_r": 2, "W_o": 2, "filters": 2}
+
+
+class RepertoireFileError(ValueError):
+    """A repertoire file is missing, damaged, or of another format version."""
+
+
+@dataclass
+class Repertoire:
+    """n primitives on one reservoir.
+
+    Attributes
+    ----------
+    x
+        Activation signals (initial reservoir states), shape (n, n_units).
+    reservoir
+        The reservoir whose weights turn ``x_k`` into commands.
+    filters
+        Kohonen filters, shape (n, d), in [0, 1].
+    config_toml
+        The full run configuration as TOML text (opaque here).
+    """
+
+    x: np.ndarray
+    reservoir: Reservoir
+    filters: np.ndarray
+    config_toml: str = ""
+
+    @property
+    def n(self) -> int:
+        return int(self.x.shape[0])
+
+    def commands(self, T: int, which: np.ndarray | None = None) -> np.ndarray:
+        """Commands (n, T, n_outputs) of every primitive (or of the indices ``which``)."""
+        x = self.x if which is None else self.x[which]
+        return self.reservoir.run(x, T)
+
+    # ------------------------------------------------------------------ I/O
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        rc = self.reservoir.config
+        arrays = {"format_version": np.array(FORMAT_VERSION, dtype=np.int64), "x": self.x,
+                  "W_r": self.reservoir.W_r, "W_o": self.reservoir.W_o, "filters": self.filters,
+                  "config_toml": np.array(self.config_toml)}
+        for f in dataclasses.fields(rc):
+            arrays[f"reservoir_{f.name}"] = np.array(getattr(rc, f.name))
+        return arrays
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the ``.npz`` atomically (temporary file + ``os.replace``)."""
+        path = Path(path)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        try:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, **self.to_arrays())
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Repertoire":
+        """Read a repertoire; a damaged or foreign file raises :class:`RepertoireFileError`."""
+        path = Path(path)
+        if not path.is_file():
+            raise RepertoireFileError(f"repertoire file {path} does not exist.")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError, io.UnsupportedOperation) as exc:
+            raise RepertoireFileError(f"{path} is not a readable repertoire file ({type(exc).__name__}: "
+                                      f"{exc}).") from None
+        if "format_version" not in data:
+            raise RepertoireFileError(f"{path} is not a fep-bullet repertoire (no format_version).")
+        version = data["format_version"]
+        if version.shape != () or version.dtype.kind not in "iu" or int(version) != FORMAT_VERSION:
+            raise RepertoireFileError(f"{path} has format version {version.tolist()!r}; this fep-bullet "
+                                      f"reads version {FORMAT_VERSION}.")
+        for key, ndim in _NUMERIC.items():
+            a = data.get(key)
+            if a is None:
+                raise RepertoireFileError(f"{path} lacks the array {key!r}.")
+            if a.dtype.kind != "f" or a.ndim != ndim or not np.all(np.isfinite(a)):
+                raise RepertoireFileError(f"{path}: array {key!r} must be a finite float {ndim}-D array, "
+                                          f"got dtype {a.dtype} shape {a.shape}.")
+        kwargs = {}
+        for f in dataclasses.fields(ReservoirConfig):
+            a = data.get(f"reservoir_{f.name}")
+            if a is None or a.shape != ():
+                raise RepertoireFileError(f"{path} lacks the reservoir setting {f.name!r}.")
+            kwargs[f.name] = a.item()
+        try:
+            rc = ReservoirConfig(**kwargs)
+            reservoir = Reservoir.from_weights(data["W_r"], data["W_o"], rc)
+        except (ValueError, TypeError) as exc:
+            raise RepertoireFileError(f"{path}: inconsistent reservoir ({exc}).") from None
+        x, filters = data["x"], data["filters"]
+        if x.shape[1] != reservoir.n_units or filters.shape[0] != x.shape[0]:
+            raise RepertoireFileError(f"{path}: x has shape {x.shape} and filters {filters.shape}, which do "
+                                      f"not fit a reservoir of {reservoir.n_units} units.")
+        toml_text = data.get("config_toml", np.array(""))
+        if toml_text.dtype.kind != "U" or toml_text.shape != ():
+            raise RepertoireFileError(f"{path}: config_toml must be a text field.")
+        return cls(x=x.copy(), reservoir=reservoir, filters=filters.copy(), config_toml=str(toml_text))

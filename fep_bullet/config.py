@@ -1,0 +1,184 @@
+"""The full configuration of a run: one frozen dataclass per component, read from and written to TOML.
+
+``config.toml`` in every run folder repeats the run:
+``fep-bullet learn --config run/config.toml --out run2`` gives the same result.
+Unknown sections or keys, and values of the wrong type, are refused with a
+sentence naming the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from controllers.errors import ParameterError
+from controllers.random_search import FreeEnergyConfig, KohonenConfig, SearchConfig
+from controllers.reservoir import ReservoirConfig
+
+from .canvas import CanvasConfig
+from .errors import ConfigError
+from .sim import SimConfig
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["ArmConfig", "RunConfig", "from_dict", "load_config", "read_toml", "to_toml"]
+
+
+@dataclass(frozen=True)
+class ArmConfig:
+    """Which arm: ``urdf`` empty means the default arm; ``initial_posture`` empty means its default."""
+
+    urdf: str = ""
+    pen_frame: str = ""
+    initial_posture: tuple[float, ...] = ()
+    max_joint_speed: float = 1.2
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything that decides a learning run."""
+
+    seed: int = 0
+    arm: ArmConfig = field(default_factory=ArmConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    canvas: CanvasConfig = field(default_factory=CanvasConfig)
+    reservoir: ReservoirConfig = field(default_factory=ReservoirConfig)
+    search: SearchConfig = field(default_factory=SearchConfig)
+    kohonen: KohonenConfig = field(default_factory=KohonenConfig)
+    free_energy: FreeEnergyConfig = field(default_factory=FreeEnergyConfig)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            raise ParameterError(f"seed must be an integer >= 0, got {self.seed!r}.")
+
+    def replace(self, **sections: dict[str, Any]) -> "RunConfig":
+        """A copy with some fields changed: ``cfg.replace(search={"iterations": 100}, seed=3)``."""
+        out: dict[str, Any] = {}
+        for name, value in sections.items():
+            if name == "seed":
+                out["seed"] = value
+                continue
+            current = getattr(self, name)
+            out[name] = dataclasses.replace(current, **value)
+        return dataclasses.replace(self, **out)
+
+
+_SECTIONS = [f.name for f in dataclasses.fields(RunConfig) if f.name != "seed"]
+
+
+def _coerce(section: str, key: str, default: Any, value: Any, annotation: str) -> Any:
+    where = f"{section}.{key}"
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"config key {where} must be true or false, got {value!r}.")
+        return value
+    if isinstance(default, int) and "float" not in annotation:
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise ConfigError(f"config key {where} must be an integer, got {value!r}.")
+        return value
+    if isinstance(default, tuple):
+        if not isinstance(value, list) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value):
+            raise ConfigError(f"config key {where} must be a list of numbers, got {value!r}.")
+        return tuple(float(v) for v in value)
+    if isinstance(default, float) or "float" in annotation:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"config key {where} must be a number, got {value!r}.")
+        if not math.isfinite(value):
+            raise ConfigError(f"config key {where} must be finite, got {value!r}.")
+        return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"config key {where} must be a string, got {value!r}.")
+        return value
+    return value
+
+
+def from_dict(data: dict[str, Any], source: str = "config") -> RunConfig:
+    """Build a :class:`RunConfig` from a TOML-shaped dict; unknown keys are refused."""
+    kwargs: dict[str, Any] = {}
+    defaults = RunConfig()
+    for key, value in data.items():
+        if key == "seed":
+            kwargs["seed"] = _coerce("run", "seed", 0, value, "int")
+            continue
+        if key not in _SECTIONS:
+            raise ConfigError(f"{source}: unknown section or key {key!r} (known: seed, {', '.join(_SECTIONS)}).")
+        if not isinstance(value, dict):
+            raise ConfigError(f"{source}: {key!r} must be a [{key}] table, got {value!r}.")
+        current = getattr(defaults, key)
+        fields = {f.name: f for f in dataclasses.fields(current)}
+        values: dict[str, Any] = {}
+        for k, v in value.items():
+            if k not in fields:
+                raise ConfigError(f"{source}: unknown key {key}.{k} (known: {', '.join(fields)}).")
+            default = getattr(current, k)
+            if default is None:  # optional numbers: 0 or absent means "unset" in TOML
+                values[k] = _coerce(key, k, 1.0, v, "float")
+            else:
+                values[k] = _coerce(key, k, default, v, str(fields[k].type))
+        try:
+            kwargs[key] = dataclasses.replace(current, **values)
+        except ParameterError as exc:
+            raise ConfigError(f"{source}: {exc}") from None
+    try:
+        return RunConfig(**{**{s: getattr(defaults, s) for s in _SECTIONS}, **kwargs})
+    except ParameterError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+
+
+def load_config(path: str | os.PathLike) -> RunConfig:
+    """Read a TOML config file."""
+    return from_dict(read_toml(path), str(path))
+
+
+def read_toml(path: str | os.PathLike) -> dict[str, Any]:
+    """The raw table of a TOML config file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file {path} does not exist.")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"config file {path} is not valid TOML ({exc}).") from None
+    return data
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, str):
+        escaped = value.replace("\\", "\\\\").replace('"', '\\"')
+        return f'"{escaped}"'
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} to TOML")
+
+
+def to_toml(cfg: RunConfig) -> str:
+    """The config as TOML text; :func:`from_dict` of it gives ``cfg`` back."""
+    lines = ["# fep-bullet run configuration: `fep-bullet learn --config THIS_FILE` repeats the run.",
+             f"seed = {cfg.seed}", ""]
+    for section in _SECTIONS:
+        obj = getattr(cfg, section)
+        lines.append(f"[{section}]")
+        for f in dataclasses.fields(obj):
+            value = getattr(obj, f.name)
+            if value is None:
+                lines.append(f"# {f.name} is unset (default)")
+                continue
+            lines.append(f"{f.name} = {_toml_value(value)}")
+        lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,79 @@
+"""The paper's figures, rebuilt from a run's data."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..plots import _pyplot, save_figure
+
+
+def plot_training_curves(learner, path: Path, bins: int = 100) -> None:
+    """Paper's fig. 5: inaccuracy and complexity against the iteration, with 95% bands.
+
+    Each point is the mean over a bin of consecutive iterations (each iteration
+    trains one primitive, so a bin of E/100 iterations averages over primitives).
+    The search std and Kohonen width are drawn on twin axes.
+    """
+    from .learn import binned
+
+    plt = _pyplot()
+    h = learner.history
+    E = learner.e
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    for ax, series, label, colour in ((axes[0], h.inaccuracy[:E], "inaccuracy (nats)", "tab:blue"),
+                                      (axes[1], h.complexity[:E], "complexity (nats)", "tab:red")):
+        c, m, w = binned(series, bins)
+        ax.plot(c, m, color=colour, lw=1.5)
+        ax.fill_between(c, m - w, m + w, color=colour, alpha=0.25, lw=0)
+        ax.set_xlabel("iteration e")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        tw = ax.twinx()
+        tw.plot(np.arange(E), h.sigma[:E], color="0.4", lw=0.8, ls="--", label="search std σ")
+        tw.plot(np.arange(E), h.sigma_k[:E] / learner.search.primitives, color="0.6", lw=0.8, ls=":",
+                label="Kohonen width / n")
+        tw.set_ylabel("schedules")
+        tw.legend(loc="upper right", fontsize=7)
+    fe = learner.fe
+    fig.suptitle(f"Training curves: n = {learner.search.primitives}, E = {learner.search.iterations}, "
+                 f"β = {fe.beta:g}, inaccuracy = {fe.inaccuracy}, {learner.search.pairs} pair(s)", fontsize=10)
+    save_figure(fig, path)
+
+
+def plot_primitives(detail: dict[str, np.ndarray], filters: np.ndarray, size: int, final: dict[str, Any],
+                    path: Path) -> None:
+    """Paper's fig. 7: each primitive's drawing (blue) over its Kohonen filter k (red)."""
+    plt = _pyplot()
+    images = detail["images"]
+    winners = detail["winners"]
+    paths = detail["paths"]
+    n = images.shape[0]
+    cols = min(10, n)
+    rows = int(np.ceil(n / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(1.3 * cols, 1.45 * rows + 0.6), squeeze=False)
+    for k in range(rows * cols):
+        ax = axes[k // cols, k % cols]
+        ax.set_xticks([])
+        ax.set_yticks([])
+        if k >= n:
+            ax.axis("off")
+            continue
+        f = filters[k].reshape(size, size)
+        f = f / max(f.max(), 1e-12)
+        rgb = np.ones((size, size, 3))
+        rgb[..., 1] -= 0.8 * f
+        rgb[..., 2] -= 0.8 * f
+        ink = images[k].reshape(size, size) > 0.5
+        rgb[ink] = (0.1, 0.2, 0.95)
+        ax.imshow(rgb, interpolation="nearest")
+        d = paths[k, -1] - paths[k, 0]
+        ang = np.degrees(np.arctan2(d[1], d[0]))
+        colour = "black" if winners[k] == k else "darkorange"
+        ax.set_title(f"k={k} iw={winners[k]}\n{ang:+.0f}°", fontsize=6, color=colour)
+    fig.suptitle(f"Primitives (blue) over their Kohonen filters (red). Mean index error "
+                 f"{final['mean_index_error']:.2f}, distinct winners {final['distinct_winners']}/{n}, "
+                 f"stroke-direction vs ring correlation {final['topology_correlation']:+.2f}", fontsize=8)
+    save_figure(fig, path)

@@ -1,0 +1,231 @@
+"""``fep-bullet learn``: the protocol of section II, writing a run folder.
+
+Run folder contents: ``config.toml`` (repeats the run), ``repertoire.npz``,
+``history.csv``, ``metrics.json``, ``training_curves.png`` (paper's fig. 5) and
+``primitives.png`` (paper's fig. 7).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controllers.random_search import Learner
+from controllers.repertoire import Repertoire
+
+from .. import io as fio
+from ..config import RunConfig, from_dict, read_toml, to_toml
+from ..errors import ConfigError
+from .metrics import repertoire_metrics
+from .world import PrimitiveWorld, make_env, make_reservoir
+
+OUTPUTS = ("config.toml", "repertoire.npz", "history.csv", "metrics.json", "training_curves.png",
+           "primitives.png")
+
+
+def prepare_out(out: str | Path, overwrite: bool) -> Path:
+    """Check the output folder (before anything is written) and create it."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file, not a folder.")
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        raise ConfigError(f"--out {out} is a non-empty folder; pass --overwrite to write into it.")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def seeds_for(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
+    """Independent generators for the search and for the evaluation's random repertoire."""
+    ss = np.random.SeedSequence(seed)
+    a, b = ss.spawn(2)
+    return np.random.default_rng(a), np.random.default_rng(b)
+
+
+def evaluate(learner: Learner, world: PrimitiveWorld, x: np.ndarray) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """Noise-free rollouts of ``x`` scored against the map as it stands."""
+    A = learner.reservoir.run(x, learner.search.steps)
+    images, paths = world.observe_paths(A)
+    iw, comp, inacc = learner.score(images, np.arange(x.shape[0]))
+    m = repertoire_metrics(iw, comp, inacc, images, paths)
+    return m, {"images": images, "paths": paths, "winners": iw}
+
+
+def history_csv(learner: Learner) -> str:
+    h, P2 = learner.history, learner.history.winners.shape[1]
+    cols = ["e", "k"] + [f"iw_{i}" for i in range(P2)] + ["complexity", "inaccuracy", "sigma", "sigma_k"]
+    lines = [",".join(cols)]
+    for e in range(learner.e):
+        row = [str(e), str(int(h.k[e]))] + [str(int(v)) for v in h.winners[e]]
+        row += [repr(float(h.complexity[e])), repr(float(h.inaccuracy[e])), repr(float(h.sigma[e])),
+                repr(float(h.sigma_k[e]))]
+        lines.append(",".join(row))
+    return "\n".join(lines) + "\n"
+
+
+def binned(values: np.ndarray, bins: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centres, means and 95% half-widths of consecutive bins of a series."""
+    E = values.shape[0]
+    bins = max(1, min(bins, E))
+    edges = np.linspace(0, E, bins + 1).astype(int)
+    centres, means, half = [], [], []
+    for a, b in zip(edges[:-1], edges[1:]):
+        if b <= a:
+            continue
+        v = values[a:b]
+        centres.append((a + b - 1) / 2)
+        means.append(v.mean())
+        half.append(1.96 * v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else 0.0)
+    return np.array(centres), np.array(means), np.array(half)
+
+
+def run_learning(cfg: RunConfig, out: Path, quiet: bool = True) -> dict[str, Any]:
+    """Run the whole protocol and write the run folder; returns ``metrics.json``'s content."""
+    env = make_env(cfg)
+    try:
+        world = PrimitiveWorld(env)
+        reservoir = make_reservoir(cfg, env.n_joints)
+        rng, eval_rng = seeds_for(cfg.seed)
+        learner = Learner.create(reservoir, world.observe, world.d, cfg.search, cfg.kohonen,
+                                 cfg.free_energy, rng)
+        fio.write_text(out / "config.toml", to_toml(cfg))
+        initial, _ = evaluate(learner, world, learner.x)
+        x_random = eval_rng.normal(0.0, 1.0, size=learner.x.shape)
+
+        t0 = time.perf_counter()
+        _train(learner, quiet)
+        wall = time.perf_counter() - t0
+
+        final, detail = evaluate(learner, world, learner.x)
+        random_m, _ = evaluate(learner, world, x_random)
+    finally:
+        env.close()
+    E = cfg.search.iterations
+    rollouts = 2 * cfg.search.pairs * E
+    at = int(0.6 * E)
+    win = max(1, E // 50)
+    inacc_06 = float(np.mean(learner.history.inaccuracy[max(0, at - win):at + win]))
+    inacc_end = float(np.mean(learner.history.inaccuracy[max(0, E - 2 * win):]))
+    metrics = {
+        "config": _jsonable(asdict(cfg)),
+        "seed": cfg.seed,
+        "iterations": E,
+        "rollouts": rollouts,
+        "wall_seconds": wall,
+        "rollouts_per_second": rollouts / wall if wall > 0 else float("inf"),
+        "initial": initial,
+        "final": final,
+        "random_mean_pairwise_iou": random_m["mean_pairwise_iou"],
+        "random_direction_spread": random_m["direction_spread"],
+        "random": random_m,
+        "history_inaccuracy_at_0.6E": inacc_06,
+        "history_inaccuracy_last_4pct": inacc_end,
+        "final_winners": detail["winners"].tolist(),
+    }
+    Repertoire(learner.x, reservoir, learner.kohonen.filters.copy(), to_toml(cfg)).save(out / "repertoire.npz")
+    fio.write_text(out / "history.csv", history_csv(learner))
+    fio.write_json(out / "metrics.json", metrics)
+    from .figures import plot_primitives, plot_training_curves
+
+    plot_training_curves(learner, out / "training_curves.png")
+    plot_primitives(detail, learner.kohonen.filters, cfg.canvas.size, final, out / "primitives.png")
+    return metrics
+
+
+def _train(learner: Learner, quiet: bool) -> None:
+    show = not quiet and sys.stdout.isatty()
+    if not show:
+        learner.run()
+        return
+    from tqdm import tqdm
+
+    E = learner.search.iterations
+    every = max(1, E // 200)
+    bar = tqdm(total=E, unit="it", mininterval=0.5, dynamic_ncols=True)
+    try:
+        while not learner.done:
+            stop = min(E, learner.e + every)
+            learner.run(until=stop)
+            h = learner.history
+            lo = max(0, learner.e - 200)
+            bar.set_postfix(complexity=f"{np.mean(h.complexity[lo:learner.e]):.2f}",
+                            inaccuracy=f"{np.mean(h.inaccuracy[lo:learner.e]):.1f}", refresh=False)
+            bar.update(stop - bar.n)
+    finally:
+        bar.close()
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    return obj
+
+
+# ---------------------------------------------------------------------- CLI
+def add_run_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", default=None, help="TOML file with any component setting")
+    p.add_argument("--urdf", default=None, help="arm URDF (default: the 2-DoF planar arm)")
+    p.add_argument("--pen-frame", default=None, help="link carrying the pen")
+    p.add_argument("--primitives", type=int, default=None, help="n (default 50)")
+    p.add_argument("--iterations", type=int, default=None, help="E (default 20000)")
+    p.add_argument("--beta", type=float, default=None, help="prior precision (default 8)")
+    p.add_argument("--inaccuracy", choices=("goal", "winner"), default=None,
+                   help="likelihood under the goal filter k (default) or the winner's (eq 10)")
+    p.add_argument("--pairs", type=int, default=None, help="antithetic pairs per iteration (default 1)")
+    p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
+
+
+def config_from_args(args: argparse.Namespace) -> RunConfig:
+    """The config file (if any) with the command-line options on top."""
+    raw = read_toml(args.config) if args.config else {}
+    cfg = from_dict(raw, args.config) if args.config else RunConfig()
+    changes: dict[str, dict[str, Any]] = {}
+    if args.urdf is not None:
+        changes.setdefault("arm", {})["urdf"] = str(Path(args.urdf).resolve())
+    if args.pen_frame is not None:
+        changes.setdefault("arm", {})["pen_frame"] = args.pen_frame
+    for opt, section, key in (("primitives", "search", "primitives"), ("iterations", "search", "iterations"),
+                              ("pairs", "search", "pairs"), ("beta", "free_energy", "beta"),
+                              ("inaccuracy", "free_energy", "inaccuracy")):
+        value = getattr(args, opt, None)
+        if value is not None:
+            changes.setdefault(section, {})[key] = value
+    seed = cfg.seed if args.seed is None else args.seed
+    # The reservoir's weights follow the run seed unless the config file fixes them.
+    if "seed" not in raw.get("reservoir", {}):
+        changes.setdefault("reservoir", {})["seed"] = seed
+    from controllers.errors import ParameterError
+
+    try:
+        return cfg.replace(seed=seed, **changes)
+    except ParameterError as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def _cmd_learn(args: argparse.Namespace) -> int:
+    cfg = config_from_args(args)
+    make_env(cfg).close()  # check the arm before anything is written
+    out = prepare_out(args.out, args.overwrite)
+    m = run_learning(cfg, out, quiet=args.quiet)
+    f, i = m["final"], m["initial"]
+    print(f"learned {cfg.search.primitives} primitives in {m['wall_seconds']:.1f} s "
+          f"({m['rollouts_per_second']:.0f} rollouts/s); mean index error {i['mean_index_error']:.2f} -> "
+          f"{f['mean_index_error']:.2f}, complexity {i['complexity']:.2f} -> {f['complexity']:.2f}, "
+          f"distinct winners {f['distinct_winners']}/{cfg.search.primitives}; wrote {out}/")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("learn", help="learn a repertoire of motor primitives (paper section II)")
+    add_run_options(p)
+    p.add_argument("--out", required=True, help="run folder to write")
+    p.add_argument("--overwrite", action="store_true", help="allow writing into a non-empty folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_learn)

@@ -1,0 +1,105 @@
+"""The command line: bad input gets one sentence and exit code 2, no traceback, nothing written."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import branching_urdf, planar_3dof_urdf
+
+
+def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "fep_bullet", *args], capture_output=True, text=True,
+                          cwd=cwd, timeout=300)
+
+
+def assert_user_error(proc: subprocess.CompletedProcess, *fragments: str) -> None:
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr and "Traceback" not in proc.stdout
+    lines = [ln for ln in proc.stderr.strip().splitlines() if ln.startswith("fep-bullet: error:")]
+    assert len(lines) == 1, proc.stderr
+    for frag in fragments:
+        assert frag in lines[0], lines[0]
+
+
+def test_inspect_default_arm():
+    proc = run_cli("inspect")
+    assert proc.returncode == 0, proc.stderr
+    assert "shoulder" in proc.stdout and "elbow" in proc.stdout and "pen frame: pen" in proc.stdout
+    assert "pen start: (0.7071, 0.7071, 0.0000) m" in proc.stdout
+
+
+def test_inspect_custom_arm(tmp_path):
+    path = tmp_path / "arm3.urdf"
+    path.write_text(planar_3dof_urdf())
+    proc = run_cli("inspect", str(path))
+    assert proc.returncode == 0 and "j3" in proc.stdout
+
+
+@pytest.mark.parametrize("content, args, fragments", [
+    (None, [], ["does not exist"]),
+    ("not xml at all <", [], ["not well-formed XML"]),
+    ("<robot name='r'><link name='a'/></robot>", [], ["no revolute joint"]),
+    ("BRANCH", [], ["branches at link 'l2'"]),
+    ("PLANAR3", ["--pen-frame", "nib"], ["no link named 'nib'"]),
+])
+def test_inspect_bad_urdf(tmp_path, content, args, fragments):
+    path = tmp_path / "bad.urdf"
+    if content == "BRANCH":
+        content = branching_urdf()
+    elif content == "PLANAR3":
+        content = planar_3dof_urdf()
+    if content is not None:
+        path.write_text(content)
+    assert_user_error(run_cli("inspect", str(path), *args), str(path) if content is None else "bad.urdf",
+                      *fragments)
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--primitives", "1"], "search.primitives"),
+    (["--iterations", "0"], "search.iterations"),
+    (["--beta", "0"], "free_energy.beta"),
+    (["--beta", "-2"], "free_energy.beta"),
+    (["--pairs", "0"], "search.pairs"),
+])
+def test_learn_bad_values_write_nothing(tmp_path, args, fragment):
+    out = tmp_path / "run"
+    assert_user_error(run_cli("learn", "--out", str(out), *args), fragment)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("toml, fragment", [
+    ("[search]\nsteps = 0\n", "search.steps"),
+    ("[search]\nstep_size = -0.1\n", "search.step_size"),
+    ("[search]\nsigma_high = -1.0\n", "search.sigma_high"),
+    ("[kohonen]\nlearning_rate = -0.5\n", "kohonen.learning_rate"),
+    ("[search]\nbogus = 1\n", "unknown key search.bogus"),
+    ("[nonsense]\nx = 1\n", "unknown section or key 'nonsense'"),
+    ("[search]\niterations = \"many\"\n", "search.iterations must be an integer"),
+    ("this is = = not toml", "not valid TOML"),
+])
+def test_learn_bad_config_file(tmp_path, toml, fragment):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(toml)
+    out = tmp_path / "run"
+    assert_user_error(run_cli("learn", "--config", str(cfg), "--out", str(out)), fragment)
+    assert not out.exists()
+
+
+def test_learn_refuses_file_and_non_empty_out(tmp_path):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    assert_user_error(run_cli("learn", "--out", str(f), "--iterations", "5"), "is a file")
+    d = tmp_path / "full"
+    d.mkdir()
+    (d / "keep.txt").write_text("precious")
+    assert_user_error(run_cli("learn", "--out", str(d), "--iterations", "5"), "non-empty", "--overwrite")
+    assert sorted(p.name for p in d.iterdir()) == ["keep.txt"]
+
+
+def test_usage_error_is_exit_2():
+    proc = run_cli("learn")  # --out missing
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr

@@ -1,0 +1,145 @@
+"""Primitive learning: the search lowers F, the run folder is complete, runs repeat bit for bit."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from controllers.random_search import FreeEnergyConfig, KohonenConfig, Learner, SearchConfig
+from controllers.repertoire import Repertoire, RepertoireFileError
+from controllers.reservoir import Reservoir, ReservoirConfig
+
+
+def toy_observe(A: np.ndarray, size: int = 12) -> np.ndarray:
+    """A numpy-only world: integrate the 2-D commands into a path and ink a size x size grid."""
+    out = np.zeros((A.shape[0], size * size))
+    for b in range(A.shape[0]):
+        path = np.cumsum(A[b] * 0.15, axis=0)
+        ij = np.clip(np.floor(path + size / 2).astype(int), 0, size - 1)
+        out[b, ij[:, 1] * size + ij[:, 0]] = 1.0
+    return out
+
+
+def test_random_search_lowers_free_energy_on_a_synthetic_problem():
+    rng = np.random.default_rng(0)
+    res = Reservoir(ReservoirConfig(n_units=40, seed=1), 2)
+    search = SearchConfig(primitives=6, iterations=3000, steps=40)
+    learner = Learner.create(res, toy_observe, 144, search, KohonenConfig(init_high=0.1),
+                             FreeEnergyConfig(beta=4.0), rng)
+    before = learner.evaluate()
+    learner.run()
+    after = learner.evaluate()
+    f_before = np.mean(before["complexity"] + before["inaccuracy"])
+    f_after = np.mean(after["complexity"] + after["inaccuracy"])
+    # Measured: F falls from ~270 to ~15 nats per primitive; require at least a 5-fold drop.
+    assert f_after < f_before / 5, (f_before, f_after)
+    h = learner.history
+    assert np.mean(h.inaccuracy[-300:]) < np.mean(h.inaccuracy[:300]) / 3
+
+
+def test_antithetic_learner_state_is_deterministic():
+    def make(seed):
+        res = Reservoir(ReservoirConfig(n_units=30, seed=2), 2)
+        ln = Learner.create(res, toy_observe, 144, SearchConfig(primitives=4, iterations=200, steps=20),
+                            KohonenConfig(), FreeEnergyConfig(), np.random.default_rng(seed))
+        ln.run()
+        return ln
+    a, b, c = make(5), make(5), make(6)
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.kohonen.filters, b.kohonen.filters)
+    assert not np.array_equal(a.x, c.x)
+
+
+def test_repertoire_round_trip_and_damage(tmp_path):
+    res = Reservoir(ReservoirConfig(n_units=20, seed=3), 2)
+    rng = np.random.default_rng(0)
+    rep = Repertoire(rng.normal(size=(5, 20)), res, rng.uniform(size=(5, 64)), "seed = 1\n")
+    path = tmp_path / "rep.npz"
+    rep.save(path)
+    back = Repertoire.load(path)
+    np.testing.assert_array_equal(back.x, rep.x)
+    np.testing.assert_array_equal(back.filters, rep.filters)
+    np.testing.assert_array_equal(back.reservoir.W_r, res.W_r)
+    np.testing.assert_array_equal(back.reservoir.W_o, res.W_o)
+    assert back.reservoir.config == res.config and back.config_toml == "seed = 1\n"
+    np.testing.assert_array_equal(back.commands(10), rep.commands(10))
+
+    raw = path.read_bytes()
+    (tmp_path / "trunc.npz").write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(RepertoireFileError, match="trunc.npz is not a readable repertoire file"):
+        Repertoire.load(tmp_path / "trunc.npz")
+    (tmp_path / "junk.npz").write_bytes(b"\x00garbage" * 100)
+    with pytest.raises(RepertoireFileError, match="junk.npz"):
+        Repertoire.load(tmp_path / "junk.npz")
+    arrays = rep.to_arrays()
+    arrays["format_version"] = np.array(99)
+    np.savez(tmp_path / "v99.npz", **arrays)
+    with pytest.raises(RepertoireFileError, match="format version 99"):
+        Repertoire.load(tmp_path / "v99.npz")
+    arrays = rep.to_arrays()
+    arrays["x"] = np.array([[np.nan] * 20] * 5)
+    np.savez(tmp_path / "nan.npz", **arrays)
+    with pytest.raises(RepertoireFileError, match="'x' must be a finite float"):
+        Repertoire.load(tmp_path / "nan.npz")
+    arrays = rep.to_arrays()
+    arrays["x"] = np.array([object()] * 3, dtype=object)
+    np.savez(tmp_path / "obj.npz", **arrays)
+    with pytest.raises(RepertoireFileError, match="obj.npz"):
+        Repertoire.load(tmp_path / "obj.npz")
+
+
+METRIC_KEYS = {"mean_index_error", "complexity", "inaccuracy", "free_energy", "distinct_winners",
+               "mean_pairwise_iou", "direction_spread"}
+
+
+def learn(out, *extra):
+    return subprocess.run([sys.executable, "-m", "fep_bullet", "learn", "--primitives", "8",
+                           "--iterations", "300", "--seed", "3", "--out", str(out), "--quiet", *extra],
+                          capture_output=True, text=True, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("learn") / "run"
+    proc = learn(out)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_short_learn_writes_every_file(short_run):
+    for name in ("config.toml", "repertoire.npz", "history.csv", "metrics.json", "training_curves.png",
+                 "primitives.png"):
+        assert (short_run / name).is_file() and (short_run / name).stat().st_size > 0, name
+    m = json.loads((short_run / "metrics.json").read_text())
+    for key in ("config", "seed", "iterations", "rollouts", "wall_seconds", "rollouts_per_second", "initial",
+                "final", "random_mean_pairwise_iou", "random_direction_spread"):
+        assert key in m, key
+    assert METRIC_KEYS <= set(m["initial"]) and METRIC_KEYS <= set(m["final"])
+    assert m["iterations"] == 300 and m["rollouts"] == 600 and m["seed"] == 3
+    assert 0 <= m["final"]["mean_index_error"] <= 4 and 1 <= m["final"]["distinct_winners"] <= 8
+    rows = list(csv.DictReader((short_run / "history.csv").open()))
+    assert len(rows) == 300
+    assert list(rows[0]) == ["e", "k", "iw_0", "iw_1", "complexity", "inaccuracy", "sigma", "sigma_k"]
+    assert float(rows[0]["sigma"]) == pytest.approx(1.0, abs=1e-3)
+    assert float(rows[0]["sigma_k"]) == pytest.approx(0.2 * 8)
+    rep = Repertoire.load(short_run / "repertoire.npz")
+    assert rep.x.shape == (8, 100) and rep.filters.shape == (8, 64 * 64)
+
+
+def test_same_seed_same_repertoire_and_config_repeats_the_run(short_run, tmp_path):
+    again = tmp_path / "again"
+    proc = subprocess.run([sys.executable, "-m", "fep_bullet", "learn", "--config",
+                           str(short_run / "config.toml"), "--out", str(again), "--quiet"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    a = Repertoire.load(short_run / "repertoire.npz")
+    b = Repertoire.load(again / "repertoire.npz")
+    for name in ("x", "filters"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    np.testing.assert_array_equal(a.reservoir.W_r, b.reservoir.W_r)
+    assert (short_run / "history.csv").read_bytes() == (again / "history.csv").read_bytes()
