@@ -67,6 +67,9 @@ class SearchConfig:
         Antithetic pairs per iteration (paper: 1).
     step_size
         lambda of the normalised step ``x -= lambda (f+ - f-)/s * delta/sigma``.
+    step_size_early
+        lambda while the Kohonen map is still learning (e/E < kohonen.freeze_at);
+        ``None`` means ``step_size`` throughout.
     sigma_high, sigma_low, sigma_switch, sigma_sharpness
         The search std schedule ``sigma(e/E)`` (see ``schedules.search_std``).
     x_init_std
@@ -80,6 +83,7 @@ class SearchConfig:
     steps: int = 100
     pairs: int = 1
     step_size: float = 0.05
+    step_size_early: float | None = None
     sigma_high: float = 1.0
     sigma_low: float = 0.01
     sigma_switch: float = 0.75
@@ -93,6 +97,8 @@ class SearchConfig:
         _positive("search.steps", self.steps, integer=True, minimum=1, strict=False)
         _positive("search.pairs", self.pairs, integer=True, minimum=1, strict=False)
         _positive("search.step_size", self.step_size, strict=False)
+        if self.step_size_early is not None:
+            _positive("search.step_size_early", self.step_size_early, strict=False)
         _positive("search.sigma_high", self.sigma_high, strict=False)
         _positive("search.sigma_low", self.sigma_low, strict=False)
         _positive("search.sigma_sharpness", self.sigma_sharpness, strict=False)
@@ -299,7 +305,10 @@ class Learner:
             self.scale = mean_abs
         else:
             self.scale += s.scale_rate * (mean_abs - self.scale)
-        self.x[k] = schedules.antithetic_step(xk, delta, f[:P], f[P:], sigma, self.scale, lr=s.step_size)
+        lam = s.step_size
+        if s.step_size_early is not None and frac < self.kohonen_config.freeze_at:
+            lam = s.step_size_early
+        self.x[k] = schedules.antithetic_step(xk, delta, f[:P], f[P:], sigma, self.scale, lr=lam)
         h = self.history
         h.k[e] = k
         h.winners[e] = iws

@@ -236,6 +236,20 @@ class Simulation:
             self._q = q
         return out
 
+    def step_only(self, velocities: np.ndarray) -> None:
+        """The physics floor: send each command and step, reading nothing back.
+
+        Used by ``fep-bullet bench`` as the baseline every other figure is
+        divided by; same client, timestep, substeps and motor forces as :meth:`run`.
+        """
+        p, cid, body, idx, forces = self._p, self._cid, self._body, self._idx, self._forces
+        setm, step, mode = p.setJointMotorControlArray, p.stepSimulation, p.VELOCITY_CONTROL
+        substeps = self.config.substeps
+        for cmd in velocities.tolist():
+            setm(body, idx, mode, targetVelocities=cmd, forces=forces, physicsClientId=cid)
+            for _ in range(substeps):
+                step(physicsClientId=cid)
+
     # ------------------------------------------------------- snapshot/restore
     def snapshot(self) -> Snapshot:
         """Save the whole simulator state (pybullet ``saveState``) and the motor command."""

@@ -6,9 +6,9 @@ COMMANDS: list = []
 
 
 def _load() -> None:
-    from . import learn
+    from . import bench, learn, sweep
 
-    COMMANDS.append(learn.register)
+    COMMANDS.extend([learn.register, sweep.register, bench.register])
 
 
 _load()

@@ -1,0 +1,860 @@
+"""Letter observations and the letter classifier of the chaining experiment (paper section III).
+
+Observations
+------------
+Letters are drawn by the same rasteriser (:mod:`fep_bullet.canvas`) as the
+primitives the arm chains, on the *chaining canvas* :data:`CHAIN_CANVAS`:
+64 x 64 pixels covering ``extent = 4.0`` m (one pixel is 6.25 cm), stroke
+width 1, centred on the pen's start.  Why 4 m: one primitive of the default
+arm (two 1 m links, 1.2 rad/s, T = 100 steps of 0.01 s) draws a pen path of
+about 1.3 m (median over the 50 primitives of ``/tmp/full_goal``, range
+0.93-2.3 m; bounding box 0.74 m), and chains of 5 primitives chosen at random
+from that repertoire span a median of 1.6 m (10th-90th percentile 1.0-2.8 m,
+max 3.9 m) in the larger of their x and y extents; the 2 m canvas used to
+learn primitives would cut a quarter of such chains.
+
+Placement of a letter sample (a path of cumulative velocity steps in data
+units, see :mod:`fep_bullet.letters`):
+
+1. the origin ``(0, 0)`` is prepended, so the stroke starts where the pen
+   starts (the canvas origin): the pen starts where the letter starts;
+2. the path is multiplied by ONE global factor ``scale`` (metres per data
+   unit), chosen so that the median, over all samples of the data set (all
+   20 letters, both splits), of ``max(x extent, y extent)`` equals
+   ``letter_size`` (default 1.6 m).  The factor does not depend on which
+   letters are classified, so a letter looks the same in every letter set.
+   The data set's median extent is 51.35 data units, so the default factor is
+   ``1.6 / 51.35 = 0.0312`` m per unit and a median letter spans 26 pixels;
+3. y points up, as in the data and on the canvas.
+
+Most letters extend left of and below their first point (for 's' the median
+bounding box is x in [-1.55, 0] m, y in [-1.0, 0.03] m), inside the canvas and
+inside the default arm's reach (its shoulder is at (-0.71, -0.71) m in canvas
+coordinates and it reaches 2 m).
+
+Classifier
+----------
+Filters are the mean image of each letter over the TRAIN split, clipped into
+``[eps, 1 - eps]`` (eps = 5e-4, notes item 6); the likelihood is the
+per-pixel Bernoulli model of eq (7).  With 4096 independent pixels the exact
+posterior is almost one-hot (notes item 14), so the classifier reports the
+tempered posterior ``q(σ | o) = softmax(log p(o | σ) / temperature)`` under a
+flat prior.  The temperature is fixed by a criterion that never looks at
+chaining: it minimises the mean negative log-likelihood of the true letter on
+the TEST split (filters from TRAIN).  The NLL is convex in ``1/temperature``
+(a log-sum-exp of linear functions minus a linear one), hence unimodal in
+``log temperature``: a grid over log-temperature followed by a bounded Brent
+refinement finds it.  Measured for the default letters c h l s r: 18.81
+(test NLL 0.214 nats, against 0.276 at half and 0.276 at twice it); argmax
+accuracy 0.928 on the test split (324 of 349; train 0.977).
+
+If the data carry only the ``"all"`` split (the UCI MATLAB file), samples are
+split per letter by alternation: even positions train, odd positions test.
+
+Ambiguity
+---------
+The expected free energy (notes item 13, sign corrected) is
+``G(k) = KL(q_k || p) + sum_i q_k(σ_i) A(σ_i)``.  ``A`` is derived from the
+same tempered likelihood as the classifier: the classifier's evidence for
+``σ`` is ``log p(o | σ) / temperature``, i.e. it scores an observation with
+the per-observation surprise ``-log p(o | σ) / temperature``.  The expected
+surprise under ``p(o | σ)`` is ``H(p(o | σ)) / temperature``, where ``H`` is
+the sum of the per-pixel Bernoulli entropies of the clipped filter (nats).
+So ``A(σ) = H(p(o | σ)) / temperature`` (``ambiguity="tempered"``, the
+default).  Taken raw (``"raw"``, for the record) the entropies of the default
+letters range from 126.2 ('r') to 211.7 ('h') nats, 85 nats apart, while the
+preference term is worth at most ``ln(0.96 / 0.01) = 4.56`` nats: the raw
+ambiguity alone decides, and every target selects an 'r'-like drawing.
+Tempered, they range from 6.71 to 11.26 nats (4.55 apart): still as large as
+the preference term, so the ambiguity keeps a real say (with each letter's
+mean image as candidates, target 'h' beats 'r' by only 0.08 nats).
+``"none"`` drops the term (``G`` is then the complexity).
+
+Files
+-----
+:meth:`LetterClassifier.save` writes an ``.npz`` of plain numeric and unicode
+arrays, read back with ``allow_pickle=False``.
+"""
+
+from __future__ import annotations
+
+import io as _io
+import math
+import os
+import zipfile
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controllers.chaining import expected_free_energy, kl, preferences, softmax_posterior
+from controllers.free_energy import DEFAULT_EPS, BernoulliModel, clip_filters
+
+from .canvas import Canvas, CanvasConfig
+from .errors import ConfigError, DataError, InputError
+from .io import atomic_path
+from .letters import LETTERS, CharacterTrajectories
+
+__all__ = [
+    "AMBIGUITIES",
+    "CHAIN_CANVAS",
+    "DEFAULT_LETTERS",
+    "DEFAULT_LETTER_SIZE",
+    "FORMAT_VERSION",
+    "EFEScorer",
+    "LetterClassifier",
+    "LetterImages",
+    "check_letters",
+    "fit_temperature",
+    "letter_extents",
+    "letter_images",
+    "letter_observations",
+    "letter_scale",
+    "place_letter",
+    "tempered_nll",
+]
+
+#: The paper's letters c h i s r, with 'l' for the missing 'i' (notes item 12).
+DEFAULT_LETTERS: tuple[str, ...] = ("c", "h", "l", "s", "r")
+
+#: Median letter size on the canvas, metres (see the module docstring).
+DEFAULT_LETTER_SIZE: float = 1.6
+
+#: The chaining canvas: 64 x 64 pixels over 4 m, stroke width 1.
+CHAIN_CANVAS = CanvasConfig(size=64, extent=4.0, stroke_width=1)
+
+#: The ambiguity terms understood by :meth:`LetterClassifier.ambiguity`.
+AMBIGUITIES: tuple[str, ...] = ("tempered", "raw", "none")
+
+#: Version of the classifier file layout.
+FORMAT_VERSION = 1
+
+_KIND = "fep-bullet letter classifier"
+_LETTER_LIST = " ".join(LETTERS)
+_LOG_T_BOUNDS = (math.log(1e-3), math.log(1e6))
+
+
+# --------------------------------------------------------------------------
+# Letters as observations
+# --------------------------------------------------------------------------
+
+
+def check_letters(letters: Iterable[str]) -> tuple[str, ...]:
+    """Validate a letter set.
+
+    Parameters
+    ----------
+    letters : iterable of str
+        At least two distinct letters of :data:`fep_bullet.letters.LETTERS`.
+
+    Returns
+    -------
+    tuple of str
+        The letters, in the order given.
+
+    Raises
+    ------
+    DataError
+        If a letter is not in the data set (the message lists the valid ones).
+    ConfigError
+        If a letter repeats or fewer than two are given.
+    """
+    if isinstance(letters, str):
+        letters = [letters] if len(letters) <= 1 else list(letters)
+    out = tuple(letters)
+    for letter in out:
+        if not isinstance(letter, str) or letter not in LETTERS:
+            raise DataError(f"unknown letter {letter!r}; the data set has: {_LETTER_LIST}.")
+    if len(set(out)) != len(out):
+        dup = next(letter for letter in out if out.count(letter) > 1)
+        raise ConfigError(f"letter {dup!r} appears more than once in the letter set {' '.join(out)}.")
+    if len(out) < 2:
+        raise ConfigError(f"the classifier needs at least two letters, got {' '.join(out) or 'none'}.")
+    return out
+
+
+def _check_letter_size(letter_size: float) -> float:
+    if (isinstance(letter_size, bool) or not isinstance(letter_size, (int, float, np.floating))
+            or not math.isfinite(letter_size) or letter_size <= 0):
+        raise ConfigError(f"letter_size must be a positive length in metres, got {letter_size!r}.")
+    return float(letter_size)
+
+
+def letter_extents(data: CharacterTrajectories) -> np.ndarray:
+    """``max(x extent, y extent)`` of every sample, origin included, data units.
+
+    Parameters
+    ----------
+    data : CharacterTrajectories
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,), float64
+    """
+    out = np.empty(len(data))
+    for i, sample in enumerate(data):
+        p = sample.path
+        lo = np.minimum(p.min(axis=0), 0.0)
+        hi = np.maximum(p.max(axis=0), 0.0)
+        out[i] = float(np.max(hi - lo))
+    return out
+
+
+def letter_scale(data: CharacterTrajectories, letter_size: float = DEFAULT_LETTER_SIZE) -> float:
+    """The global factor (m per data unit) that makes the median letter ``letter_size`` m across.
+
+    Parameters
+    ----------
+    data : CharacterTrajectories
+        All samples used for the median (pass the whole data set, both splits,
+        so that the factor does not depend on the letter subset).
+    letter_size : float
+        Target median of ``max(x extent, y extent)``, metres (> 0).
+
+    Returns
+    -------
+    float
+        Metres per data unit.
+
+    Raises
+    ------
+    DataError
+        If ``data`` is empty or its median extent is 0.
+    ConfigError
+        If ``letter_size`` is not positive.
+    """
+    size = _check_letter_size(letter_size)
+    if len(data) == 0:
+        raise DataError(f"the data from {data.source} holds no letter samples.")
+    median = float(np.median(letter_extents(data)))
+    if not median > 0:
+        raise DataError(f"the letters from {data.source} have a median extent of {median!r} data units.")
+    return size / median
+
+
+def place_letter(path: np.ndarray, scale: float) -> np.ndarray:
+    """Canvas coordinates of a letter sample: origin prepended, scaled, y up.
+
+    Parameters
+    ----------
+    path : array_like, shape (T, 2)
+        Cumulative velocity steps, data units (``path[0] = v[0]``).
+    scale : float
+        Metres per data unit.
+
+    Returns
+    -------
+    numpy.ndarray, shape (T + 1, 2), float64
+        Metres; row 0 is the origin (the pen's start).
+    """
+    p = np.asarray(path, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise InputError(f"a letter path must have shape (T, 2), got {p.shape}.")
+    out = np.zeros((p.shape[0] + 1, 2))
+    out[1:] = p * float(scale)
+    return out
+
+
+def letter_images(paths: Sequence[np.ndarray], scale: float, canvas: CanvasConfig = CHAIN_CANVAS) -> np.ndarray:
+    """Rasterise letter samples on a canvas, as flattened binary images.
+
+    Parameters
+    ----------
+    paths : sequence of array_like, each (T_i, 2)
+        Letter paths in data units.
+    scale : float
+        Metres per data unit.
+    canvas : CanvasConfig
+        The canvas (default :data:`CHAIN_CANVAS`).
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, size * size), float64 in {0, 1}
+    """
+    c = Canvas(canvas)
+    out = np.empty((len(paths), canvas.size * canvas.size))
+    for i, path in enumerate(paths):
+        c.clear()
+        c.draw(place_letter(path, scale))
+        out[i] = c.image.reshape(-1)
+    return out
+
+
+@dataclass(frozen=True)
+class LetterImages:
+    """Rendered letter samples, split into train and test.
+
+    Attributes
+    ----------
+    letters : tuple of str
+        Label ``j`` is ``letters[j]``.
+    scale : float
+        Metres per data unit used.
+    letter_size : float
+        The median letter size it was chosen for, metres.
+    canvas : CanvasConfig
+    train_images, test_images : numpy.ndarray, shape (N, d)
+        Flattened binary images.
+    train_labels, test_labels : numpy.ndarray, shape (N,), int64
+    split : str
+        ``"train/test"`` (the data's own split) or ``"alternate"`` (see the
+        module docstring).
+    source : str
+        Where the data came from.
+    """
+
+    letters: tuple[str, ...]
+    scale: float
+    letter_size: float
+    canvas: CanvasConfig
+    train_images: np.ndarray
+    train_labels: np.ndarray
+    test_images: np.ndarray
+    test_labels: np.ndarray
+    split: str
+    source: str = ""
+
+
+def _splits(data: CharacterTrajectories, letter: str) -> tuple[list[np.ndarray], list[np.ndarray], str]:
+    names = data.splits()
+    if "train" in names and "test" in names:
+        train = [s.path for s in data if s.letter == letter and s.split == "train"]
+        test = [s.path for s in data if s.letter == letter and s.split == "test"]
+        return train, test, "train/test"
+    if names == ("all",):
+        paths = data.by_letter(letter)
+        return paths[0::2], paths[1::2], "alternate"
+    raise DataError(f"the data from {data.source} has splits {' '.join(names) or 'none'}; "
+                    f"the classifier needs both train and test, or only all.")
+
+
+def letter_observations(data: CharacterTrajectories, letters: Iterable[str] = DEFAULT_LETTERS,
+                        canvas: CanvasConfig = CHAIN_CANVAS,
+                        letter_size: float = DEFAULT_LETTER_SIZE) -> LetterImages:
+    """Render the train and test samples of some letters (see the module docstring for the placement).
+
+    Parameters
+    ----------
+    data : CharacterTrajectories
+        The whole data set (the scale is the median over all of it).
+    letters : iterable of str
+        The letter set (>= 2 distinct letters).
+    canvas : CanvasConfig
+        Default :data:`CHAIN_CANVAS`.
+    letter_size : float
+        Median letter size, metres.
+
+    Returns
+    -------
+    LetterImages
+
+    Raises
+    ------
+    DataError
+        If a letter is unknown or has no train or no test sample.
+    ConfigError
+        If the letter set or ``letter_size`` is invalid.
+    """
+    letters = check_letters(letters)
+    scale = letter_scale(data, letter_size)
+    tr_img, tr_lab, te_img, te_lab = [], [], [], []
+    split = ""
+    for j, letter in enumerate(letters):
+        train, test, split = _splits(data, letter)
+        if not train or not test:
+            which = "train" if not train else "test"
+            raise DataError(f"the data from {data.source} has no {which} sample of letter {letter!r}.")
+        tr_img.append(letter_images(train, scale, canvas))
+        te_img.append(letter_images(test, scale, canvas))
+        tr_lab.append(np.full(len(train), j, dtype=np.int64))
+        te_lab.append(np.full(len(test), j, dtype=np.int64))
+    return LetterImages(letters=letters, scale=scale, letter_size=float(letter_size), canvas=canvas,
+                        train_images=np.concatenate(tr_img), train_labels=np.concatenate(tr_lab),
+                        test_images=np.concatenate(te_img), test_labels=np.concatenate(te_lab),
+                        split=split, source=str(data.source))
+
+
+# --------------------------------------------------------------------------
+# Temperature
+# --------------------------------------------------------------------------
+
+
+def tempered_nll(loglik: np.ndarray, labels: np.ndarray, temperature: float) -> float:
+    """Mean ``-log q(true letter | o)`` of the tempered posterior, nats.
+
+    Parameters
+    ----------
+    loglik : array_like, shape (N, m)
+        ``log p(o_n | σ_j)``, nats.
+    labels : array_like of int, shape (N,)
+        True state of each observation.
+    temperature : float
+        > 0.
+
+    Returns
+    -------
+    float
+    """
+    z = np.asarray(loglik, dtype=np.float64) / float(temperature)
+    labels = np.asarray(labels, dtype=np.intp)
+    zmax = z.max(axis=1, keepdims=True)
+    lse = np.log(np.exp(z - zmax).sum(axis=1)) + zmax[:, 0]
+    return float(np.mean(lse - z[np.arange(z.shape[0]), labels]))
+
+
+def fit_temperature(loglik: np.ndarray, labels: np.ndarray, grid: int = 91) -> tuple[float, float, bool]:
+    """The temperature that minimises :func:`tempered_nll` (held-out data in, no chaining).
+
+    A grid of ``grid`` points over ``log T`` in [log 1e-3, log 1e6], then a
+    bounded Brent search between the grid neighbours of the best point.  The
+    NLL is convex in ``1 / T``, hence unimodal in ``log T``.
+
+    Parameters
+    ----------
+    loglik : array_like, shape (N, m)
+        Log-likelihoods of held-out observations, nats.
+    labels : array_like of int, shape (N,)
+    grid : int
+        Number of grid points (>= 3).
+
+    Returns
+    -------
+    tuple
+        ``(temperature, nll, at_bound)``: the optimum, its NLL in nats, and
+        whether it sits at a search bound (e.g. a perfectly separated test
+        set drives the optimum to T -> 0).
+
+    Raises
+    ------
+    ConfigError
+        If there are no observations or the shapes do not fit.
+    """
+    from scipy.optimize import minimize_scalar
+
+    ll = np.asarray(loglik, dtype=np.float64)
+    labels = np.asarray(labels, dtype=np.intp)
+    if ll.ndim != 2 or ll.shape[0] < 1 or labels.shape != (ll.shape[0],):
+        raise ConfigError(f"fit_temperature needs loglik (N, m) and labels (N,) with N >= 1, "
+                          f"got {ll.shape} and {labels.shape}.")
+    lo, hi = _LOG_T_BOUNDS
+    xs = np.linspace(lo, hi, max(3, int(grid)))
+    fs = np.array([tempered_nll(ll, labels, math.exp(x)) for x in xs])
+    i = int(np.argmin(fs))
+    a, b = xs[max(0, i - 1)], xs[min(len(xs) - 1, i + 1)]
+    res = minimize_scalar(lambda x: tempered_nll(ll, labels, math.exp(x)), bounds=(a, b), method="bounded",
+                          options={"xatol": 1e-7})
+    x, f = (float(res.x), float(res.fun)) if res.fun <= fs[i] else (float(xs[i]), float(fs[i]))
+    at_bound = x - lo < 1e-3 or hi - x < 1e-3
+    return math.exp(x), f, at_bound
+
+
+# --------------------------------------------------------------------------
+# The classifier
+# --------------------------------------------------------------------------
+
+
+def _check_ambiguity(kind: str) -> str:
+    if kind not in AMBIGUITIES:
+        raise ConfigError(f"ambiguity must be one of {', '.join(AMBIGUITIES)}, got {kind!r}.")
+    return kind
+
+
+class EFEScorer:
+    """``score(image) -> (G, q)`` for one target letter (a :data:`controllers.chaining.Score`).
+
+    Attributes
+    ----------
+    classifier : LetterClassifier
+    target : str
+    preferences : numpy.ndarray, shape (m,)
+        ``p(σ)``.
+    log_pref : numpy.ndarray, shape (m,)
+        ``log p(σ)``.
+    ambiguity : numpy.ndarray, shape (m,)
+        ``A(σ)``, nats.
+    kind : str
+        Which ambiguity (one of :data:`AMBIGUITIES`).
+    """
+
+    def __init__(self, classifier: "LetterClassifier", target: str, ambiguity: str = "tempered",
+                 high: float = 0.96, low: float = 0.01) -> None:
+        self.classifier = classifier
+        self.target = target
+        self.kind = _check_ambiguity(ambiguity)
+        self.preferences = classifier.preferences(target, high, low)
+        self.log_pref = np.log(self.preferences)
+        self.ambiguity = classifier.ambiguity(ambiguity)
+
+    def __call__(self, image: np.ndarray) -> tuple[float, np.ndarray]:
+        q = self.classifier.posterior(image)
+        return float(expected_free_energy(q, self.log_pref, self.ambiguity)), q
+
+
+@dataclass
+class LetterClassifier:
+    """Mean-image Bernoulli classifier over a letter set, with a tempered posterior.
+
+    Build one with :meth:`fit` (from the data set) or :meth:`from_images`;
+    the constructor takes the finished parts.
+
+    Attributes
+    ----------
+    letters : tuple of str
+        State ``j`` is letter ``letters[j]``.
+    means : numpy.ndarray, shape (m, d)
+        Mean train image of each letter, in [0, 1] (unclipped).
+    temperature : float
+        Posterior temperature (> 0, dimensionless).
+    canvas : CanvasConfig
+        The canvas the images live on (``d = size * size``).
+    eps : float
+        Clipping margin of the filters.
+    letter_size : float
+        Median letter size used to render the letters, metres (NaN if unknown).
+    scale : float
+        Metres per data unit used (NaN if unknown).
+    info : dict
+        Numbers about the fit (``test_nll``, ``test_accuracy``,
+        ``train_accuracy``, ``n_train``, ``n_test``, ``temperature_at_bound``),
+        and ``split`` and ``source``; for the record only.
+    """
+
+    letters: tuple[str, ...]
+    means: np.ndarray
+    temperature: float
+    canvas: CanvasConfig = CHAIN_CANVAS
+    eps: float = DEFAULT_EPS
+    letter_size: float = math.nan
+    scale: float = math.nan
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.letters = check_letters(self.letters)
+        means = np.array(self.means, dtype=np.float64)
+        d = self.canvas.size * self.canvas.size
+        if means.shape != (len(self.letters), d):
+            raise InputError(f"classifier means must have shape ({len(self.letters)}, {d}), got {means.shape}.")
+        if not np.all(np.isfinite(means)) or means.min() < 0 or means.max() > 1:
+            raise InputError("classifier means must be finite pixel probabilities in [0, 1].")
+        self.means = means
+        t = self.temperature
+        if isinstance(t, bool) or not isinstance(t, (int, float, np.floating)) or not math.isfinite(t) or t <= 0:
+            raise ConfigError(f"temperature must be a finite number > 0, got {t!r}.")
+        self.temperature = float(t)
+        if not (isinstance(self.eps, (int, float, np.floating)) and 0.0 < self.eps < 0.5):
+            raise ConfigError(f"eps must be in (0, 0.5), got {self.eps!r}.")
+        self.eps = float(self.eps)
+        self._model = BernoulliModel(means, self.eps)
+        w = clip_filters(means, self.eps)
+        self._entropy = -(w * np.log(w) + (1.0 - w) * np.log1p(-w)).sum(axis=1)
+        self._entropy.flags.writeable = False
+
+    # --------------------------------------------------------------- building
+    @classmethod
+    def from_images(cls, letters: Iterable[str], train_images: np.ndarray, train_labels: np.ndarray,
+                    test_images: np.ndarray | None = None, test_labels: np.ndarray | None = None,
+                    temperature: float | str = "auto", canvas: CanvasConfig = CHAIN_CANVAS,
+                    eps: float = DEFAULT_EPS, letter_size: float = math.nan,
+                    scale: float = math.nan) -> "LetterClassifier":
+        """Filters = mean train image per letter; temperature fitted on the test images (or given).
+
+        Parameters
+        ----------
+        letters : iterable of str
+        train_images : array_like, shape (N, d)
+        train_labels : array_like of int, shape (N,)
+            Indices into ``letters``; every letter needs at least one image.
+        test_images, test_labels : array_like, optional
+            Held-out images and labels; needed when ``temperature="auto"``.
+        temperature : float or "auto"
+            ``"auto"`` fits it with :func:`fit_temperature` on the test images.
+        canvas, eps, letter_size, scale
+            See the class attributes.
+
+        Returns
+        -------
+        LetterClassifier
+
+        Raises
+        ------
+        DataError
+            If a letter has no train image.
+        ConfigError
+            If ``temperature`` is neither "auto" nor a positive number, or
+            "auto" is asked without test images.
+        InputError
+            If an array has the wrong shape.
+        """
+        letters = check_letters(letters)
+        X = np.asarray(train_images, dtype=np.float64)
+        y = np.asarray(train_labels)
+        d = canvas.size * canvas.size
+        if X.ndim != 2 or X.shape[1] != d or y.shape != (X.shape[0],):
+            raise InputError(f"train images must have shape (N, {d}) and labels (N,), got {X.shape} and {y.shape}.")
+        means = np.empty((len(letters), d))
+        for j, letter in enumerate(letters):
+            sel = y == j
+            if not np.any(sel):
+                raise DataError(f"letter {letter!r} has no train image.")
+            means[j] = X[sel].mean(axis=0)
+        auto = isinstance(temperature, str)
+        if auto and temperature != "auto":
+            raise ConfigError(f"temperature must be 'auto' or a positive number, got {temperature!r}.")
+        clf = cls(letters, means, 1.0 if auto else temperature, canvas, eps, letter_size, scale)
+        info: dict[str, Any] = {"n_train": int(X.shape[0]),
+                                "train_accuracy": clf.accuracy(X, y),
+                                "temperature_source": "fit on test NLL" if auto else "given"}
+        if test_images is not None:
+            Xt = np.asarray(test_images, dtype=np.float64)
+            yt = np.asarray(test_labels)
+            if Xt.ndim != 2 or Xt.shape[1] != d or yt.shape != (Xt.shape[0],):
+                raise InputError(f"test images must have shape (N, {d}) and labels (N,), got {Xt.shape} and "
+                                 f"{yt.shape}.")
+            ll = clf.log_likelihood(Xt)
+            if auto:
+                t, _, at_bound = fit_temperature(ll, yt)
+                clf.temperature = t
+                info["temperature_at_bound"] = bool(at_bound)
+            info["n_test"] = int(Xt.shape[0])
+            info["test_nll"] = tempered_nll(ll, yt, clf.temperature)
+            info["test_accuracy"] = float(np.mean(np.argmax(ll, axis=1) == yt))
+        elif auto:
+            raise ConfigError("temperature 'auto' needs held-out test images to fit it on.")
+        clf.info = info
+        return clf
+
+    @classmethod
+    def fit(cls, data: CharacterTrajectories | LetterImages, letters: Iterable[str] = DEFAULT_LETTERS,
+            canvas: CanvasConfig = CHAIN_CANVAS, letter_size: float = DEFAULT_LETTER_SIZE,
+            temperature: float | str = "auto", eps: float = DEFAULT_EPS) -> "LetterClassifier":
+        """Render the letters of the data set and build the classifier.
+
+        Parameters
+        ----------
+        data : CharacterTrajectories or LetterImages
+            The whole data set (rendered here with :func:`letter_observations`),
+            or images already rendered (then ``letters``, ``canvas`` and
+            ``letter_size`` are taken from them).
+        letters, canvas, letter_size
+            See :func:`letter_observations`.
+        temperature : float or "auto"
+            See :meth:`from_images`.
+        eps : float
+            Clipping margin of the filters.
+
+        Returns
+        -------
+        LetterClassifier
+        """
+        obs = data if isinstance(data, LetterImages) else letter_observations(data, letters, canvas, letter_size)
+        clf = cls.from_images(obs.letters, obs.train_images, obs.train_labels, obs.test_images, obs.test_labels,
+                              temperature, obs.canvas, eps, obs.letter_size, obs.scale)
+        clf.info["split"] = obs.split
+        clf.info["source"] = obs.source
+        return clf
+
+    # ---------------------------------------------------------------- queries
+    @property
+    def m(self) -> int:
+        """Number of letters."""
+        return len(self.letters)
+
+    @property
+    def d(self) -> int:
+        """Number of pixels."""
+        return self.canvas.size * self.canvas.size
+
+    @property
+    def filters(self) -> np.ndarray:
+        """The clipped filters, shape (m, d), in [eps, 1 - eps]."""
+        return clip_filters(self.means, self.eps)
+
+    @property
+    def entropies(self) -> np.ndarray:
+        """``H(p(o | σ_j))``: sum of the per-pixel Bernoulli entropies of each clipped filter, shape (m,), nats."""
+        return self._entropy
+
+    def index(self, letter: str) -> int:
+        """Position of a letter in :attr:`letters`.
+
+        Raises
+        ------
+        DataError
+            If the letter is not one of the classifier's letters.
+        """
+        if letter not in self.letters:
+            if letter not in LETTERS:
+                raise DataError(f"unknown letter {letter!r}; the data set has: {_LETTER_LIST}.")
+            raise DataError(f"letter {letter!r} is not one of the classifier's letters {' '.join(self.letters)}.")
+        return self.letters.index(letter)
+
+    def _images(self, o: np.ndarray) -> np.ndarray:
+        o = np.asarray(o, dtype=np.float64)
+        s, d = self.canvas.size, self.d
+        if o.shape == (s, s):
+            o = o.reshape(d)
+        if o.shape[-1:] != (d,) or o.ndim not in (1, 2):
+            raise InputError(f"images must have shape ({d},), ({s}, {s}) or (B, {d}), got {o.shape}.")
+        if not np.all(np.isfinite(o)):
+            raise InputError("images must be finite, got a NaN or infinite pixel.")
+        return o
+
+    def log_likelihood(self, o: np.ndarray) -> np.ndarray:
+        """``log p(o | σ_j)`` under the clipped Bernoulli filters (eq 7), nats.
+
+        Parameters
+        ----------
+        o : array_like, shape (d,), (size, size) or (B, d)
+            Image(s), pixel values in [0, 1].
+
+        Returns
+        -------
+        numpy.ndarray, shape (m,) or (B, m)
+        """
+        return self._model.log_likelihood(self._images(o))
+
+    def posterior(self, o: np.ndarray, temperature: float | None = None) -> np.ndarray:
+        """Tempered posterior ``q(σ | o)`` under a flat prior, shape (m,) or (B, m).
+
+        Parameters
+        ----------
+        o : array_like
+            As in :meth:`log_likelihood`.
+        temperature : float, optional
+            Override :attr:`temperature`.
+        """
+        return softmax_posterior(self.log_likelihood(o), self.temperature if temperature is None else temperature)
+
+    def predict(self, o: np.ndarray) -> np.ndarray:
+        """Index of the most likely letter, shape () or (B,), int64."""
+        return np.argmax(self.log_likelihood(o), axis=-1)
+
+    def accuracy(self, images: np.ndarray, labels: np.ndarray) -> float:
+        """Fraction of images whose argmax letter is the label."""
+        return float(np.mean(self.predict(images) == np.asarray(labels)))
+
+    def nll(self, images: np.ndarray, labels: np.ndarray, temperature: float | None = None) -> float:
+        """Mean ``-log q(true letter | o)``, nats (see :func:`tempered_nll`)."""
+        return tempered_nll(self.log_likelihood(images), labels,
+                            self.temperature if temperature is None else temperature)
+
+    def ambiguity(self, kind: str = "tempered") -> np.ndarray:
+        """``A(σ_j)``, nats, shape (m,).
+
+        Parameters
+        ----------
+        kind : str
+            ``"tempered"`` (default): ``H / temperature``, the expected
+            surprise of the tempered model (module docstring); ``"raw"``: the
+            untempered ``H``; ``"none"``: zeros.
+        """
+        kind = _check_ambiguity(kind)
+        if kind == "tempered":
+            return self._entropy / self.temperature
+        if kind == "raw":
+            return self._entropy.copy()
+        return np.zeros(self.m)
+
+    def preferences(self, target: str, high: float = 0.96, low: float = 0.01) -> np.ndarray:
+        """``p(σ)``: ``high`` on ``target``, ``low`` on the others, normalised; shape (m,)."""
+        return preferences(self.index(target), self.m, high, low)
+
+    def expected_free_energy(self, o: np.ndarray, target: str, ambiguity: str = "tempered",
+                             high: float = 0.96, low: float = 0.01) -> tuple[float | np.ndarray, np.ndarray]:
+        """``G = KL(q || p) + sum_i q_i A_i`` of image(s) for a target letter.
+
+        Parameters
+        ----------
+        o : array_like
+            As in :meth:`log_likelihood`.
+        target : str
+        ambiguity : str
+            One of :data:`AMBIGUITIES`.
+        high, low : float
+            Preference weights.
+
+        Returns
+        -------
+        tuple
+            ``(G, q)``: a float or shape (B,) in nats, and the posterior.
+        """
+        q = self.posterior(o)
+        p = self.preferences(target, high, low)
+        return expected_free_energy(q, np.log(p), self.ambiguity(ambiguity)), q
+
+    def complexity(self, o: np.ndarray, target: str, high: float = 0.96, low: float = 0.01) -> float | np.ndarray:
+        """``KL(q(σ | o) || p(σ))``, nats."""
+        q = self.posterior(o)
+        return kl(q, np.broadcast_to(self.preferences(target, high, low), q.shape))
+
+    def scorer(self, target: str, ambiguity: str = "tempered", high: float = 0.96, low: float = 0.01) -> EFEScorer:
+        """A ``score(image) -> (G, q)`` callable for :func:`controllers.chaining.greedy_chain`."""
+        return EFEScorer(self, target, ambiguity, high, low)
+
+    # ------------------------------------------------------------------- I/O
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """Plain numeric and unicode arrays (what :meth:`save` writes)."""
+        arrays = {
+            "kind": np.array(_KIND),
+            "format_version": np.array(FORMAT_VERSION, dtype=np.int64),
+            "letters": np.array(self.letters),
+            "means": self.means,
+            "temperature": np.array(self.temperature),
+            "eps": np.array(self.eps),
+            "canvas_size": np.array(self.canvas.size, dtype=np.int64),
+            "canvas_extent": np.array(float(self.canvas.extent)),
+            "canvas_stroke_width": np.array(self.canvas.stroke_width, dtype=np.int64),
+            "letter_size": np.array(self.letter_size),
+            "scale": np.array(self.scale),
+        }
+        for key, value in self.info.items():
+            if isinstance(value, bool):
+                arrays[f"info_{key}"] = np.array(value)
+            elif isinstance(value, (int, float, str)):
+                arrays[f"info_{key}"] = np.array(value)
+        return arrays
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the classifier as ``.npz`` atomically (no pickled objects)."""
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, **self.to_arrays())
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "LetterClassifier":
+        """Read a file written by :meth:`save` (``allow_pickle=False``).
+
+        Raises
+        ------
+        DataError
+            If the file is missing, damaged or not a classifier of this format.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise DataError(f"classifier file {path} does not exist.")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError, _io.UnsupportedOperation) as exc:
+            raise DataError(f"{path} is not a readable classifier file ({type(exc).__name__}: {exc}).") from None
+        kind = data.get("kind")
+        if kind is None or kind.dtype.kind != "U" or str(kind) != _KIND:
+            raise DataError(f"{path} is not a fep-bullet letter classifier file.")
+        version = data.get("format_version")
+        if version is None or version.shape != () or version.dtype.kind not in "iu" or int(version) != FORMAT_VERSION:
+            raise DataError(f"{path} has classifier format version "
+                            f"{None if version is None else version.tolist()!r}; this fep-bullet reads "
+                            f"version {FORMAT_VERSION}.")
+        try:
+            canvas = CanvasConfig(size=int(data["canvas_size"]), extent=float(data["canvas_extent"]),
+                                  stroke_width=int(data["canvas_stroke_width"]))
+            info: dict[str, Any] = {k[5:]: v.item() for k, v in data.items() if k.startswith("info_")
+                                    and v.shape == ()}
+            return cls(tuple(str(s) for s in data["letters"]), data["means"], float(data["temperature"]), canvas,
+                       float(data["eps"]), float(data["letter_size"]), float(data["scale"]), info)
+        except KeyError as exc:
+            raise DataError(f"{path} lacks the classifier array {exc.args[0]!r}.") from None
+        except (ValueError, TypeError, InputError, ConfigError) as exc:
+            raise DataError(f"{path} holds an inconsistent classifier ({exc}).") from None

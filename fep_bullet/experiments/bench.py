@@ -1,0 +1,211 @@
+"""``fep-bullet bench``: speed against the physics floor, measured in one process and one run.
+
+Every figure is a median over repeats after a warm-up.  Because the machines
+are shared and noisy, the headline is a *ratio* against the floor measured
+in the same run: (b) rollout throughput / (a) bare physics throughput.
+
+(a) floor      rollouts/s of bare pybullet stepping (reset + T x [set command, step])
+(b) rollout    rollouts/s of reservoir -> sim -> FK -> canvas (batches of 2, as in learning)
+(c) learning   iterations/s of the real learning step (2 rollouts + Kohonen + free energy + update)
+(d) chaining   seconds per greedy chaining step over n candidates, rewinds included
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..config import RunConfig
+
+
+def _median_rate(fn: Callable[[], None], per_call: int, repeats: int = 7, min_time: float = 0.3) -> float:
+    """Median over repeats of (units per second) for ``fn`` doing ``per_call`` units."""
+    fn()  # warm-up
+    calls = 1
+    t0 = time.perf_counter()
+    fn()
+    dt = time.perf_counter() - t0
+    if dt < min_time / 5:
+        calls = max(1, int(min_time / 5 / max(dt, 1e-9)))
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        rates.append(calls * per_call / (time.perf_counter() - t0))
+    return float(np.median(rates))
+
+
+def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool = True) -> dict[str, Any]:
+    from controllers.random_search import Learner
+
+    from .learn import seeds_for
+    from .world import PrimitiveWorld, make_env, make_reservoir
+
+    env = make_env(cfg)
+    world = PrimitiveWorld(env)
+    reservoir = make_reservoir(cfg, env.n_joints)
+    T = cfg.search.steps
+    rng = np.random.default_rng(0)
+    x2 = rng.normal(size=(2, reservoir.n_units))
+    A2 = reservoir.run(x2, T)
+    V = A2[0] * env.speed
+
+    def floor() -> None:
+        env.sim.reset()
+        env.sim.step_only(V)
+
+    def rollout() -> None:
+        world.observe(reservoir.run(x2, T))
+
+    out: dict[str, Any] = {"urdf": str(env.arm.urdf_path), "steps_per_rollout": T,
+                           "control_period_s": cfg.sim.control_period, "substeps": cfg.sim.substeps}
+    out["floor_rollouts_per_s"] = _median_rate(floor, 1, repeats)
+    out["rollout_rollouts_per_s"] = _median_rate(rollout, 2, repeats)
+    out["ratio"] = out["rollout_rollouts_per_s"] / out["floor_rollouts_per_s"]
+
+    # Stage shares of (b), each stage timed alone on the same inputs.
+    qs = env.sim.run(V)
+    pts = env.arm._pen_positions_unchecked(qs)
+    path = np.vstack([[0.0, 0.0], env.arm.project(pts)])
+
+    def stage_reservoir() -> None:
+        reservoir.run(x2, T)
+
+    def stage_sim() -> None:
+        env.sim.reset()
+        env.sim.run(V)
+
+    def stage_fk() -> None:
+        env.arm.project(env.arm._pen_positions_unchecked(qs))
+
+    def stage_canvas() -> None:
+        env.canvas.clear()
+        env.canvas.draw(path)
+
+    per_rollout = {
+        "reservoir": 1.0 / _median_rate(stage_reservoir, 2, repeats),
+        "physics_and_joint_reads": 1.0 / _median_rate(stage_sim, 1, repeats),
+        "forward_kinematics": 1.0 / _median_rate(stage_fk, 1, repeats),
+        "rasterising": 1.0 / _median_rate(stage_canvas, 1, repeats),
+    }
+    total = 1.0 / out["rollout_rollouts_per_s"]
+    per_rollout["other"] = max(0.0, total - sum(per_rollout.values()))
+    out["rollout_stage_us"] = {k: v * 1e6 for k, v in per_rollout.items()}
+    out["rollout_stage_share"] = {k: v / total for k, v in per_rollout.items()}
+
+    # (c) the learning step at three phases of the schedules (early, mid, late).
+    search = cfg.search
+    learner = Learner.create(reservoir, world.observe, world.d, search, cfg.kohonen, cfg.free_energy,
+                             seeds_for(0)[0])
+    rates = []
+    for frac in (0.05, 0.5, 0.9):
+        learner.e = int(frac * search.iterations)
+
+        def step() -> None:
+            e = learner.e
+            learner.step()
+            learner.e = e  # stay at this phase
+
+        rates.append(_median_rate(step, 1, max(3, repeats // 2)))
+    out["learning_iterations_per_s"] = float(np.mean(rates))
+    out["learning_rollouts_per_s"] = 2 * search.pairs * out["learning_iterations_per_s"]
+    out["learning_ratio"] = out["learning_rollouts_per_s"] / out["floor_rollouts_per_s"]
+
+    if chaining:
+        out.update(_bench_chaining(cfg, reservoir, repeats))
+    env.close()
+    if rss:
+        out.update(_bench_rss())
+    out["floor_seconds_per_rollout"] = 1.0 / out["floor_rollouts_per_s"]
+    return out
+
+
+def _bench_chaining(cfg: RunConfig, reservoir, repeats: int) -> dict[str, Any]:
+    try:
+        from .chain import bench_greedy_step
+    except ImportError:  # chaining not available in this build
+        return {}
+    return bench_greedy_step(cfg, reservoir, repeats)
+
+
+def _bench_rss(iterations: int = 4000) -> dict[str, Any]:
+    """Peak RSS of a real ``learn`` run (n = 50) in a child process, and its growth over the run."""
+    with tempfile.TemporaryDirectory() as tmp:
+        code = (
+            "import resource, sys, json\n"
+            "from fep_bullet.config import RunConfig\n"
+            "from fep_bullet.experiments.learn import run_learning\n"
+            "from pathlib import Path\n"
+            f"cfg = RunConfig().replace(search={{'iterations': {iterations}}})\n"
+            "import controllers.random_search as rs\n"
+            "marks = []\n"
+            "orig = rs.Learner.step\n"
+            "def step(self):\n"
+            "    orig(self)\n"
+            f"    if self.e in ({iterations // 4}, {iterations}):\n"
+            "        marks.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+            "rs.Learner.step = step\n"
+            "run_learning(cfg, Path(sys.argv[1]), quiet=True)\n"
+            "print(json.dumps(marks))\n")
+        proc = subprocess.run([sys.executable, "-c", code, tmp], capture_output=True, text=True, timeout=900)
+        if proc.returncode != 0:
+            return {"rss_error": proc.stderr.strip().splitlines()[-1] if proc.stderr else "failed"}
+        marks = json.loads(proc.stdout.strip().splitlines()[-1])
+        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return {"learn_peak_rss_mb": peak / 1024, "learn_rss_mb_at_25pct": marks[0] / 1024,
+            "learn_rss_mb_at_100pct": marks[1] / 1024, "rss_iterations": iterations}
+
+
+def format_table(r: dict[str, Any]) -> str:
+    lines = [f"arm: {r['urdf']}  ({r['steps_per_rollout']} steps of {r['control_period_s']} s per rollout)",
+             f"(a) floor     {r['floor_rollouts_per_s']:9.0f} rollouts/s  "
+             f"({1e3 / r['floor_rollouts_per_s']:.3f} ms per rollout)",
+             f"(b) rollout   {r['rollout_rollouts_per_s']:9.0f} rollouts/s  ratio (b)/(a) = {r['ratio']:.3f}",
+             f"(c) learning  {r['learning_iterations_per_s']:9.0f} iterations/s = "
+             f"{r['learning_rollouts_per_s']:.0f} rollouts/s  ratio to floor = {r['learning_ratio']:.3f}"]
+    if "chaining_seconds_per_step" in r:
+        lines.append(f"(d) chaining  {r['chaining_seconds_per_step']:9.4f} s per greedy step over "
+                     f"{r['chaining_candidates']} candidates  = {r['chaining_floor_multiple']:.2f} x "
+                     f"(candidates x floor rollout)")
+    lines.append("share of (b): " + ", ".join(f"{k} {100 * v:.0f}% ({r['rollout_stage_us'][k]:.0f} us)"
+                                             for k, v in r["rollout_stage_share"].items()))
+    if "learn_peak_rss_mb" in r:
+        lines.append(f"learn peak RSS {r['learn_peak_rss_mb']:.0f} MB (at 25%: {r['learn_rss_mb_at_25pct']:.0f} MB,"
+                     f" at 100%: {r['learn_rss_mb_at_100pct']:.0f} MB, over {r['rss_iterations']} iterations)")
+    return "\n".join(lines)
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    cfg = RunConfig()
+    if args.urdf:
+        cfg = cfg.replace(arm={"urdf": str(Path(args.urdf).resolve())})
+    r = run_bench(cfg, repeats=args.repeats, rss=not args.no_rss)
+    if args.json:
+        print(json.dumps(r, indent=2))
+    else:
+        print(format_table(r))
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("bench", help="speed against the physics floor (ratios measured in one run)")
+    p.add_argument("--urdf", default=None)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--repeats", type=int, default=7)
+    p.add_argument("--no-rss", action="store_true", help="skip the peak-memory learn run")
+    p.set_defaults(func=_cmd_bench)
+
+
+os.environ.setdefault("MPLBACKEND", "Agg")

@@ -1,0 +1,173 @@
+"""``fep-bullet sweep-beta``: the paper's fig. 6, final mean index error against beta.
+
+Every (beta, seed) run is an independent learning run in its own process, with
+its own pybullet client, written to ``OUT/runs/beta_<b>_seed_<s>/``.  The run
+seeds are drawn from the sweep's seed, and the same run seeds are used for
+every beta (paired comparisons).  A run whose ``metrics.json`` already exists
+is kept, so an interrupted sweep resumes where it stopped.  Results do not
+depend on the number of workers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import io as fio
+from ..config import RunConfig, from_dict, to_toml
+from ..errors import ConfigError
+
+PAPER_BETAS = (2 ** -5, 2 ** -4, 2 ** -3, 2 ** -2, 2 ** -1, 1.0, 2.0, 4.0, 8.0, 16.0)
+NUMERIC = ("mean_index_error", "complexity", "inaccuracy", "free_energy", "distinct_winners",
+           "mean_pairwise_iou", "direction_spread", "topology_correlation")
+
+
+def run_seeds(sweep_seed: int, count: int) -> list[int]:
+    """``count`` run seeds drawn from the sweep's seed."""
+    return [int(s) for s in np.random.SeedSequence(sweep_seed).generate_state(count, dtype=np.uint32)]
+
+
+def _run_one(task: tuple[str, str]) -> dict[str, Any]:
+    """Worker: one learning run from its TOML config into its folder (idempotent)."""
+    from ..config import read_toml
+    from .learn import run_learning
+
+    toml_path, folder = task
+    folder_p = Path(folder)
+    done = folder_p / "metrics.json"
+    if done.is_file():
+        return json.loads(done.read_text())
+    cfg = from_dict(read_toml(toml_path), toml_path)
+    return run_learning(cfg, folder_p, quiet=True)
+
+
+def map_runs(tasks: list[tuple[str, str]], workers: int, backend: str = "process",
+             address: str | None = None) -> list[dict[str, Any]]:
+    """Run tasks on a process pool (or Ray), returning results in task order."""
+    if backend == "ray":
+        from .ray_backend import map_ray
+
+        return map_ray(_run_one, tasks, address=address, workers=workers)
+    if workers <= 1 or len(tasks) <= 1:
+        return [_run_one(t) for t in tasks]
+    import multiprocessing as mp
+
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        return list(pool.map(_run_one, tasks))
+
+
+def beta_key(beta: float) -> str:
+    return f"{beta:g}"
+
+
+def sweep_beta(base: RunConfig, betas: Sequence[float], seeds: int, out: Path, workers: int,
+               sweep_seed: int = 0, backend: str = "process", address: str | None = None) -> dict[str, Any]:
+    """Run the sweep and write ``beta_sweep.json`` and ``beta_sweep.png``."""
+    runs_dir = out / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    seed_list = run_seeds(sweep_seed, seeds)
+    tasks: list[tuple[str, str]] = []
+    keys: list[tuple[float, int]] = []
+    for beta in betas:
+        for s in seed_list:
+            cfg = base.replace(seed=s, free_energy={"beta": float(beta)}, reservoir={"seed": s})
+            folder = runs_dir / f"beta_{beta_key(beta)}_seed_{s}"
+            folder.mkdir(exist_ok=True)
+            toml_path = folder / "config.toml"
+            if not (folder / "metrics.json").is_file():
+                fio.write_text(toml_path, to_toml(cfg))
+            tasks.append((str(toml_path), str(folder)))
+            keys.append((beta, s))
+    results = map_runs(tasks, workers, backend, address)
+    table: dict[str, Any] = {}
+    for (beta, s), m in zip(keys, results):
+        entry = table.setdefault(beta_key(beta), {"beta": beta, "runs": []})
+        entry["runs"].append({"seed": s, **{k: m["final"][k] for k in NUMERIC},
+                              "wall_seconds": m["wall_seconds"]})
+    for entry in table.values():
+        entry["mean"] = {k: float(np.mean([r[k] for r in entry["runs"]])) for k in NUMERIC}
+        entry["sem"] = {k: float(np.std([r[k] for r in entry["runs"]], ddof=1) / math.sqrt(len(entry["runs"])))
+                        if len(entry["runs"]) > 1 else 0.0 for k in NUMERIC}
+    low = [b for b in betas if b <= 1.0]
+    rho = float("nan")
+    if len(low) >= 3:
+        from scipy.stats import spearmanr
+
+        rho = float(spearmanr(low, [table[beta_key(b)]["mean"]["mean_index_error"] for b in low]).statistic)
+    summary = {"inaccuracy": base.free_energy.inaccuracy, "iterations": base.search.iterations,
+               "primitives": base.search.primitives, "pairs": base.search.pairs, "seeds": seed_list,
+               "sweep_seed": sweep_seed, "spearman_rho_beta_le_1": rho, "betas": table}
+    fio.write_json(out / "beta_sweep.json", summary)
+    plot_sweep(summary, out / "beta_sweep.png")
+    return summary
+
+
+def plot_sweep(summary: dict[str, Any], path: Path, others: Sequence[dict[str, Any]] = ()) -> None:
+    """Mean index error against beta (log x), error bars = standard error over seeds."""
+    from ..plots import _pyplot, save_figure
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    for s in (summary, *others):
+        entries = sorted(s["betas"].values(), key=lambda e: e["beta"])
+        b = [e["beta"] for e in entries]
+        m = [e["mean"]["mean_index_error"] for e in entries]
+        err = [e["sem"]["mean_index_error"] for e in entries]
+        ax.errorbar(b, m, yerr=err, marker="o", capsize=3,
+                    label=f"{s['inaccuracy']} (ρ = {s['spearman_rho_beta_le_1']:+.2f} for β ≤ 1)")
+    ax.set_xscale("log", base=2)
+    ax.set_xlabel("β")
+    ax.set_ylabel("final mean |i_w − k| (cyclic)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"n = {summary['primitives']}, E = {summary['iterations']}, {len(summary['seeds'])} seeds",
+                 fontsize=9)
+    save_figure(fig, path)
+
+
+# ---------------------------------------------------------------------- CLI
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from .learn import config_from_args, prepare_out
+
+    cfg = config_from_args(args)
+    if any(not (b > 0 and math.isfinite(b)) for b in args.betas):
+        raise ConfigError(f"--betas must all be positive, got {args.betas}.")
+    if args.seeds < 1:
+        raise ConfigError(f"--seeds must be >= 1, got {args.seeds}.")
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}.")
+    out = Path(args.out)
+    resuming = (out / "runs").is_dir()
+    if not resuming:
+        out = prepare_out(out, args.overwrite)
+    s = sweep_beta(cfg, args.betas, args.seeds, out, args.workers, args.sweep_seed, args.backend, args.address)
+    for key, e in sorted(s["betas"].items(), key=lambda kv: kv[1]["beta"]):
+        print(f"beta {key:>8}: mean index error {e['mean']['mean_index_error']:.2f} ± "
+              f"{e['sem']['mean_index_error']:.2f}, distinct winners {e['mean']['distinct_winners']:.1f}")
+    print(f"Spearman rho (beta <= 1): {s['spearman_rho_beta_le_1']:+.3f}; wrote {out}/beta_sweep.json")
+    return 0
+
+
+def register(sub) -> None:
+    from .learn import add_run_options
+
+    p = sub.add_parser("sweep-beta", help="final mean index error against beta (paper fig. 6)")
+    add_run_options(p)
+    p.add_argument("--betas", type=float, nargs="+", default=list(PAPER_BETAS))
+    p.add_argument("--seeds", type=int, default=3, help="runs per beta (default 3)")
+    p.add_argument("--sweep-seed", type=int, default=0, help="seed the run seeds are drawn from")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel runs (default: all cores)")
+    p.add_argument("--backend", choices=("process", "ray"), default="process")
+    p.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
+    p.add_argument("--out", required=True)
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(func=_cmd_sweep)
+
