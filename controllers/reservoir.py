@@ -67,7 +67,15 @@ class ReservoirConfig:
     init : str
         ``"laje"`` (default) or ``"literal"``.
     sigma_o2 : float
-        Variance ``sigma_o^2`` of the readout weights (> 0).
+        Variance factor ``sigma_o^2`` of the readout weights (> 0).
+    readout_init : str
+        ``"laje"`` (default): readout variance ``sigma_o2 / n_units``, the
+        readout scaling of Laje & Buonomano (2013), whose initialisation the
+        paper cites; ``"literal"``: variance ``sigma_o2`` as printed.  With the
+        literal readout (``sigma_o^2 = 1``) the pre-activation ``W_o r`` has a
+        std of about 3 and half of all commands are saturated (``|a| > 0.95``);
+        the search then drives primitives to the few noise-robust bang-bang
+        strokes and the repertoire collapses (see docs/RESULTS.md).
     seed : int
         Seed of ``np.random.default_rng`` that draws the weights (>= 0).
 
@@ -84,6 +92,7 @@ class ReservoirConfig:
     init: str = "laje"
     sigma_o2: float = 1.0
     seed: int = 0
+    readout_init: str = "laje"
 
     def __post_init__(self) -> None:
         self.validate()
@@ -108,8 +117,17 @@ class ReservoirConfig:
             raise ParameterError(f"reservoir.init must be 'laje' or 'literal', got {self.init!r}.")
         if not _is_real(self.sigma_o2) or not math.isfinite(self.sigma_o2) or self.sigma_o2 <= 0:
             raise ParameterError(f"reservoir.sigma_o2 must be a finite number > 0, got {self.sigma_o2!r}.")
+        if self.readout_init not in INITS:
+            raise ParameterError(f"reservoir.readout_init must be 'laje' or 'literal', got {self.readout_init!r}.")
         if not _is_int(self.seed) or self.seed < 0:
             raise ParameterError(f"reservoir.seed must be an integer >= 0, got {self.seed!r}.")
+
+    @property
+    def readout_variance(self) -> float:
+        """Variance of the readout coefficients under ``readout_init``."""
+        if self.readout_init == "laje":
+            return self.sigma_o2 / self.n_units
+        return self.sigma_o2
 
     @property
     def recurrent_variance(self) -> float:
@@ -147,7 +165,7 @@ class Reservoir:
     2. a full matrix ``Z = rng.standard_normal((n_units, n_units))``; the
        recurrent weights are ``W_r = mask * sqrt(var) * Z`` (entries of ``Z``
        outside the mask are drawn and discarded; self-connections are allowed);
-    3. ``W_o = sqrt(sigma_o2) * rng.standard_normal((n_outputs, n_units))``.
+    3. ``W_o = sqrt(readout_variance) * rng.standard_normal((n_outputs, n_units))``.
 
     Because the mask and ``Z`` do not depend on ``p_connect`` or the variance,
     ``W_r`` does not depend on ``n_outputs``, and masks are nested when only
@@ -170,7 +188,7 @@ class Reservoir:
         mask = rng.random((n, n)) < config.p_connect
         z = rng.standard_normal((n, n))
         W_r = np.where(mask, math.sqrt(config.recurrent_variance) * z, 0.0)
-        W_o = math.sqrt(config.sigma_o2) * rng.standard_normal((int(n_outputs), n))
+        W_o = math.sqrt(config.readout_variance) * rng.standard_normal((int(n_outputs), n))
         self._set(config, W_r, W_o)
 
     @classmethod

@@ -63,7 +63,12 @@ def test_weight_statistics_match_the_config() -> None:
     np.testing.assert_array_equal(literal.W_r != 0.0, res.W_r != 0.0)
     np.testing.assert_allclose(literal.W_r, res.W_r * math.sqrt(0.1), rtol=1e-14)
     assert res.W_o.shape == (2, 100)
-    assert res.W_o.var() == pytest.approx(1.0, rel=0.3)  # 200 draws of N(0, 1)
+    # Laje readout: variance sigma_o2 / n_units = 0.01 (200 draws); literal: 1.0.
+    assert res.W_o.var() == pytest.approx(0.01, rel=0.3)
+    lit_out = Reservoir(ReservoirConfig(seed=3, readout_init="literal"), 2)
+    np.testing.assert_allclose(lit_out.W_o, res.W_o * 10.0, rtol=1e-14)
+    with pytest.raises(ParameterError, match="readout_init"):
+        ReservoirConfig(readout_init="wide")
 
 
 # --- determinism ------------------------------------------------------------------
