@@ -7,11 +7,14 @@ primitives the arm chains, on the *chaining canvas* :data:`CHAIN_CANVAS`:
 64 x 64 pixels covering ``extent = 4.0`` m (one pixel is 6.25 cm), stroke
 width 1, centred on the pen's start.  Why 4 m: one primitive of the default
 arm (two 1 m links, 1.2 rad/s, T = 100 steps of 0.01 s) draws a pen path of
-about 1.3 m (median over the 50 primitives of ``/tmp/full_goal``, range
-0.93-2.3 m; bounding box 0.74 m), and chains of 5 primitives chosen at random
-from that repertoire span a median of 1.6 m (10th-90th percentile 1.0-2.8 m,
-max 3.9 m) in the larger of their x and y extents; the 2 m canvas used to
-learn primitives would cut a quarter of such chains.
+about 1.3 m (median over the 50 primitives of a learned n = 50 repertoire,
+range 0.93-2.3 m; bounding box 0.74 m).  Chains of 5 primitives of that
+repertoire chosen at random span a median of 1.56 m in the larger of their x
+and y extents (10th-90th percentile 0.94-2.7 m, max 3.9 m; 500 chains); 78%
+of them stay inside +-2 m of the pen's start, against 24% inside the +-1 m of
+the 2 m canvas used to learn primitives.  The greedy chains towards c h l s r
+spanned 1.0-2.8 m.  At the default letter size, 99.4% of the samples of the
+default letters (91.7% over all 20 letters) lie inside the canvas.
 
 Placement of a letter sample (a path of cumulative velocity steps in data
 units, see :mod:`fep_bullet.letters`):
@@ -399,9 +402,15 @@ def tempered_nll(loglik: np.ndarray, labels: np.ndarray, temperature: float) -> 
     """
     z = np.asarray(loglik, dtype=np.float64) / float(temperature)
     labels = np.asarray(labels, dtype=np.intp)
-    zmax = z.max(axis=1, keepdims=True)
-    lse = np.log(np.exp(z - zmax).sum(axis=1)) + zmax[:, 0]
-    return float(np.mean(lse - z[np.arange(z.shape[0]), labels]))
+    rows = np.arange(z.shape[0])
+    # -log q_y = log sum_j exp(z_j - z_y) = dmax + log1p(sum_{j != argmax} exp(d_j - dmax)),
+    # with d = z - z_y: precise even when q_y is within 1e-16 of 1.
+    d = z - z[rows, labels][:, None]
+    top = np.argmax(d, axis=1)
+    dmax = d[rows, top]
+    e = np.exp(d - dmax[:, None])
+    e[rows, top] = 0.0
+    return float(np.mean(dmax + np.log1p(e.sum(axis=1))))
 
 
 def fit_temperature(loglik: np.ndarray, labels: np.ndarray, grid: int = 91) -> tuple[float, float, bool]:
@@ -423,8 +432,8 @@ def fit_temperature(loglik: np.ndarray, labels: np.ndarray, grid: int = 91) -> t
     -------
     tuple
         ``(temperature, nll, at_bound)``: the optimum, its NLL in nats, and
-        whether it sits at a search bound (e.g. a perfectly separated test
-        set drives the optimum to T -> 0).
+        whether it sits at a search bound, where it is returned unrefined
+        (a perfectly separated test set drives the optimum to T -> 0).
 
     Raises
     ------
@@ -442,12 +451,12 @@ def fit_temperature(loglik: np.ndarray, labels: np.ndarray, grid: int = 91) -> t
     xs = np.linspace(lo, hi, max(3, int(grid)))
     fs = np.array([tempered_nll(ll, labels, math.exp(x)) for x in xs])
     i = int(np.argmin(fs))
-    a, b = xs[max(0, i - 1)], xs[min(len(xs) - 1, i + 1)]
-    res = minimize_scalar(lambda x: tempered_nll(ll, labels, math.exp(x)), bounds=(a, b), method="bounded",
-                          options={"xatol": 1e-7})
+    if i in (0, len(xs) - 1):
+        return math.exp(float(xs[i])), float(fs[i]), True
+    res = minimize_scalar(lambda x: tempered_nll(ll, labels, math.exp(x)), bounds=(xs[i - 1], xs[i + 1]),
+                          method="bounded", options={"xatol": 1e-7})
     x, f = (float(res.x), float(res.fun)) if res.fun <= fs[i] else (float(xs[i]), float(fs[i]))
-    at_bound = x - lo < 1e-3 or hi - x < 1e-3
-    return math.exp(x), f, at_bound
+    return math.exp(x), f, False
 
 
 # --------------------------------------------------------------------------

@@ -35,11 +35,12 @@ from controllers.repertoire import Repertoire, RepertoireFileError
 
 from .. import io as fio
 from ..canvas import CanvasConfig
-from ..classifier import AMBIGUITIES, CHAIN_CANVAS, DEFAULT_LETTER_SIZE, DEFAULT_LETTERS, LetterClassifier
+from ..classifier import (AMBIGUITIES, CHAIN_CANVAS, DEFAULT_LETTER_SIZE, DEFAULT_LETTERS, LetterClassifier,
+                          check_letters)
 from ..config import RunConfig, from_dict
 from ..env import DrawingEnv, EnvSnapshot
-from ..errors import ConfigError, InputError, ParameterError, RepertoireError
-from ..letters import CharacterTrajectories, load
+from ..errors import ConfigError, DataError, InputError, ParameterError, RepertoireError
+from ..letters import LETTERS, CharacterTrajectories, load
 from .world import make_env
 
 if sys.version_info >= (3, 11):
@@ -444,6 +445,11 @@ def _cmd_chain(args: argparse.Namespace) -> int:
     if args.classifier:
         classifier = LetterClassifier.load(args.classifier)
     else:
+        letters = check_letters(args.letters)
+        if args.letter not in letters:  # fail before the data are read
+            if args.letter not in LETTERS:
+                raise DataError(f"unknown letter {args.letter!r}; the data set has: {' '.join(LETTERS)}.")
+            raise DataError(f"letter {args.letter!r} is not one of the classifier's letters {' '.join(letters)}.")
         try:
             canvas = CanvasConfig(size=args.canvas_size, extent=args.extent, stroke_width=args.stroke_width)
         except ParameterError as exc:

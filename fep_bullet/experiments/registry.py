@@ -6,9 +6,9 @@ COMMANDS: list = []
 
 
 def _load() -> None:
-    from . import bench, learn, sweep
+    from . import bench, chain, evaluate, learn, sweep
 
-    COMMANDS.extend([learn.register, sweep.register, bench.register])
+    COMMANDS.extend([learn.register, sweep.register, chain.register, evaluate.register, bench.register])
 
 
 _load()

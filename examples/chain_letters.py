@@ -1,0 +1,65 @@
+"""Chain the primitives of a learned repertoire to draw letters, through the Python API.
+
+Runs headless (pybullet DIRECT mode).  First learn a repertoire, e.g.
+
+    fep-bullet learn --primitives 50 --out runs/learned
+
+then
+
+    FEP_BULLET_DATA=path/to/character_trajectories \
+        python examples/chain_letters.py --repertoire runs/learned/repertoire.npz --letters c h l s r
+
+prints, for each target letter, the chosen primitives, the final posterior of
+the target, whether its argmax hits the target, and the final complexity
+KL(q || p); ``--random-seed`` adds the same chains with a random repertoire
+(same reservoir, x_k ~ N(0, 1)) for comparison (paper section III, R4).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from controllers.repertoire import Repertoire
+from fep_bullet.classifier import DEFAULT_LETTERS
+from fep_bullet.experiments.chain import (build_classifier, chain_env, chain_letter, load_repertoire,
+                                          repertoire_config)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repertoire", required=True, help="repertoire.npz written by `fep-bullet learn`")
+    parser.add_argument("--letters", nargs="+", default=list(DEFAULT_LETTERS), help="targets (and letter set)")
+    parser.add_argument("--data", default=None, help="Character Trajectories folder (default $FEP_BULLET_DATA)")
+    parser.add_argument("--steps", type=int, default=5, help="primitives per chain (default 5)")
+    parser.add_argument("--random-seed", type=int, default=None,
+                        help="also chain with a random repertoire drawn with this seed")
+    args = parser.parse_args()
+
+    learned = load_repertoire(args.repertoire)
+    classifier = build_classifier(tuple(args.letters), args.data)
+    print(f"classifier: letters {' '.join(classifier.letters)}, temperature {classifier.temperature:.3f}, "
+          f"test accuracy {classifier.info['test_accuracy']:.3f}")
+    repertoires = {"learned": learned}
+    if args.random_seed is not None:
+        rng = np.random.default_rng(args.random_seed)
+        repertoires["random"] = Repertoire(rng.normal(0.0, 1.0, size=learned.x.shape), learned.reservoir,
+                                           learned.filters, learned.config_toml)
+    env = chain_env(repertoire_config(learned), classifier.canvas)
+    try:
+        for name, rep in repertoires.items():
+            complexities = []
+            for letter in args.letters:
+                s = chain_letter(rep, letter, classifier, env, steps=args.steps)
+                complexities.append(s["complexity"])
+                print(f"{name:8s} '{letter}': k = {s['ks']}, q = {s['q'][letter]:.3f}, "
+                      f"{'hit ' if s['hit'] else 'miss'} (argmax '{s['argmax']}'), "
+                      f"complexity {s['complexity']:.3f} nats")
+            print(f"{name:8s} mean complexity {np.mean(complexities):.3f} nats")
+    finally:
+        env.close()
+
+
+if __name__ == "__main__":
+    main()

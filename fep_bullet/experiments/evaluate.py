@@ -1,0 +1,197 @@
+"""``fep-bullet evaluate-chaining``: learned against random repertoires (the paper's fig. 10).
+
+For each repertoire size n and each of R repertoires it learns a repertoire
+(seed drawn from the evaluation's seed; its reservoir from the same seed) and
+makes a random one on the same reservoir with x_k ~ N(0, 1).  Every letter is
+then chained with both.  The classifier (filters from the train split,
+temperature fixed on the test split) is built once, before any chaining, and
+saved in ``OUT/classifier.npz``; no setting is ever chosen from chaining
+results.
+
+Learning runs and chaining runs go to a process pool (``--workers``); each
+worker has its own pybullet client.  Finished learning runs are kept, so an
+interrupted evaluation resumes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import io as fio
+from ..config import RunConfig, to_toml
+from ..errors import ConfigError
+
+DEFAULT_SIZES = (10, 20, 30, 40, 50)
+
+
+def _chain_task(task: dict[str, Any]) -> dict[str, Any]:
+    """Worker: chain every letter with one repertoire (learned or random)."""
+    from controllers.repertoire import Repertoire
+
+    from ..classifier import LetterClassifier
+    from .chain import chain_env, chain_letter, load_repertoire, repertoire_config
+
+    rep = load_repertoire(task["repertoire"])
+    if task["kind"] == "random":
+        rng = np.random.default_rng(task["random_seed"])
+        rep = Repertoire(rng.normal(0.0, 1.0, size=rep.x.shape), rep.reservoir, rep.filters, rep.config_toml)
+    clf = LetterClassifier.load(task["classifier"])
+    env = chain_env(repertoire_config(rep), clf.canvas)
+    try:
+        out = {}
+        for letter in task["letters"]:
+            s = chain_letter(rep, letter, clf, env, steps=task["steps"])
+            out[letter] = {"complexity": s["complexity"], "hit": s["hit"], "ks": s["ks"]}
+    finally:
+        env.close()
+    return {"size": task["size"], "index": task["index"], "kind": task["kind"], "letters": out}
+
+
+def _pool_map(fn, tasks: list, workers: int) -> list:
+    if workers <= 1 or len(tasks) <= 1:
+        return [fn(t) for t in tasks]
+    import multiprocessing as mp
+
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        return list(pool.map(fn, tasks))
+
+
+def _summary(values: list[float]) -> dict[str, float]:
+    v = np.asarray(values, dtype=float)
+    sem = float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else 0.0
+    return {"mean": float(v.mean()), "sem": sem, "ci95_low": float(v.mean() - 1.96 * sem),
+            "ci95_high": float(v.mean() + 1.96 * sem), "count": int(v.size)}
+
+
+def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, letters: list[str], out: Path,
+                      workers: int, seed: int = 0, data: str | None = None, steps: int = 5) -> dict[str, Any]:
+    from .chain import build_classifier
+    from .sweep import map_runs, run_seeds
+
+    clf_path = out / "classifier.npz"
+    if clf_path.is_file():
+        from ..classifier import LetterClassifier
+
+        clf = LetterClassifier.load(clf_path)
+    else:
+        clf = build_classifier(letters, data)
+        clf.save(clf_path)
+    seeds = run_seeds(seed, repertoires)
+    learn_tasks, keys = [], []
+    for n in sizes:
+        for r, s in enumerate(seeds):
+            folder = out / "learned" / f"n{n}_r{r}"
+            folder.mkdir(parents=True, exist_ok=True)
+            cfg = base.replace(seed=s, search={"primitives": n}, reservoir={"seed": s})
+            toml_path = folder / "config.toml"
+            if not (folder / "metrics.json").is_file():
+                fio.write_text(toml_path, to_toml(cfg))
+            learn_tasks.append((str(toml_path), str(folder)))
+            keys.append((n, r, s))
+    learn_metrics = map_runs(learn_tasks, workers)
+    chain_tasks = []
+    for (n, r, s), (toml_path, folder) in zip(keys, learn_tasks):
+        for kind in ("learned", "random"):
+            chain_tasks.append({"repertoire": str(Path(folder) / "repertoire.npz"), "kind": kind,
+                                "random_seed": int(np.random.SeedSequence([seed, n, r, 1]).generate_state(1)[0]),
+                                "classifier": str(clf_path), "letters": list(letters), "steps": steps,
+                                "size": n, "index": r})
+    results = _pool_map(_chain_task, chain_tasks, workers)
+    by = {(res["size"], res["index"], res["kind"]): res["letters"] for res in results}
+    report: dict[str, Any] = {"sizes": sizes, "repertoires": repertoires, "letters": letters, "steps": steps,
+                              "iterations": base.search.iterations, "seed": seed, "run_seeds": seeds,
+                              "temperature": float(clf.temperature), "learned": {}, "random": {},
+                              "hit_rate": {}, "paired": {}, "per_letter": {}, "diversity": {}}
+    for n in sizes:
+        lc = [by[(n, r, "learned")][L]["complexity"] for r in range(repertoires) for L in letters]
+        rc = [by[(n, r, "random")][L]["complexity"] for r in range(repertoires) for L in letters]
+        lh = [by[(n, r, "learned")][L]["hit"] for r in range(repertoires) for L in letters]
+        rh = [by[(n, r, "random")][L]["hit"] for r in range(repertoires) for L in letters]
+        report["learned"][str(n)] = _summary(lc)
+        report["random"][str(n)] = _summary(rc)
+        report["hit_rate"][str(n)] = {"learned": float(np.mean(lh)), "random": float(np.mean(rh))}
+        report["paired"][str(n)] = {"learned_lower": int(sum(a < b for a, b in zip(lc, rc))),
+                                    "random_lower": int(sum(a > b for a, b in zip(lc, rc))),
+                                    "ties": int(sum(a == b for a, b in zip(lc, rc)))}
+        report["per_letter"][str(n)] = {
+            L: {"learned": [by[(n, r, "learned")][L]["complexity"] for r in range(repertoires)],
+                "random": [by[(n, r, "random")][L]["complexity"] for r in range(repertoires)]} for L in letters}
+        ms = [m["final"] for (nn, _, _), m in zip(keys, learn_metrics) if nn == n]
+        report["diversity"][str(n)] = {k: float(np.mean([m[k] for m in ms])) for k in
+                                       ("mean_index_error", "distinct_winners", "mean_pairwise_iou",
+                                        "direction_spread")}
+    fio.write_json(out / "chaining.json", report)
+    plot_chaining(report, out / "chaining.png")
+    return report
+
+
+def plot_chaining(report: dict[str, Any], path: Path) -> None:
+    from ..plots import _pyplot, save_figure
+
+    plt = _pyplot()
+    sizes = report["sizes"]
+    x = np.arange(len(sizes))
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    for off, kind, colour in ((-0.2, "learned", "tab:blue"), (0.2, "random", "tab:gray")):
+        m = [report[kind][str(n)]["mean"] for n in sizes]
+        e = [1.96 * report[kind][str(n)]["sem"] for n in sizes]
+        ax.bar(x + off, m, width=0.38, yerr=e, capsize=3, color=colour, label=kind)
+    ax.set_xticks(x, [str(n) for n in sizes])
+    ax.set_xlabel("repertoire size n")
+    ax.set_ylabel("final complexity KL(q ∥ p) (nats)")
+    ax.set_title(f"{report['repertoires']} repertoires × letters {' '.join(report['letters'])}, "
+                 f"E = {report['iterations']}; bars: 95% intervals", fontsize=8)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, axis="y")
+    save_figure(fig, path)
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from ..letters import LETTERS
+    from .learn import config_from_args, prepare_out
+
+    cfg = config_from_args(args)
+    if any(n < 2 for n in args.sizes):
+        raise ConfigError(f"--sizes must all be >= 2, got {args.sizes}.")
+    if args.repertoires < 1 or args.workers < 1 or args.steps < 1:
+        raise ConfigError("--repertoires, --workers and --steps must be >= 1.")
+    bad = [L for L in args.letters if L not in LETTERS]
+    if bad:
+        raise ConfigError(f"unknown letter {bad[0]!r} in --letters; the data set has: {' '.join(LETTERS)}.")
+    out = Path(args.out)
+    if not (out / "learned").is_dir():
+        out = prepare_out(out, args.overwrite)
+    rep = evaluate_chaining(cfg, list(args.sizes), args.repertoires, list(args.letters), out, args.workers,
+                            args.eval_seed, args.data, args.steps)
+    for n in rep["sizes"]:
+        lrn, rnd, pr = rep["learned"][str(n)], rep["random"][str(n)], rep["paired"][str(n)]
+        print(f"n={n:>3}: learned {lrn['mean']:.3f} ± {1.96 * lrn['sem']:.3f}, random {rnd['mean']:.3f} ± "
+              f"{1.96 * rnd['sem']:.3f} nats; paired: learned lower {pr['learned_lower']}, random lower "
+              f"{pr['random_lower']}, ties {pr['ties']}; hits {rep['hit_rate'][str(n)]['learned']:.2f} vs "
+              f"{rep['hit_rate'][str(n)]['random']:.2f}")
+    print(f"wrote {out}/chaining.json")
+    return 0
+
+
+def register(sub) -> None:
+    from .learn import add_run_options
+
+    p = sub.add_parser("evaluate-chaining", help="learned vs random repertoires for chaining (paper fig. 10)")
+    add_run_options(p)
+    p.add_argument("--sizes", type=int, nargs="+", default=list(DEFAULT_SIZES))
+    p.add_argument("--repertoires", type=int, default=5)
+    p.add_argument("--letters", nargs="+", default=["c", "h", "l", "s", "r"])
+    p.add_argument("--steps", type=int, default=5, help="primitives per chain (M)")
+    p.add_argument("--eval-seed", type=int, default=0)
+    p.add_argument("--data", default=None, help="Character Trajectories location (else $FEP_BULLET_DATA or the cache)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--out", required=True)
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(func=_cmd_evaluate)
