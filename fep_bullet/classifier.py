@@ -3,18 +3,17 @@
 Observations
 ------------
 Letters are drawn by the same rasteriser (:mod:`fep_bullet.canvas`) as the
-primitives the arm chains, on the *chaining canvas* :data:`CHAIN_CANVAS`:
-64 x 64 pixels covering ``extent = 4.0`` m (one pixel is 6.25 cm), stroke
-width 1, centred on the pen's start.  Why 4 m: one primitive of the default
-arm (two 1 m links, 1.2 rad/s, T = 100 steps of 0.01 s) draws a pen path of
-about 1.3 m (median over the 50 primitives of a learned n = 50 repertoire,
-range 0.93-2.3 m; bounding box 0.74 m).  Chains of 5 primitives of that
-repertoire chosen at random span a median of 1.56 m in the larger of their x
-and y extents (10th-90th percentile 0.94-2.7 m, max 3.9 m; 500 chains); 78%
-of them stay inside +-2 m of the pen's start, against 24% inside the +-1 m of
-the 2 m canvas used to learn primitives.  The greedy chains towards c h l s r
-spanned 1.0-2.8 m.  At the default letter size, 99.4% of the samples of the
-default letters (91.7% over all 20 letters) lie inside the canvas.
+primitives the arm chains, on the *chaining canvas* :data:`CHAIN_CANVAS`,
+which is the learning canvas itself: 64 x 64 pixels covering ``extent = 2.0``
+m (3.1 cm per pixel), stroke width 1, centred on the pen's start.
+
+The letter size follows the reach of M = 5 chained primitives, measured on
+random chains (primitives drawn uniformly, not chosen by the agent), never on
+chaining outcomes.  With the default reservoir (Laje readout scaling) one
+primitive's pen path is about 0.41 m long (median; 0.46 m for random x_k), and
+the larger of the x and y extents of a 5-primitive random chain has a median
+of 0.69 m for a learned n = 50 repertoire and 0.67 m for a random one (10th-90th
+percentile 0.46-1.03 m; 300 chains each).  Hence ``letter_size = 0.7`` m.
 
 Placement of a letter sample (a path of cumulative velocity steps in data
 units, see :mod:`fep_bullet.letters`):
@@ -24,16 +23,15 @@ units, see :mod:`fep_bullet.letters`):
 2. the path is multiplied by ONE global factor ``scale`` (metres per data
    unit), chosen so that the median, over all samples of the data set (all
    20 letters, both splits), of ``max(x extent, y extent)`` equals
-   ``letter_size`` (default 1.6 m).  The factor does not depend on which
+   ``letter_size`` (default 0.7 m).  The factor does not depend on which
    letters are classified, so a letter looks the same in every letter set.
    The data set's median extent is 51.35 data units, so the default factor is
-   ``1.6 / 51.35 = 0.0312`` m per unit and a median letter spans 26 pixels;
+   ``0.7 / 51.35 = 0.0136`` m per unit and a median letter spans 22 pixels;
 3. y points up, as in the data and on the canvas.
 
-Most letters extend left of and below their first point (for 's' the median
-bounding box is x in [-1.55, 0] m, y in [-1.0, 0.03] m), inside the canvas and
-inside the default arm's reach (its shoulder is at (-0.71, -0.71) m in canvas
-coordinates and it reaches 2 m).
+Most letters extend left of and below their first point, inside the canvas
+and inside the default arm's reach (its shoulder is at (-0.71, -0.71) m in
+canvas coordinates and it reaches 2 m).
 
 Classifier
 ----------
@@ -47,9 +45,8 @@ chaining: it minimises the mean negative log-likelihood of the true letter on
 the TEST split (filters from TRAIN).  The NLL is convex in ``1/temperature``
 (a log-sum-exp of linear functions minus a linear one), hence unimodal in
 ``log temperature``: a grid over log-temperature followed by a bounded Brent
-refinement finds it.  Measured for the default letters c h l s r: 18.81
-(test NLL 0.214 nats, against 0.276 at half and 0.276 at twice it); argmax
-accuracy 0.928 on the test split (324 of 349; train 0.977).
+refinement finds it.  Measured for the default letters c h l s r on the
+default canvas: 17.45; argmax accuracy 0.905 on the test split (chance 0.2).
 
 If the data carry only the ``"all"`` split (the UCI MATLAB file), samples are
 split per letter by alternation: even positions train, odd positions test.
@@ -65,12 +62,11 @@ surprise under ``p(o | σ)`` is ``H(p(o | σ)) / temperature``, where ``H`` is
 the sum of the per-pixel Bernoulli entropies of the clipped filter (nats).
 So ``A(σ) = H(p(o | σ)) / temperature`` (``ambiguity="tempered"``, the
 default).  Taken raw (``"raw"``, for the record) the entropies of the default
-letters range from 126.2 ('r') to 211.7 ('h') nats, 85 nats apart, while the
+letters range from 106.5 ('r') to 178.9 ('h') nats, 72 nats apart, while the
 preference term is worth at most ``ln(0.96 / 0.01) = 4.56`` nats: the raw
 ambiguity alone decides, and every target selects an 'r'-like drawing.
-Tempered, they range from 6.71 to 11.26 nats (4.55 apart): still as large as
-the preference term, so the ambiguity keeps a real say (with each letter's
-mean image as candidates, target 'h' beats 'r' by only 0.08 nats).
+Tempered, they range from 6.10 to 10.25 nats (4.1 apart): about as large as
+the preference term, so the ambiguity keeps a real say.
 ``"none"`` drops the term (``G`` is then the complexity).
 
 Files
@@ -123,10 +119,10 @@ __all__ = [
 DEFAULT_LETTERS: tuple[str, ...] = ("c", "h", "l", "s", "r")
 
 #: Median letter size on the canvas, metres (see the module docstring).
-DEFAULT_LETTER_SIZE: float = 1.6
+DEFAULT_LETTER_SIZE: float = 0.7
 
 #: The chaining canvas: 64 x 64 pixels over 4 m, stroke width 1.
-CHAIN_CANVAS = CanvasConfig(size=64, extent=4.0, stroke_width=1)
+CHAIN_CANVAS = CanvasConfig(size=64, extent=2.0, stroke_width=1)
 
 #: The ambiguity terms understood by :meth:`LetterClassifier.ambiguity`.
 AMBIGUITIES: tuple[str, ...] = ("tempered", "raw", "none")

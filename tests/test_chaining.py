@@ -16,6 +16,7 @@ from controllers.chaining import (ChainWorld, expected_free_energy, greedy_chain
 from controllers.errors import ParameterError
 from controllers.repertoire import Repertoire
 from controllers.reservoir import Reservoir, ReservoirConfig
+from fep_bullet.canvas import CanvasConfig
 from fep_bullet.classifier import CHAIN_CANVAS, LetterClassifier
 from fep_bullet.config import RunConfig, to_toml
 from fep_bullet.errors import ConfigError, DataError, RepertoireError
@@ -244,7 +245,7 @@ def test_rewind_leaves_no_trace():
 
 def test_canvas_mismatch_is_refused():
     cfg, rep, clf = _small_setup()
-    env = chain_env(cfg, RunConfig().canvas)  # the 2 m learning canvas
+    env = chain_env(cfg, CanvasConfig(size=64, extent=4.0))  # not the classifier's canvas
     try:
         with pytest.raises(ConfigError, match="canvas"):
             chain.chain_letter(rep, "a", clf, env, steps=1)

@@ -128,7 +128,7 @@ def test_letter_placement():
     assert scale == pytest.approx(0.08, rel=1e-15)
     p = place_letter(data.samples[1].path, scale)
     np.testing.assert_allclose(p, [[0, 0], [-0.8, 0], [-1.6, 0], [-1.6, -0.08]], atol=1e-15)
-    img = letter_images([data.samples[1].path], scale)[0].reshape(64, 64)
+    img = letter_images([data.samples[1].path], scale, CanvasConfig(size=64, extent=4.0))[0].reshape(64, 64)
     # The stroke starts at the canvas centre (pixel row 32, col 32; 16 px per metre) and runs 1.6 m =
     # 25.6 px to the left (x = 6.4 px: cols 6 to 32, 27 pixels), then 0.08 m = 1.28 px down (row 33, col 6).
     assert img[32, 32] == 1.0 and img[32, 33] == 0.0 and img[:32].sum() == 0
@@ -190,18 +190,18 @@ def real():
     if not DATA.exists():
         pytest.fail(f"the Character Trajectories data is not at {DATA}; set FEP_BULLET_DATA to its folder")
     data = load(DATA)
-    obs = letter_observations(data, DEFAULT_LETTERS, CHAIN_CANVAS, 1.6)
+    obs = letter_observations(data, DEFAULT_LETTERS, CHAIN_CANVAS, 0.7)
     return data, obs, LetterClassifier.fit(obs)
 
 
 def test_real_letter_scaling(real):
     data, obs, _ = real
     # One global factor: the median of max(x extent, y extent) over all 2858 samples is 51.35 data
-    # units, so 1.6 m means 0.031158 m per unit.
-    assert obs.scale == pytest.approx(0.0311576, rel=1e-5)
+    # units, so 0.7 m means 0.013632 m per unit.
+    assert obs.scale == pytest.approx(0.7 / 51.35, rel=1e-3)
     placed = [place_letter(s.path, obs.scale) for s in data]
     sizes = np.array([np.ptp(p, axis=0).max() for p in placed])
-    assert float(np.median(sizes)) == pytest.approx(1.6, rel=1e-12)
+    assert float(np.median(sizes)) == pytest.approx(0.7, rel=1e-12)
     # Every image starts at the pen: the centre pixel is inked.
     centre = 32 * 64 + 32
     assert np.all(obs.train_images[:, centre] == 1.0) and np.all(obs.test_images[:, centre] == 1.0)
@@ -211,14 +211,14 @@ def test_real_letter_scaling(real):
 def test_real_temperature_fit_and_accuracy(real):
     _, obs, clf = real
     t = clf.temperature
-    # Measured: 18.81, test NLL 0.214 nats (0.276 at t/2 and at 2t).
+    # Measured on the 2 m canvas with 0.7 m letters: 17.45.
     assert 15.0 < t < 25.0 and not clf.info["temperature_at_bound"]
     nll = clf.nll(obs.test_images, obs.test_labels)
     assert nll == pytest.approx(clf.info["test_nll"], rel=1e-12)
     assert nll < clf.nll(obs.test_images, obs.test_labels, 0.5 * t)
     assert nll < clf.nll(obs.test_images, obs.test_labels, 2.0 * t)
     assert nll < clf.nll(obs.test_images, obs.test_labels, 1.0)  # the exact posterior is overconfident
-    # Measured accuracy of argmax q on the test split: 0.928 (chance 0.2).
+    # Measured accuracy of argmax q on the test split: 0.905 (chance 0.2).
     acc = clf.accuracy(obs.test_images, obs.test_labels)
     assert acc == clf.info["test_accuracy"] and acc > 0.85
 
@@ -231,7 +231,7 @@ def test_real_efe_prefers_the_targets_own_mean_image(real):
         for j, target in enumerate(clf.letters):
             g, _ = clf.expected_free_energy(candidates, target, ambiguity=kind)
             assert int(np.argmin(g)) == j, (kind, target, g)
-    # The raw entropies (126 to 212 nats) swamp the preferences (at most ln 96 = 4.6 nats):
+    # The raw entropies (107 to 179 nats) swamp the preferences (at most ln 96 = 4.6 nats):
     # every target then picks the lowest-entropy letter, 'r'.
     assert int(np.argmin(clf.entropies)) == clf.index("r")
     assert np.ptp(clf.entropies) > 50

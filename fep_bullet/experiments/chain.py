@@ -495,7 +495,7 @@ def register(sub) -> None:
     p.add_argument("--ambiguity", choices=AMBIGUITIES, default="tempered",
                    help="ambiguity term: entropy/temperature (default), raw entropy, or none")
     p.add_argument("--letter-size", type=float, default=DEFAULT_LETTER_SIZE,
-                   help="median letter size on the canvas, m (default 1.6)")
+                   help="median letter size on the canvas, m (default 0.7)")
     p.add_argument("--canvas-size", type=int, default=CHAIN_CANVAS.size, help="chaining canvas, pixels (default 64)")
     p.add_argument("--extent", type=float, default=CHAIN_CANVAS.extent, help="chaining canvas side, m (default 4.0)")
     p.add_argument("--stroke-width", type=int, default=CHAIN_CANVAS.stroke_width, help="pixels (default 1)")
