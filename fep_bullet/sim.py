@@ -210,30 +210,52 @@ class Simulation:
         setm, step, gets = p.setJointMotorControlArray, p.stepSimulation, p.getJointStates
         mode = p.VELOCITY_CONTROL
         substeps = self.config.substeps
-        inv_dt = 1.0 / self.config.control_period
-        bounds = self._bounds
+        dt = self.config.control_period
         T = velocities.shape[0]
-        out = np.empty((T, self._n))
+        if T == 0:
+            return np.empty((0, self._n))
         cmds = velocities.tolist()
-        q = self._q
-        for t in range(T):
-            cmd = cmds[t]
-            for i, (lo, hi) in bounds:
-                vmax = (hi - q[i]) * inv_dt
-                vmin = (lo - q[i]) * inv_dt
-                c = cmd[i]
-                if c > vmax:
-                    cmd[i] = vmax if vmax > 0.0 else 0.0
-                elif c < vmin:
-                    cmd[i] = vmin if vmin < 0.0 else 0.0
-            setm(body, idx, mode, targetVelocities=cmd, forces=forces, physicsClientId=cid)
-            for _ in range(substeps):
-                step(physicsClientId=cid)
-            q = [s[0] for s in gets(body, idx, physicsClientId=cid)]
-            out[t] = q
-        if T:
-            self._command = cmds[-1]
-            self._q = q
+        q0 = self._q
+        # Only joints that could reach a limit within this run need the per-step
+        # guard (travel bounded by the summed commands, plus a margin for tracking).
+        travel = (np.abs(velocities).sum(axis=0) * dt + 0.01).tolist()
+        guarded = [(i, lo, hi) for i, (lo, hi) in self._bounds
+                   if q0[i] + travel[i] >= hi or q0[i] - travel[i] <= lo]
+        states: list = [None] * T
+        if not guarded:
+            if substeps == 1:
+                for t in range(T):
+                    setm(body, idx, mode, targetVelocities=cmds[t], forces=forces, physicsClientId=cid)
+                    step(physicsClientId=cid)
+                    states[t] = gets(body, idx, physicsClientId=cid)
+            else:
+                for t in range(T):
+                    setm(body, idx, mode, targetVelocities=cmds[t], forces=forces, physicsClientId=cid)
+                    for _ in range(substeps):
+                        step(physicsClientId=cid)
+                    states[t] = gets(body, idx, physicsClientId=cid)
+        else:
+            inv_dt = 1.0 / dt
+            q = q0
+            for t in range(T):
+                cmd = cmds[t]
+                for i, lo, hi in guarded:
+                    vmax = (hi - q[i]) * inv_dt
+                    vmin = (lo - q[i]) * inv_dt
+                    c = cmd[i]
+                    if c > vmax:
+                        cmd[i] = vmax if vmax > 0.0 else 0.0
+                    elif c < vmin:
+                        cmd[i] = vmin if vmin < 0.0 else 0.0
+                setm(body, idx, mode, targetVelocities=cmd, forces=forces, physicsClientId=cid)
+                for _ in range(substeps):
+                    step(physicsClientId=cid)
+                st = gets(body, idx, physicsClientId=cid)
+                states[t] = st
+                q = [s[0] for s in st]
+        out = np.array([[s[0] for s in st] for st in states])
+        self._command = cmds[-1]
+        self._q = out[-1].tolist()
         return out
 
     def step_only(self, velocities: np.ndarray) -> None:
