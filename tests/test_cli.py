@@ -103,3 +103,24 @@ def test_learn_refuses_file_and_non_empty_out(tmp_path):
 def test_usage_error_is_exit_2():
     proc = run_cli("learn")  # --out missing
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
+
+
+def test_data_info_reads_the_real_data():
+    import os
+
+    proc = run_cli("data", "info")
+    assert proc.returncode == 0, (proc.stderr, os.environ.get("FEP_BULLET_DATA"))
+    assert "2858 samples" in proc.stdout and "a=171" in proc.stdout and "z=171" in proc.stdout
+
+
+def test_data_download_keeps_nothing_that_fails_the_checksum(tmp_path):
+    src = tmp_path / "mixoutALL_shifted.mat"
+    src.write_bytes(b"not the real file")
+    dest = tmp_path / "cache"
+    proc = run_cli("data", "download", "--dest", str(dest), "--url", src.as_uri(), "--quiet")
+    assert_user_error(proc, "sha256", "expected 00ab9af0")
+    assert not dest.exists() or list(dest.iterdir()) == []
+
+
+def test_data_missing_folder(tmp_path):
+    assert_user_error(run_cli("data", "info", "--data", str(tmp_path / "nope")), "no Character Trajectories data")

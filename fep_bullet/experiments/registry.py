@@ -6,9 +6,10 @@ COMMANDS: list = []
 
 
 def _load() -> None:
-    from . import bench, chain, evaluate, learn, sweep
+    from . import bench, chain, data, evaluate, learn, sweep
 
-    COMMANDS.extend([learn.register, sweep.register, chain.register, evaluate.register, bench.register])
+    COMMANDS.extend([learn.register, sweep.register, chain.register, evaluate.register, bench.register,
+                     data.register])
 
 
 _load()
