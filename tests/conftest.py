@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import pytest
+
+# The shared Character Trajectories copy beside the checkout, unless the
+# environment (CI sets it) points elsewhere.
+os.environ.setdefault("FEP_BULLET_DATA",
+                      str(Path(__file__).resolve().parents[1].parent / "shared" / "data" / "character_trajectories"))
 
 
 def _link(name: str, length: float, axis_dir: str = "x") -> str:
