@@ -70,6 +70,10 @@ class SearchConfig:
     step_size_early
         lambda while the Kohonen map is still learning (e/E < kohonen.freeze_at);
         ``None`` means ``step_size`` throughout.
+    step_scaling
+        ``"unit"`` (default, notes item 8): the step moves along ``delta / sigma``,
+        so its length does not shrink with the search std; ``"probe"``: along
+        ``delta / sigma_high``, so the step shrinks with the probe.
     sigma_high, sigma_low, sigma_switch, sigma_sharpness
         The search std schedule ``sigma(e/E)`` (see ``schedules.search_std``).
     x_init_std
@@ -84,6 +88,7 @@ class SearchConfig:
     pairs: int = 1
     step_size: float = 0.05
     step_size_early: float | None = None
+    step_scaling: str = "unit"
     sigma_high: float = 1.0
     sigma_low: float = 0.01
     sigma_switch: float = 0.75
@@ -103,6 +108,8 @@ class SearchConfig:
         _positive("search.sigma_low", self.sigma_low, strict=False)
         _positive("search.sigma_sharpness", self.sigma_sharpness, strict=False)
         _positive("search.x_init_std", self.x_init_std, strict=False)
+        if self.step_scaling not in ("unit", "probe"):
+            raise ParameterError(f"search.step_scaling must be 'unit' or 'probe', got {self.step_scaling!r}.")
         if not (isinstance(self.sigma_switch, (int, float)) and 0.0 <= self.sigma_switch <= 1.0):
             raise ParameterError(f"search.sigma_switch must be in [0, 1], got {self.sigma_switch!r}.")
         if not (isinstance(self.scale_rate, (int, float)) and 0.0 < self.scale_rate <= 1.0):
@@ -308,7 +315,8 @@ class Learner:
         lam = s.step_size
         if s.step_size_early is not None and frac < self.kohonen_config.freeze_at:
             lam = s.step_size_early
-        self.x[k] = schedules.antithetic_step(xk, delta, f[:P], f[P:], sigma, self.scale, lr=lam)
+        along = sigma if s.step_scaling == "unit" else s.sigma_high
+        self.x[k] = schedules.antithetic_step(xk, delta, f[:P], f[P:], along, self.scale, lr=lam)
         h = self.history
         h.k[e] = k
         h.winners[e] = iws
