@@ -110,6 +110,27 @@ class KohonenRing:
         self._dist_sq = _ring_distance_sq_cached(n)
 
     @classmethod
+    def restore(cls, filters: np.ndarray, half_sq: np.ndarray) -> KohonenRing:
+        """Ring rebuilt from a checkpoint: filters and their cached half squared norms.
+
+        Restoring the cache as saved (rather than recomputing it) keeps a resumed
+        run bit-identical to an uninterrupted one.
+        """
+        ring = cls(filters)
+        half_sq = np.asarray(half_sq, dtype=np.float64)
+        if half_sq.shape != (ring.n,):
+            raise ParameterError(f"kohonen.half_sq must have shape ({ring.n},), got {half_sq.shape}.")
+        ring._half_sq[...] = half_sq
+        return ring
+
+    @property
+    def half_sq(self) -> np.ndarray:
+        """Cached ``0.5 * ||W_i||^2`` (read-only view), for checkpoints."""
+        v = self._half_sq.view()
+        v.flags.writeable = False
+        return v
+
+    @classmethod
     def random(
         cls, n: int, d: int, rng: np.random.Generator, low: float = 0.0, high: float = 0.1
     ) -> KohonenRing:

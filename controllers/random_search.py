@@ -349,9 +349,45 @@ class Learner:
 
     # ------------------------------------------------------------- state I/O
     def state_arrays(self) -> dict[str, np.ndarray]:
-        """Every array that decides the rest of the run (for checkpoints)."""
+        """Every array that decides the rest of the run (for checkpoints).
+
+        The generator's state is included as JSON text (``rng_state``).
+        """
+        import json
+
         h = self.history
-        return {"x": self.x.copy(), "filters": self.kohonen.filters.copy(), "e": np.array(self.e),
+        return {"x": self.x.copy(), "filters": self.kohonen.filters.copy(),
+                "half_sq": self.kohonen.half_sq.copy(), "e": np.array(self.e),
+                "rng_state": np.array(json.dumps(self.rng.bit_generator.state)),
                 "scale": np.array(self.scale), "hist_k": h.k.copy(), "hist_winners": h.winners.copy(),
                 "hist_complexity": h.complexity.copy(), "hist_inaccuracy": h.inaccuracy.copy(),
                 "hist_sigma": h.sigma.copy(), "hist_sigma_k": h.sigma_k.copy()}
+
+    def load_state(self, arrays: dict[str, np.ndarray]) -> None:
+        """Restore what :meth:`state_arrays` saved (shapes must match this run's config)."""
+        import json
+
+        n, n_r = self.x.shape
+        E, B = self.history.winners.shape
+        expect = {"x": (n, n_r), "filters": (n, self.kohonen.d), "half_sq": (n,), "hist_k": (E,),
+                  "hist_winners": (E, B), "hist_complexity": (E,), "hist_inaccuracy": (E,),
+                  "hist_sigma": (E,), "hist_sigma_k": (E,), "e": (), "scale": ()}
+        for key, shape in expect.items():
+            if key not in arrays or arrays[key].shape != shape:
+                got = arrays[key].shape if key in arrays else "missing"
+                raise ParameterError(f"checkpoint array {key!r} has shape {got}, expected {shape}.")
+        e = int(arrays["e"])
+        if not 0 <= e <= E:
+            raise ParameterError(f"checkpoint iteration {e} is outside [0, {E}].")
+        self.x = arrays["x"].astype(np.float64).copy()
+        self.kohonen = KohonenRing.restore(arrays["filters"], arrays["half_sq"])
+        self.e = e
+        self.scale = float(arrays["scale"])
+        h = self.history
+        h.k[...] = arrays["hist_k"]
+        h.winners[...] = arrays["hist_winners"]
+        h.complexity[...] = arrays["hist_complexity"]
+        h.inaccuracy[...] = arrays["hist_inaccuracy"]
+        h.sigma[...] = arrays["hist_sigma"]
+        h.sigma_k[...] = arrays["hist_sigma_k"]
+        self.rng.bit_generator.state = json.loads(str(arrays["rng_state"]))

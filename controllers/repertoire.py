@@ -17,12 +17,40 @@ import numpy as np
 
 from controllers.reservoir import Reservoir, ReservoirConfig
 
-__all__ = ["FORMAT_VERSION", "Repertoire", "RepertoireFileError"]
+__all__ = ["FORMAT_VERSION", "Repertoire", "RepertoireFileError", "save_npz"]
 
 #: Version of the file layout; a file of another version is refused.
 FORMAT_VERSION = 1
 
 _NUMERIC = {"x": 2, "W_r": 2, "W_o": 2, "filters": 2}
+
+
+def save_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray]) -> None:
+    """Write arrays as an uncompressed ``.npz``, atomically and byte-for-byte reproducibly.
+
+    Like ``numpy.savez`` but every zip entry carries a fixed timestamp, so the
+    same arrays always give the same file bytes; the file is written to a
+    temporary name, synced, then moved into place with ``os.replace``.
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as fh:
+            with zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
+                for name, value in arrays.items():
+                    arr = np.asanyarray(value)
+                    if arr.dtype.hasobject:
+                        raise ValueError(f"array {name!r} holds Python objects; refusing to pickle it.")
+                    info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+                    info.external_attr = 0o644 << 16
+                    with zf.open(info, "w", force_zip64=True) as entry:
+                        np.lib.format.write_array(entry, arr, allow_pickle=False)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
 
 
 class RepertoireFileError(ValueError):
@@ -71,17 +99,7 @@ class Repertoire:
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the ``.npz`` atomically (temporary file + ``os.replace``)."""
-        path = Path(path)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        try:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, **self.to_arrays())
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
+        save_npz(path, self.to_arrays())
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Repertoire":

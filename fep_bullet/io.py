@@ -53,3 +53,65 @@ def write_text(path: str | os.PathLike, text: str) -> None:
 def write_json(path: str | os.PathLike, obj: Any) -> None:
     """Write JSON atomically (indented, keys in insertion order)."""
     write_text(path, json.dumps(obj, indent=2) + "\n")
+
+
+class RunLock:
+    """One writer per run folder: ``DIR/.lock`` holds the writer's host and pid.
+
+    A lock whose process is gone (same host, pid not alive) is recognised as
+    stale and taken over.  Use as a context manager.
+    """
+
+    def __init__(self, folder: str | os.PathLike) -> None:
+        self.path = Path(folder) / ".lock"
+        self._held = False
+
+    @staticmethod
+    def _alive(pid: int) -> bool:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:  # exists, owned by someone else
+            return True
+        return True
+
+    def acquire(self) -> None:
+        import socket
+
+        from .errors import ConfigError
+
+        me = f"{socket.gethostname()} {os.getpid()}\n"
+        for _ in range(3):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                try:
+                    host, pid_text = self.path.read_text().split()
+                    pid = int(pid_text)
+                except (OSError, ValueError):
+                    host, pid = "", -1
+                if host == socket.gethostname() and pid > 0 and pid != os.getpid() and self._alive(pid):
+                    raise ConfigError(f"{self.path.parent} is being written by a live run (pid {pid}); "
+                                      f"wait for it to finish or stop it first.") from None
+                with contextlib.suppress(FileNotFoundError):
+                    self.path.unlink()  # stale: its writer is gone
+                continue
+            with os.fdopen(fd, "w") as fh:
+                fh.write(me)
+            self._held = True
+            return
+        raise ConfigError(f"could not take the lock {self.path}.")
+
+    def release(self) -> None:
+        if self._held:
+            with contextlib.suppress(FileNotFoundError):
+                self.path.unlink()
+            self._held = False
+
+    def __enter__(self) -> "RunLock":
+        self.acquire()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()

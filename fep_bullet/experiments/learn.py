@@ -8,6 +8,9 @@ Run folder contents: ``config.toml`` (repeats the run), ``repertoire.npz``,
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import signal
 import sys
 import time
 from dataclasses import asdict
@@ -84,22 +87,82 @@ def binned(values: np.ndarray, bins: int) -> tuple[np.ndarray, np.ndarray, np.nd
     return np.array(centres), np.array(means), np.array(half)
 
 
-def run_learning(cfg: RunConfig, out: Path, quiet: bool = True) -> dict[str, Any]:
-    """Run the whole protocol and write the run folder; returns ``metrics.json``'s content."""
+CHECKPOINT = "checkpoint.npz"
+
+
+class Interrupted(Exception):
+    """A run stopped by SIGINT/SIGTERM after writing its checkpoint."""
+
+    def __init__(self, signum: int, e: int) -> None:
+        super().__init__(f"interrupted by signal {signum} at iteration {e}")
+        self.signum = signum
+        self.e = e
+
+
+class StopFlag:
+    """Set by a signal handler; the training loop checks it after each iteration."""
+
+    def __init__(self) -> None:
+        self.signum = 0
+
+
+def save_checkpoint(path: Path, learner: Learner, initial: dict[str, Any], wall: float) -> None:
+    """Everything that decides the rest of the run, written atomically."""
+    from controllers.repertoire import save_npz
+
+    arrays = learner.state_arrays()
+    arrays["initial_json"] = np.array(json.dumps(initial))
+    arrays["wall_seconds"] = np.array(wall)
+    save_npz(path, arrays)
+    delay = os.environ.get("FEP_BULLET_TEST_CHECKPOINT_DELAY")
+    if delay:  # test hook: widens the window in which a kill lands mid-checkpoint
+        time.sleep(float(delay))
+
+
+def load_checkpoint(path: Path) -> dict[str, np.ndarray]:
+    import zipfile
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise ConfigError(f"checkpoint {path} is damaged ({type(exc).__name__}: {exc}).") from None
+
+
+def run_learning(cfg: RunConfig, out: Path, quiet: bool = True, resume: bool = False,
+                 checkpoint_every: int | None = None, checkpoint_seconds: float = 30.0,
+                 stop: StopFlag | None = None) -> dict[str, Any]:
+    """Run the whole protocol and write the run folder; returns ``metrics.json``'s content.
+
+    A checkpoint (``checkpoint.npz``) is written every ``checkpoint_every``
+    iterations, or, when that is None, about every ``checkpoint_seconds`` of
+    work, and whenever ``stop`` is set (then :class:`Interrupted` is raised).
+    With ``resume`` the run continues from the checkpoint in ``out``; the
+    result is bit-for-bit that of an uninterrupted run.
+    """
     env = make_env(cfg)
+    ckpt = out / CHECKPOINT
     try:
         world = PrimitiveWorld(env)
         reservoir = make_reservoir(cfg, env.n_joints)
         rng, eval_rng = seeds_for(cfg.seed)
         learner = Learner.create(reservoir, world.observe, world.d, cfg.search, cfg.kohonen,
                                  cfg.free_energy, rng)
-        fio.write_text(out / "config.toml", to_toml(cfg))
-        initial, _ = evaluate(learner, world, learner.x)
+        if resume and ckpt.is_file():
+            arrays = load_checkpoint(ckpt)
+            try:
+                learner.load_state(arrays)
+                initial = json.loads(str(arrays["initial_json"]))
+                wall = float(arrays["wall_seconds"])
+            except (KeyError, ValueError) as exc:
+                raise ConfigError(f"checkpoint {ckpt} does not fit this run's config ({exc}).") from None
+        else:
+            fio.write_text(out / "config.toml", to_toml(cfg))
+            initial, _ = evaluate(learner, world, learner.x)
+            wall = 0.0
         x_random = eval_rng.normal(0.0, 1.0, size=learner.x.shape)
 
-        t0 = time.perf_counter()
-        _train(learner, quiet)
-        wall = time.perf_counter() - t0
+        wall = _train(learner, quiet, ckpt, initial, wall, checkpoint_every, checkpoint_seconds, stop)
 
         final, detail = evaluate(learner, world, learner.x)
         random_m, _ = evaluate(learner, world, x_random)
@@ -129,35 +192,56 @@ def run_learning(cfg: RunConfig, out: Path, quiet: bool = True) -> dict[str, Any
     }
     Repertoire(learner.x, reservoir, learner.kohonen.filters.copy(), to_toml(cfg)).save(out / "repertoire.npz")
     fio.write_text(out / "history.csv", history_csv(learner))
-    fio.write_json(out / "metrics.json", metrics)
     from .figures import plot_primitives, plot_training_curves
 
     plot_training_curves(learner, out / "training_curves.png")
     plot_primitives(detail, learner.kohonen.filters, cfg.canvas.size, final, out / "primitives.png")
+    fio.write_json(out / "metrics.json", metrics)  # last: its presence marks a finished run
+    if ckpt.exists():
+        ckpt.unlink()
     return metrics
 
 
-def _train(learner: Learner, quiet: bool) -> None:
+def _train(learner: Learner, quiet: bool, ckpt: Path, initial: dict[str, Any], wall: float,
+           every: int | None, seconds: float, stop: StopFlag | None) -> float:
+    """The training loop with checkpoints; returns the accumulated wall time (s)."""
     show = not quiet and sys.stdout.isatty()
-    if not show:
-        learner.run()
-        return
-    from tqdm import tqdm
-
+    bar = None
     E = learner.search.iterations
-    every = max(1, E // 200)
-    bar = tqdm(total=E, unit="it", mininterval=0.5, dynamic_ncols=True)
+    if show:
+        from tqdm import tqdm
+
+        bar = tqdm(total=E, initial=learner.e, unit="it", mininterval=0.5, dynamic_ncols=True)
+    refresh = max(1, E // 200)
+    t0 = time.perf_counter()
+    last = t0
     try:
         while not learner.done:
-            stop = min(E, learner.e + every)
-            learner.run(until=stop)
-            h = learner.history
-            lo = max(0, learner.e - 200)
-            bar.set_postfix(complexity=f"{np.mean(h.complexity[lo:learner.e]):.2f}",
-                            inaccuracy=f"{np.mean(h.inaccuracy[lo:learner.e]):.1f}", refresh=False)
-            bar.update(stop - bar.n)
+            learner.step()
+            e = learner.e
+            if stop is not None and stop.signum:
+                now = time.perf_counter()
+                save_checkpoint(ckpt, learner, initial, wall + now - t0)
+                raise Interrupted(stop.signum, e)
+            if every is not None:
+                if e % every == 0 and e < E:
+                    now = time.perf_counter()
+                    save_checkpoint(ckpt, learner, initial, wall + now - t0)
+            elif e % 64 == 0:
+                now = time.perf_counter()
+                if now - last >= seconds and e < E:
+                    save_checkpoint(ckpt, learner, initial, wall + now - t0)
+                    last = now
+            if bar is not None and (e % refresh == 0 or e == E):
+                h = learner.history
+                lo = max(0, e - 200)
+                bar.set_postfix(complexity=f"{np.mean(h.complexity[lo:e]):.2f}",
+                                inaccuracy=f"{np.mean(h.inaccuracy[lo:e]):.1f}", refresh=False)
+                bar.update(e - bar.n)
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
+    return wall + time.perf_counter() - t0
 
 
 def _jsonable(obj: Any) -> Any:
@@ -209,11 +293,47 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         raise ConfigError(str(exc)) from None
 
 
+def _signal_stop() -> tuple[StopFlag, dict]:
+    """SIGINT/SIGTERM set a flag instead of killing the run; returns the flag and the old handlers."""
+    stop = StopFlag()
+
+    def handler(signum, frame):  # noqa: ARG001
+        stop.signum = signum
+
+    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    return stop, old
+
+
 def _cmd_learn(args: argparse.Namespace) -> int:
-    cfg = config_from_args(args)
-    make_env(cfg).close()  # check the arm before anything is written
-    out = prepare_out(args.out, args.overwrite)
-    m = run_learning(cfg, out, quiet=args.quiet)
+    if args.resume:
+        out = Path(args.resume)
+        cfg_path = out / "config.toml"
+        if not cfg_path.is_file():
+            raise ConfigError(f"--resume {out}: there is no run to resume there (no config.toml).")
+        if (out / "metrics.json").is_file() and not (out / CHECKPOINT).is_file():
+            print(f"{out} holds a finished run; nothing to resume.")
+            return 0
+        cfg = from_dict(read_toml(cfg_path), str(cfg_path))
+    else:
+        if not args.out:
+            raise ConfigError("learn needs --out DIR (or --resume DIR).")
+        cfg = config_from_args(args)
+        make_env(cfg).close()  # check the arm before anything is written
+        out = prepare_out(args.out, args.overwrite)
+    if args.checkpoint_every is not None and args.checkpoint_every < 1:
+        raise ConfigError(f"--checkpoint-every must be >= 1, got {args.checkpoint_every}.")
+    stop, old = _signal_stop()
+    try:
+        with fio.RunLock(out):
+            m = run_learning(cfg, out, quiet=args.quiet, resume=bool(args.resume),
+                             checkpoint_every=args.checkpoint_every, stop=stop)
+    except Interrupted as exc:
+        print(f"fep-bullet: interrupted at iteration {exc.e}; checkpoint written. Resume with:\n"
+              f"  fep-bullet learn --resume {out}", file=sys.stderr)
+        return 128 + exc.signum
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
     f, i = m["final"], m["initial"]
     print(f"learned {cfg.search.primitives} primitives in {m['wall_seconds']:.1f} s "
           f"({m['rollouts_per_second']:.0f} rollouts/s); mean index error {i['mean_index_error']:.2f} -> "
@@ -225,7 +345,10 @@ def _cmd_learn(args: argparse.Namespace) -> int:
 def register(sub) -> None:
     p = sub.add_parser("learn", help="learn a repertoire of motor primitives (paper section II)")
     add_run_options(p)
-    p.add_argument("--out", required=True, help="run folder to write")
+    p.add_argument("--out", default=None, help="run folder to write")
+    p.add_argument("--resume", default=None, metavar="DIR", help="continue the interrupted run in DIR")
+    p.add_argument("--checkpoint-every", type=int, default=None, metavar="N",
+                   help="checkpoint every N iterations (default: about every 30 s of work)")
     p.add_argument("--overwrite", action="store_true", help="allow writing into a non-empty folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_learn)

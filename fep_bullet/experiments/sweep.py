@@ -46,7 +46,7 @@ def _run_one(task: tuple[str, str]) -> dict[str, Any]:
     if done.is_file():
         return json.loads(done.read_text())
     cfg = from_dict(read_toml(toml_path), toml_path)
-    return run_learning(cfg, folder_p, quiet=True)
+    return run_learning(cfg, folder_p, quiet=True, resume=True)
 
 
 def map_runs(tasks: list[tuple[str, str]], workers: int, backend: str = "process",

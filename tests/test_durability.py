@@ -1,0 +1,124 @@
+"""Checkpoint and resume: killed runs, resumed, end bit for bit like uninterrupted ones."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ARGS = ["--primitives", "6", "--iterations", "700", "--seed", "4", "--quiet", "--checkpoint-every", "25"]
+
+
+def learn(*args: str, env: dict | None = None) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "fep_bullet", "learn", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("ref") / "run"
+    proc = learn("--out", str(out), *ARGS)
+    _, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err
+    return out
+
+
+def _finish(out: Path, env: dict) -> None:
+    """Resume (or restart, if the kill came before config.toml existed) until the run ends."""
+    for _ in range(5):
+        if (out / "config.toml").is_file():
+            proc = learn("--resume", str(out), "--quiet", env=env)
+        else:
+            proc = learn("--out", str(out), "--overwrite", *ARGS, env=env)
+        _, err = proc.communicate(timeout=600)
+        if proc.returncode == 0 and (out / "metrics.json").is_file():
+            return
+    raise AssertionError(f"run in {out} did not finish: {err}")
+
+
+def _same(a: Path, b: Path) -> None:
+    assert (a / "repertoire.npz").read_bytes() == (b / "repertoire.npz").read_bytes()
+    assert (a / "history.csv").read_bytes() == (b / "history.csv").read_bytes()
+    assert not (b / "checkpoint.npz").exists() and not (b / ".lock").exists()
+
+
+def test_sigkill_at_random_moments_then_resume_is_bit_identical(reference, tmp_path):
+    rng = np.random.default_rng(20261213)
+    env = dict(os.environ)
+    kills = 0
+    for trial in range(3):
+        out = tmp_path / f"run{trial}"
+        proc = learn("--out", str(out), *ARGS, env=env)
+        # Two kills per trial: one into the fresh run, one into the first resume.
+        time.sleep(float(rng.uniform(1.0, 3.5)))
+        proc.kill()
+        proc.wait()
+        kills += 1
+        if (out / "config.toml").is_file():
+            proc = learn("--resume", str(out), "--quiet", env=env)
+            time.sleep(float(rng.uniform(1.0, 3.0)))
+            proc.kill()
+            proc.wait()
+            kills += 1
+        _finish(out, env)
+        _same(reference, out)
+    assert kills >= 3
+
+
+def test_sigkill_while_a_checkpoint_is_being_written(reference, tmp_path):
+    env = dict(os.environ, FEP_BULLET_TEST_CHECKPOINT_DELAY="0.4")
+    hit = 0
+    for trial in range(2):
+        out = tmp_path / f"run{trial}"
+        proc = learn("--out", str(out), *ARGS, env=env)
+        deadline = time.time() + 120
+        # The delay comes after os.replace; kill while the next checkpoint's temporary file exists
+        # (mid-write) or during the delay that follows a write.
+        while time.time() < deadline and proc.poll() is None:
+            if any(p.name.startswith(".checkpoint.npz.") for p in out.glob(".*")) or (
+                    (out / "checkpoint.npz").exists() and trial == 1):
+                proc.send_signal(signal.SIGKILL)
+                hit += 1
+                break
+            time.sleep(0.002)
+        proc.wait()
+        _finish(out, dict(os.environ))
+        _same(reference, out)
+    assert hit >= 1
+
+
+def test_sigterm_checkpoints_and_exits_143(reference, tmp_path):
+    out = tmp_path / "run"
+    proc = learn("--out", str(out), *ARGS)
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 0:
+        pytest.fail("the run finished before SIGTERM arrived; lengthen it")
+    assert proc.returncode == 143, err
+    assert "fep-bullet learn --resume" in err and "Traceback" not in err
+    assert (out / "checkpoint.npz").is_file()
+    _finish(out, dict(os.environ))
+    _same(reference, out)
+
+
+def test_a_live_writer_is_not_disturbed_and_a_dead_ones_lock_is_taken_over(tmp_path):
+    out = tmp_path / "run"
+    first = learn("--out", str(out), *ARGS)
+    deadline = time.time() + 60
+    while not (out / ".lock").exists() and time.time() < deadline:
+        time.sleep(0.05)
+    second = learn("--resume", str(out), "--quiet")
+    _, err = second.communicate(timeout=120)
+    assert second.returncode == 2 and "being written by a live run" in err and "Traceback" not in err
+    first.kill()
+    first.wait()
+    assert (out / ".lock").exists()  # left behind by the killed writer
+    _finish(out, dict(os.environ))
+    assert (out / "metrics.json").is_file() and not (out / ".lock").exists()
