@@ -298,7 +298,8 @@ class Learner:
             iw = ring.winner(o)
             target = iw if winner_form else k
             w = np.clip(ring.filters[target], eps, 1.0 - eps)
-            ll = float(o @ (np.log(w) - np.log1p(-w)) + np.log1p(-w).sum())
+            l1 = np.log1p(-w)
+            ll = float(o @ (np.log(w) - l1) + l1.sum())
             comp[b] = -log_prior[iw]
             inacc[b] = -ll
             f[b] = comp[b] + inacc[b]
