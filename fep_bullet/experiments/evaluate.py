@@ -54,7 +54,11 @@ def _chain_task(task: dict[str, Any]) -> dict[str, Any]:
     return {"size": task["size"], "index": task["index"], "kind": task["kind"], "letters": out}
 
 
-def _pool_map(fn, tasks: list, workers: int) -> list:
+def _pool_map(fn, tasks: list, workers: int, backend: str = "process", address: str | None = None) -> list:
+    if backend == "ray":
+        from .ray_backend import map_ray
+
+        return map_ray(fn, tasks, address=address, workers=workers)
     if workers <= 1 or len(tasks) <= 1:
         return [fn(t) for t in tasks]
     import multiprocessing as mp
@@ -71,7 +75,8 @@ def _summary(values: list[float]) -> dict[str, float]:
 
 
 def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, letters: list[str], out: Path,
-                      workers: int, seed: int = 0, data: str | None = None, steps: int = 5) -> dict[str, Any]:
+                      workers: int, seed: int = 0, data: str | None = None, steps: int = 5,
+                      backend: str = "process", address: str | None = None) -> dict[str, Any]:
     from .chain import build_classifier
     from .sweep import map_runs, run_seeds
 
@@ -95,7 +100,7 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
                 fio.write_text(toml_path, to_toml(cfg))
             learn_tasks.append((str(toml_path), str(folder)))
             keys.append((n, r, s))
-    learn_metrics = map_runs(learn_tasks, workers)
+    learn_metrics = map_runs(learn_tasks, workers, backend, address)
     chain_tasks = []
     for (n, r, s), (toml_path, folder) in zip(keys, learn_tasks):
         for kind in ("learned", "random"):
@@ -103,7 +108,7 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
                                 "random_seed": int(np.random.SeedSequence([seed, n, r, 1]).generate_state(1)[0]),
                                 "classifier": str(clf_path), "letters": list(letters), "steps": steps,
                                 "size": n, "index": r})
-    results = _pool_map(_chain_task, chain_tasks, workers)
+    results = _pool_map(_chain_task, chain_tasks, workers, backend, address)
     by = {(res["size"], res["index"], res["kind"]): res["letters"] for res in results}
     report: dict[str, Any] = {"sizes": sizes, "repertoires": repertoires, "letters": letters, "steps": steps,
                               "iterations": base.search.iterations, "seed": seed, "run_seeds": seeds,
@@ -169,7 +174,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if not (out / "learned").is_dir():
         out = prepare_out(out, args.overwrite)
     rep = evaluate_chaining(cfg, list(args.sizes), args.repertoires, list(args.letters), out, args.workers,
-                            args.eval_seed, args.data, args.steps)
+                            args.eval_seed, args.data, args.steps, args.backend, args.address)
     for n in rep["sizes"]:
         lrn, rnd, pr = rep["learned"][str(n)], rep["random"][str(n)], rep["paired"][str(n)]
         print(f"n={n:>3}: learned {lrn['mean']:.3f} ± {1.96 * lrn['sem']:.3f}, random {rnd['mean']:.3f} ± "
@@ -192,6 +197,8 @@ def register(sub) -> None:
     p.add_argument("--eval-seed", type=int, default=0)
     p.add_argument("--data", default=None, help="Character Trajectories location (else $FEP_BULLET_DATA or the cache)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--backend", choices=("process", "ray"), default="process")
+    p.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
     p.add_argument("--out", required=True)
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(func=_cmd_evaluate)
