@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -54,19 +53,6 @@ def _chain_task(task: dict[str, Any]) -> dict[str, Any]:
     return {"size": task["size"], "index": task["index"], "kind": task["kind"], "letters": out}
 
 
-def _pool_map(fn, tasks: list, workers: int, backend: str = "process", address: str | None = None) -> list:
-    if backend == "ray":
-        from .ray_backend import map_ray
-
-        return map_ray(fn, tasks, address=address, workers=workers)
-    if workers <= 1 or len(tasks) <= 1:
-        return [fn(t) for t in tasks]
-    import multiprocessing as mp
-
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-        return list(pool.map(fn, tasks))
-
-
 def _summary(values: list[float]) -> dict[str, float]:
     v = np.asarray(values, dtype=float)
     sem = float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else 0.0
@@ -78,7 +64,7 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
                       workers: int, seed: int = 0, data: str | None = None, steps: int = 5,
                       backend: str = "process", address: str | None = None) -> dict[str, Any]:
     from .chain import build_classifier
-    from .sweep import map_runs, run_seeds
+    from .sweep import map_runs, parallel_map, run_seeds
 
     clf_path = out / "classifier.npz"
     if clf_path.is_file():
@@ -108,7 +94,7 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
                                 "random_seed": int(np.random.SeedSequence([seed, n, r, 1]).generate_state(1)[0]),
                                 "classifier": str(clf_path), "letters": list(letters), "steps": steps,
                                 "size": n, "index": r})
-    results = _pool_map(_chain_task, chain_tasks, workers, backend, address)
+    results = parallel_map(_chain_task, chain_tasks, workers, backend, address)
     by = {(res["size"], res["index"], res["kind"]): res["letters"] for res in results}
     report: dict[str, Any] = {"sizes": sizes, "repertoires": repertoires, "letters": letters, "steps": steps,
                               "iterations": base.search.iterations, "seed": seed, "run_seeds": seeds,

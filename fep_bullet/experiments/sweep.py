@@ -14,7 +14,7 @@ import argparse
 import json
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -49,19 +49,25 @@ def _run_one(task: tuple[str, str]) -> dict[str, Any]:
     return run_learning(cfg, folder_p, quiet=True, resume=True)
 
 
-def map_runs(tasks: list[tuple[str, str]], workers: int, backend: str = "process",
-             address: str | None = None) -> list[dict[str, Any]]:
-    """Run tasks on a process pool (or Ray), returning results in task order."""
+def parallel_map(fn: Callable[[Any], Any], tasks: list, workers: int, backend: str = "process",
+                 address: str | None = None) -> list:
+    """``[fn(t) for t in tasks]`` on a process pool (spawned workers) or as Ray tasks, in task order."""
     if backend == "ray":
         from .ray_backend import map_ray
 
-        return map_ray(_run_one, tasks, address=address, workers=workers)
+        return map_ray(fn, tasks, address=address, workers=workers)
     if workers <= 1 or len(tasks) <= 1:
-        return [_run_one(t) for t in tasks]
+        return [fn(t) for t in tasks]
     import multiprocessing as mp
 
     with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-        return list(pool.map(_run_one, tasks))
+        return list(pool.map(fn, tasks))
+
+
+def map_runs(tasks: list[tuple[str, str]], workers: int, backend: str = "process",
+             address: str | None = None) -> list[dict[str, Any]]:
+    """Learning runs ``(config.toml, folder)`` in parallel; finished ones are read back, not rerun."""
+    return parallel_map(_run_one, tasks, workers, backend, address)
 
 
 def beta_key(beta: float) -> str:
