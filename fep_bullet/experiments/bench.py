@@ -129,15 +129,40 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
     if rss:
         out.update(_bench_rss())
     out["floor_seconds_per_rollout"] = 1.0 / out["floor_rollouts_per_s"]
+    if "chaining_seconds_per_step" in out:
+        out["chaining_floor_multiple"] = out["chaining_seconds_per_step"] / (
+            out["chaining_candidates"] * out["floor_seconds_per_rollout"])
     return out
 
 
-def _bench_chaining(cfg: RunConfig, reservoir, repeats: int) -> dict[str, Any]:
-    try:
-        from .chain import bench_greedy_step
-    except ImportError:  # chaining not available in this build
-        return {}
-    return bench_greedy_step(cfg, reservoir, repeats)
+def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50) -> dict[str, Any]:
+    """(d): one greedy step over ``n`` candidates: batched reservoir, n trials with rewinds, execution.
+
+    The classifier has synthetic filters (the scoring cost does not depend on
+    their values), so the bench needs no data set.
+    """
+    from controllers.chaining import greedy_chain
+
+    from ..classifier import CHAIN_CANVAS, LetterClassifier
+    from .chain import EnvWorld, chain_env
+
+    env = chain_env(cfg, CHAIN_CANVAS)
+    rng = np.random.default_rng(1)
+    d = CHAIN_CANVAS.size ** 2
+    clf = LetterClassifier(("c", "h", "l", "s", "r"), rng.uniform(0.0, 0.3, size=(5, d)), temperature=17.0,
+                           canvas=CHAIN_CANVAS)
+    score = clf.scorer("s")
+    world = EnvWorld(env)
+    x = rng.normal(size=(n, reservoir.n_units))
+    T = cfg.search.steps
+
+    def step() -> None:
+        env.reset()
+        greedy_chain(world, reservoir.run(x, T), score, steps=1)
+
+    per_s = _median_rate(step, 1, max(3, repeats // 2))
+    env.close()
+    return {"chaining_seconds_per_step": 1.0 / per_s, "chaining_candidates": n}
 
 
 def _bench_rss(iterations: int = 4000) -> dict[str, Any]:
