@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import lzma
 import os
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,6 +20,11 @@ import numpy as np
 from controllers.reservoir import Reservoir, ReservoirConfig
 
 __all__ = ["FORMAT_VERSION", "Repertoire", "RepertoireFileError", "save_npz"]
+
+#: What numpy and zipfile raise on a damaged .npz (a flipped byte can ask for an unknown
+#: compression method, encryption, a corrupt deflate stream or an enormous array).
+NPZ_ERRORS = (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError, io.UnsupportedOperation, zlib.error,
+              lzma.LZMAError, NotImplementedError, RuntimeError, MemoryError)
 
 #: Version of the file layout; a file of another version is refused.
 FORMAT_VERSION = 1
@@ -105,14 +112,17 @@ class Repertoire:
     def load(cls, path: str | os.PathLike) -> "Repertoire":
         """Read a repertoire; a damaged or foreign file raises :class:`RepertoireFileError`."""
         path = Path(path)
-        if not path.is_file():
+        if not os.path.isfile(path):  # False, not OSError, for a name too long for the file system
             raise RepertoireFileError(f"repertoire file {path} does not exist.")
         try:
             with np.load(path, allow_pickle=False) as z:
                 data = {k: z[k] for k in z.files}
-        except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError, io.UnsupportedOperation) as exc:
+        except NPZ_ERRORS as exc:
             raise RepertoireFileError(f"{path} is not a readable repertoire file ({type(exc).__name__}: "
                                       f"{exc}).") from None
+        for key, value in data.items():
+            if not isinstance(value, np.ndarray):  # numpy returns the raw bytes of a member that is not .npy
+                raise RepertoireFileError(f"{path}: member {key!r} is not a .npy array.")
         if "format_version" not in data:
             raise RepertoireFileError(f"{path} is not a fep-bullet repertoire (no format_version).")
         version = data["format_version"]

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from importlib import resources
@@ -33,6 +34,23 @@ DEFAULT_POSTURE = (-math.pi / 12.0, 2.0 * math.pi / 3.0)
 
 _ACTUATED = ("revolute", "continuous")
 _MAX_URDF_BYTES = 16 * 1024 * 1024
+# What the native code behind from_urdf survives; past each limit, fuzzing (tests/test_fuzz.py)
+# found a crash, a failure inside pybullet, or a blow-up in time or memory.
+_MAX_ELEMENTS = 100_000   # every parser holds the whole XML tree
+_MAX_DEPTH = 64           # a URDF nests about 5 deep
+_MAX_JOINTS = 127         # pybullet's joint-state buffers hold 128 joints
+_MAX_DOF = 64             # Pinocchio's data grows as (degrees of freedom) ** 3
+_MAX_NAME_BYTES = 255     # pybullet copies names into fixed-size buffers
+_MAX_LINE_BYTES = 8191    # pybullet reads the file in lines of at most 8191 bytes and splits longer ones
+_MAX_PATH_BYTES = 1023    # pybullet's file-name buffers hold 1024 bytes
+_MAX_MAGNITUDE = 1e6      # m, kg, kg m^2 or rad: larger origins, axes, sizes, masses or inertias are absurd
+_MESH_SUFFIXES = (".stl", ".obj")  # pybullet's COLLADA (.dae) reader crashes on malformed files
+_DOF = {"revolute": 1, "continuous": 1, "prismatic": 1, "fixed": 0, "planar": 3, "floating": 6}
+_NUMBER = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")  # what C's atof reads whole
+_CONTACT = ("inertia_scaling", "lateral_friction", "rolling_friction", "restitution", "spinning_friction",
+            "stiffness", "damping")  # pybullet's <contact> settings, each needing a value
+_SHAPES = {"box": (("size", 3),), "sphere": (("radius", 1),), "cylinder": (("radius", 1), ("length", 1)),
+           "mesh": ()}
 
 
 def default_urdf() -> Path:
@@ -66,54 +84,189 @@ def _float(text: str | None, what: str, path: Path, default: float | None = None
         raise URDFError(f"{path}: {what} is {text!r}, not a number.") from None
     if not math.isfinite(value):
         raise URDFError(f"{path}: {what} is {text!r}, not a finite number.")
+    if not _NUMBER.fullmatch(text.strip()):  # Python also reads '1_0' and non-ASCII digits, unlike pybullet
+        raise URDFError(f"{path}: {what} is {text!r}, not a number.")
     return value
 
 
-def _vector(text: str | None, what: str, path: Path, default: tuple[float, ...]) -> tuple[float, ...]:
+def _vector(text: str | None, what: str, path: Path, default: tuple[float, ...],
+            bound: bool = False, required: bool = False) -> tuple[float, ...]:
     if text is None:
+        if required:
+            raise URDFError(f"{path}: {what} is missing.")
         return default
-    parts = text.split()
+    parts = [p for p in text.split(" ") if p]  # pybullet splits on spaces only
     if len(parts) != len(default):
         raise URDFError(f"{path}: {what} is {text!r}, expected {len(default)} numbers.")
-    return tuple(_float(p, what, path) for p in parts)
+    values = tuple(_float(p, what, path) for p in parts)
+    if bound and any(abs(v) > _MAX_MAGNITUDE for v in values):
+        raise URDFError(f"{path}: {what} is {text!r}, beyond the {_MAX_MAGNITUDE:g} that an arm could need.")
+    return values
 
 
-def _parse_structure(path: Path) -> tuple[list[str], list[JointSpec]]:
-    """Read links and joints; raise URDFError for anything malformed."""
-    if not path.exists():
-        raise URDFError(f"URDF file {path} does not exist.")
-    if not path.is_file():
-        raise URDFError(f"URDF path {path} is not a file.")
-    size = path.stat().st_size
-    if size > _MAX_URDF_BYTES:
-        raise URDFError(f"{path} is {size} bytes, more than the {_MAX_URDF_BYTES}-byte limit for a URDF.")
-    raw = path.read_bytes()
+def _origin(el: ET.Element | None, what: str, path: Path) -> None:
+    if el is not None:
+        _vector(el.get("xyz"), f"{what} origin xyz", path, (0.0, 0.0, 0.0), bound=True)
+        _vector(el.get("rpy"), f"{what} origin rpy", path, (0.0, 0.0, 0.0), bound=True)
+
+
+def _read_xml(path: Path, raw: bytes) -> ET.Element:
+    """Parse the bytes pybullet, yourdfpy and Pinocchio will all read; refuse what one of them cannot survive."""
     if b"<!ENTITY" in raw or b"<!entity" in raw:
         raise URDFError(f"{path} declares XML entities, which a URDF never needs; refusing to expand them.")
+    nul = raw.find(b"\x00")
+    if nul >= 0:
+        raise URDFError(f"{path} holds a NUL byte at offset {nul}; a URDF is UTF-8 text.")
     try:
-        root = ET.fromstring(raw)
+        raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise URDFError(f"{path} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}).") from None
+    for number, line in enumerate(raw.split(b"\n"), start=1):
+        if len(line) > _MAX_LINE_BYTES:
+            raise URDFError(f"{path}: line {number} is {len(line)} bytes long, more than the "
+                            f"{_MAX_LINE_BYTES} bytes per line that pybullet reads unbroken.")
+        if b"\r" in line.rstrip(b"\r"):
+            raise URDFError(f"{path}: line {number} holds a carriage return before its end, "
+                            f"where pybullet would cut the line.")
+    parser = ET.XMLPullParser(events=("start", "end"))
+    root, depth, count = None, 0, 0
+    try:
+        for chunk in [raw[i:i + (1 << 16)] for i in range(0, len(raw), 1 << 16)] + [b""]:
+            if chunk:
+                parser.feed(chunk)
+            else:
+                parser.close()
+            for event, el in parser.read_events():
+                if event == "end":
+                    depth -= 1
+                    continue
+                root = el if root is None else root
+                depth, count = depth + 1, count + 1
+                if depth > _MAX_DEPTH:
+                    raise URDFError(f"{path} nests elements more than {_MAX_DEPTH} deep, "
+                                    f"too deep to be a URDF.")
+                if count > _MAX_ELEMENTS:
+                    raise URDFError(f"{path} has more than {_MAX_ELEMENTS} XML elements, too many for a URDF.")
     except ET.ParseError as exc:
         raise URDFError(f"{path} is not well-formed XML ({exc}).") from None
     except RecursionError:
         raise URDFError(f"{path} is nested too deeply to be a URDF.") from None
+    return root
+
+
+def _name(el: ET.Element, what: str, path: Path) -> str | None:
+    name = el.get("name")
+    if name and len(name.encode()) > _MAX_NAME_BYTES:
+        raise URDFError(f"{path}: a {what} name is {len(name.encode())} bytes long, more than the "
+                        f"{_MAX_NAME_BYTES} that pybullet can hold.")
+    return name
+
+
+def _mesh_file(path: Path, filename: str, what: str) -> None:
+    """The mesh must be an .stl or .obj file that pybullet finds where it looks for it."""
+    if Path(filename).suffix.lower() not in _MESH_SUFFIXES:
+        raise URDFError(f"{path}: {what} mesh {filename!r} is not an .stl or .obj file, the mesh "
+                        f"formats pybullet reads safely.")
+    name = filename
+    for prefix in ("file://", "package://", "model://"):
+        name = name[len(prefix):] if name.startswith(prefix) else name
+    folder = str(path.parent)
+    if len(os.fsencode(folder)) + len(os.fsencode(name)) + 16 > _MAX_PATH_BYTES:
+        raise URDFError(f"{path}: {what} mesh file name {filename[:40]!r}... is too long for pybullet.")
+    # pybullet tries these places in turn (UrdfFindMeshFile).
+    prefixes = ["", "./", "../", "../../"] + [folder[:i] + "/" for i, c in enumerate(folder + "/") if c == "/"]
+    found = [p + name for p in prefixes if os.path.exists(p + name)]
+    if not found:
+        raise URDFError(f"{path}: {what} mesh file {filename!r} does not exist.")
+    if not all(os.path.isfile(f) for f in found):
+        raise URDFError(f"{path}: {what} mesh {filename!r} is not a regular file.")
+
+
+def _check_link(path: Path, el: ET.Element, name: str) -> None:
+    """Inertia and geometry of a link: present where pybullet needs them, finite and of sane size."""
+    for inertial in el.findall("inertial"):
+        what = f"link {name!r} inertial"
+        _origin(inertial.find("origin"), what, path)
+        mass, inertia = inertial.find("mass"), inertial.find("inertia")
+        if mass is None or inertia is None:
+            raise URDFError(f"{path}: {what} needs both a <mass> and an <inertia>.")
+        m = _float(mass.get("value"), f"{what} mass", path)
+        if not 0.0 <= m <= _MAX_MAGNITUDE:
+            raise URDFError(f"{path}: {what} mass is {m} kg, outside [0, {_MAX_MAGNITUDE:g}].")
+        for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+            v = _float(inertia.get(key), f"{what} {key}", path)
+            if abs(v) > _MAX_MAGNITUDE or (key in ("ixx", "iyy", "izz") and v < 0):
+                raise URDFError(f"{path}: {what} {key} is {v} kg m^2, outside "
+                                f"[{0 if key[1] == key[2] else -_MAX_MAGNITUDE:g}, {_MAX_MAGNITUDE:g}].")
+    for contact in el.findall("contact"):
+        for setting in contact:
+            if setting.tag in _CONTACT:
+                _float(setting.get("value"), f"link {name!r} contact {setting.tag} value", path)
+    for part in ("visual", "collision"):
+        for item in el.findall(part):
+            what = f"link {name!r} {part}"
+            _origin(item.find("origin"), what, path)
+            if part == "visual" and any(not m.get("name") for m in item.findall("material")):
+                raise URDFError(f"{path}: {what} has a <material> without a name.")
+            geometry = item.find("geometry")
+            if geometry is None or len(geometry) == 0:
+                raise URDFError(f"{path}: {what} has no <geometry> shape.")
+            for shape in geometry:
+                if shape.tag not in _SHAPES:
+                    raise URDFError(f"{path}: {what} has an unknown geometry <{shape.tag}>.")
+                for attr, n in _SHAPES[shape.tag]:
+                    values = _vector(shape.get(attr), f"{what} {shape.tag} {attr}", path, (0.0,) * n,
+                                     bound=True, required=True)
+                    if min(values) < 0:
+                        raise URDFError(f"{path}: {what} {shape.tag} {attr} is negative.")
+                if shape.tag == "mesh":
+                    filename = shape.get("filename")
+                    if not filename:
+                        raise URDFError(f"{path}: {what} mesh has no filename.")
+                    _vector(shape.get("scale"), f"{what} mesh scale", path, (1.0, 1.0, 1.0), bound=True)
+                    _mesh_file(path, filename, what)
+
+
+def _parse_structure(path: Path) -> tuple[list[str], list[JointSpec]]:
+    """Read links and joints; raise URDFError for anything malformed."""
+    if len(os.fsencode(str(path))) > _MAX_PATH_BYTES:
+        raise URDFError(f"URDF path {str(path)[:60]}... is longer than the {_MAX_PATH_BYTES} bytes pybullet accepts.")
+    try:
+        if not path.exists():
+            raise URDFError(f"URDF file {path} does not exist.")
+        if not path.is_file():
+            raise URDFError(f"URDF path {path} is not a file.")
+        size = path.stat().st_size
+        if size > _MAX_URDF_BYTES:
+            raise URDFError(f"{path} is {size} bytes, more than the {_MAX_URDF_BYTES}-byte limit for a URDF.")
+        raw = path.read_bytes()
+    except OSError as exc:  # a file name too long for the file system, no permission ...
+        raise URDFError(f"cannot read URDF file {path} ({exc.strerror or exc}).") from None
+    root = _read_xml(path, raw)
     if root.tag != "robot":
         raise URDFError(f"{path} is not a URDF: its root element is <{root.tag}>, not <robot>.")
+    _name(root, "robot", path)
 
+    link_els, joint_els = root.findall("link"), root.findall("joint")
+    if len(joint_els) > _MAX_JOINTS or len(link_els) > _MAX_JOINTS + 1:
+        raise URDFError(f"{path} has {len(link_els)} links and {len(joint_els)} joints; pybullet "
+                        f"handles at most {_MAX_JOINTS} joints.")
     links: list[str] = []
-    for el in root.findall("link"):
-        name = el.get("name")
+    for el in link_els:
+        name = _name(el, "link", path)
         if not name:
             raise URDFError(f"{path}: a <link> has no name.")
         if name in links:
             raise URDFError(f"{path}: link name {name!r} is used twice.")
+        _check_link(path, el, name)
         links.append(name)
     if not links:
         raise URDFError(f"{path} has no <link>.")
 
     joints: list[JointSpec] = []
     seen: set[str] = set()
-    for el in root.findall("joint"):
-        name = el.get("name")
+    for el in joint_els:
+        name = _name(el, "joint", path)
         jtype = el.get("type")
         if not name:
             raise URDFError(f"{path}: a <joint> has no name.")
@@ -130,13 +283,16 @@ def _parse_structure(path: Path) -> tuple[list[str], list[JointSpec]]:
         for role, lk in (("parent", parent), ("child", child)):
             if lk not in links:
                 raise URDFError(f"{path}: joint {name!r} names {role} link {lk!r}, which is not defined.")
-        origin = el.find("origin")
-        if origin is not None:
-            _vector(origin.get("xyz"), f"joint {name!r} origin xyz", path, (0.0, 0.0, 0.0))
-            _vector(origin.get("rpy"), f"joint {name!r} origin rpy", path, (0.0, 0.0, 0.0))
+        _origin(el.find("origin"), f"joint {name!r}", path)
         axis_el = el.find("axis")
-        axis = _vector(axis_el.get("xyz") if axis_el is not None else None,
-                       f"joint {name!r} axis", path, (1.0, 0.0, 0.0))
+        axis = _vector(axis_el.get("xyz") if axis_el is not None else None, f"joint {name!r} axis", path,
+                       (1.0, 0.0, 0.0), bound=True, required=axis_el is not None)  # pybullet: <axis/> is garbage
+        dynamics = el.find("dynamics")
+        if dynamics is not None:
+            if dynamics.get("damping") is None and dynamics.get("friction") is None:
+                raise URDFError(f"{path}: joint {name!r} has a <dynamics> with neither damping nor friction.")
+            for key in ("damping", "friction"):
+                _float(dynamics.get(key), f"joint {name!r} dynamics {key}", path, 0.0)
         lower, upper, effort, velocity = -math.inf, math.inf, math.inf, math.inf
         limit = el.find("limit")
         if jtype in ("revolute", "prismatic"):
@@ -157,6 +313,9 @@ def _parse_structure(path: Path) -> tuple[list[str], list[JointSpec]]:
                 raise URDFError(f"{path}: joint {name!r} has a zero axis.")
             axis = tuple(a / norm for a in axis)
         joints.append(JointSpec(name, jtype, parent, child, axis, lower, upper, effort, velocity))
+    dof = sum(_DOF[j.type] for j in joints)
+    if dof > _MAX_DOF:
+        raise URDFError(f"{path} has {dof} degrees of freedom; fep-bullet handles at most {_MAX_DOF}.")
     return links, joints
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import reprlib
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -74,30 +75,47 @@ class RunConfig:
 _SECTIONS = [f.name for f in dataclasses.fields(RunConfig) if f.name != "seed"]
 
 
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxstring, _REPR.maxother = 3, 80, 80
+
+
+def _show(value: Any) -> str:
+    """A short one-line repr, safe for values nested thousands deep (TOML dotted keys make them)."""
+    return _REPR.repr(value)
+
+
+def _finite(value: int | float) -> bool:
+    """math.isfinite that also takes integers too large for a float (TOML has them)."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
 def _coerce(section: str, key: str, default: Any, value: Any, annotation: str) -> Any:
     where = f"{section}.{key}"
     if isinstance(default, bool):
         if not isinstance(value, bool):
-            raise ConfigError(f"config key {where} must be true or false, got {value!r}.")
+            raise ConfigError(f"config key {where} must be true or false, got {_show(value)}.")
         return value
     if isinstance(default, int) and "float" not in annotation:
         if not isinstance(value, int) or isinstance(value, bool):
-            raise ConfigError(f"config key {where} must be an integer, got {value!r}.")
+            raise ConfigError(f"config key {where} must be an integer, got {_show(value)}.")
         return value
     if isinstance(default, tuple):
         if not isinstance(value, list) or not all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value):
-            raise ConfigError(f"config key {where} must be a list of numbers, got {value!r}.")
+                isinstance(v, (int, float)) and not isinstance(v, bool) and _finite(v) for v in value):
+            raise ConfigError(f"config key {where} must be a list of numbers, got {_show(value)}.")
         return tuple(float(v) for v in value)
     if isinstance(default, float) or "float" in annotation:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"config key {where} must be a number, got {value!r}.")
-        if not math.isfinite(value):
-            raise ConfigError(f"config key {where} must be finite, got {value!r}.")
+            raise ConfigError(f"config key {where} must be a number, got {_show(value)}.")
+        if not _finite(value):
+            raise ConfigError(f"config key {where} must be finite, got {_show(value)}.")
         return float(value)
     if isinstance(default, str):
         if not isinstance(value, str):
-            raise ConfigError(f"config key {where} must be a string, got {value!r}.")
+            raise ConfigError(f"config key {where} must be a string, got {_show(value)}.")
         return value
     return value
 
@@ -113,13 +131,14 @@ def from_dict(data: dict[str, Any], source: str = "config") -> RunConfig:
         if key not in _SECTIONS:
             raise ConfigError(f"{source}: unknown section or key {key!r} (known: seed, {', '.join(_SECTIONS)}).")
         if not isinstance(value, dict):
-            raise ConfigError(f"{source}: {key!r} must be a [{key}] table, got {value!r}.")
+            raise ConfigError(f"{source}: {key!r} must be a [{key}] table, got {_show(value)}.")
         current = getattr(defaults, key)
         fields = {f.name: f for f in dataclasses.fields(current)}
         values: dict[str, Any] = {}
         for k, v in value.items():
             if k not in fields:
-                raise ConfigError(f"{source}: unknown key {key}.{k} (known: {', '.join(fields)}).")
+                name = f"{key}.{k}" if k.isprintable() else repr(f"{key}.{k}")  # one line, whatever the key
+                raise ConfigError(f"{source}: unknown key {name} (known: {', '.join(fields)}).")
             default = getattr(current, k)
             if default is None:  # optional numbers: 0 or absent means "unset" in TOML
                 values[k] = _coerce(key, k, 1.0, v, "float")
@@ -143,12 +162,14 @@ def load_config(path: str | os.PathLike) -> RunConfig:
 def read_toml(path: str | os.PathLike) -> dict[str, Any]:
     """The raw table of a TOML config file."""
     path = Path(path)
-    if not path.is_file():
+    if not os.path.isfile(path):  # False, not OSError, for a name too long for the file system
         raise ConfigError(f"config file {path} does not exist.")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+    except ValueError as exc:  # TOMLDecodeError, UnicodeDecodeError, or an integer of more than 4300 digits
         raise ConfigError(f"config file {path} is not valid TOML ({exc}).") from None
+    except RecursionError:
+        raise ConfigError(f"config file {path} nests arrays or tables too deeply to be read.") from None
     return data
 
 
@@ -161,6 +182,7 @@ def _toml_value(value: Any) -> str:
         return repr(value)
     if isinstance(value, str):
         escaped = value.replace("\\", "\\\\").replace('"', '\\"')
+        escaped = "".join(f"\\u{ord(c):04x}" if c < " " or c == "\x7f" else c for c in escaped)  # control chars
         return f'"{escaped}"'
     if isinstance(value, (tuple, list)):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"

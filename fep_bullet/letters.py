@@ -51,6 +51,7 @@ import hashlib
 import http.client
 import os
 import re
+import subprocess
 import sys
 import tempfile
 import urllib.error
@@ -328,6 +329,8 @@ def _split_attribute(path: Path, line_no: int, rest: str) -> tuple[str, str]:
                 f"{path} is corrupt: line {line_no} has an "
                 "attribute name with no closing quote."
             )
+        if not rest[end + 1 :].strip():
+            raise DataError(f"{path} is corrupt: line {line_no} declares an attribute without a type.")
         return rest[1:end], rest[end + 1 :].strip()
     parts = rest.split(None, 1)
     if len(parts) != 2:
@@ -441,7 +444,7 @@ def _class_labels(arff: _Arff, attribute: _Attribute) -> dict[str, int]:
         )
     mapping: dict[str, int] = {}
     for value in attribute.values:
-        label = int(value) if re.fullmatch(r"[0-9]+", value) else 0
+        label = int(value) if re.fullmatch(r"[0-9]{1,9}", value) else 0
         if not 1 <= label <= len(LETTERS):
             raise DataError(
                 f"{arff.path} has the wrong layout: class value {value!r} of attribute "
@@ -827,6 +830,50 @@ def _mat_key(path: Path, key: np.ndarray) -> list[str]:
     return entries
 
 
+_MAT_MEMORY = 128 * 1024 * 1024  # bytes scipy may allocate for a MAT file (the UCI file needs ~15 MB)
+_MAT_PROBE = f"""
+import sys
+from scipy.io import loadmat
+try:  # a corrupt size field makes scipy allocate (and fill) an enormous array
+    import resource
+    with open("/proc/self/statm") as fh:
+        limit = int(fh.read().split()[0]) * resource.getpagesize() + {_MAT_MEMORY}
+    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+except (ImportError, OSError, ValueError):
+    pass
+try:
+    loadmat(sys.argv[1], squeeze_me=False, struct_as_record=True, chars_as_strings=True)
+except MemoryError:
+    sys.exit(3)
+except BaseException:  # errors are reported by the parent; only a crash or a memory flood matters here
+    pass
+"""
+
+
+def _scipy_fails_on(path: Path) -> str:
+    """How scipy's MATLAB v5 reader fails on `path` ("" if it does not).
+
+    That reader trusts the data types and sizes written in the file: a corrupt
+    type indexes past a table and crashes the interpreter, a corrupt size makes
+    it allocate gigabytes.  A file other than the published UCI one is therefore
+    first read in a child process with a memory limit.
+    """
+    try:
+        with path.open("rb") as stream:
+            head = stream.read(128)
+        if head[124:126] not in (b"\x00\x01", b"\x01\x00") or _file_sha256(path) == UCI_SHA256:
+            return ""  # not v5 (the header check and the v4 reader are plain Python), or the known file
+        proc = subprocess.run([sys.executable, "-c", _MAT_PROBE, str(path)], stdin=subprocess.DEVNULL,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=600)
+    except subprocess.TimeoutExpired:
+        return "does not finish"
+    except (OSError, ValueError, subprocess.SubprocessError):
+        return ""  # no child process to try it in: read it here, as before
+    if proc.returncode == 3:
+        return f"needs more than {_MAT_MEMORY // 2**20} MB of memory"
+    return f"crashes (signal {-proc.returncode})" if proc.returncode < 0 else ""
+
+
 def read_uci_mat(path: str | os.PathLike[str]) -> CharacterTrajectories:
     """Read the UCI file ``mixoutALL_shifted.mat``.
 
@@ -858,6 +905,9 @@ def read_uci_mat(path: str | os.PathLike[str]) -> CharacterTrajectories:
     path = Path(path).expanduser()
     if not path.is_file():
         raise DataError(f"{path} does not exist." if not path.exists() else f"{path} is not a file.")
+    failure = _scipy_fails_on(path)
+    if failure:
+        raise DataError(f"{path} is a corrupt MATLAB file: scipy's reader {failure} on it.")
     try:
         mat = loadmat(path, squeeze_me=False, struct_as_record=True, chars_as_strings=True)
     except NotImplementedError:
@@ -1046,7 +1096,7 @@ def load(data: str | os.PathLike[str] | None = None) -> CharacterTrajectories:
         ``fep-bullet data download`` fetches the data) or a file is bad.
     """
     location, origin = data_location(data)
-    if not location.exists():
+    if not os.path.exists(location):  # False, not OSError, for a name too long for the file system
         raise DataError(
             f"no Character Trajectories data at {location} ({origin}); run `fep-bullet data download` "
             f"to fetch it, or set {DATA_ENV_VAR} to the folder or file that holds it."
