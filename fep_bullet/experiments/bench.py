@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import resource
 import subprocess
 import sys
@@ -231,6 +230,3 @@ def register(sub) -> None:
     p.add_argument("--repeats", type=int, default=7)
     p.add_argument("--no-rss", action="store_true", help="skip the peak-memory learn run")
     p.set_defaults(func=_cmd_bench)
-
-
-os.environ.setdefault("MPLBACKEND", "Agg")
