@@ -19,7 +19,7 @@ import numpy as np
 
 from controllers.reservoir import Reservoir, ReservoirConfig
 
-__all__ = ["FORMAT_VERSION", "Repertoire", "RepertoireFileError", "save_npz"]
+__all__ = ["FORMAT_VERSION", "Repertoire", "RepertoireFileError", "read_npz", "save_npz"]
 
 #: What numpy and zipfile raise on a damaged .npz (a flipped byte can ask for an unknown
 #: compression method, encryption, a corrupt deflate stream or an enormous array).
@@ -62,6 +62,27 @@ def save_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray]) -> None:
 
 class RepertoireFileError(ValueError):
     """A repertoire file is missing, damaged, or of another format version."""
+
+
+def read_npz(path: str | os.PathLike, what: str) -> dict[str, np.ndarray]:
+    """Every member of an ``.npz`` as an array, never unpickling anything.
+
+    ``what`` names the kind of file in the messages ("repertoire",
+    "classifier", "checkpoint").  A missing or damaged file raises
+    :class:`RepertoireFileError` with one sentence naming the file.
+    """
+    path = Path(path)
+    if not os.path.isfile(path):  # False, not OSError, for a name too long for the file system
+        raise RepertoireFileError(f"{what} file {path} does not exist.")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except NPZ_ERRORS as exc:
+        raise RepertoireFileError(f"{path} is not a readable {what} file ({type(exc).__name__}: {exc}).") from None
+    for key, value in data.items():
+        if not isinstance(value, np.ndarray):  # numpy returns the raw bytes of a member that is not .npy
+            raise RepertoireFileError(f"{path}: member {key!r} is not a .npy array.")
+    return data
 
 
 @dataclass
@@ -112,17 +133,7 @@ class Repertoire:
     def load(cls, path: str | os.PathLike) -> "Repertoire":
         """Read a repertoire; a damaged or foreign file raises :class:`RepertoireFileError`."""
         path = Path(path)
-        if not os.path.isfile(path):  # False, not OSError, for a name too long for the file system
-            raise RepertoireFileError(f"repertoire file {path} does not exist.")
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-        except NPZ_ERRORS as exc:
-            raise RepertoireFileError(f"{path} is not a readable repertoire file ({type(exc).__name__}: "
-                                      f"{exc}).") from None
-        for key, value in data.items():
-            if not isinstance(value, np.ndarray):  # numpy returns the raw bytes of a member that is not .npy
-                raise RepertoireFileError(f"{path}: member {key!r} is not a .npy array.")
+        data = read_npz(path, "repertoire")
         if "format_version" not in data:
             raise RepertoireFileError(f"{path} is not a fep-bullet repertoire (no format_version).")
         version = data["format_version"]

@@ -88,7 +88,7 @@ import numpy as np
 
 from controllers.chaining import expected_free_energy, kl, preferences, softmax_posterior
 from controllers.free_energy import DEFAULT_EPS, BernoulliModel, clip_filters
-from controllers.repertoire import NPZ_ERRORS
+from controllers.repertoire import RepertoireFileError, read_npz
 
 from .canvas import Canvas, CanvasConfig
 from .errors import ConfigError, DataError, InputError
@@ -836,16 +836,10 @@ class LetterClassifier:
             If the file is missing, damaged or not a classifier of this format.
         """
         path = Path(path)
-        if not os.path.isfile(path):  # False, not OSError, for a name too long for the file system
-            raise DataError(f"classifier file {path} does not exist.")
         try:
-            with np.load(path, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-        except NPZ_ERRORS as exc:
-            raise DataError(f"{path} is not a readable classifier file ({type(exc).__name__}: {exc}).") from None
-        for key, value in data.items():
-            if not isinstance(value, np.ndarray):  # numpy returns the raw bytes of a member that is not .npy
-                raise DataError(f"{path}: member {key!r} is not a .npy array.")
+            data = read_npz(path, "classifier")
+        except RepertoireFileError as exc:
+            raise DataError(str(exc)) from None
         kind = data.get("kind")
         if kind is None or kind.dtype.kind != "U" or str(kind) != _KIND:
             raise DataError(f"{path} is not a fep-bullet letter classifier file.")

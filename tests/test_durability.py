@@ -42,6 +42,21 @@ def _finish(out: Path, env: dict) -> None:
     raise AssertionError(f"run in {out} did not finish: {err}")
 
 
+def _wait_for_checkpoint(proc: subprocess.Popen, out: Path, timeout: float = 120.0) -> None:
+    """Return once the run has written its first checkpoint (training is under way)."""
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None and not (out / "checkpoint.npz").exists():
+        time.sleep(0.005)
+
+
+def _kill(proc: subprocess.Popen) -> bool:
+    """SIGKILL the run if it is still running; True if the kill landed."""
+    alive = proc.poll() is None
+    proc.kill()
+    proc.wait()
+    return alive
+
+
 def _same(a: Path, b: Path) -> None:
     assert (a / "repertoire.npz").read_bytes() == (b / "repertoire.npz").read_bytes()
     assert (a / "history.csv").read_bytes() == (b / "history.csv").read_bytes()
@@ -55,17 +70,15 @@ def test_sigkill_at_random_moments_then_resume_is_bit_identical(reference, tmp_p
     for trial in range(3):
         out = tmp_path / f"run{trial}"
         proc = learn("--out", str(out), *ARGS, env=env)
-        # Two kills per trial: one into the fresh run, one into the first resume.
-        time.sleep(float(rng.uniform(1.0, 3.5)))
-        proc.kill()
-        proc.wait()
-        kills += 1
+        # Two kills per trial: one into the fresh run, one into the first resume, each at a random
+        # moment after training has started.
+        _wait_for_checkpoint(proc, out)
+        time.sleep(float(rng.uniform(0.0, 1.2)))
+        kills += _kill(proc)
         if (out / "config.toml").is_file():
             proc = learn("--resume", str(out), "--quiet", env=env)
-            time.sleep(float(rng.uniform(1.0, 3.0)))
-            proc.kill()
-            proc.wait()
-            kills += 1
+            time.sleep(float(rng.uniform(1.0, 2.0)))
+            kills += _kill(proc)
         _finish(out, env)
         _same(reference, out)
     assert kills >= 3
@@ -96,7 +109,7 @@ def test_sigkill_while_a_checkpoint_is_being_written(reference, tmp_path):
 def test_sigterm_checkpoints_and_exits_143(reference, tmp_path):
     out = tmp_path / "run"
     proc = learn("--out", str(out), *ARGS)
-    time.sleep(3.0)
+    _wait_for_checkpoint(proc, out)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     if proc.returncode == 0:

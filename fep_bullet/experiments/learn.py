@@ -120,13 +120,12 @@ def save_checkpoint(path: Path, learner: Learner, initial: dict[str, Any], wall:
 
 
 def load_checkpoint(path: Path) -> dict[str, np.ndarray]:
-    import zipfile
+    from controllers.repertoire import RepertoireFileError, read_npz
 
     try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise ConfigError(f"checkpoint {path} is damaged ({type(exc).__name__}: {exc}).") from None
+        return read_npz(path, "checkpoint")
+    except RepertoireFileError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def run_learning(cfg: RunConfig, out: Path, quiet: bool = True, resume: bool = False,
