@@ -37,6 +37,7 @@ __all__ = [
     "inaccuracy_winner",
     "inaccuracy_goal",
     "free_energy",
+    "log_likelihood_row",
 ]
 
 #: Default clipping margin of the filters (the authors' notebook value).
@@ -414,6 +415,17 @@ def complexity(i_w: int, k: int, n: int, beta: float, cyclic: bool = True) -> fl
     if not _is_int(i_w) or not 0 <= i_w < n:
         raise ParameterError(f"free_energy.i_w must be an integer in [0, {n}), got {i_w!r}.")
     return float(beta) * float(dist[i_w]) + lse
+
+
+def log_likelihood_row(o: np.ndarray, w: np.ndarray, eps: float = DEFAULT_EPS) -> float:
+    """``log p(o | s)`` for one filter row ``w`` (d,), clipped into ``[eps, 1 - eps]``, in nats.
+
+    The learner's hot path: the filters change after every Kohonen update, so
+    one row is scored directly instead of through a cached :class:`BernoulliModel`.
+    """
+    w = np.clip(w, eps, 1.0 - eps)
+    l1 = np.log1p(-w)
+    return float(o @ (np.log(w) - l1) + l1.sum())
 
 
 def inaccuracy_winner(o: np.ndarray, model: BernoulliModel, i_w: int) -> float:

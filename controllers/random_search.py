@@ -29,7 +29,7 @@ import numpy as np
 
 from controllers import schedules
 from controllers.errors import ParameterError
-from controllers.free_energy import BernoulliModel, log_ring_prior
+from controllers.free_energy import BernoulliModel, log_likelihood_row, log_ring_prior
 from controllers.kohonen import KohonenRing
 from controllers.reservoir import Reservoir
 
@@ -297,9 +297,7 @@ class Learner:
             o = O[b]
             iw = ring.winner(o)
             target = iw if winner_form else k
-            w = np.clip(ring.filters[target], eps, 1.0 - eps)
-            l1 = np.log1p(-w)
-            ll = float(o @ (np.log(w) - l1) + l1.sum())
+            ll = log_likelihood_row(o, ring.filters[target], eps)
             comp[b] = -log_prior[iw]
             inacc[b] = -ll
             f[b] = comp[b] + inacc[b]

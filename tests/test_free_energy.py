@@ -217,3 +217,14 @@ def test_free_energy_validates() -> None:
         free_energy(O, model, 0, 0, 4, 1.0)
     with pytest.raises(ParameterError, match=r"free_energy\.i_w"):
         free_energy(O, model, 3, 0, 3, 1.0)
+
+
+def test_log_likelihood_row_equals_the_model():
+    from controllers.free_energy import BernoulliModel, log_likelihood_row
+
+    rng = np.random.default_rng(0)
+    filters = rng.uniform(0, 1, size=(3, 16))
+    o = (rng.uniform(size=16) > 0.5).astype(float)
+    model = BernoulliModel(filters)
+    for i in range(3):
+        assert log_likelihood_row(o, filters[i]) == pytest.approx(model.log_likelihood_of(o, i), rel=1e-12)
