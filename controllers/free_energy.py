@@ -38,6 +38,7 @@ __all__ = [
     "inaccuracy_goal",
     "free_energy",
     "log_likelihood_row",
+    "row_terms",
 ]
 
 #: Default clipping margin of the filters (the authors' notebook value).
@@ -417,15 +418,26 @@ def complexity(i_w: int, k: int, n: int, beta: float, cyclic: bool = True) -> fl
     return float(beta) * float(dist[i_w]) + lse
 
 
-def log_likelihood_row(o: np.ndarray, w: np.ndarray, eps: float = DEFAULT_EPS) -> float:
-    """``log p(o | s)`` for one filter row ``w`` (d,), clipped into ``[eps, 1 - eps]``, in nats.
+def row_terms(w: np.ndarray, eps: float = DEFAULT_EPS) -> tuple[np.ndarray, float]:
+    """The two terms of one filter row's log-likelihood: ``log p(o | s) = o . a + b``.
 
-    The learner's hot path: the filters change after every Kohonen update, so
-    one row is scored directly instead of through a cached :class:`BernoulliModel`.
+    With ``w`` (d,) clipped into ``[eps, 1 - eps]``: ``a = log w - log(1 - w)``
+    (d,) and ``b = sum log(1 - w)``, in nats.  The learner keeps them per row
+    and recomputes a row only after the Kohonen map has changed it.
     """
     w = np.clip(w, eps, 1.0 - eps)
     l1 = np.log1p(-w)
-    return float(o @ (np.log(w) - l1) + l1.sum())
+    return np.log(w) - l1, l1.sum()
+
+
+def log_likelihood_row(o: np.ndarray, w: np.ndarray, eps: float = DEFAULT_EPS) -> float:
+    """``log p(o | s)`` for one filter row ``w`` (d,), clipped into ``[eps, 1 - eps]``, in nats.
+
+    The same arithmetic as :func:`row_terms` followed by ``o . a + b``, so the
+    two give bit-identical results.
+    """
+    a, b = row_terms(w, eps)
+    return float(o @ a + b)
 
 
 def inaccuracy_winner(o: np.ndarray, model: BernoulliModel, i_w: int) -> float:

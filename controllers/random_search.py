@@ -29,13 +29,19 @@ import numpy as np
 
 from controllers import schedules
 from controllers.errors import ParameterError
-from controllers.free_energy import BernoulliModel, log_likelihood_row, log_ring_prior
+from controllers.free_energy import BernoulliModel, log_ring_prior, row_terms
 from controllers.kohonen import KohonenRing
 from controllers.reservoir import Reservoir
 
 __all__ = ["SearchConfig", "KohonenConfig", "FreeEnergyConfig", "Learner", "History", "Observe"]
 
 Observe = Callable[[np.ndarray], np.ndarray]
+
+#: Largest batch (rows) of one look-ahead reservoir run.  With this machine's
+#: OpenBLAS, every even batch size up to 32 gives each row bit-identically
+#: the result of a batch of 2 (``tests/test_fast_path.py`` checks it), so
+#: running several iterations' reservoirs together changes no result.
+LOOKAHEAD_ROWS: int = 32
 
 
 def _positive(name: str, value, integer: bool = False, minimum: float = 0.0, strict: bool = True) -> None:
@@ -239,6 +245,7 @@ class Learner:
     history: History
     e: int = 0
     scale: float = 0.0
+    lookahead_rows: int = LOOKAHEAD_ROWS
     _log_priors: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
 
     @classmethod
@@ -254,6 +261,20 @@ class Learner:
     def __post_init__(self) -> None:
         n = self.search.primitives
         self._log_priors = np.stack([log_ring_prior(k, n, self.fe.beta, self.fe.cyclic) for k in range(n)])
+        self._reset_caches()
+
+    def _reset_caches(self) -> None:
+        """Forget the look-ahead draws and the per-row likelihood terms."""
+        # Look-ahead: draws (k, delta, sigma, generator state before the draw) of
+        # the coming iterations, in order, and the commands of a prefix of them.
+        self._queue: list[tuple[int, np.ndarray, float, dict]] = []
+        self._ready: list[np.ndarray] = []
+        # Likelihood terms (free_energy.row_terms) of each filter row, valid
+        # while the row is unchanged by the Kohonen map.
+        n, d = self.search.primitives, self.kohonen.d
+        self._terms_a = np.empty((n, d))
+        self._terms_b = np.empty(n)
+        self._terms_ok = np.zeros(n, dtype=bool)
 
     # ------------------------------------------------------------------ core
     @property
@@ -272,38 +293,80 @@ class Learner:
         inacc = -loglik[rows, target]
         return iw, comp, inacc
 
+    def _fill(self) -> None:
+        """Draw ahead and run the reservoirs of the next iterations as one batch.
+
+        The draws are those of the plain loop, in the same order: for each
+        iteration, ``k`` then ``delta ~ N(0, sigma(e/E)^2)``.  The batch stops
+        before an iteration whose ``k`` repeats one already in it, because
+        that ``x_k`` will have moved by then; that iteration stays queued and
+        opens the next batch.  So every command sequence equals the one the
+        plain loop computes when it reaches the iteration.
+        """
+        s = self.search
+        rng, n_r, q = self.rng, self.reservoir.n_units, self._queue
+        rows = 2 * s.pairs
+        cap = max(1, self.lookahead_rows // rows)
+        taken = {entry[0] for entry in q}
+        e = self.e + len(q)
+        repeat = False
+        while len(q) < cap and e < s.iterations:
+            state = rng.bit_generator.state
+            k = int(rng.integers(s.primitives))
+            sigma = s.sigma(e / s.iterations)
+            q.append((k, rng.normal(0.0, sigma, size=(s.pairs, n_r)), sigma, state))
+            e += 1
+            if k in taken:
+                repeat = True
+                break
+            taken.add(k)
+        m = len(q) - 1 if repeat else len(q)
+        x = self.x
+        U = np.concatenate([np.concatenate([x[k] + d, x[k] - d]) for k, d, _, _ in q[:m]])
+        A = self.reservoir.run(U, s.steps)
+        self._ready = [A[j * rows:(j + 1) * rows] for j in range(m)]
+
+    def _row_loglik(self, o: np.ndarray, i: int) -> float:
+        """``log p(o | s_i)``, as ``free_energy.log_likelihood_row`` computes it."""
+        if not self._terms_ok[i]:
+            a, b = row_terms(self.kohonen.filters[i], self.fe.eps)
+            self._terms_a[i] = a
+            self._terms_b[i] = b
+            self._terms_ok[i] = True
+        return float(o @ self._terms_a[i] + self._terms_b[i])
+
     def step(self) -> None:
         """One iteration of algorithm 1."""
         s, e = self.search, self.e
+        if e >= s.iterations:
+            raise ParameterError(f"the run is complete: all {s.iterations} iterations are done.")
         frac = e / s.iterations
-        sigma = s.sigma(frac)
         n = s.primitives
         width = self.kohonen_config.width(frac, n)
         width_sq = width * width
         lr_k = self.kohonen_config.rate(frac)
-        k = int(self.rng.integers(n))
-        delta = self.rng.normal(0.0, sigma, size=(s.pairs, self.reservoir.n_units))
+        if not self._ready:
+            self._fill()
+        k, delta, sigma, _ = self._queue.pop(0)
         xk = self.x[k]
-        U = np.concatenate([xk + delta, xk - delta])  # (2P, n_r): + then -
-        O = self.observe(self.reservoir.run(U, s.steps))
-        B = U.shape[0]
+        O = self.observe(self._ready.pop(0))  # commands of x_k + delta, then x_k - delta
+        B = O.shape[0]
         f = np.empty(B)
         comp = np.empty(B)
         inacc = np.empty(B)
         iws = np.empty(B, dtype=np.int64)
-        ring, eps, winner_form = self.kohonen, self.fe.eps, self.fe.inaccuracy == "winner"
+        ring, winner_form = self.kohonen, self.fe.inaccuracy == "winner"
         log_prior = self._log_priors[k]
         for b in range(B):
             o = O[b]
             iw = ring.winner(o)
-            target = iw if winner_form else k
-            ll = log_likelihood_row(o, ring.filters[target], eps)
+            ll = self._row_loglik(o, iw if winner_form else k)
             comp[b] = -log_prior[iw]
             inacc[b] = -ll
             f[b] = comp[b] + inacc[b]
             iws[b] = iw
             if lr_k > 0.0:
-                ring.update(o, iw, width_sq, lr_k)
+                self._terms_ok[ring.update(o, iw, width_sq, lr_k)] = False
         P = s.pairs
         diff = f[:P] - f[P:]
         mean_abs = float(np.mean(np.abs(diff)))
@@ -357,7 +420,8 @@ class Learner:
         h = self.history
         return {"x": self.x.copy(), "filters": self.kohonen.filters.copy(),
                 "half_sq": self.kohonen.half_sq.copy(), "e": np.array(self.e),
-                "rng_state": np.array(json.dumps(self.rng.bit_generator.state)),
+                "rng_state": np.array(json.dumps(self._queue[0][3] if self._queue
+                                                 else self.rng.bit_generator.state)),
                 "scale": np.array(self.scale), "hist_k": h.k.copy(), "hist_winners": h.winners.copy(),
                 "hist_complexity": h.complexity.copy(), "hist_inaccuracy": h.inaccuracy.copy(),
                 "hist_sigma": h.sigma.copy(), "hist_sigma_k": h.sigma_k.copy()}
@@ -390,3 +454,4 @@ class Learner:
         h.sigma[...] = arrays["hist_sigma"]
         h.sigma_k[...] = arrays["hist_sigma_k"]
         self.rng.bit_generator.state = json.loads(str(arrays["rng_state"]))
+        self._reset_caches()

@@ -538,12 +538,13 @@ class Arm:
 
     def _pen_positions_unchecked(self, qs: np.ndarray) -> np.ndarray:
         pin, model, data, fid = self._pin, self.model, self.data, self._frame_id
-        out = np.empty((qs.shape[0], 3))
-        fk, upd, full = pin.forwardKinematics, pin.updateFramePlacement, self._full
-        for t in range(qs.shape[0]):
-            fk(model, data, full(qs[t]))
-            out[t] = upd(model, data, fid).translation
-        return out
+        fk, upd, full, direct = pin.forwardKinematics, pin.updateFramePlacement, self._full, self._direct
+        pts: list[np.ndarray] = []
+        append = pts.append
+        for q in qs:
+            fk(model, data, q if direct else full(q))
+            append(upd(model, data, fid).translation)  # a new array per call, not a view
+        return np.array(pts) if pts else np.empty((0, 3))
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Jacobian of the pen's linear velocity in world axes (m/rad), shape (3, n_joints)."""

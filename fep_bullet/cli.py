@@ -49,8 +49,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     func: Callable[[argparse.Namespace], int] = args.func
+    from .experiments.threads import one_blas_thread
+
     try:
-        return int(func(args) or 0)
+        with one_blas_thread():
+            return int(func(args) or 0)
     except USER_ERRORS as exc:
         print(f"fep-bullet: error: {exc}", file=sys.stderr)
         return 2

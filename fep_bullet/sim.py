@@ -15,11 +15,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import chain
+from operator import itemgetter
 from pathlib import Path
 
 import numpy as np
 
 from controllers.errors import ParameterError
+
+_first = itemgetter(0)
 
 __all__ = ["SimConfig", "Simulation", "Snapshot"]
 
@@ -253,7 +257,8 @@ class Simulation:
                 st = gets(body, idx, physicsClientId=cid)
                 states[t] = st
                 q = [s[0] for s in st]
-        out = np.array([[s[0] for s in st] for st in states])
+        # Positions are item 0 of each joint's state tuple; one pass over all of them.
+        out = np.fromiter(map(_first, chain.from_iterable(states)), float, count=T * self._n).reshape(T, self._n)
         self._command = cmds[-1]
         self._q = out[-1].tolist()
         return out

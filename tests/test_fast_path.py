@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import pybullet as p
 
 from fep_bullet import DrawingEnv, rasterize
@@ -52,3 +53,113 @@ def test_fast_rollout_equals_simple_rollout_bit_for_bit():
         assert fast.joint_angles[:, 1].max() <= env.arm.upper[1] + 1e-5  # stopped at the limit
     finally:
         env.close()
+
+
+# ------------------------------------------------------------------ learner
+def plain_learning(reservoir, observe, d, search, kohonen_cfg, fe, rng):
+    """Reference learner: algorithm 1 one iteration at a time, the likelihood row scored afresh."""
+    from controllers import schedules
+    from controllers.free_energy import log_likelihood_row, log_ring_prior
+    from controllers.kohonen import KohonenRing
+
+    n, P = search.primitives, search.pairs
+    x = rng.normal(0.0, search.x_init_std, size=(n, reservoir.n_units))
+    ring = KohonenRing.random(n, d, rng, low=kohonen_cfg.init_low, high=kohonen_cfg.init_high)
+    priors = [log_ring_prior(k, n, fe.beta, fe.cyclic) for k in range(n)]
+    scale, hist = 0.0, []
+    for e in range(search.iterations):
+        frac = e / search.iterations
+        sigma = search.sigma(frac)
+        width = kohonen_cfg.width(frac, n)
+        lr_k = kohonen_cfg.rate(frac)
+        k = int(rng.integers(n))
+        delta = rng.normal(0.0, sigma, size=(P, reservoir.n_units))
+        O = observe(reservoir.run(np.concatenate([x[k] + delta, x[k] - delta]), search.steps))
+        comp, inacc, iws = [], [], []
+        for o in O:
+            iw = ring.winner(o)
+            target = iw if fe.inaccuracy == "winner" else k
+            comp.append(-priors[k][iw])
+            inacc.append(-log_likelihood_row(o, ring.filters[target], fe.eps))
+            iws.append(iw)
+            if lr_k > 0.0:
+                ring.update(o, iw, width * width, lr_k)
+        f = np.array(comp) + np.array(inacc)
+        mean_abs = float(np.mean(np.abs(f[:P] - f[P:])))
+        scale = mean_abs if scale <= 0.0 else scale + search.scale_rate * (mean_abs - scale)
+        x[k] = schedules.antithetic_step(x[k], delta, f[:P], f[P:], sigma, scale, lr=search.step_size)
+        hist.append((k, iws, np.mean(comp), np.mean(inacc)))
+    return x, ring.filters.copy(), hist
+
+
+@pytest.mark.parametrize("pairs, inaccuracy", [(1, "goal"), (2, "winner")])
+def test_learner_with_lookahead_equals_the_plain_loop_bit_for_bit(pairs, inaccuracy):
+    """Look-ahead reservoir batches and cached likelihood rows change no bit of a run."""
+    from controllers.random_search import FreeEnergyConfig, KohonenConfig, Learner, SearchConfig
+    from controllers.reservoir import Reservoir, ReservoirConfig
+    from fep_bullet.experiments.world import PrimitiveWorld
+
+    env = DrawingEnv.from_urdf()
+    try:
+        world = PrimitiveWorld(env)
+        reservoir = Reservoir(ReservoirConfig(seed=4), env.n_joints)
+        # Few primitives, so that repeated k within a look-ahead batch happen often.
+        search = SearchConfig(primitives=6, iterations=120, pairs=pairs)
+        kc, fe = KohonenConfig(), FreeEnergyConfig(inaccuracy=inaccuracy)
+        x_ref, W_ref, hist = plain_learning(reservoir, world.observe, world.d, search, kc, fe,
+                                            np.random.default_rng(11))
+        learner = Learner.create(reservoir, world.observe, world.d, search, kc, fe, np.random.default_rng(11))
+        batches = []
+        fill = learner._fill
+        learner._fill = lambda: (fill(), batches.append(len(learner._ready)))
+        learner.run()
+    finally:
+        env.close()
+    assert max(batches) > 1 and min(batches) >= 1  # batches of several iterations did happen
+    np.testing.assert_array_equal(learner.x, x_ref)
+    np.testing.assert_array_equal(learner.kohonen.filters, W_ref)
+    np.testing.assert_array_equal(learner.history.k, [h[0] for h in hist])
+    np.testing.assert_array_equal(learner.history.winners, [h[1] for h in hist])
+    np.testing.assert_array_equal(learner.history.complexity, [h[2] for h in hist])
+    np.testing.assert_array_equal(learner.history.inaccuracy, [h[3] for h in hist])
+
+
+def test_reservoir_rows_do_not_depend_on_the_batch_size():
+    """What the look-ahead relies on: a row's commands are the same in any even batch up to its cap."""
+    from controllers.random_search import LOOKAHEAD_ROWS
+    from controllers.reservoir import Reservoir, ReservoirConfig
+
+    reservoir = Reservoir(ReservoirConfig(seed=2), 2)
+    X = np.random.default_rng(3).normal(size=(LOOKAHEAD_ROWS, reservoir.n_units))
+    pairs = [reservoir.run(X[i:i + 2], 100) for i in range(0, LOOKAHEAD_ROWS, 2)]
+    for B in range(2, LOOKAHEAD_ROWS + 1, 2):
+        A = reservoir.run(X[:B], 100)
+        for i in range(0, B, 2):
+            np.testing.assert_array_equal(A[i:i + 2], pairs[i // 2])
+
+
+def test_checkpoint_taken_inside_a_lookahead_batch_resumes_bit_for_bit():
+    from controllers.random_search import FreeEnergyConfig, KohonenConfig, Learner, SearchConfig
+    from controllers.reservoir import Reservoir, ReservoirConfig
+    from fep_bullet.experiments.world import PrimitiveWorld
+
+    env = DrawingEnv.from_urdf()
+    try:
+        world = PrimitiveWorld(env)
+        reservoir = Reservoir(ReservoirConfig(seed=4), env.n_joints)
+        search = SearchConfig(primitives=8, iterations=60)
+        args = (reservoir, world.observe, world.d, search, KohonenConfig(), FreeEnergyConfig())
+        whole = Learner.create(*args, np.random.default_rng(5))
+        whole.run()
+        first = Learner.create(*args, np.random.default_rng(5))
+        first.run(until=23)
+        assert first._queue  # draws for later iterations were made ahead of e = 23
+        saved = first.state_arrays()
+        second = Learner.create(*args, np.random.default_rng(99))
+        second.load_state(saved)
+        second.run()
+    finally:
+        env.close()
+    np.testing.assert_array_equal(second.x, whole.x)
+    np.testing.assert_array_equal(second.kohonen.filters, whole.kohonen.filters)
+    np.testing.assert_array_equal(second.history.winners, whole.history.winners)

@@ -6,8 +6,14 @@ in the same run: (b) rollout throughput / (a) bare physics throughput.
 
 (a) floor      rollouts/s of bare pybullet stepping (reset + T x [set command, step])
 (b) rollout    rollouts/s of reservoir -> sim -> FK -> canvas (batches of 2, as in learning)
-(c) learning   iterations/s of the real learning step (2 rollouts + Kohonen + free energy + update)
+(c) learning   rollouts/s of the real learner over one whole short protocol (n = 50,
+               E = ``--iterations``; the schedules are fractions of E, so every phase
+               of the full protocol is in it)
 (d) chaining   seconds per greedy chaining step over n candidates, rewinds included
+
+(a), (b) and (c) are measured in interleaved rounds, each round a short burst
+of each, so that a slow spell of a shared machine hits all three alike; the
+ratios are totals over the rounds.
 """
 
 from __future__ import annotations
@@ -20,12 +26,14 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..config import RunConfig
+from ..errors import ConfigError
 
 
 def _median_rate(fn: Callable[[], None], per_call: int, repeats: int = 7, min_time: float = 0.3) -> float:
@@ -46,7 +54,19 @@ def _median_rate(fn: Callable[[], None], per_call: int, repeats: int = 7, min_ti
     return float(np.median(rates))
 
 
-def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool = True) -> dict[str, Any]:
+def _burst(fn: Callable[[], int], seconds: float) -> tuple[int, float]:
+    """Call ``fn`` (which returns the units it did) until ``seconds`` have passed."""
+    units = 0
+    t0 = time.perf_counter()
+    while True:
+        units += fn()
+        dt = time.perf_counter() - t0
+        if dt >= seconds:
+            return units, dt
+
+
+def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool = True,
+              iterations: int = 1400) -> dict[str, Any]:
     from controllers.random_search import Learner
 
     from .learn import seeds_for
@@ -61,18 +81,57 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
     A2 = reservoir.run(x2, T)
     V = A2[0] * env.speed
 
-    def floor() -> None:
+    def floor() -> int:
         env.sim.reset()
         env.sim.step_only(V)
+        return 1
 
-    def rollout() -> None:
+    def rollout() -> int:
         world.observe(reservoir.run(x2, T))
+        return 2
+
+    search = replace(cfg.search, iterations=iterations)
+
+    def new_learner() -> Learner:
+        return Learner.create(reservoir, world.observe, world.d, search, cfg.kohonen, cfg.free_energy,
+                              seeds_for(0)[0])
+
+    rounds = max(1, repeats)
+    chunk = -(-iterations // rounds)  # the rounds together run the protocol once
+    learner = new_learner()
+    warm = new_learner()
+    warm.run(until=20)
+    floor(), rollout()  # warm-up
+
+    def learning() -> int:
+        stop = min(learner.e + chunk, iterations)
+        done = stop - learner.e
+        learner.run(until=stop)
+        return 2 * search.pairs * done
+
+    totals = {"floor": [0, 0.0], "rollout": [0, 0.0], "learning": [0, 0.0]}
+    round_ratios: dict[str, list[float]] = {"rollout": [], "learning": []}
+    for _ in range(rounds):
+        rates = {}
+        for name, fn, secs in (("floor", floor, 0.25), ("rollout", rollout, 0.25), ("learning", learning, 0.0)):
+            if name == "learning" and learner.done:
+                continue
+            units, dt = _burst(fn, secs)
+            totals[name][0] += units
+            totals[name][1] += dt
+            rates[name] = units / dt
+        round_ratios["rollout"].append(rates["rollout"] / rates["floor"])
+        if "learning" in rates:
+            round_ratios["learning"].append(rates["learning"] / rates["floor"])
+    rate = {k: u / t for k, (u, t) in totals.items()}
 
     out: dict[str, Any] = {"urdf": str(env.arm.urdf_path), "steps_per_rollout": T,
-                           "control_period_s": cfg.sim.control_period, "substeps": cfg.sim.substeps}
-    out["floor_rollouts_per_s"] = _median_rate(floor, 1, repeats)
-    out["rollout_rollouts_per_s"] = _median_rate(rollout, 2, repeats)
-    out["ratio"] = out["rollout_rollouts_per_s"] / out["floor_rollouts_per_s"]
+                           "control_period_s": cfg.sim.control_period, "substeps": cfg.sim.substeps,
+                           "rounds": rounds}
+    out["floor_rollouts_per_s"] = rate["floor"]
+    out["rollout_rollouts_per_s"] = rate["rollout"]
+    out["ratio"] = rate["rollout"] / rate["floor"]
+    out["ratio_by_round"] = round_ratios["rollout"]
 
     # Stage shares of (b), each stage timed alone on the same inputs.
     qs = env.sim.run(V)
@@ -104,23 +163,12 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
     out["rollout_stage_us"] = {k: v * 1e6 for k, v in per_rollout.items()}
     out["rollout_stage_share"] = {k: v / total for k, v in per_rollout.items()}
 
-    # (c) the learning step at three phases of the schedules (early, mid, late).
-    search = cfg.search
-    learner = Learner.create(reservoir, world.observe, world.d, search, cfg.kohonen, cfg.free_energy,
-                             seeds_for(0)[0])
-    rates = []
-    for frac in (0.05, 0.5, 0.9):
-        learner.e = int(frac * search.iterations)
-
-        def step() -> None:
-            e = learner.e
-            learner.step()
-            learner.e = e  # stay at this phase
-
-        rates.append(_median_rate(step, 1, max(3, repeats // 2)))
-    out["learning_iterations_per_s"] = float(np.mean(rates))
-    out["learning_rollouts_per_s"] = 2 * search.pairs * out["learning_iterations_per_s"]
-    out["learning_ratio"] = out["learning_rollouts_per_s"] / out["floor_rollouts_per_s"]
+    out["learning_protocol_iterations"] = iterations
+    out["learning_primitives"] = search.primitives
+    out["learning_rollouts_per_s"] = rate["learning"]
+    out["learning_iterations_per_s"] = rate["learning"] / (2 * search.pairs)
+    out["learning_ratio"] = rate["learning"] / rate["floor"]
+    out["learning_ratio_by_round"] = round_ratios["learning"]
 
     if chaining:
         out.update(_bench_chaining(cfg, reservoir, repeats))
@@ -192,13 +240,20 @@ def _bench_rss(iterations: int = 4000) -> dict[str, Any]:
             "learn_rss_mb_at_100pct": marks[1] / 1024, "rss_iterations": iterations}
 
 
+def _span(values: list[float]) -> str:
+    return f"{min(values):.3f}-{max(values):.3f}" if values else "n/a"
+
+
 def format_table(r: dict[str, Any]) -> str:
     lines = [f"arm: {r['urdf']}  ({r['steps_per_rollout']} steps of {r['control_period_s']} s per rollout)",
              f"(a) floor     {r['floor_rollouts_per_s']:9.0f} rollouts/s  "
              f"({1e3 / r['floor_rollouts_per_s']:.3f} ms per rollout)",
              f"(b) rollout   {r['rollout_rollouts_per_s']:9.0f} rollouts/s  ratio (b)/(a) = {r['ratio']:.3f}",
-             f"(c) learning  {r['learning_iterations_per_s']:9.0f} iterations/s = "
-             f"{r['learning_rollouts_per_s']:.0f} rollouts/s  ratio to floor = {r['learning_ratio']:.3f}"]
+             f"(c) learning  {r['learning_rollouts_per_s']:9.0f} rollouts/s  ratio to floor = "
+             f"{r['learning_ratio']:.3f}  (one whole protocol, n = {r['learning_primitives']}, "
+             f"E = {r['learning_protocol_iterations']})",
+             f"    ratios by round: (b)/(a) {_span(r['ratio_by_round'])}, (c)/(a) "
+             f"{_span(r['learning_ratio_by_round'])}  over {r['rounds']} interleaved rounds"]
     if "chaining_seconds_per_step" in r:
         lines.append(f"(d) chaining  {r['chaining_seconds_per_step']:9.4f} s per greedy step over "
                      f"{r['chaining_candidates']} candidates  = {r['chaining_floor_multiple']:.2f} x "
@@ -215,7 +270,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     cfg = RunConfig()
     if args.urdf:
         cfg = cfg.replace(arm={"urdf": str(Path(args.urdf).resolve())})
-    r = run_bench(cfg, repeats=args.repeats, rss=not args.no_rss)
+    if args.repeats < 1:
+        raise ConfigError(f"--repeats must be >= 1, got {args.repeats}.")
+    if args.iterations < args.repeats:
+        raise ConfigError(f"--iterations must be at least --repeats ({args.repeats}), got {args.iterations}.")
+    r = run_bench(cfg, repeats=args.repeats, rss=not args.no_rss, iterations=args.iterations)
     if args.json:
         print(json.dumps(r, indent=2))
     else:
@@ -227,6 +286,8 @@ def register(sub) -> None:
     p = sub.add_parser("bench", help="speed against the physics floor (ratios measured in one run)")
     p.add_argument("--urdf", default=None)
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--repeats", type=int, default=7)
+    p.add_argument("--repeats", type=int, default=7, help="interleaved rounds and stage repeats (default 7)")
+    p.add_argument("--iterations", type=int, default=1400,
+                   help="E of the protocol that (c) runs once, over the rounds (default 1400)")
     p.add_argument("--no-rss", action="store_true", help="skip the peak-memory learn run")
     p.set_defaults(func=_cmd_bench)

@@ -36,6 +36,7 @@ def _chain_task(task: dict[str, Any]) -> dict[str, Any]:
 
     from ..classifier import LetterClassifier
     from .chain import chain_env, chain_letter, load_repertoire, repertoire_config
+    from .threads import one_blas_thread
 
     rep = load_repertoire(task["repertoire"])
     if task["kind"] == "random":
@@ -45,9 +46,10 @@ def _chain_task(task: dict[str, Any]) -> dict[str, Any]:
     env = chain_env(repertoire_config(rep), clf.canvas)
     try:
         out = {}
-        for letter in task["letters"]:
-            s = chain_letter(rep, letter, clf, env, steps=task["steps"])
-            out[letter] = {"complexity": s["complexity"], "hit": s["hit"], "ks": s["ks"]}
+        with one_blas_thread():
+            for letter in task["letters"]:
+                s = chain_letter(rep, letter, clf, env, steps=task["steps"])
+                out[letter] = {"complexity": s["complexity"], "hit": s["hit"], "ks": s["ks"]}
     finally:
         env.close()
     return {"size": task["size"], "index": task["index"], "kind": task["kind"], "letters": out}

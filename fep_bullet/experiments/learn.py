@@ -26,6 +26,7 @@ from .. import io as fio
 from ..config import RunConfig, from_dict, read_toml, to_toml
 from ..errors import ConfigError
 from .metrics import repertoire_metrics
+from .threads import one_blas_thread
 from .world import PrimitiveWorld, make_env, make_reservoir
 
 OUTPUTS = ("config.toml", "repertoire.npz", "history.csv", "metrics.json", "training_curves.png",
@@ -139,6 +140,12 @@ def run_learning(cfg: RunConfig, out: Path, quiet: bool = True, resume: bool = F
     With ``resume`` the run continues from the checkpoint in ``out``; the
     result is bit-for-bit that of an uninterrupted run.
     """
+    with one_blas_thread():
+        return _run_learning(cfg, out, quiet, resume, checkpoint_every, checkpoint_seconds, stop)
+
+
+def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoint_every: int | None,
+                  checkpoint_seconds: float, stop: StopFlag | None) -> dict[str, Any]:
     env = make_env(cfg)
     ckpt = out / CHECKPOINT
     try:
