@@ -22,6 +22,7 @@ from functools import lru_cache
 import numpy as np
 
 from controllers.errors import ParameterError
+from controllers.kernels import kohonen_move
 
 __all__ = ["UPDATE_SKIP_BELOW", "ring_distance", "KohonenRing"]
 
@@ -303,6 +304,8 @@ class KohonenRing:
         :data:`UPDATE_SKIP_BELOW` are skipped; with a narrow neighbourhood this
         restricts the work to a few rows around the winner.  The changed rows
         always form one arc of the ring, updated through at most two slices.
+        The rows are moved by ``controllers.kernels.kohonen_move`` (compiled
+        with numba when installed, bit-identical to numpy otherwise).
         """
         if not (0.0 <= lr <= 1.0):
             raise ParameterError(f"kohonen.lr must be in [0, 1], got {lr!r}.")
@@ -332,12 +335,11 @@ class KohonenRing:
             else:
                 segments = [(start, stop)]
         buf = self._buf
+        if not o.flags.c_contiguous:
+            o = np.ascontiguousarray(o)
         for a, b in segments:
+            kohonen_move(W, o, coef, a, b, buf)
             rows = W[a:b]
-            tmp = buf[: b - a]
-            np.subtract(o, rows, out=tmp)
-            tmp *= coef[a:b, None]
-            rows += tmp
             # Row-wise dot products as a batched matmul (faster than einsum here).
             sq = np.matmul(rows[:, None, :], rows[:, :, None])
             np.multiply(sq[:, 0, 0], 0.5, out=self._half_sq[a:b])

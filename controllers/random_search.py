@@ -17,6 +17,15 @@ same phases as the full protocol.
 This module is numpy only.  The world is reached through ``observe``, which
 takes commands of shape (B, T, n_joints) in (-1, 1) and returns images of
 shape (B, d) with values in {0, 1}.
+
+Two things make the loop faster without changing a bit of its results
+(``tests/test_fast_path.py`` runs it against a plain loop):
+
+- look-ahead: the draws of the coming iterations are made early, in the plain
+  loop's order, and their reservoirs run as one batch (up to
+  :data:`LOOKAHEAD_ROWS` rows) until an iteration repeats a ``k`` of the batch;
+- each filter row's likelihood terms are kept until the Kohonen map changes
+  that row, so a frozen or narrow-neighbourhood map is not re-logged.
 """
 
 from __future__ import annotations
@@ -27,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controllers import schedules
+from controllers import kernels, schedules
 from controllers.errors import ParameterError
 from controllers.free_energy import BernoulliModel, log_ring_prior, row_terms
 from controllers.kohonen import KohonenRing
@@ -262,6 +271,7 @@ class Learner:
         n = self.search.primitives
         self._log_priors = np.stack([log_ring_prior(k, n, self.fe.beta, self.fe.cyclic) for k in range(n)])
         self._reset_caches()
+        kernels.backend()  # load the compiled kernels now, not inside the first timed iteration
 
     def _reset_caches(self) -> None:
         """Forget the look-ahead draws and the per-row likelihood terms."""

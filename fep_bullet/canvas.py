@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controllers.errors import ParameterError
+from controllers.kernels import path_rasteriser
 
 __all__ = ["CanvasConfig", "Canvas", "rasterize"]
 
@@ -104,10 +105,16 @@ class Canvas:
             by straight segments.  Parts outside the image are clipped.
         """
         size = self.config.size
+        dr, dc = self._brush
+        kernel = path_rasteriser()
+        if kernel is not None and path.shape[0] > 0:
+            if path.dtype != np.float64 or not path.flags.c_contiguous:
+                path = np.ascontiguousarray(path, dtype=np.float64)
+            if kernel(self._flat, path, size, float(self.config.extent), dr, dc):
+                return
         xs, ys = _pixels(path, size, self.config.extent)
         col = np.floor(xs).astype(np.intp)
         row = np.floor(ys).astype(np.intp)
-        dr, dc = self._brush
         if dr.shape[0] > 1:
             row = (row[:, None] + dr).ravel()
             col = (col[:, None] + dc).ravel()

@@ -125,7 +125,7 @@ def test_a_live_writer_is_not_disturbed_and_a_dead_ones_lock_is_taken_over(tmp_p
     out = tmp_path / "run"
     first = learn("--out", str(out), *ARGS)
     deadline = time.time() + 60
-    while not (out / ".lock").exists() and time.time() < deadline:
+    while not ((out / ".lock").exists() and (out / "config.toml").exists()) and time.time() < deadline:
         time.sleep(0.05)
     second = learn("--resume", str(out), "--quiet")
     _, err = second.communicate(timeout=120)

@@ -163,3 +163,64 @@ def test_checkpoint_taken_inside_a_lookahead_batch_resumes_bit_for_bit():
     np.testing.assert_array_equal(second.x, whole.x)
     np.testing.assert_array_equal(second.kohonen.filters, whole.kohonen.filters)
     np.testing.assert_array_equal(second.history.winners, whole.history.winners)
+
+
+# ------------------------------------------------------------------ compiled kernels
+def _with_numpy_kernels(fn):
+    """Run ``fn`` with the numpy twins of the compiled kernels."""
+    from controllers import kernels
+
+    kernels._build()
+    saved = kernels._compiled
+    kernels._compiled = False
+    try:
+        return fn()
+    finally:
+        kernels._compiled = saved
+
+
+def test_compiled_kernels_are_in_use_when_numba_is_installed():
+    import importlib.util
+    import os
+
+    from controllers import kernels
+
+    disabled = os.environ.get("FEP_BULLET_NO_NUMBA", "") not in ("", "0")
+    installed = importlib.util.find_spec("numba") is not None
+    assert kernels.backend() == ("numba" if installed and not disabled else "numpy")
+
+
+def test_kohonen_kernel_equals_its_numpy_twin_bit_for_bit():
+    from controllers.kohonen import KohonenRing
+
+    rng = np.random.default_rng(8)
+    for trial in range(20):
+        W0 = rng.uniform(0.0, 1.0, size=(12, 300))
+        o = (rng.random(300) < 0.1).astype(float) if trial % 2 else rng.random(300)
+        i_w, width_sq, lr = int(rng.integers(12)), float(rng.uniform(0, 30)), float(rng.uniform(0, 1))
+        fast, slow = KohonenRing(W0), KohonenRing(W0)
+        rows_fast = fast.update(o, i_w, width_sq, lr)
+        rows_slow = _with_numpy_kernels(lambda: slow.update(o, i_w, width_sq, lr))
+        np.testing.assert_array_equal(rows_fast, rows_slow)
+        np.testing.assert_array_equal(fast.filters, slow.filters)
+        np.testing.assert_array_equal(fast.half_sq, slow.half_sq)
+        assert not np.array_equal(fast.filters, W0)  # the update did something
+
+
+def test_rasteriser_kernel_equals_its_numpy_twin_bit_for_bit():
+    from fep_bullet.canvas import Canvas, CanvasConfig
+
+    rng = np.random.default_rng(9)
+    for width in (1, 2, 3):
+        config = CanvasConfig(stroke_width=width)
+        for trial in range(150):
+            T = int(rng.integers(1, 120))
+            path = np.cumsum(rng.normal(0.0, [0.01, 0.1, 0.5][trial % 3], size=(T, 2)), axis=0)
+            if trial % 10 == 0:
+                path *= [5.0, 1e2][trial % 2]  # partly off the canvas
+            if trial % 25 == 0:
+                path = np.array([[0.0, 0.0], [0.3, 0.1], [300.0, -200.0]])  # long enough for the numpy fallback
+            fast, slow = Canvas(config), Canvas(config)
+            fast.draw(path)
+            _with_numpy_kernels(lambda: slow.draw(path))
+            np.testing.assert_array_equal(fast.image, slow.image)

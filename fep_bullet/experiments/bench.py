@@ -125,9 +125,11 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
             round_ratios["learning"].append(rates["learning"] / rates["floor"])
     rate = {k: u / t for k, (u, t) in totals.items()}
 
+    from controllers import kernels
+
     out: dict[str, Any] = {"urdf": str(env.arm.urdf_path), "steps_per_rollout": T,
                            "control_period_s": cfg.sim.control_period, "substeps": cfg.sim.substeps,
-                           "rounds": rounds}
+                           "rounds": rounds, "kernels": kernels.backend()}
     out["floor_rollouts_per_s"] = rate["floor"]
     out["rollout_rollouts_per_s"] = rate["rollout"]
     out["ratio"] = rate["rollout"] / rate["floor"]
@@ -245,7 +247,8 @@ def _span(values: list[float]) -> str:
 
 
 def format_table(r: dict[str, Any]) -> str:
-    lines = [f"arm: {r['urdf']}  ({r['steps_per_rollout']} steps of {r['control_period_s']} s per rollout)",
+    lines = [f"arm: {r['urdf']}  ({r['steps_per_rollout']} steps of {r['control_period_s']} s per rollout; "
+             f"{r['kernels']} kernels)",
              f"(a) floor     {r['floor_rollouts_per_s']:9.0f} rollouts/s  "
              f"({1e3 / r['floor_rollouts_per_s']:.3f} ms per rollout)",
              f"(b) rollout   {r['rollout_rollouts_per_s']:9.0f} rollouts/s  ratio (b)/(a) = {r['ratio']:.3f}",

@@ -146,15 +146,18 @@ def run_learning(cfg: RunConfig, out: Path, quiet: bool = True, resume: bool = F
 
 def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoint_every: int | None,
                   checkpoint_seconds: float, stop: StopFlag | None) -> dict[str, Any]:
-    env = make_env(cfg)
     ckpt = out / CHECKPOINT
+    fresh = not (resume and ckpt.is_file())
+    if fresh:  # first, so that a folder being written always shows which run it holds
+        fio.write_text(out / "config.toml", to_toml(cfg))
+    env = make_env(cfg)
     try:
         world = PrimitiveWorld(env)
         reservoir = make_reservoir(cfg, env.n_joints)
         rng, eval_rng = seeds_for(cfg.seed)
         learner = Learner.create(reservoir, world.observe, world.d, cfg.search, cfg.kohonen,
                                  cfg.free_energy, rng)
-        if resume and ckpt.is_file():
+        if not fresh:
             arrays = load_checkpoint(ckpt)
             try:
                 learner.load_state(arrays)
@@ -163,7 +166,6 @@ def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoi
             except (KeyError, ValueError) as exc:
                 raise ConfigError(f"checkpoint {ckpt} does not fit this run's config ({exc}).") from None
         else:
-            fio.write_text(out / "config.toml", to_toml(cfg))
             initial, _ = evaluate(learner, world, learner.x)
             wall = 0.0
         x_random = eval_rng.normal(0.0, 1.0, size=learner.x.shape)

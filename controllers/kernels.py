@@ -1,0 +1,71 @@
+"""Compiled inner loops, used when numba is installed (``pip install 'fep-bullet[fast]'``).
+
+Each kernel has a numpy twin that performs the same IEEE operations in the same
+order on every element, so both give bit-identical results
+(``tests/test_fast_path.py`` checks it); numba only removes the temporary
+arrays and the passes over memory.  Without numba, or with the environment
+variable ``FEP_BULLET_NO_NUMBA=1``, the numpy twin runs.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+__all__ = ["backend", "kohonen_move", "path_rasteriser"]
+
+_compiled = None  # the numba Kohonen kernel once built; False when numba is not used
+_draw = None  # the numba rasteriser, set with _compiled
+
+
+def _move_numpy(W: np.ndarray, o: np.ndarray, coef: np.ndarray, a: int, b: int, buf: np.ndarray) -> None:
+    rows = W[a:b]
+    tmp = buf[: b - a]
+    np.subtract(o, rows, out=tmp)
+    tmp *= coef[a:b, None]
+    rows += tmp
+
+
+def _build():
+    global _compiled, _draw
+    if _compiled is not None:
+        return _compiled
+    _compiled = False
+    if os.environ.get("FEP_BULLET_NO_NUMBA", "") not in ("", "0"):
+        return _compiled
+    try:
+        from controllers._numba_kernels import draw_path, kohonen_move
+    except ImportError:
+        return _compiled
+    _compiled, _draw = kohonen_move, draw_path
+    return _compiled
+
+
+def backend() -> str:
+    """``"numba"`` when the compiled kernels are in use, else ``"numpy"``."""
+    return "numba" if _build() else "numpy"
+
+
+def kohonen_move(W: np.ndarray, o: np.ndarray, coef: np.ndarray, a: int, b: int, buf: np.ndarray) -> None:
+    """``W[i] += coef[i] * (o - W[i])`` for rows ``a <= i < b``, in place.
+
+    ``W`` (n, d) and ``o`` (d,) float64 C-contiguous, ``coef`` (n,); ``buf``
+    is scratch of at least ``(b - a, d)`` for the numpy twin.
+    """
+    kernel = _compiled if _compiled is not None else _build()
+    if kernel:
+        kernel(W, o, coef, a, b)
+    else:
+        _move_numpy(W, o, coef, a, b, buf)
+
+
+def path_rasteriser():
+    """The compiled rasteriser ``(flat, path, size, extent, dr, dc) -> None``, or None without numba.
+
+    It draws exactly the pixels of ``fep_bullet.canvas``'s numpy rasteriser (the
+    same samples along each segment, computed with the same operations).
+    """
+    if _compiled is None:
+        _build()
+    return _draw if _compiled else None
