@@ -6,7 +6,10 @@
    from the root link to the pen, so that every problem gets a sentence that
    names the file and the element at fault;
 2. yourdfpy checks that the file is a URDF it can load (and serves as an
-   independent forward-kinematics reference in the tests);
+   independent forward-kinematics reference in the tests).  The package's own
+   default arm, recognised by its sha256, skips this check: the tests load it
+   with yourdfpy, and skipping it keeps trimesh and scipy (about 85 MB) out of
+   every learning process that uses the default arm;
 3. Pinocchio builds the kinematic model used for every pen position.
 
 Units: metres, radians, seconds.
@@ -14,6 +17,7 @@ Units: metres, radians, seconds.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import re
@@ -26,7 +30,7 @@ import numpy as np
 
 from .errors import InputError, PenFrameError, URDFError
 
-__all__ = ["Arm", "JointSpec", "default_urdf", "DEFAULT_POSTURE"]
+__all__ = ["Arm", "JointSpec", "default_urdf", "DEFAULT_POSTURE", "DEFAULT_URDF_SHA256"]
 
 #: Initial posture of the default arm (rad): shoulder -pi/12, elbow 2*pi/3,
 #: as in the authors' notebook.  The pen then starts at (sqrt(2)/2, sqrt(2)/2, 0) m.
@@ -51,6 +55,10 @@ _CONTACT = ("inertia_scaling", "lateral_friction", "rolling_friction", "restitut
             "stiffness", "damping")  # pybullet's <contact> settings, each needing a value
 _SHAPES = {"box": (("size", 3),), "sphere": (("radius", 1),), "cylinder": (("radius", 1), ("length", 1)),
            "mesh": ()}
+
+
+#: sha256 of the shipped ``planar_2dof.urdf`` (``tests/test_arm.py`` keeps it true).
+DEFAULT_URDF_SHA256 = "57ff2567856447367c8be5af5f71885a6e670bd123370c44750c28362a01cbab"
 
 
 def default_urdf() -> Path:
@@ -225,6 +233,17 @@ def _check_link(path: Path, el: ET.Element, name: str) -> None:
                         raise URDFError(f"{path}: {what} mesh has no filename.")
                     _vector(shape.get("scale"), f"{what} mesh scale", path, (1.0, 1.0, 1.0), bound=True)
                     _mesh_file(path, filename, what)
+
+
+def _check_with_yourdfpy(path: Path) -> None:
+    """Raise URDFError unless yourdfpy can load the file."""
+    try:
+        import yourdfpy
+
+        yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False,
+                           build_collision_scene_graph=False, load_collision_meshes=False)
+    except Exception as exc:  # yourdfpy raises many kinds; report them as one
+        raise URDFError(f"{path} is not a URDF that yourdfpy can load ({type(exc).__name__}: {exc}).") from None
 
 
 def _parse_structure(path: Path) -> tuple[list[str], list[JointSpec]]:
@@ -460,13 +479,8 @@ class Arm:
         links, joints = _parse_structure(path)
         pen, chain = _chain_to_pen(path, links, joints, pen_frame)
         actuated = [j for j in chain if j.type in _ACTUATED]
-        try:
-            import yourdfpy
-
-            yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False,
-                               build_collision_scene_graph=False, load_collision_meshes=False)
-        except Exception as exc:  # yourdfpy raises many kinds; report them as one
-            raise URDFError(f"{path} is not a URDF that yourdfpy can load ({type(exc).__name__}: {exc}).") from None
+        if hashlib.sha256(path.read_bytes()).hexdigest() != DEFAULT_URDF_SHA256:
+            _check_with_yourdfpy(path)
         import pinocchio as pin
 
         try:

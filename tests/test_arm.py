@@ -203,3 +203,19 @@ def test_bad_joint_angles():
         arm.pen_positions(np.array([[0.0, np.nan]]))
     with pytest.raises(InputError, match="outside its limits"):
         Arm.from_urdf(initial_posture=[0.0, 4.0])
+
+
+def test_the_default_arm_is_recognised_by_its_digest_and_other_files_are_checked(write_urdf, monkeypatch):
+    """The shipped arm skips the yourdfpy check (it is loaded with yourdfpy above); any other file does not."""
+    import hashlib
+
+    import fep_bullet.arm as arm_module
+
+    assert hashlib.sha256(default_urdf().read_bytes()).hexdigest() == arm_module.DEFAULT_URDF_SHA256
+    checked = []
+    monkeypatch.setattr(arm_module, "_check_with_yourdfpy", lambda p: checked.append(p))
+    Arm.from_urdf()
+    assert checked == []
+    copy = write_urdf(default_urdf().read_text() + "\n<!-- a user's copy -->\n")
+    Arm.from_urdf(copy)
+    assert checked == [copy]
