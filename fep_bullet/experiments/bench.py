@@ -238,8 +238,8 @@ def _bench_rss(iterations: int = 4000) -> dict[str, Any]:
             return {"rss_error": proc.stderr.strip().splitlines()[-1] if proc.stderr else "failed"}
         marks = json.loads(proc.stdout.strip().splitlines()[-1])
         peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    return {"learn_peak_rss_mb": peak / 1024, "learn_rss_mb_at_25pct": marks[0] / 1024,
-            "learn_rss_mb_at_100pct": marks[1] / 1024, "rss_iterations": iterations}
+    return {"learn_peak_rss_mib": peak / 1024, "learn_rss_mib_at_25pct": marks[0] / 1024,
+            "learn_rss_mib_at_100pct": marks[1] / 1024, "rss_iterations": iterations}
 
 
 def _span(values: list[float]) -> str:
@@ -263,9 +263,9 @@ def format_table(r: dict[str, Any]) -> str:
                      f"(candidates x floor rollout)")
     lines.append("share of (b): " + ", ".join(f"{k} {100 * v:.0f}% ({r['rollout_stage_us'][k]:.0f} us)"
                                              for k, v in r["rollout_stage_share"].items()))
-    if "learn_peak_rss_mb" in r:
-        lines.append(f"learn peak RSS {r['learn_peak_rss_mb']:.0f} MB (at 25%: {r['learn_rss_mb_at_25pct']:.0f} MB,"
-                     f" at 100%: {r['learn_rss_mb_at_100pct']:.0f} MB, over {r['rss_iterations']} iterations)")
+    if "learn_peak_rss_mib" in r:
+        lines.append(f"learn peak RSS {r['learn_peak_rss_mib']:.0f} MiB (at 25%: {r['learn_rss_mib_at_25pct']:.0f} MiB,"
+                     f" at 100%: {r['learn_rss_mib_at_100pct']:.0f} MiB, over {r['rss_iterations']} iterations)")
     return "\n".join(lines)
 
 

@@ -1,0 +1,34 @@
+"""``fep-bullet bench``: its JSON has every figure the README quotes, and bad values exit 2."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+
+def _bench(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "fep_bullet", "bench", *args], capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_bench_json_reports_the_floor_ratios_and_stage_shares():
+    proc = _bench("--json", "--no-rss", "--repeats", "2", "--iterations", "40")
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads(proc.stdout)
+    assert r["kernels"] in ("numba", "numpy")
+    for key in ("floor_rollouts_per_s", "rollout_rollouts_per_s", "learning_rollouts_per_s"):
+        assert r[key] > 0
+    # The pipeline does all the floor's work and more, so it cannot beat it by much (timer noise aside).
+    assert 0.05 < r["ratio"] < 1.2 and 0.05 < r["learning_ratio"] < 1.2
+    assert r["ratio"] == r["rollout_rollouts_per_s"] / r["floor_rollouts_per_s"]
+    assert len(r["ratio_by_round"]) == 2 and r["learning_protocol_iterations"] == 40
+    assert abs(sum(r["rollout_stage_share"].values()) - 1.0) < 0.5
+    assert r["chaining_candidates"] == 50 and r["chaining_seconds_per_step"] > 0
+    assert r["chaining_floor_multiple"] > 0.5  # 50 rollouts cost at least about 50 bare ones
+
+
+def test_bench_refuses_bad_values_with_exit_2():
+    for args, fragment in ((("--repeats", "0"), "--repeats"), (("--iterations", "3", "--repeats", "5"), "--iterations")):
+        proc = _bench("--no-rss", *args)
+        assert proc.returncode == 2 and fragment in proc.stderr and "Traceback" not in proc.stderr
