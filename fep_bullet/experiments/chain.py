@@ -41,6 +41,8 @@ from ..config import RunConfig, from_dict
 from ..env import DrawingEnv, EnvSnapshot
 from ..errors import ConfigError, DataError, InputError, ParameterError, RepertoireError
 from ..letters import LETTERS, CharacterTrajectories, load
+from ..quality import DrawingQuality
+from .drawing import build_quality
 from .world import make_env
 
 if sys.version_info >= (3, 11):
@@ -48,7 +50,10 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["EnvWorld", "build_classifier", "chain_env", "chain_letter", "load_repertoire", "plot_chain",
+#: Hidden-state sets of ``--classes``: the classifier's letters ('paper': ``--letters``) or all 20.
+CLASS_SETS: tuple[str, ...] = ("paper", "all")
+
+__all__ = ["CLASS_SETS", "EnvWorld", "build_classifier", "chain_env", "chain_letter", "drawing_quality", "load_repertoire", "plot_chain",
            "register", "render_gif", "replay_chain", "repertoire_config", "run_chain"]
 
 
@@ -262,6 +267,14 @@ def chain_letter(repertoire: Repertoire, letter: str, classifier: LetterClassifi
     return summarise(result, letter, classifier, ambiguity, A.shape[1])
 
 
+def drawing_quality(quality: DrawingQuality, image: np.ndarray, letter: str) -> dict[str, Any]:
+    """The drawing-quality entries of a chain's summary (see :mod:`fep_bullet.quality`)."""
+    d = quality.distance(image, letter)
+    q = quality.to_quality(d, letter)
+    return {"quality": q, "chamfer_px": d, "looks_like": quality.looks_like(q, letter),
+            "quality_threshold": quality.threshold(letter)}
+
+
 def replay_chain(env: DrawingEnv, commands: np.ndarray, ks: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
     """Reset and execute the chosen primitives again, for their pen paths.
 
@@ -444,8 +457,9 @@ def _cmd_chain(args: argparse.Namespace) -> int:
     cfg = repertoire_config(repertoire)
     if args.classifier:
         classifier = LetterClassifier.load(args.classifier)
+        data = load(args.data)
     else:
-        letters = check_letters(args.letters)
+        letters = check_letters(LETTERS if args.classes == "all" else args.letters)
         if args.letter not in letters:  # fail before the data are read
             if args.letter not in LETTERS:
                 raise DataError(f"unknown letter {args.letter!r}; the data set has: {' '.join(LETTERS)}.")
@@ -454,7 +468,8 @@ def _cmd_chain(args: argparse.Namespace) -> int:
             canvas = CanvasConfig(size=args.canvas_size, extent=args.extent, stroke_width=args.stroke_width)
         except ParameterError as exc:
             raise ConfigError(str(exc)) from None
-        classifier = build_classifier(tuple(args.letters), args.data, canvas, args.letter_size, temperature)
+        data = load(args.data)
+        classifier = build_classifier(letters, data, canvas, args.letter_size, temperature)
     classifier.index(args.letter)  # an unknown target fails before the arm is built
     env = chain_env(cfg, classifier.canvas)
     try:
@@ -469,13 +484,19 @@ def _cmd_chain(args: argparse.Namespace) -> int:
         if args.gif:
             filt = classifier.means[classifier.index(args.letter)]
             summary["gif_frames"] = render_gif(env, A, result.ks, filt, out / f"{stem}.gif")
+        # Judged after the chain, never seen by it: the scribbles reuse the env once the chain is done.
+        quality = build_quality(cfg, env, data, [args.letter], args.steps, classifier.canvas, classifier.letter_size)
+        summary.update(drawing_quality(quality, image, args.letter))
+        summary["classes"] = args.classes
     finally:
         env.close()
     fio.write_json(out / f"{stem}.json", summary)
     q = summary["q"][args.letter]
     print(f"chained {summary['steps']} of {summary['n']} primitives towards '{args.letter}': k = {summary['ks']}, "
           f"q('{args.letter}') = {q:.3f}, argmax '{summary['argmax']}' ({'hit' if summary['hit'] else 'miss'}), "
-          f"complexity {summary['complexity']:.3f} nats, {summary['ms_per_step']:.0f} ms per step; wrote "
+          f"complexity {summary['complexity']:.3f} nats, drawing quality {summary['quality']:.2f} ("
+          f"{'looks like' if summary['looks_like'] else 'does not look like'} '{args.letter}': threshold "
+          f"{summary['quality_threshold']:.2f}), {summary['ms_per_step']:.0f} ms per step; wrote "
           f"{out}/{stem}.*")
     return 0
 
@@ -488,6 +509,9 @@ def register(sub) -> None:
     p.add_argument("--steps", type=int, default=5, help="M, primitives to chain (default 5)")
     p.add_argument("--letters", nargs="+", default=list(DEFAULT_LETTERS), metavar="L",
                    help="letter set of the classifier (default c h l s r; 'l' stands in for 'i')")
+    p.add_argument("--classes", choices=CLASS_SETS, default="paper",
+                   help="hidden states of the planner's model: 'paper' (default): the --letters; 'all': the 20 "
+                        "letters of the data set")
     p.add_argument("--data", default=None, help="Character Trajectories folder or file (default: $FEP_BULLET_DATA "
                                                 "or the cache)")
     p.add_argument("--temperature", default="auto",

@@ -1,0 +1,205 @@
+"""Random chains on the arm: the scribbles that calibrate the drawing quality, and what a repertoire can reach.
+
+A *random chain* is ``M`` primitives executed one after another from the
+start posture on a blank canvas, as the planner executes them, but chosen
+without looking at anything.  Two kinds are used:
+
+* :func:`scribble_images`: the primitives' activation signals are drawn
+  ``x ~ N(0, 1)`` on reservoirs whose seeds are drawn too, all from one
+  seeded Generator.  They calibrate :class:`fep_bullet.quality.DrawingQuality`
+  (quality 0 = the median scribble) and depend on no repertoire, so every
+  repertoire is judged on the same scale.
+* :func:`repertoire_chains`: the indices ``k`` of a given repertoire are
+  drawn uniformly.  The best quality over many of them is the ceiling any
+  planner reaches with that repertoire (``fep-bullet reachable``).
+
+The *reach* of a chain is ``max(x extent, y extent)`` of its pen path, the
+start included, in metres: the size of the letter it could span, measured as
+:func:`fep_bullet.classifier.letter_extents` measures letters.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controllers.repertoire import Repertoire
+from controllers.reservoir import Reservoir
+
+from .. import io as fio
+from ..canvas import CanvasConfig
+from ..classifier import CHAIN_CANVAS, DEFAULT_LETTER_SIZE, letter_extents
+from ..config import RunConfig
+from ..env import DrawingEnv
+from ..errors import ConfigError
+from ..letters import CharacterTrajectories
+from ..quality import DrawingQuality
+
+__all__ = ["CALIBRATION_CHAINS", "CALIBRATION_SEED", "build_quality", "execute_chains", "repertoire_chains",
+           "scribble_images", "register"]
+
+#: Number of scribbles that calibrate the quality scale, and the seed of their Generator.
+CALIBRATION_CHAINS = 200
+CALIBRATION_SEED = 0
+_RESERVOIRS = 8  # the scribbles are spread over this many random reservoirs
+
+
+def execute_chains(env: DrawingEnv, chains: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Run chains from a reset each; return final images (K, d) and reaches (K,) in metres.
+
+    Parameters
+    ----------
+    chains : array_like, shape (K, M, T, n_joints)
+        Commands of the M primitives of every chain, in (-1, 1).
+    """
+    chains = np.asarray(chains, dtype=np.float64)
+    d = env.canvas.config.size ** 2
+    images = np.empty((chains.shape[0], d))
+    reach = np.empty(chains.shape[0])
+    for i, chain in enumerate(chains):
+        env.reset()
+        lo = hi = np.zeros(2)
+        for commands in chain:
+            r = env.run(commands)
+            lo = np.minimum(lo, r.pen_path.min(axis=0))
+            hi = np.maximum(hi, r.pen_path.max(axis=0))
+        images[i] = r.image.reshape(-1)
+        reach[i] = float(np.max(hi - lo))
+    return images, reach
+
+
+def scribble_images(cfg: RunConfig, env: DrawingEnv, steps: int = 5, count: int = CALIBRATION_CHAINS,
+                    rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Final images and reaches of ``count`` random chains of ``steps`` random primitives (module docstring).
+
+    The reservoirs have ``cfg.reservoir``'s settings with seeds drawn from
+    ``rng`` (default ``numpy.random.default_rng(CALIBRATION_SEED)``); T is
+    ``cfg.search.steps``.
+    """
+    rng = np.random.default_rng(CALIBRATION_SEED) if rng is None else rng
+    T, J, n_units = cfg.search.steps, env.n_joints, cfg.reservoir.n_units
+    groups = np.array_split(np.arange(count), min(_RESERVOIRS, count))
+    chains = np.empty((count, steps, T, J))
+    for g in groups:
+        seed = int(rng.integers(0, 2 ** 31 - 1))
+        res = Reservoir(dataclasses.replace(cfg.reservoir, seed=seed), J)
+        x = rng.normal(0.0, 1.0, size=(g.size * steps, n_units))
+        chains[g] = res.run(x, T).reshape(g.size, steps, T, J)
+    return execute_chains(env, chains)
+
+
+def repertoire_chains(repertoire: Repertoire, env: DrawingEnv, T: int, steps: int, count: int,
+                      rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``count`` chains of ``steps`` primitives of a repertoire drawn uniformly: (ks, images, reaches)."""
+    A = repertoire.commands(T)
+    ks = rng.integers(0, A.shape[0], size=(count, steps))
+    images, reach = execute_chains(env, A[ks])
+    return ks, images, reach
+
+
+def build_quality(cfg: RunConfig, env: DrawingEnv, data: CharacterTrajectories, letters, steps: int = 5,
+                  canvas: CanvasConfig = CHAIN_CANVAS, letter_size: float = DEFAULT_LETTER_SIZE) -> DrawingQuality:
+    """The drawing quality of some letters, calibrated on scribbles of ``steps`` primitives drawn in ``env``."""
+    scribbles, _ = scribble_images(cfg, env, steps)
+    return DrawingQuality.fit(data, letters, scribbles, canvas, letter_size)
+
+
+# --------------------------------------------------------------------------
+# fep-bullet reachable
+# --------------------------------------------------------------------------
+
+
+def _reach_summary(values: np.ndarray) -> dict[str, float]:
+    return {"median": float(np.median(values)), "p10": float(np.percentile(values, 10)),
+            "p90": float(np.percentile(values, 90))}
+
+
+def reachable(folder: Path, chains: int, seed: int = 0, workers: int = 1,
+              data_location: str | None = None) -> dict[str, Any]:
+    """Ceiling and reach of every repertoire of an ``evaluate-chaining`` folder (learned and random kinds)."""
+    from ..letters import load
+    from .sweep import parallel_map
+
+    report_path = folder / "chaining.json"
+    if not report_path.is_file():
+        raise ConfigError(f"--eval {folder} holds no chaining.json; run `fep-bullet evaluate-chaining` there first.")
+    ev = json.loads(report_path.read_text())
+    quality = DrawingQuality.load(folder / "quality.npz")
+    tasks = []
+    for n in ev["sizes"]:
+        for r in range(ev["repertoires"]):
+            for kind in ("learned", "random"):
+                tasks.append({"repertoire": str(folder / "learned" / f"n{n}_r{r}" / "repertoire.npz"), "kind": kind,
+                              "random_seed": int(np.random.SeedSequence([ev["seed"], n, r, 1]).generate_state(1)[0]),
+                              "chain_seed": int(np.random.SeedSequence([seed, n, r, 2]).generate_state(1)[0]),
+                              "quality": str(folder / "quality.npz"), "letters": ev["letters"],
+                              "steps": ev["steps"], "chains": chains, "size": n, "index": r})
+    results = parallel_map(_ceiling_task, tasks, workers)
+    data = load(data_location)
+    sizes = {}
+    for L in ev["letters"]:
+        sub = CharacterTrajectories(tuple(s for s in data if s.letter == L), data.source)
+        sizes[L] = _reach_summary(letter_extents(sub) * quality.scale)
+    out = {"eval": str(folder), "chains": chains, "seed": seed, "steps": ev["steps"],
+           "thresholds": {L: quality.threshold(L) for L in ev["letters"]},
+           "letter_extent_m": sizes, "repertoires": results}
+    fio.write_json(folder / "reachable.json", out)
+    return out
+
+
+def _ceiling_task(task: dict[str, Any]) -> dict[str, Any]:
+    from .chain import chain_env, load_repertoire, repertoire_config
+    from .evaluate import random_repertoire
+    from .threads import one_blas_thread
+
+    rep = load_repertoire(task["repertoire"])
+    if task["kind"] == "random":
+        rep = random_repertoire(rep, task["random_seed"])
+    quality = DrawingQuality.load(task["quality"])
+    cfg = repertoire_config(rep)
+    env = chain_env(cfg, quality.canvas)
+    try:
+        with one_blas_thread():
+            _, images, reach = repertoire_chains(rep, env, cfg.search.steps, task["steps"], task["chains"],
+                                                 np.random.default_rng(task["chain_seed"]))
+    finally:
+        env.close()
+    letters = {}
+    for L in task["letters"]:
+        q = np.array([quality.quality(im, L) for im in images])
+        letters[L] = {"best": float(q.max()), "median": float(np.median(q)),
+                      "looks_like": float(np.mean(quality.looks_like(q, L)))}
+    return {"size": task["size"], "index": task["index"], "kind": task["kind"], "reach_m": _reach_summary(reach),
+            "letters": letters}
+
+
+def _cmd_reachable(args: argparse.Namespace) -> int:
+    if args.chains < 1 or args.workers < 1:
+        raise ConfigError("--chains and --workers must be >= 1.")
+    out = reachable(Path(args.eval), args.chains, args.seed, args.workers, args.data)
+    print(f"{'n':>3} {'kind':<8} {'reach m (p10-p90)':<20} " + " ".join(f"{L + ' best/share':>14}" for L in
+                                                                          out["letter_extent_m"]))
+    for r in out["repertoires"]:
+        ex = r["reach_m"]
+        cells = " ".join(f"{v['best']:>6.2f}/{v['looks_like']:<7.3f}" for v in r["letters"].values())
+        print(f"{r['size']:>3} {r['kind']:<8} {ex['median']:.2f} ({ex['p10']:.2f}-{ex['p90']:.2f})       {cells}")
+    sizes = ", ".join(f"{L} {v['median']:.2f}" for L, v in out["letter_extent_m"].items())
+    print(f"letter extents, median m: {sizes}; wrote {args.eval}/reachable.json")
+    return 0
+
+
+def register(sub) -> None:
+    """Add the ``reachable`` subcommand."""
+    p = sub.add_parser("reachable", help="what random chains of each repertoire of an evaluation reach: "
+                                         "reach against letter sizes, best drawing quality (the ceiling)")
+    p.add_argument("--eval", required=True, help="an evaluate-chaining output folder")
+    p.add_argument("--chains", type=int, default=500, help="random chains per repertoire (default 500)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the chains' Generators (default 0)")
+    p.add_argument("--data", default=None, help="Character Trajectories location (else $FEP_BULLET_DATA or the cache)")
+    p.add_argument("--workers", type=int, default=1)
+    p.set_defaults(func=_cmd_reachable)
