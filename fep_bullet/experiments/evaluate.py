@@ -30,26 +30,37 @@ from ..errors import ConfigError
 DEFAULT_SIZES = (10, 20, 30, 40, 50)
 
 
-def _chain_task(task: dict[str, Any]) -> dict[str, Any]:
-    """Worker: chain every letter with one repertoire (learned or random)."""
+def random_repertoire(rep, seed: int):
+    """The random twin of a repertoire: same reservoir, ``x_k ~ N(0, 1)`` from ``default_rng(seed)``."""
     from controllers.repertoire import Repertoire
 
+    rng = np.random.default_rng(seed)
+    return Repertoire(rng.normal(0.0, 1.0, size=rep.x.shape), rep.reservoir, rep.filters, rep.config_toml)
+
+
+def _chain_task(task: dict[str, Any]) -> dict[str, Any]:
+    """Worker: chain every letter with one repertoire (learned or random)."""
     from ..classifier import LetterClassifier
-    from .chain import chain_env, chain_letter, load_repertoire, repertoire_config
+    from ..quality import DrawingQuality
+    from .chain import chain_env, drawing_quality, load_repertoire, repertoire_config, run_chain, summarise
     from .threads import one_blas_thread
 
     rep = load_repertoire(task["repertoire"])
     if task["kind"] == "random":
-        rng = np.random.default_rng(task["random_seed"])
-        rep = Repertoire(rng.normal(0.0, 1.0, size=rep.x.shape), rep.reservoir, rep.filters, rep.config_toml)
+        rep = random_repertoire(rep, task["random_seed"])
     clf = LetterClassifier.load(task["classifier"])
+    quality = DrawingQuality.load(task["quality"])
     env = chain_env(repertoire_config(rep), clf.canvas)
     try:
         out = {}
         with one_blas_thread():
             for letter in task["letters"]:
-                s = chain_letter(rep, letter, clf, env, steps=task["steps"])
-                out[letter] = {"complexity": s["complexity"], "hit": s["hit"], "ks": s["ks"]}
+                result, A = run_chain(rep, letter, clf, env, task["steps"])
+                s = summarise(result, letter, clf, "tempered", A.shape[1])
+                image = result.images[-1]
+                out[letter] = {"complexity": s["complexity"], "hit": s["hit"], "ks": s["ks"],
+                               **drawing_quality(quality, image, letter),
+                               "ink": np.flatnonzero(image > 0.5).tolist()}
     finally:
         env.close()
     return {"size": task["size"], "index": task["index"], "kind": task["kind"], "letters": out}
@@ -64,18 +75,25 @@ def _summary(values: list[float]) -> dict[str, float]:
 
 def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, letters: list[str], out: Path,
                       workers: int, seed: int = 0, data: str | None = None, steps: int = 5,
-                      backend: str = "process", address: str | None = None) -> dict[str, Any]:
+                      backend: str = "process", address: str | None = None,
+                      classes: str = "paper") -> dict[str, Any]:
+    from ..letters import LETTERS
     from .chain import build_classifier
     from .sweep import map_runs, parallel_map, run_seeds
 
     clf_path = out / "classifier.npz"
+    states = list(LETTERS if classes == "all" else letters)
     if clf_path.is_file():
         from ..classifier import LetterClassifier
 
         clf = LetterClassifier.load(clf_path)
+        if list(clf.letters) != states:
+            raise ConfigError(f"{clf_path} classifies {' '.join(clf.letters)}, not {' '.join(states)} "
+                              f"(--classes {classes}); use another --out.")
     else:
-        clf = build_classifier(letters, data)
+        clf = build_classifier(states, data)
         clf.save(clf_path)
+    quality_path = _quality_file(out / "quality.npz", base, clf, letters, steps, data)
     seeds = run_seeds(seed, repertoires)
     learn_tasks, keys = [], []
     for n in sizes:
@@ -94,13 +112,14 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
         for kind in ("learned", "random"):
             chain_tasks.append({"repertoire": str(Path(folder) / "repertoire.npz"), "kind": kind,
                                 "random_seed": int(np.random.SeedSequence([seed, n, r, 1]).generate_state(1)[0]),
-                                "classifier": str(clf_path), "letters": list(letters), "steps": steps,
+                                "classifier": str(clf_path), "quality": str(quality_path),
+                                "letters": list(letters), "steps": steps,
                                 "size": n, "index": r})
     results = parallel_map(_chain_task, chain_tasks, workers, backend, address)
     by = {(res["size"], res["index"], res["kind"]): res["letters"] for res in results}
     report: dict[str, Any] = {"sizes": sizes, "repertoires": repertoires, "letters": letters, "steps": steps,
                               "iterations": base.search.iterations, "seed": seed, "run_seeds": seeds,
-                              "temperature": float(clf.temperature), "learned": {}, "random": {},
+                              "temperature": float(clf.temperature), "classes": classes, "learned": {}, "random": {},
                               "hit_rate": {}, "paired": {}, "per_letter": {}, "diversity": {}}
     for n in sizes:
         lc = [by[(n, r, "learned")][L]["complexity"] for r in range(repertoires) for L in letters]
@@ -120,9 +139,44 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
         report["diversity"][str(n)] = {k: float(np.mean([m[k] for m in ms])) for k in
                                        ("mean_index_error", "distinct_winners", "mean_pairwise_iou",
                                         "direction_spread")}
+    report["drawing"] = drawing_summary(by, sizes, repertoires, letters)
+    report["chains"] = results  # every chain's record, drawing (ink pixel indices) included
     fio.write_json(out / "chaining.json", report)
     plot_chaining(report, out / "chaining.png")
+    plot_drawings(report, clf, out / "drawings.png")
     return report
+
+
+def _quality_file(path: Path, base: RunConfig, clf, letters: list[str], steps: int, data: str | None) -> Path:
+    """Calibrate the drawing quality of the letters once (``OUT/quality.npz``); it never sees a chain."""
+    if path.is_file():
+        return path
+    from ..letters import load
+    from .chain import chain_env
+    from .drawing import build_quality
+
+    env = chain_env(base, clf.canvas)
+    try:
+        build_quality(base, env, load(data), letters, steps, clf.canvas, clf.letter_size).save(path)
+    finally:
+        env.close()
+    return path
+
+
+def drawing_summary(by: dict, sizes: list[int], repertoires: int, letters: list[str]) -> dict[str, Any]:
+    """Per size and kind: mean drawing quality, and how many chains look like their letter, per letter."""
+    out: dict[str, Any] = {}
+    for n in sizes:
+        out[str(n)] = {}
+        for kind in ("learned", "random"):
+            rec = {L: [by[(n, r, kind)][L] for r in range(repertoires)] for L in letters}
+            out[str(n)][kind] = {
+                "mean_quality": float(np.mean([c["quality"] for L in letters for c in rec[L]])),
+                "looks_like": int(sum(c["looks_like"] for L in letters for c in rec[L])),
+                "chains": repertoires * len(letters),
+                "per_letter": {L: {"quality": [c["quality"] for c in rec[L]],
+                                   "looks_like": int(sum(c["looks_like"] for c in rec[L]))} for L in letters}}
+    return out
 
 
 def plot_chaining(report: dict[str, Any], path: Path) -> None:
@@ -146,6 +200,53 @@ def plot_chaining(report: dict[str, Any], path: Path) -> None:
     save_figure(fig, path)
 
 
+def plot_drawings(report: dict[str, Any], clf, path: Path, crop: int = 8) -> None:
+    """The drawings themselves: letters (rows) x sizes x kinds x repertoires, over the letter's filter.
+
+    Each panel shows the final canvas of one chain (black) over the faint mean
+    train image of its letter, with its drawing quality; a green frame marks a
+    chain that looks like its letter.  ``crop`` pixels are cut from every side.
+    """
+    from ..plots import _pyplot, save_figure
+
+    plt = _pyplot()
+    letters, sizes, R = report["letters"], report["sizes"], report["repertoires"]
+    s = clf.canvas.size
+    by = {(c["size"], c["index"], c["kind"]): c["letters"] for c in report["chains"]}
+    cols = [(n, kind, r) for n in sizes for kind in ("learned", "random") for r in range(R)]
+    fig, axes = plt.subplots(len(letters), len(cols) + 1, figsize=(0.95 * (len(cols) + 1), 1.05 * len(letters)),
+                             squeeze=False)
+    view = slice(crop, s - crop)
+    for i, L in enumerate(letters):
+        f = clf.means[clf.index(L)].reshape(s, s)
+        f = f / max(f.max(), 1e-12)
+        axes[i, 0].imshow(f[view, view], cmap="gray_r", vmin=0, vmax=1, interpolation="nearest")
+        axes[i, 0].set_ylabel(f"'{L}'", rotation=0, labelpad=12, fontsize=10)
+        for j, (n, kind, r) in enumerate(cols, start=1):
+            rec = by[(n, r, kind)][L]
+            img = np.zeros(s * s)
+            img[rec["ink"]] = 1.0
+            rgb = np.ones((s, s, 3)) - 0.25 * f[..., None]
+            rgb[img.reshape(s, s) > 0.5] = 0.0
+            ax = axes[i, j]
+            ax.imshow(rgb[view, view], interpolation="nearest")
+            ax.set_title(f"{rec['quality']:.2f}", fontsize=7, pad=2)
+            if rec["looks_like"]:
+                for sp in ax.spines.values():
+                    sp.set_edgecolor("tab:green")
+                    sp.set_linewidth(2.5)
+            if i == 0:
+                ax.text(0.5, 1.35, f"n={n} {kind[:5]} r{r}", transform=ax.transAxes, ha="center", fontsize=6)
+    axes[0, 0].set_title("filter", fontsize=7, pad=2)
+    for ax in axes.flat:
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.suptitle(f"Chained drawings (M = {report['steps']}, classes {report.get('classes', 'paper')}); number: "
+                 f"drawing quality (scribble 0, human 1); green frame: looks like its letter", fontsize=8)
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
+    save_figure(fig, path)
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from ..letters import LETTERS
     from .learn import config_from_args, prepare_out
@@ -162,13 +263,17 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if not (out / "learned").is_dir():
         out = prepare_out(out, args.overwrite)
     rep = evaluate_chaining(cfg, list(args.sizes), args.repertoires, list(args.letters), out, args.workers,
-                            args.eval_seed, args.data, args.steps, args.backend, args.address)
+                            args.eval_seed, args.data, args.steps, args.backend, args.address, args.classes)
     for n in rep["sizes"]:
         lrn, rnd, pr = rep["learned"][str(n)], rep["random"][str(n)], rep["paired"][str(n)]
         print(f"n={n:>3}: learned {lrn['mean']:.3f} ± {1.96 * lrn['sem']:.3f}, random {rnd['mean']:.3f} ± "
               f"{1.96 * rnd['sem']:.3f} nats; paired: learned lower {pr['learned_lower']}, random lower "
               f"{pr['random_lower']}, ties {pr['ties']}; hits {rep['hit_rate'][str(n)]['learned']:.2f} vs "
               f"{rep['hit_rate'][str(n)]['random']:.2f}")
+        dr = rep["drawing"][str(n)]
+        print(f"       drawing quality: learned {dr['learned']['mean_quality']:.2f} "
+              f"({dr['learned']['looks_like']}/{dr['learned']['chains']} look like their letter), random "
+              f"{dr['random']['mean_quality']:.2f} ({dr['random']['looks_like']}/{dr['random']['chains']})")
     print(f"wrote {out}/chaining.json")
     return 0
 
@@ -181,6 +286,8 @@ def register(sub) -> None:
     p.add_argument("--sizes", type=int, nargs="+", default=list(DEFAULT_SIZES))
     p.add_argument("--repertoires", type=int, default=5)
     p.add_argument("--letters", nargs="+", default=["c", "h", "l", "s", "r"])
+    p.add_argument("--classes", choices=("paper", "all"), default="paper",
+                   help="hidden states of the planner's model: 'paper' (default): the --letters; 'all': all 20")
     p.add_argument("--steps", type=int, default=5, help="primitives per chain (M)")
     p.add_argument("--eval-seed", type=int, default=0)
     p.add_argument("--data", default=None, help="Character Trajectories location (else $FEP_BULLET_DATA or the cache)")
