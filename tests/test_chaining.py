@@ -286,6 +286,10 @@ def test_chain_command_writes_its_files(tmp_path):
     assert summary["complexity"] == pytest.approx(float(np.sum(qa * np.log(qa / p))), rel=1e-9)
     assert 15 < summary["temperature"] < 25  # fitted on the test split: 18.81 measured
     assert summary["T"] == 30 and summary["rewind_exact"] and summary["replay_exact"]
+    # The drawing quality sits beside the complexity; the planner never saw it.
+    assert summary["classes"] == "paper"
+    assert summary["chamfer_px"] > 0 and 0.5 < summary["quality_threshold"] < 1.0
+    assert summary["looks_like"] == (summary["quality"] >= summary["quality_threshold"])
     assert (out / "chain_s.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     from PIL import Image
 

@@ -1,0 +1,81 @@
+"""Drawing quality in the chaining commands: evaluate-chaining's records and grid, reachable, --classes."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controllers.repertoire import Repertoire
+from controllers.reservoir import Reservoir, ReservoirConfig
+from fep_bullet.config import RunConfig, to_toml
+from fep_bullet.errors import ConfigError
+from fep_bullet.experiments import chain, drawing
+from fep_bullet.experiments.evaluate import evaluate_chaining
+from fep_bullet.letters import LETTERS
+from fep_bullet.quality import DrawingQuality
+
+DATA = Path(os.environ["FEP_BULLET_DATA"])
+
+
+@pytest.mark.slow
+def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_path):
+    base = RunConfig().replace(search={"iterations": 20, "steps": 30})
+    out = tmp_path / "eval"
+    out.mkdir()
+    report = evaluate_chaining(base, [3], 1, ["c", "s"], out, workers=1, data=str(DATA), steps=2)
+    quality = DrawingQuality.load(out / "quality.npz")
+    assert quality.letters == ("c", "s")
+    saved = json.loads((out / "chaining.json").read_text())
+    assert saved["classes"] == "paper" and len(saved["chains"]) == 2  # learned and random
+    for rec in saved["chains"]:
+        for L, c in rec["letters"].items():
+            img = np.zeros(64 * 64)
+            img[c["ink"]] = 1.0
+            # The record's drawing gives back its quality; the verdict is the letter's threshold.
+            assert c["quality"] == pytest.approx(quality.quality(img, L), abs=1e-12)
+            assert c["looks_like"] == (c["quality"] >= quality.threshold(L))
+            assert c["quality_threshold"] == quality.threshold(L)
+    dr = report["drawing"]["3"]
+    for kind in ("learned", "random"):
+        recs = [r["letters"] for r in saved["chains"] if r["kind"] == kind][0]
+        assert dr[kind]["chains"] == 2
+        assert dr[kind]["looks_like"] == sum(c["looks_like"] for c in recs.values())
+        assert dr[kind]["mean_quality"] == pytest.approx(np.mean([c["quality"] for c in recs.values()]))
+    assert (out / "drawings.png").read_bytes()[:4] == b"\x89PNG"
+
+    reach = drawing.reachable(out, chains=15, data_location=str(DATA))
+    assert set(reach["letter_extent_m"]) == {"c", "s"}
+    assert 0.3 < reach["letter_extent_m"]["c"]["median"] < 1.2
+    for r in reach["repertoires"]:
+        assert 0 < r["reach_m"]["p10"] <= r["reach_m"]["median"] <= r["reach_m"]["p90"]
+        for v in r["letters"].values():
+            assert v["best"] >= v["median"] and 0.0 <= v["looks_like"] <= 1.0
+    again = drawing.reachable(out, chains=15, data_location=str(DATA))
+    assert again["repertoires"] == reach["repertoires"]  # seeded
+
+    # The classifier of a folder is for one class set: asking for another is refused.
+    with pytest.raises(ConfigError, match="--classes all"):
+        evaluate_chaining(base, [3], 1, ["c", "s"], out, workers=1, data=str(DATA), steps=2, classes="all")
+
+
+def test_chain_with_all_twenty_letters_as_hidden_states(tmp_path):
+    cfg = RunConfig().replace(search={"steps": 30, "primitives": 4})
+    res = Reservoir(ReservoirConfig(n_units=30, seed=5), 2)
+    Repertoire(np.random.default_rng(5).normal(size=(4, 30)), res, np.zeros((4, 4)), to_toml(cfg)).save(
+        tmp_path / "r.npz")
+    parser = argparse.ArgumentParser(prog="fep-bullet")
+    chain.register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["chain", "--repertoire", str(tmp_path / "r.npz"), "--letter", "h", "--steps", "1",
+                              "--classes", "all", "--data", str(DATA), "--out", str(tmp_path / "o")])
+    assert args.func(args) == 0
+    s = json.loads((tmp_path / "o" / "chain_h.json").read_text())
+    assert s["letters"] == list(LETTERS) and s["classes"] == "all"
+    p = s["preferences"]
+    assert sum(p.values()) == pytest.approx(1.0) and p["h"] == pytest.approx(0.96 / (0.96 + 19 * 0.01))
+    assert sum(s["q"].values()) == pytest.approx(1.0)
+    assert isinstance(s["looks_like"], bool) and s["looks_like"] == (s["quality"] >= s["quality_threshold"])
