@@ -79,3 +79,31 @@ def test_chain_with_all_twenty_letters_as_hidden_states(tmp_path):
     assert sum(p.values()) == pytest.approx(1.0) and p["h"] == pytest.approx(0.96 / (0.96 + 19 * 0.01))
     assert sum(s["q"].values()) == pytest.approx(1.0)
     assert isinstance(s["looks_like"], bool) and s["looks_like"] == (s["quality"] >= s["quality_threshold"])
+
+
+def _ev(qualities: dict, classes: str) -> dict:
+    """An evaluation record with given learned qualities {(size, index): {letter: q}} (threshold 0.9)."""
+    chains = [{"size": n, "index": r, "kind": "learned",
+               "letters": {L: {"quality": q, "looks_like": q >= 0.9, "hit": True} for L, q in qs.items()}}
+              for (n, r), qs in qualities.items()]
+    return {"sizes": [10], "repertoires": 3, "letters": ["c", "s"], "run_seeds": [1, 2, 3], "classes": classes,
+            "chains": chains, "drawing": {}}
+
+
+def test_classes_criterion_by_hand():
+    paper = _ev({(10, 0): {"c": 0.2, "s": 0.4}, (10, 1): {"c": 0.5, "s": 0.5}, (10, 2): {"c": 0.95, "s": 0.1}},
+                "paper")
+    # Per-repertoire mean differences (0.3, 0.2, 0.1): mean 0.2, SE 0.1 / sqrt(3) = 0.0577, interval [0.087, 0.313].
+    better = _ev({(10, 0): {"c": 0.5, "s": 0.7}, (10, 1): {"c": 0.91, "s": 0.49}, (10, 2): {"c": 0.95, "s": 0.3}},
+                 "all")
+    c = drawing.compare_classes(paper, better)
+    assert c["paired_difference"]["mean"] == pytest.approx(0.2)
+    assert c["paired_difference"]["ci95_low"] == pytest.approx(0.2 - 1.96 * 0.1 / np.sqrt(3))
+    assert c["looks_like"] == {"paper": 1, "other": 2}
+    assert c["default"] == "all"
+    # Higher quality but no more chains that look like their letter: the default stays.
+    same_count = _ev({(10, 0): {"c": 0.5, "s": 0.7}, (10, 1): {"c": 0.8, "s": 0.6}, (10, 2): {"c": 0.95, "s": 0.3}},
+                     "all")
+    assert drawing.compare_classes(paper, same_count)["default"] == "paper"
+    with pytest.raises(ConfigError, match="same repertoires"):
+        drawing.compare_classes(paper, {**better, "run_seeds": [7, 8, 9]})

@@ -178,6 +178,88 @@ def _ceiling_task(task: dict[str, Any]) -> dict[str, Any]:
             "letters": letters}
 
 
+# --------------------------------------------------------------------------
+# fep-bullet drawing-report
+# --------------------------------------------------------------------------
+
+
+def _records(folder: Path) -> dict[str, Any]:
+    path = folder / "chaining.json"
+    if not path.is_file():
+        raise ConfigError(f"{folder} holds no chaining.json; run `fep-bullet evaluate-chaining` there first.")
+    ev = json.loads(path.read_text())
+    if "chains" not in ev or "drawing" not in ev:
+        raise ConfigError(f"{path} has no drawing quality; rerun `fep-bullet evaluate-chaining` with this version.")
+    return ev
+
+
+def looks_like_table(ev: dict[str, Any]) -> list[dict[str, Any]]:
+    """Rows (letter, size, kind): chains that look like their letter, of how many, and their median quality."""
+    rows = []
+    for L in ev["letters"]:
+        for n in ev["sizes"]:
+            for kind in ("learned", "random"):
+                q = [c["letters"][L]["quality"] for c in ev["chains"] if c["size"] == n and c["kind"] == kind]
+                hit = [c["letters"][L]["hit"] for c in ev["chains"] if c["size"] == n and c["kind"] == kind]
+                yes = [c["letters"][L]["looks_like"] for c in ev["chains"] if c["size"] == n and c["kind"] == kind]
+                rows.append({"letter": L, "size": n, "kind": kind, "looks_like": int(sum(yes)), "chains": len(q),
+                             "median_quality": float(np.median(q)), "best_quality": float(np.max(q)),
+                             "hits": int(sum(hit))})
+    return rows
+
+
+def compare_classes(paper: dict[str, Any], other: dict[str, Any]) -> dict[str, Any]:
+    """The ``--classes`` default criterion of docs/results-drawing.md, on learned repertoires pooled over sizes.
+
+    ``other`` becomes the default only if (1) more of its chains look like their letter and (2) the 95%
+    interval (mean +- 1.96 SE over repertoires) of the per-repertoire mean paired quality difference
+    (other - paper, same repertoire and letter) lies above 0.
+    """
+    if (paper["sizes"], paper["repertoires"], paper["letters"], paper["run_seeds"]) != \
+            (other["sizes"], other["repertoires"], other["letters"], other["run_seeds"]):
+        raise ConfigError("the two evaluations differ in sizes, repertoires, letters or run seeds; "
+                          "the comparison needs the same repertoires.")
+    a = {(c["size"], c["index"]): c["letters"] for c in paper["chains"] if c["kind"] == "learned"}
+    b = {(c["size"], c["index"]): c["letters"] for c in other["chains"] if c["kind"] == "learned"}
+    letters = paper["letters"]
+    diffs = np.array([np.mean([b[key][L]["quality"] - a[key][L]["quality"] for L in letters]) for key in sorted(a)])
+    count_a = int(sum(a[key][L]["looks_like"] for key in a for L in letters))
+    count_b = int(sum(b[key][L]["looks_like"] for key in b for L in letters))
+    sem = float(diffs.std(ddof=1) / np.sqrt(diffs.size)) if diffs.size > 1 else float("inf")
+    low, high = float(diffs.mean() - 1.96 * sem), float(diffs.mean() + 1.96 * sem)
+    switch = count_b > count_a and low > 0
+    return {"paper": paper.get("classes", "paper"), "other": other.get("classes", "?"),
+            "looks_like": {"paper": count_a, "other": count_b}, "chains": len(a) * len(letters),
+            "mean_quality": {"paper": float(np.mean([a[k][L]["quality"] for k in a for L in letters])),
+                             "other": float(np.mean([b[k][L]["quality"] for k in b for L in letters]))},
+            "hits": {"paper": int(sum(a[k][L]["hit"] for k in a for L in letters)),
+                     "other": int(sum(b[k][L]["hit"] for k in b for L in letters))},
+            "paired_difference": {"mean": float(diffs.mean()), "ci95_low": low, "ci95_high": high,
+                                  "repertoires": int(diffs.size)},
+            "default": other.get("classes", "?") if switch else paper.get("classes", "paper")}
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    ev = _records(Path(args.eval))
+    print(f"{'letter':<7}{'n':>4} {'kind':<8}{'look like':>10}{'median q':>10}{'best q':>8}{'hits':>6}")
+    for r in looks_like_table(ev):
+        print(f"{r['letter']:<7}{r['size']:>4} {r['kind']:<8}{r['looks_like']:>5} / {r['chains']:<2}"
+              f"{r['median_quality']:>10.2f}{r['best_quality']:>8.2f}{r['hits']:>4}/{r['chains']}")
+    total = sum(c["letters"][L]["looks_like"] for c in ev["chains"] for L in ev["letters"])
+    print(f"all chains: {total} of {len(ev['chains']) * len(ev['letters'])} look like their letter")
+    if args.against:
+        other = _records(Path(args.against))
+        c = compare_classes(ev, other)
+        pd = c["paired_difference"]
+        print(f"--classes {c['paper']} against {c['other']} (learned repertoires, sizes pooled, {c['chains']} chains "
+              f"each): look like their letter {c['looks_like']['paper']} against {c['looks_like']['other']}; "
+              f"mean quality {c['mean_quality']['paper']:.3f} against {c['mean_quality']['other']:.3f}; hits "
+              f"{c['hits']['paper']} against {c['hits']['other']}; paired difference ({c['other']} - {c['paper']}) "
+              f"{pd['mean']:+.3f} [{pd['ci95_low']:+.3f}, {pd['ci95_high']:+.3f}] over {pd['repertoires']} "
+              f"repertoires; default by the criterion: {c['default']}")
+    return 0
+
+
 def _cmd_reachable(args: argparse.Namespace) -> int:
     if args.chains < 1 or args.workers < 1:
         raise ConfigError("--chains and --workers must be >= 1.")
@@ -203,3 +285,8 @@ def register(sub) -> None:
     p.add_argument("--data", default=None, help="Character Trajectories location (else $FEP_BULLET_DATA or the cache)")
     p.add_argument("--workers", type=int, default=1)
     p.set_defaults(func=_cmd_reachable)
+    p = sub.add_parser("drawing-report", help="how many chains of an evaluation look like their letter, per "
+                                              "letter, size and kind; with --against, the --classes criterion")
+    p.add_argument("--eval", required=True, help="an evaluate-chaining output folder")
+    p.add_argument("--against", default=None, help="a second evaluation (same repertoires, other --classes)")
+    p.set_defaults(func=_cmd_report)
