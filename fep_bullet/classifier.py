@@ -104,6 +104,7 @@ __all__ = [
     "EFEScorer",
     "LetterClassifier",
     "LetterImages",
+    "NONE_STATE",
     "check_letters",
     "fit_temperature",
     "letter_extents",
@@ -113,6 +114,9 @@ __all__ = [
     "place_letter",
     "tempered_nll",
 ]
+
+#: The "none of these letters" state of ``--classes none`` (see fep_bullet/experiments/drawing.py).
+NONE_STATE = "none"
 
 #: The paper's letters c h i s r, with 'l' for the missing 'i' (notes item 12).
 DEFAULT_LETTERS: tuple[str, ...] = ("c", "h", "l", "s", "r")
@@ -145,7 +149,8 @@ def check_letters(letters: Iterable[str]) -> tuple[str, ...]:
     Parameters
     ----------
     letters : iterable of str
-        At least two distinct letters of :data:`fep_bullet.letters.LETTERS`.
+        At least two distinct letters of :data:`fep_bullet.letters.LETTERS`
+        (or :data:`NONE_STATE`).
 
     Returns
     -------
@@ -163,7 +168,7 @@ def check_letters(letters: Iterable[str]) -> tuple[str, ...]:
         letters = [letters] if len(letters) <= 1 else list(letters)
     out = tuple(letters)
     for letter in out:
-        if not isinstance(letter, str) or letter not in LETTERS:
+        if not isinstance(letter, str) or (letter not in LETTERS and letter != NONE_STATE):
             raise DataError(f"unknown letter {letter!r}; the data set has: {_LETTER_LIST}.")
     if len(set(out)) != len(out):
         dup = next(letter for letter in out if out.count(letter) > 1)

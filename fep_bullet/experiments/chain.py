@@ -42,7 +42,7 @@ from ..env import DrawingEnv, EnvSnapshot
 from ..errors import ConfigError, DataError, InputError, ParameterError, RepertoireError
 from ..letters import LETTERS, CharacterTrajectories, load
 from ..quality import DrawingQuality
-from .drawing import build_quality
+from .drawing import build_quality, none_classifier
 from .world import make_env
 
 if sys.version_info >= (3, 11):
@@ -50,8 +50,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-#: Hidden-state sets of ``--classes``: the classifier's letters ('paper': ``--letters``) or all 20.
-CLASS_SETS: tuple[str, ...] = ("paper", "all")
+#: Hidden-state sets of ``--classes``: the classifier's letters ('paper': ``--letters``), all 20, or the
+#: letters and a "none of these" state (:func:`fep_bullet.experiments.drawing.none_classifier`).
+CLASS_SETS: tuple[str, ...] = ("paper", "all", "none")
 
 __all__ = ["CLASS_SETS", "EnvWorld", "build_classifier", "chain_env", "chain_letter", "drawing_quality", "load_repertoire", "plot_chain",
            "register", "render_gif", "replay_chain", "repertoire_config", "run_chain"]
@@ -469,7 +470,10 @@ def _cmd_chain(args: argparse.Namespace) -> int:
         except ParameterError as exc:
             raise ConfigError(str(exc)) from None
         data = load(args.data)
-        classifier = build_classifier(letters, data, canvas, args.letter_size, temperature)
+        if args.classes == "none":
+            classifier = none_classifier(cfg, data, letters, args.steps, canvas, args.letter_size, temperature)
+        else:
+            classifier = build_classifier(letters, data, canvas, args.letter_size, temperature)
     classifier.index(args.letter)  # an unknown target fails before the arm is built
     env = chain_env(cfg, classifier.canvas)
     try:
@@ -511,7 +515,8 @@ def register(sub) -> None:
                    help="letter set of the classifier (default c h l s r; 'l' stands in for 'i')")
     p.add_argument("--classes", choices=CLASS_SETS, default="paper",
                    help="hidden states of the planner's model: 'paper' (default): the --letters; 'all': the 20 "
-                        "letters of the data set")
+                        "letters of the data set; 'none': the --letters and a 'none of these' state (the blank "
+                        "canvas and random chains)")
     p.add_argument("--data", default=None, help="Character Trajectories folder or file (default: $FEP_BULLET_DATA "
                                                 "or the cache)")
     p.add_argument("--temperature", default="auto",

@@ -9,6 +9,12 @@ without looking at anything.  Two kinds are used:
   seeded Generator.  They calibrate :class:`fep_bullet.quality.DrawingQuality`
   (quality 0 = the median scribble) and depend on no repertoire, so every
   repertoire is judged on the same scale.
+* :func:`none_classifier`: the planner's model with a "none of these
+  letters" state (``--classes none``), whose filter is the mean image of the
+  blank canvas and of random chains of 1 to ``M`` primitives, from another
+  seeded Generator (:data:`NONE_SEED`) than the calibration's.  Its
+  temperature is fitted, as always, on held-out images: the letters' TEST
+  split and held-out scribbles.
 * :func:`repertoire_chains`: the indices ``k`` of a given repertoire are
   drawn uniformly.  The best quality over many of them is the ceiling any
   planner reaches with that repertoire (``fep-bullet reachable``).
@@ -33,19 +39,23 @@ from controllers.reservoir import Reservoir
 
 from .. import io as fio
 from ..canvas import CanvasConfig
-from ..classifier import CHAIN_CANVAS, DEFAULT_LETTER_SIZE, letter_extents
+from ..classifier import (CHAIN_CANVAS, DEFAULT_LETTER_SIZE, NONE_STATE, LetterClassifier, letter_extents,
+                          letter_observations)
 from ..config import RunConfig
 from ..env import DrawingEnv
 from ..errors import ConfigError
 from ..letters import CharacterTrajectories
 from ..quality import DrawingQuality
 
-__all__ = ["CALIBRATION_CHAINS", "CALIBRATION_SEED", "build_quality", "execute_chains", "repertoire_chains",
+__all__ = ["CALIBRATION_CHAINS", "CALIBRATION_SEED", "NONE_SEED", "build_quality", "none_classifier", "execute_chains", "repertoire_chains",
            "scribble_images", "register"]
 
 #: Number of scribbles that calibrate the quality scale, and the seed of their Generator.
 CALIBRATION_CHAINS = 200
 CALIBRATION_SEED = 0
+
+#: Seed of the scribbles that train and test the "none of these letters" state.
+NONE_SEED = 1
 _RESERVOIRS = 8  # the scribbles are spread over this many random reservoirs
 
 
@@ -107,6 +117,37 @@ def build_quality(cfg: RunConfig, env: DrawingEnv, data: CharacterTrajectories, 
     """The drawing quality of some letters, calibrated on scribbles of ``steps`` primitives drawn in ``env``."""
     scribbles, _ = scribble_images(cfg, env, steps)
     return DrawingQuality.fit(data, letters, scribbles, canvas, letter_size)
+
+
+def none_classifier(cfg: RunConfig, data: CharacterTrajectories, letters, steps: int = 5,
+                    canvas: CanvasConfig = CHAIN_CANVAS, letter_size: float = DEFAULT_LETTER_SIZE,
+                    temperature: float | str = "auto") -> LetterClassifier:
+    """The letters plus :data:`fep_bullet.classifier.NONE_STATE` (module docstring), on ``cfg``'s arm.
+
+    The none state learns from the blank canvas and ``CALIBRATION_CHAINS`` random chains of each length
+    1..``steps`` (alternately train and test).
+    """
+    from .chain import chain_env
+
+    obs = letter_observations(data, letters, canvas, letter_size)
+    rng = np.random.default_rng(NONE_SEED)
+    env = chain_env(cfg, canvas)
+    try:
+        scribbles = np.concatenate([scribble_images(cfg, env, m, CALIBRATION_CHAINS, rng)[0]
+                                    for m in range(1, steps + 1)])
+    finally:
+        env.close()
+    blank = np.zeros((1, canvas.size * canvas.size))
+    train = np.concatenate([blank, scribbles[0::2]])
+    test = np.concatenate([blank, scribbles[1::2]])
+    m = len(obs.letters)
+    clf = LetterClassifier.from_images(
+        obs.letters + (NONE_STATE,), np.concatenate([obs.train_images, train]),
+        np.concatenate([obs.train_labels, np.full(len(train), m)]), np.concatenate([obs.test_images, test]),
+        np.concatenate([obs.test_labels, np.full(len(test), m)]), temperature, canvas,
+        letter_size=obs.letter_size, scale=obs.scale)
+    clf.info.update(split=obs.split, source=obs.source, none_seed=NONE_SEED)
+    return clf
 
 
 # --------------------------------------------------------------------------

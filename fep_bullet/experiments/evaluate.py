@@ -77,12 +77,13 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
                       workers: int, seed: int = 0, data: str | None = None, steps: int = 5,
                       backend: str = "process", address: str | None = None,
                       classes: str = "paper") -> dict[str, Any]:
-    from ..letters import LETTERS
+    from ..classifier import NONE_STATE
+    from ..letters import LETTERS, load
     from .chain import build_classifier
     from .sweep import map_runs, parallel_map, run_seeds
 
     clf_path = out / "classifier.npz"
-    states = list(LETTERS if classes == "all" else letters)
+    states = list(LETTERS) if classes == "all" else list(letters) + ([NONE_STATE] if classes == "none" else [])
     if clf_path.is_file():
         from ..classifier import LetterClassifier
 
@@ -90,6 +91,11 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
         if list(clf.letters) != states:
             raise ConfigError(f"{clf_path} classifies {' '.join(clf.letters)}, not {' '.join(states)} "
                               f"(--classes {classes}); use another --out.")
+    elif classes == "none":
+        from .drawing import none_classifier
+
+        clf = none_classifier(base, load(data), letters, steps)
+        clf.save(clf_path)
     else:
         clf = build_classifier(states, data)
         clf.save(clf_path)
@@ -286,8 +292,9 @@ def register(sub) -> None:
     p.add_argument("--sizes", type=int, nargs="+", default=list(DEFAULT_SIZES))
     p.add_argument("--repertoires", type=int, default=5)
     p.add_argument("--letters", nargs="+", default=["c", "h", "l", "s", "r"])
-    p.add_argument("--classes", choices=("paper", "all"), default="paper",
-                   help="hidden states of the planner's model: 'paper' (default): the --letters; 'all': all 20")
+    p.add_argument("--classes", choices=("paper", "all", "none"), default="paper",
+                   help="hidden states of the planner's model: 'paper' (default): the --letters; 'all': all 20; "
+                        "'none': the --letters and a 'none of these' state")
     p.add_argument("--steps", type=int, default=5, help="primitives per chain (M)")
     p.add_argument("--eval-seed", type=int, default=0)
     p.add_argument("--data", default=None, help="Character Trajectories location (else $FEP_BULLET_DATA or the cache)")
