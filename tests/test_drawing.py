@@ -107,3 +107,27 @@ def test_classes_criterion_by_hand():
     assert drawing.compare_classes(paper, same_count)["default"] == "paper"
     with pytest.raises(ConfigError, match="same repertoires"):
         drawing.compare_classes(paper, {**better, "run_seeds": [7, 8, 9]})
+
+
+def test_none_state_takes_the_blank_canvas_and_scribbles_but_not_letters():
+    from fep_bullet.classifier import NONE_STATE, letter_observations
+    from fep_bullet.letters import load
+
+    cfg = RunConfig().replace(search={"steps": 30})
+    data = load(DATA)
+    clf = drawing.none_classifier(cfg, data, ("c", "h", "s"), steps=2)
+    assert clf.letters == ("c", "h", "s", NONE_STATE)
+    assert clf.info["none_seed"] == drawing.NONE_SEED and clf.info["temperature_source"] == "fit on test NLL"
+    assert clf.letters[int(clf.predict(np.zeros(64 * 64)))] == NONE_STATE
+    # The letters' own test samples are still read as letters (mostly), and as the right one.
+    obs = letter_observations(data, ("c", "h", "s"))
+    assert np.mean(clf.predict(obs.test_images) == obs.test_labels) > 0.85
+    # Fresh scribbles (another seed than the none state's) are read as none, mostly.
+    env = chain.chain_env(cfg)
+    try:
+        fresh, _ = drawing.scribble_images(cfg, env, 2, 40, np.random.default_rng(99))
+    finally:
+        env.close()
+    assert np.mean(clf.predict(fresh) == 3) > 0.6
+    p = clf.preferences("c")
+    assert p.tolist() == pytest.approx(np.array([0.96, 0.01, 0.01, 0.01]) / 0.99)
