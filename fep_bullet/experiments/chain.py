@@ -13,11 +13,17 @@ repertoire's ``search.steps``.
 
 Outputs in ``--out``: ``chain_<letter>.json`` (chosen primitives, the EFE of
 every candidate at every step, the final posterior, complexity and whether
-its argmax is the target, the temperature), ``chain_<letter>.png`` (paper's
+its argmax is the target, the temperature, and the drawing quality of
+:mod:`fep_bullet.quality`, computed after the chain and never seen by it), ``chain_<letter>.png`` (paper's
 fig. 8: the letter's filter beside the drawing, each primitive's pen path in
 its own colour, dots at the boundaries) and, with ``--gif``,
 ``chain_<letter>.gif`` (the arm drawing, rendered by pybullet's TinyRenderer
 in DIRECT mode).
+
+``--classes`` chooses the hidden states of the planner's model: ``paper``
+(default, the ``--letters``), ``all`` (the 20 letters of the data set) or
+``none`` (the ``--letters`` and a "none of these letters" state, see
+:func:`fep_bullet.experiments.drawing.none_classifier`).
 """
 
 from __future__ import annotations

@@ -8,6 +8,12 @@ temperature fixed on the test split) is built once, before any chaining, and
 saved in ``OUT/classifier.npz``; no setting is ever chosen from chaining
 results.
 
+Every chain's record (``chains`` in ``OUT/chaining.json``) holds its drawing
+(ink pixel indices) and its drawing quality (:mod:`fep_bullet.quality`,
+calibrated once in ``OUT/quality.npz`` before any chaining);
+``OUT/drawings.png`` shows the drawings.  ``--classes`` is that of
+``fep-bullet chain``.
+
 Learning runs and chaining runs go to a process pool (``--workers``); each
 worker has its own pybullet client.  Finished learning runs are kept, so an
 interrupted evaluation resumes.
