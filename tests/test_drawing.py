@@ -55,6 +55,10 @@ def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_pat
         assert 0 < r["reach_m"]["p10"] <= r["reach_m"]["median"] <= r["reach_m"]["p90"]
         for v in r["letters"].values():
             assert v["best"] >= v["median"] and 0.0 <= v["looks_like"] <= 1.0
+    for kind in ("learned", "random"):
+        cell = reach["summary"][f"3 {kind}"]["letters"]["c"]
+        r = [x for x in reach["repertoires"] if x["kind"] == kind][0]["letters"]["c"]
+        assert cell["mean_best"] == r["best"] and cell["reached"] == int(r["looks_like"] > 0)
     again = drawing.reachable(out, chains=15, data_location=str(DATA))
     assert again["repertoires"] == reach["repertoires"]  # seeded
 

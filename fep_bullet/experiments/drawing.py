@@ -186,9 +186,18 @@ def reachable(folder: Path, chains: int, seed: int = 0, workers: int = 1,
     for L in ev["letters"]:
         sub = CharacterTrajectories(tuple(s for s in data if s.letter == L), data.source)
         sizes[L] = _reach_summary(letter_extents(sub) * quality.scale)
+    summary = {}
+    for n in ev["sizes"]:
+        for kind in ("learned", "random"):
+            rs = [r for r in results if r["size"] == n and r["kind"] == kind]
+            summary[f"{n} {kind}"] = {
+                "reach_median_m": float(np.median([r["reach_m"]["median"] for r in rs])),
+                "letters": {L: {"mean_best": float(np.mean([r["letters"][L]["best"] for r in rs])),
+                                "reached": int(sum(r["letters"][L]["looks_like"] > 0 for r in rs)),
+                                "repertoires": len(rs)} for L in ev["letters"]}}
     out = {"eval": str(folder), "chains": chains, "seed": seed, "steps": ev["steps"],
            "thresholds": {L: quality.threshold(L) for L in ev["letters"]},
-           "letter_extent_m": sizes, "repertoires": results}
+           "letter_extent_m": sizes, "repertoires": results, "summary": summary}
     fio.write_json(folder / "reachable.json", out)
     return out
 
@@ -311,6 +320,14 @@ def _cmd_reachable(args: argparse.Namespace) -> int:
         ex = r["reach_m"]
         cells = " ".join(f"{v['best']:>6.2f}/{v['looks_like']:<7.3f}" for v in r["letters"].values())
         print(f"{r['size']:>3} {r['kind']:<8} {ex['median']:.2f} ({ex['p10']:.2f}-{ex['p90']:.2f})       {cells}")
+    print("per size and kind: median reach; per letter, mean best quality and the repertoires with at least one "
+          "chain that looks like the letter")
+    for key, v in out["summary"].items():
+        cells = "  ".join(f"{L} {c['mean_best']:.2f} ({c['reached']}/{c['repertoires']})" for L, c in
+                          v["letters"].items())
+        print(f"{key:<11} reach {v['reach_median_m']:.2f} m   {cells}")
+    th = ", ".join(f"{L} {v:.3f}" for L, v in out["thresholds"].items())
+    print(f"thresholds: {th}")
     sizes = ", ".join(f"{L} {v['median']:.2f}" for L, v in out["letter_extent_m"].items())
     print(f"letter extents, median m: {sizes}; wrote {args.eval}/reachable.json")
     return 0
