@@ -271,7 +271,8 @@ def test_chain_command_writes_its_files(tmp_path):
     rep.save(tmp_path / "repertoire.npz")
     out = tmp_path / "out"
     args = _parser().parse_args(["chain", "--repertoire", str(tmp_path / "repertoire.npz"), "--letter", "s",
-                                 "--steps", "2", "--data", str(DATA), "--gif", "--out", str(out)])
+                                 "--steps", "2", "--classes", "paper", "--data", str(DATA), "--gif", "--out",
+                                 str(out)])
     assert args.func(args) == 0
     summary = json.loads((out / "chain_s.json").read_text())
     assert len(summary["ks"]) == 2 and all(0 <= k < 6 for k in summary["ks"])

@@ -20,10 +20,12 @@ its own colour, dots at the boundaries) and, with ``--gif``,
 ``chain_<letter>.gif`` (the arm drawing, rendered by pybullet's TinyRenderer
 in DIRECT mode).
 
-``--classes`` chooses the hidden states of the planner's model: ``paper``
-(default, the ``--letters``), ``all`` (the 20 letters of the data set) or
-``none`` (the ``--letters`` and a "none of these letters" state, see
-:func:`fep_bullet.experiments.drawing.none_classifier`).
+``--classes`` chooses the hidden states of the planner's model: ``none``
+(default: the ``--letters`` and a "none of these letters" state, see
+:func:`fep_bullet.experiments.drawing.none_classifier`), ``paper`` (the
+``--letters`` only, the paper's model) or ``all`` (the 20 letters of the data
+set).  The default was chosen by drawing quality on the paper's letters, by
+the criterion written in docs/results-drawing.md before the runs.
 """
 
 from __future__ import annotations
@@ -60,7 +62,10 @@ else:  # pragma: no cover
 #: letters and a "none of these" state (:func:`fep_bullet.experiments.drawing.none_classifier`).
 CLASS_SETS: tuple[str, ...] = ("paper", "all", "none")
 
-__all__ = ["CLASS_SETS", "EnvWorld", "build_classifier", "chain_env", "chain_letter", "drawing_quality", "load_repertoire", "plot_chain",
+#: The default of ``--classes``, chosen by drawing quality with the criterion of docs/results-drawing.md.
+DEFAULT_CLASSES = "none"
+
+__all__ = ["CLASS_SETS", "DEFAULT_CLASSES", "EnvWorld", "build_classifier", "chain_env", "chain_letter", "drawing_quality", "load_repertoire", "plot_chain",
            "register", "render_gif", "replay_chain", "repertoire_config", "run_chain"]
 
 
@@ -519,10 +524,10 @@ def register(sub) -> None:
     p.add_argument("--steps", type=int, default=5, help="M, primitives to chain (default 5)")
     p.add_argument("--letters", nargs="+", default=list(DEFAULT_LETTERS), metavar="L",
                    help="letter set of the classifier (default c h l s r; 'l' stands in for 'i')")
-    p.add_argument("--classes", choices=CLASS_SETS, default="paper",
-                   help="hidden states of the planner's model: 'paper' (default): the --letters; 'all': the 20 "
-                        "letters of the data set; 'none': the --letters and a 'none of these' state (the blank "
-                        "canvas and random chains)")
+    p.add_argument("--classes", choices=CLASS_SETS, default=DEFAULT_CLASSES,
+                   help="hidden states of the planner's model: 'none' (default): the --letters and a 'none of "
+                        "these' state (the blank canvas and random chains); 'paper': the --letters only, as in the "
+                        "paper; 'all': the 20 letters of the data set")
     p.add_argument("--data", default=None, help="Character Trajectories folder or file (default: $FEP_BULLET_DATA "
                                                 "or the cache)")
     p.add_argument("--temperature", default="auto",

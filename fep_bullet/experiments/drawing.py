@@ -291,6 +291,13 @@ def compare_classes(paper: dict[str, Any], other: dict[str, Any]) -> dict[str, A
 
 def _cmd_report(args: argparse.Namespace) -> int:
     ev = _records(Path(args.eval))
+    cal = DrawingQuality.load(Path(args.eval) / "quality.npz").calibration()
+    print(f"calibration (--classes {ev.get('classes', 'paper')}): letter, median distance of its test samples and "
+          f"of the scribbles (px), threshold, share of scribbles at or above it and at or above 0.5")
+    for L, c in cal.items():
+        print(f"  {L}: human {c['human_px']:.3f} px ({c['human_count']}), scribble {c['scribble_px']:.3f} px "
+              f"({c['scribble_count']}), threshold {c['threshold']:.3f}, scribbles above it "
+              f"{c['scribble_looks_like']:.3f}, above 0.5 {c['scribble_above_half']:.3f}")
     print(f"{'letter':<7}{'n':>4} {'kind':<8}{'look like':>10}{'median q':>10}{'best q':>8}{'hits':>6}")
     for r in looks_like_table(ev):
         print(f"{r['letter']:<7}{r['size']:>4} {r['kind']:<8}{r['looks_like']:>5} / {r['chains']:<2}"

@@ -32,6 +32,7 @@ import numpy as np
 from .. import io as fio
 from ..config import RunConfig, to_toml
 from ..errors import ConfigError
+from .chain import CLASS_SETS, DEFAULT_CLASSES
 
 DEFAULT_SIZES = (10, 20, 30, 40, 50)
 
@@ -82,7 +83,7 @@ def _summary(values: list[float]) -> dict[str, float]:
 def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, letters: list[str], out: Path,
                       workers: int, seed: int = 0, data: str | None = None, steps: int = 5,
                       backend: str = "process", address: str | None = None,
-                      classes: str = "paper") -> dict[str, Any]:
+                      classes: str = DEFAULT_CLASSES) -> dict[str, Any]:
     from ..classifier import NONE_STATE
     from ..letters import LETTERS, load
     from .chain import build_classifier
@@ -298,9 +299,8 @@ def register(sub) -> None:
     p.add_argument("--sizes", type=int, nargs="+", default=list(DEFAULT_SIZES))
     p.add_argument("--repertoires", type=int, default=5)
     p.add_argument("--letters", nargs="+", default=["c", "h", "l", "s", "r"])
-    p.add_argument("--classes", choices=("paper", "all", "none"), default="paper",
-                   help="hidden states of the planner's model: 'paper' (default): the --letters; 'all': all 20; "
-                        "'none': the --letters and a 'none of these' state")
+    p.add_argument("--classes", choices=CLASS_SETS, default=DEFAULT_CLASSES,
+                   help="hidden states of the planner's model (as for `chain`): 'none' (default), 'paper', 'all'")
     p.add_argument("--steps", type=int, default=5, help="primitives per chain (M)")
     p.add_argument("--eval-seed", type=int, default=0)
     p.add_argument("--data", default=None, help="Character Trajectories location (else $FEP_BULLET_DATA or the cache)")
