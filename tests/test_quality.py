@@ -64,7 +64,7 @@ def world():
     finally:
         env.close()
     data = load()
-    quality = DrawingQuality.fit(data, ("c", "h", "s"), scribbles)
+    quality = DrawingQuality.fit(data, ("c", "h", "l", "s"), scribbles)
     return cfg, data, quality, scribbles, reach
 
 
@@ -74,7 +74,7 @@ def _train(data, letter: str, i: int = 0) -> np.ndarray:
 
 def test_scale_is_one_for_human_letters_and_zero_for_scribbles(world):
     _, _, quality, _, _ = world
-    for L in ("c", "h", "s"):
+    for L in ("c", "h", "l", "s"):
         # Medians of the calibration sets map onto 1 and 0 (odd counts: the median is a member).
         assert np.median(quality.human_quality[L]) == pytest.approx(1.0, abs=1e-12)
         assert np.median(quality.scribble_quality[L]) == pytest.approx(0.0, abs=1e-12)
@@ -125,6 +125,16 @@ def test_a_straight_stroke_looks_like_no_letter(world):
         assert q < quality.threshold(L) and not quality.looks_like(q, L)
 
 
+def test_a_slanted_downstroke_is_close_to_an_l_not_to_a_c(world):
+    # In this data set 'l' is a narrow slanted loop: at one pixel per 3 cm it is nearly a line, so a
+    # straight down-left stroke of 20 px resembles it (the measure's known leniency for 'l' and 'r').
+    _, _, quality, _, _ = world
+    px = CHAIN_CANVAS.extent / S
+    stroke = rasterize(np.array([[0.0, 0.0], [-7 * px, -20 * px]]), CHAIN_CANVAS)
+    assert quality.quality(stroke, "c") < 0.5 < 0.85 < quality.quality(stroke, "l")
+    assert not quality.looks_like(quality.quality(stroke, "c"), "c")
+
+
 def test_a_letter_drawn_as_another_scores_lower(world):
     _, data, quality, _, _ = world
     h = letter_images([_train(data, "h", 0)], quality.scale)[0]
@@ -164,7 +174,7 @@ def test_save_and_load(world, tmp_path):
     assert (tmp_path / "q.npz").read_bytes() == (tmp_path / "r.npz").read_bytes()  # reproducible bytes
     with pytest.raises(DataError, match="does not exist"):
         DrawingQuality.load(tmp_path / "none.npz")
-    with pytest.raises(DataError, match="not one of the quality measure's letters c h s"):
+    with pytest.raises(DataError, match="not one of the quality measure's letters c h l s"):
         quality.quality(scribbles[0], "r")
     with pytest.raises(DataError, match="unknown letter 'i'"):
         DrawingQuality.fit(data, ("c", "i"), scribbles)
