@@ -502,7 +502,7 @@ def _cmd_chain(args: argparse.Namespace) -> int:
         # Judged after the chain, never seen by it: the scribbles reuse the env once the chain is done.
         quality = build_quality(cfg, env, data, [args.letter], args.steps, classifier.canvas, classifier.letter_size)
         summary.update(drawing_quality(quality, image, args.letter))
-        summary["classes"] = args.classes
+        summary["classes"] = "file" if args.classifier else args.classes
     finally:
         env.close()
     fio.write_json(out / f"{stem}.json", summary)
@@ -540,7 +540,7 @@ def register(sub) -> None:
     p.add_argument("--extent", type=float, default=CHAIN_CANVAS.extent, help="chaining canvas side, m (default 4.0)")
     p.add_argument("--stroke-width", type=int, default=CHAIN_CANVAS.stroke_width, help="pixels (default 1)")
     p.add_argument("--classifier", default=None,
-                   help="a saved classifier .npz to use instead of building one (then --letters, --data, "
+                   help="a saved classifier .npz to use instead of building one (then --letters, --classes, "
                         "--temperature and the canvas options are those of the file)")
     p.add_argument("--gif", action="store_true", help="also write an animation of the arm drawing")
     p.add_argument("--out", required=True, help="folder to write chain_<letter>.json/.png (created if needed)")
