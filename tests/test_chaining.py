@@ -271,7 +271,8 @@ def test_chain_command_writes_its_files(tmp_path):
     rep.save(tmp_path / "repertoire.npz")
     out = tmp_path / "out"
     args = _parser().parse_args(["chain", "--repertoire", str(tmp_path / "repertoire.npz"), "--letter", "s",
-                                 "--steps", "2", "--data", str(DATA), "--gif", "--out", str(out)])
+                                 "--steps", "2", "--classes", "paper", "--data", str(DATA), "--gif", "--out",
+                                 str(out)])
     assert args.func(args) == 0
     summary = json.loads((out / "chain_s.json").read_text())
     assert len(summary["ks"]) == 2 and all(0 <= k < 6 for k in summary["ks"])
@@ -286,6 +287,10 @@ def test_chain_command_writes_its_files(tmp_path):
     assert summary["complexity"] == pytest.approx(float(np.sum(qa * np.log(qa / p))), rel=1e-9)
     assert 15 < summary["temperature"] < 25  # fitted on the test split: 18.81 measured
     assert summary["T"] == 30 and summary["rewind_exact"] and summary["replay_exact"]
+    # The drawing quality sits beside the complexity; the planner never saw it.
+    assert summary["classes"] == "paper"
+    assert summary["chamfer_px"] > 0 and 0.5 < summary["quality_threshold"] < 1.0
+    assert summary["looks_like"] == (summary["quality"] >= summary["quality_threshold"])
     assert (out / "chain_s.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     from PIL import Image
 

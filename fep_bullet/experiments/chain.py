@@ -13,11 +13,19 @@ repertoire's ``search.steps``.
 
 Outputs in ``--out``: ``chain_<letter>.json`` (chosen primitives, the EFE of
 every candidate at every step, the final posterior, complexity and whether
-its argmax is the target, the temperature), ``chain_<letter>.png`` (paper's
+its argmax is the target, the temperature, and the drawing quality of
+:mod:`fep_bullet.quality`, computed after the chain and never seen by it), ``chain_<letter>.png`` (paper's
 fig. 8: the letter's filter beside the drawing, each primitive's pen path in
 its own colour, dots at the boundaries) and, with ``--gif``,
 ``chain_<letter>.gif`` (the arm drawing, rendered by pybullet's TinyRenderer
 in DIRECT mode).
+
+``--classes`` chooses the hidden states of the planner's model: ``none``
+(default: the ``--letters`` and a "none of these letters" state, see
+:func:`fep_bullet.experiments.drawing.none_classifier`), ``paper`` (the
+``--letters`` only, the paper's model) or ``all`` (the 20 letters of the data
+set).  The default was chosen by drawing quality on the paper's letters, by
+the criterion written in docs/results-drawing.md before the runs.
 """
 
 from __future__ import annotations
@@ -41,6 +49,8 @@ from ..config import RunConfig, from_dict
 from ..env import DrawingEnv, EnvSnapshot
 from ..errors import ConfigError, DataError, InputError, ParameterError, RepertoireError
 from ..letters import LETTERS, CharacterTrajectories, load
+from ..quality import DrawingQuality
+from .drawing import build_quality, none_classifier
 from .world import make_env
 
 if sys.version_info >= (3, 11):
@@ -48,7 +58,14 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["EnvWorld", "build_classifier", "chain_env", "chain_letter", "load_repertoire", "plot_chain",
+#: Hidden-state sets of ``--classes``: the classifier's letters ('paper': ``--letters``), all 20, or the
+#: letters and a "none of these" state (:func:`fep_bullet.experiments.drawing.none_classifier`).
+CLASS_SETS: tuple[str, ...] = ("paper", "all", "none")
+
+#: The default of ``--classes``, chosen by drawing quality with the criterion of docs/results-drawing.md.
+DEFAULT_CLASSES = "none"
+
+__all__ = ["CLASS_SETS", "DEFAULT_CLASSES", "EnvWorld", "build_classifier", "chain_env", "chain_letter", "drawing_quality", "load_repertoire", "plot_chain",
            "register", "render_gif", "replay_chain", "repertoire_config", "run_chain"]
 
 
@@ -262,6 +279,14 @@ def chain_letter(repertoire: Repertoire, letter: str, classifier: LetterClassifi
     return summarise(result, letter, classifier, ambiguity, A.shape[1])
 
 
+def drawing_quality(quality: DrawingQuality, image: np.ndarray, letter: str) -> dict[str, Any]:
+    """The drawing-quality entries of a chain's summary (see :mod:`fep_bullet.quality`)."""
+    d = quality.distance(image, letter)
+    q = quality.to_quality(d, letter)
+    return {"quality": q, "chamfer_px": d, "looks_like": quality.looks_like(q, letter),
+            "quality_threshold": quality.threshold(letter)}
+
+
 def replay_chain(env: DrawingEnv, commands: np.ndarray, ks: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
     """Reset and execute the chosen primitives again, for their pen paths.
 
@@ -444,8 +469,9 @@ def _cmd_chain(args: argparse.Namespace) -> int:
     cfg = repertoire_config(repertoire)
     if args.classifier:
         classifier = LetterClassifier.load(args.classifier)
+        data = load(args.data)
     else:
-        letters = check_letters(args.letters)
+        letters = check_letters(LETTERS if args.classes == "all" else args.letters)
         if args.letter not in letters:  # fail before the data are read
             if args.letter not in LETTERS:
                 raise DataError(f"unknown letter {args.letter!r}; the data set has: {' '.join(LETTERS)}.")
@@ -454,7 +480,11 @@ def _cmd_chain(args: argparse.Namespace) -> int:
             canvas = CanvasConfig(size=args.canvas_size, extent=args.extent, stroke_width=args.stroke_width)
         except ParameterError as exc:
             raise ConfigError(str(exc)) from None
-        classifier = build_classifier(tuple(args.letters), args.data, canvas, args.letter_size, temperature)
+        data = load(args.data)
+        if args.classes == "none":
+            classifier = none_classifier(cfg, data, letters, args.steps, canvas, args.letter_size, temperature)
+        else:
+            classifier = build_classifier(letters, data, canvas, args.letter_size, temperature)
     classifier.index(args.letter)  # an unknown target fails before the arm is built
     env = chain_env(cfg, classifier.canvas)
     try:
@@ -469,13 +499,19 @@ def _cmd_chain(args: argparse.Namespace) -> int:
         if args.gif:
             filt = classifier.means[classifier.index(args.letter)]
             summary["gif_frames"] = render_gif(env, A, result.ks, filt, out / f"{stem}.gif")
+        # Judged after the chain, never seen by it: the scribbles reuse the env once the chain is done.
+        quality = build_quality(cfg, env, data, [args.letter], args.steps, classifier.canvas, classifier.letter_size)
+        summary.update(drawing_quality(quality, image, args.letter))
+        summary["classes"] = "file" if args.classifier else args.classes
     finally:
         env.close()
     fio.write_json(out / f"{stem}.json", summary)
     q = summary["q"][args.letter]
     print(f"chained {summary['steps']} of {summary['n']} primitives towards '{args.letter}': k = {summary['ks']}, "
           f"q('{args.letter}') = {q:.3f}, argmax '{summary['argmax']}' ({'hit' if summary['hit'] else 'miss'}), "
-          f"complexity {summary['complexity']:.3f} nats, {summary['ms_per_step']:.0f} ms per step; wrote "
+          f"complexity {summary['complexity']:.3f} nats, drawing quality {summary['quality']:.2f} ("
+          f"{'looks like' if summary['looks_like'] else 'does not look like'} '{args.letter}': threshold "
+          f"{summary['quality_threshold']:.2f}), {summary['ms_per_step']:.0f} ms per step; wrote "
           f"{out}/{stem}.*")
     return 0
 
@@ -488,6 +524,10 @@ def register(sub) -> None:
     p.add_argument("--steps", type=int, default=5, help="M, primitives to chain (default 5)")
     p.add_argument("--letters", nargs="+", default=list(DEFAULT_LETTERS), metavar="L",
                    help="letter set of the classifier (default c h l s r; 'l' stands in for 'i')")
+    p.add_argument("--classes", choices=CLASS_SETS, default=DEFAULT_CLASSES,
+                   help="hidden states of the planner's model: 'none' (default): the --letters and a 'none of "
+                        "these' state (the blank canvas and random chains); 'paper': the --letters only, as in the "
+                        "paper; 'all': the 20 letters of the data set")
     p.add_argument("--data", default=None, help="Character Trajectories folder or file (default: $FEP_BULLET_DATA "
                                                 "or the cache)")
     p.add_argument("--temperature", default="auto",
@@ -500,7 +540,7 @@ def register(sub) -> None:
     p.add_argument("--extent", type=float, default=CHAIN_CANVAS.extent, help="chaining canvas side, m (default 4.0)")
     p.add_argument("--stroke-width", type=int, default=CHAIN_CANVAS.stroke_width, help="pixels (default 1)")
     p.add_argument("--classifier", default=None,
-                   help="a saved classifier .npz to use instead of building one (then --letters, --data, "
+                   help="a saved classifier .npz to use instead of building one (then --letters, --classes, "
                         "--temperature and the canvas options are those of the file)")
     p.add_argument("--gif", action="store_true", help="also write an animation of the arm drawing")
     p.add_argument("--out", required=True, help="folder to write chain_<letter>.json/.png (created if needed)")
