@@ -31,19 +31,22 @@ class CanvasConfig:
         Image side in pixels (the paper: 64).
     extent
         Canvas side in metres covered by the image (default 2.0 m: one default
-        link length either side of the pen's start).
+        link length either side of the pen's start).  ``None`` (the default of
+        a run's config) means the arm's reach, filled in by
+        :class:`fep_bullet.env.DrawingEnv`; a :class:`Canvas` needs a number.
     stroke_width
         Stroke width in pixels (odd numbers keep the stroke centred).
     """
 
     size: int = 64
-    extent: float = 2.0
+    extent: float | None = 2.0
     stroke_width: int = 1
 
     def __post_init__(self) -> None:
         if not isinstance(self.size, int) or isinstance(self.size, bool) or self.size < 2:
             raise ParameterError(f"canvas.size must be an integer >= 2, got {self.size!r}.")
-        if not (isinstance(self.extent, (int, float)) and math.isfinite(self.extent) and self.extent > 0):
+        if self.extent is not None and not (isinstance(self.extent, (int, float)) and math.isfinite(self.extent)
+                                            and self.extent > 0):
             raise ParameterError(f"canvas.extent must be a positive length in metres, got {self.extent!r}.")
         if (not isinstance(self.stroke_width, int) or isinstance(self.stroke_width, bool)
                 or not 1 <= self.stroke_width <= self.size):
@@ -86,6 +89,8 @@ class Canvas:
 
     def __init__(self, config: CanvasConfig | None = None) -> None:
         self.config = config or CanvasConfig()
+        if self.config.extent is None:
+            raise ParameterError("canvas.extent is unset; a canvas needs its side in metres.")
         s = self.config.size
         self.image = np.zeros((s, s))
         self._flat = self.image.reshape(-1)

@@ -35,12 +35,21 @@ __all__ = ["ArmConfig", "RunConfig", "from_dict", "load_config", "read_toml", "t
 
 @dataclass(frozen=True)
 class ArmConfig:
-    """Which arm: ``urdf`` empty means the default arm; ``initial_posture`` empty means its default."""
+    """Which arm, and how it draws.
+
+    ``urdf`` empty means the default arm; ``pen_frame`` empty, the link the arm
+    picks (:meth:`fep_bullet.arm.Arm.from_urdf`); ``initial_posture`` empty, the
+    arm's default start posture; ``max_joint_speed`` unset (rad/s for a command
+    of 1), :attr:`fep_bullet.arm.Arm.default_joint_speed` (1.2 for the default
+    arm); ``canvas_normal`` empty, the first joint's axis.
+    """
 
     urdf: str = ""
     pen_frame: str = ""
     initial_posture: tuple[float, ...] = ()
-    max_joint_speed: float = 1.2
+    max_joint_speed: float | None = None
+    # Written to TOML only when set, so that earlier runs' config text stays the same.
+    canvas_normal: tuple[float, ...] = field(default=(), metadata={"omit_default": True})
 
 
 @dataclass(frozen=True)
@@ -50,7 +59,8 @@ class RunConfig:
     seed: int = 0
     arm: ArmConfig = field(default_factory=ArmConfig)
     sim: SimConfig = field(default_factory=SimConfig)
-    canvas: CanvasConfig = field(default_factory=CanvasConfig)
+    # canvas.extent unset: the arm's reach (Arm.default_extent, 2.0 m for the default arm).
+    canvas: CanvasConfig = field(default_factory=lambda: CanvasConfig(extent=None))
     reservoir: ReservoirConfig = field(default_factory=ReservoirConfig)
     search: SearchConfig = field(default_factory=SearchConfig)
     kohonen: KohonenConfig = field(default_factory=KohonenConfig)
@@ -198,6 +208,8 @@ def to_toml(cfg: RunConfig) -> str:
         lines.append(f"[{section}]")
         for f in dataclasses.fields(obj):
             value = getattr(obj, f.name)
+            if f.metadata.get("omit_default") and value == f.default:
+                continue
             if value is None:
                 lines.append(f"# {f.name} is unset (default)")
                 continue

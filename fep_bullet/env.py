@@ -7,6 +7,7 @@ The agent sees the world only through :meth:`DrawingEnv.reset`,
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from dataclasses import dataclass, field
@@ -31,18 +32,20 @@ class EnvConfig:
     ----------
     max_joint_speed
         Joint speed (rad/s) that a command of 1 means.  A joint's URDF velocity
-        limit caps it.  Default 1.2 rad/s, i.e. 0.012 rad per 0.01 s step.
+        limit caps it.  Default 1.2 rad/s, i.e. 0.012 rad per 0.01 s step;
+        ``None``: the arm's :attr:`~fep_bullet.arm.Arm.default_joint_speed`.
     sim, canvas
-        :class:`~fep_bullet.sim.SimConfig` and :class:`~fep_bullet.canvas.CanvasConfig`.
+        :class:`~fep_bullet.sim.SimConfig` and :class:`~fep_bullet.canvas.CanvasConfig`
+        (an unset ``extent`` becomes the arm's :attr:`~fep_bullet.arm.Arm.default_extent`).
     """
 
-    max_joint_speed: float = 1.2
+    max_joint_speed: float | None = 1.2
     sim: SimConfig = field(default_factory=SimConfig)
     canvas: CanvasConfig = field(default_factory=CanvasConfig)
 
     def __post_init__(self) -> None:
         v = self.max_joint_speed
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise ParameterError(f"env.max_joint_speed must be a positive speed in rad/s, got {v!r}.")
 
 
@@ -88,19 +91,25 @@ class DrawingEnv:
 
     def __init__(self, arm: Arm, config: EnvConfig | None = None) -> None:
         self.arm = arm
-        self.config = config or EnvConfig()
-        self.sim = Simulation(arm.urdf_path, arm.joint_names, arm.initial_posture, self.config.sim)
-        self.canvas = Canvas(self.config.canvas)
+        config = config or EnvConfig()
+        if config.canvas.extent is None:
+            config = dataclasses.replace(config, canvas=dataclasses.replace(config.canvas, extent=arm.default_extent))
+        if config.max_joint_speed is None:
+            config = dataclasses.replace(config, max_joint_speed=arm.default_joint_speed)
+        self.config = config
+        self.sim = Simulation(arm.sim_urdf, arm.joint_names, arm.initial_posture, config.sim)
+        self.canvas = Canvas(config.canvas)
         self.n_joints = arm.n_joints
-        self.speed = np.minimum(self.config.max_joint_speed, arm.velocity_limits)
+        self.speed = np.minimum(config.max_joint_speed, arm.velocity_limits)
         self._start = np.zeros(2)
         self._pen = self._start.copy()
 
     @classmethod
     def from_urdf(cls, path: str | os.PathLike | None = None, pen_frame: str | None = None,
-                  config: EnvConfig | None = None, initial_posture=None) -> "DrawingEnv":
+                  config: EnvConfig | None = None, initial_posture=None, canvas_normal=None) -> "DrawingEnv":
         """Build the arm from a URDF (default arm when ``path`` is None) and its world."""
-        return cls(Arm.from_urdf(path, pen_frame=pen_frame, initial_posture=initial_posture), config)
+        return cls(Arm.from_urdf(path, pen_frame=pen_frame, initial_posture=initial_posture,
+                                 canvas_normal=canvas_normal), config)
 
     def reset(self) -> None:
         """Reset the arm to its initial posture and blank the canvas."""

@@ -14,6 +14,8 @@ track the command within a step (see ``tests/test_sim.py``).
 from __future__ import annotations
 
 import math
+import os
+import tempfile
 from dataclasses import dataclass
 from itertools import chain
 from operator import itemgetter
@@ -83,8 +85,9 @@ class Simulation:
 
     Parameters
     ----------
-    urdf_path
-        The arm's URDF (already checked by :class:`fep_bullet.arm.Arm`).
+    urdf
+        The arm: URDF text (a ``str``: :attr:`fep_bullet.arm.Arm.sim_urdf`, the
+        text generated from the user's file), or the path of a URDF file.
     joint_names
         The actuated joints in chain order; their indices are looked up by name.
     initial_posture
@@ -93,7 +96,7 @@ class Simulation:
         :class:`SimConfig`.
     """
 
-    def __init__(self, urdf_path: str | Path, joint_names: tuple[str, ...],
+    def __init__(self, urdf: str | Path, joint_names: tuple[str, ...],
                  initial_posture: np.ndarray, config: SimConfig | None = None) -> None:
         import pybullet as p
 
@@ -107,8 +110,7 @@ class Simulation:
         p.setGravity(0.0, 0.0, -9.81, physicsClientId=cid)
         p.setPhysicsEngineParameter(fixedTimeStep=self.config.timestep, numSubSteps=0,
                                     deterministicOverlappingPairs=1, physicsClientId=cid)
-        self._body = p.loadURDF(str(urdf_path), basePosition=(0.0, 0.0, 0.0), useFixedBase=True,
-                                flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid)
+        self._body = self._load(urdf)
         by_name: dict[str, int] = {}
         self._link_index: dict[str, int] = {}
         limits: dict[str, tuple[float, float, float]] = {}
@@ -125,7 +127,7 @@ class Simulation:
                              jointDamping=0.0, physicsClientId=cid)
         missing = [n for n in joint_names if n not in by_name]
         if missing:
-            raise RuntimeError(f"pybullet did not load joints {missing} from {urdf_path}.")
+            raise RuntimeError(f"pybullet did not load joints {missing}.")
         self.joint_names = tuple(joint_names)
         self._idx = [by_name[n] for n in joint_names]
         self._held = [j for j in movable if j not in self._idx]
@@ -147,6 +149,21 @@ class Simulation:
                         if limits[n][0] < limits[n][1]]
         self._q = self.initial_posture.tolist()
         self.reset()
+
+    def _load(self, urdf: str | Path) -> int:
+        """Load the arm, fixed at the origin, with the inertias of the URDF."""
+        p, cid = self._p, self._cid
+        load = lambda f: p.loadURDF(str(f), basePosition=(0.0, 0.0, 0.0), useFixedBase=True,  # noqa: E731
+                                    flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid)
+        if not isinstance(urdf, str):
+            return load(urdf)
+        fd, name = tempfile.mkstemp(suffix=".urdf", prefix="fep-bullet-")  # pybullet reads only files
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                fh.write(urdf)
+            return load(name)
+        finally:
+            os.unlink(name)
 
     # ---------------------------------------------------------------- control
     @property

@@ -8,7 +8,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from fep_bullet import DEFAULT_POSTURE, Arm, default_urdf
+from fep_bullet import DEFAULT_POSTURE, Arm, DrawingEnv, default_urdf
 from fep_bullet.errors import InputError, PenFrameError, URDFError
 
 from conftest import (branching_urdf, closed_form_2dof, continuous_urdf, planar_3dof_urdf,
@@ -205,17 +205,27 @@ def test_bad_joint_angles():
         Arm.from_urdf(initial_posture=[0.0, 4.0])
 
 
-def test_the_default_arm_is_recognised_by_its_digest_and_other_files_are_checked(write_urdf, monkeypatch):
-    """The shipped arm skips the yourdfpy check (it is loaded with yourdfpy above); any other file does not."""
-    import hashlib
-
-    import fep_bullet.arm as arm_module
-
-    assert hashlib.sha256(default_urdf().read_bytes()).hexdigest() == arm_module.DEFAULT_URDF_SHA256
-    checked = []
-    monkeypatch.setattr(arm_module, "_check_with_yourdfpy", lambda p: checked.append(p))
-    Arm.from_urdf()
-    assert checked == []
-    copy = write_urdf(default_urdf().read_text() + "\n<!-- a user's copy -->\n")
-    Arm.from_urdf(copy)
-    assert checked == [copy]
+def test_generated_urdf_keeps_kinematics_and_drops_meshes_and_other_tags(write_urdf, tmp_path):
+    """pybullet and Pinocchio read our text: no mesh, material reference, gazebo or transmission reaches them."""
+    (tmp_path / "broken.dae").write_text("<COLLADA><asset/></COLLADA>")  # pybullet's reader crashes on this
+    text = planar_3dof_urdf().replace(
+        '<geometry><box size="0.5 0.04 0.04"/></geometry></visual>',
+        '<geometry><mesh filename="package://no_such_pkg/meshes/l1.dae"/></geometry><material name=""/></visual>', 1)
+    text = text.replace('<geometry><box size="0.4 0.04 0.04"/></geometry></visual>',
+                        '<geometry><mesh filename="broken.dae"/></geometry></visual>', 1)
+    text = text.replace("</robot>", '<gazebo reference="l1"><material>Gazebo/Grey</material></gazebo>'
+                        '<transmission name="t"><type>x</type><joint name="j1"/></transmission>'
+                        '<ros2_control name="r" type="system"><hardware/></ros2_control></robot>')
+    assert text.count("<mesh") == 2
+    arm = Arm.from_urdf(write_urdf(text))
+    reference = Arm.from_urdf(write_urdf(planar_3dof_urdf(), "plain.urdf"))
+    qs = random_q(arm, np.random.default_rng(5), 20)
+    np.testing.assert_array_equal(arm.pen_positions(qs), reference.pen_positions(qs))
+    for tag in ("<mesh", "gazebo", "transmission", "ros2_control", "<collision", "package://"):
+        assert tag not in arm.sim_urdf
+    assert arm.sim_urdf.count("<cylinder") >= 2  # the mesh links are drawn as sticks
+    env = DrawingEnv(arm)
+    try:
+        assert np.all(np.isfinite(env.run(np.ones((10, 3))).pen_path))
+    finally:
+        env.close()

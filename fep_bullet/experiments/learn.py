@@ -25,9 +25,9 @@ from controllers.repertoire import Repertoire
 from .. import io as fio
 from ..config import RunConfig, from_dict, read_toml, to_toml
 from ..errors import ConfigError
-from .metrics import repertoire_metrics
+from .metrics import mean_stroke_length, repertoire_metrics
 from .threads import one_blas_thread
-from .world import PrimitiveWorld, make_env, make_reservoir
+from .world import PrimitiveWorld, make_env, make_reservoir, resolve
 
 OUTPUTS = ("config.toml", "repertoire.npz", "history.csv", "metrics.json", "training_curves.png",
            "primitives.png")
@@ -57,6 +57,8 @@ def evaluate(learner: Learner, world: PrimitiveWorld, x: np.ndarray) -> tuple[di
     images, paths = world.observe_paths(A)
     iw, comp, inacc = learner.score(images, np.arange(x.shape[0]))
     m = repertoire_metrics(iw, comp, inacc, images, paths)
+    canvas = world.env.canvas.config
+    m["mean_stroke_length"] = mean_stroke_length(paths, canvas.size, canvas.extent)
     return m, {"images": images, "paths": paths, "winners": iw}
 
 
@@ -146,6 +148,7 @@ def run_learning(cfg: RunConfig, out: Path, quiet: bool = True, resume: bool = F
 
 def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoint_every: int | None,
                   checkpoint_seconds: float, stop: StopFlag | None) -> dict[str, Any]:
+    cfg = resolve(cfg)  # the numbers the arm derives, so that config.toml states them
     ckpt = out / CHECKPOINT
     fresh = not (resume and ckpt.is_file())
     if fresh:  # first, so that a folder being written always shows which run it holds
@@ -265,6 +268,13 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", default=None, help="TOML file with any component setting")
     p.add_argument("--urdf", default=None, help="arm URDF (default: the 2-DoF planar arm)")
     p.add_argument("--pen-frame", default=None, help="link carrying the pen")
+    p.add_argument("--posture", default=None, metavar="Q1,Q2,...",
+                   help="start posture, rad (default: the arm's, away from singularities)")
+    p.add_argument("--canvas-normal", default=None, metavar="X,Y,Z",
+                   help="normal of the canvas plane (default: the first joint's axis)")
+    p.add_argument("--extent", type=float, default=None, help="canvas side, m (default: the pen's reach)")
+    p.add_argument("--max-joint-speed", type=float, default=None,
+                   help="rad/s for a command of 1 (default: derived from the arm; 1.2 for the default arm)")
     p.add_argument("--primitives", type=int, default=None, help="n (default 50)")
     p.add_argument("--iterations", type=int, default=None, help="E (default 20000)")
     p.add_argument("--beta", type=float, default=None, help="prior precision (default 8)")
@@ -283,6 +293,19 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         changes.setdefault("arm", {})["urdf"] = str(Path(args.urdf).resolve())
     if args.pen_frame is not None:
         changes.setdefault("arm", {})["pen_frame"] = args.pen_frame
+    for opt, key in (("posture", "initial_posture"), ("canvas_normal", "canvas_normal")):
+        text = getattr(args, opt, None)
+        if text is not None:
+            try:
+                values = tuple(float(v) for v in text.replace(",", " ").split())
+            except ValueError:
+                raise ConfigError(f"--{opt.replace('_', '-')} must be numbers separated by commas, "
+                                  f"got {text!r}.") from None
+            changes.setdefault("arm", {})[key] = values
+    if getattr(args, "max_joint_speed", None) is not None:
+        changes.setdefault("arm", {})["max_joint_speed"] = args.max_joint_speed
+    if getattr(args, "extent", None) is not None:
+        changes.setdefault("canvas", {})["extent"] = args.extent
     for opt, section, key in (("primitives", "search", "primitives"), ("iterations", "search", "iterations"),
                               ("pairs", "search", "pairs"), ("beta", "free_energy", "beta"),
                               ("inaccuracy", "free_energy", "inaccuracy")):

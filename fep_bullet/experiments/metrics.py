@@ -49,6 +49,12 @@ def circular_correlation(a: np.ndarray, b: np.ndarray) -> float:
     return float((sa * sb).sum() / den) if den > 0 else float("nan")
 
 
+def mean_stroke_length(paths: np.ndarray, size: int, extent: float) -> float:
+    """Mean length, in canvas pixels, of pen paths (n, T + 1, 2) given in canvas metres."""
+    steps = np.linalg.norm(np.diff(np.asarray(paths, dtype=float), axis=1), axis=2)
+    return float(steps.sum(axis=1).mean() * size / extent)
+
+
 def repertoire_metrics(winners: np.ndarray, complexity: np.ndarray, inaccuracy: np.ndarray,
                        images: np.ndarray, paths: np.ndarray) -> dict[str, float]:
     """The ``initial``/``final`` block of ``metrics.json`` (means over k)."""

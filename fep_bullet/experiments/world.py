@@ -6,16 +6,37 @@ import numpy as np
 
 from controllers.reservoir import Reservoir
 
+from ..arm import Arm
 from ..config import RunConfig
 from ..env import DrawingEnv, EnvConfig
 
 
+def make_arm(cfg: RunConfig) -> Arm:
+    """The arm described by a run config."""
+    a = cfg.arm
+    return Arm.from_urdf(a.urdf or None, pen_frame=a.pen_frame or None,
+                         initial_posture=list(a.initial_posture) if a.initial_posture else None,
+                         canvas_normal=list(a.canvas_normal) if a.canvas_normal else None)
+
+
+def resolve(cfg: RunConfig) -> RunConfig:
+    """The config with the canvas extent and the joint speed that the arm derives filled in.
+
+    Run folders store this one, so that their config.toml says which numbers
+    were used (for the default arm: extent 2.0 m and 1.2 rad/s, as always).
+    """
+    if cfg.canvas.extent is not None and cfg.arm.max_joint_speed is not None:
+        return cfg
+    arm = make_arm(cfg)
+    extent = arm.default_extent if cfg.canvas.extent is None else cfg.canvas.extent
+    speed = arm.default_joint_speed if cfg.arm.max_joint_speed is None else cfg.arm.max_joint_speed
+    return cfg.replace(canvas={"extent": float(extent)}, arm={"max_joint_speed": float(speed)})
+
+
 def make_env(cfg: RunConfig) -> DrawingEnv:
     """The drawing world described by a run config."""
-    a = cfg.arm
-    env_cfg = EnvConfig(max_joint_speed=a.max_joint_speed, sim=cfg.sim, canvas=cfg.canvas)
-    return DrawingEnv.from_urdf(a.urdf or None, pen_frame=a.pen_frame or None, config=env_cfg,
-                                initial_posture=list(a.initial_posture) if a.initial_posture else None)
+    env_cfg = EnvConfig(max_joint_speed=cfg.arm.max_joint_speed, sim=cfg.sim, canvas=cfg.canvas)
+    return DrawingEnv(make_arm(cfg), env_cfg)
 
 
 def make_reservoir(cfg: RunConfig, n_outputs: int) -> Reservoir:

@@ -1,0 +1,628 @@
+"""One parse of a user's URDF, and the URDF text generated from it for Pinocchio and pybullet.
+
+``parse`` reads the user's file once with ``xml.etree`` (a ``.xacro`` file is
+first compiled with the optional ``xacro`` package) and checks what drawing
+needs: the kinematic tree, joint limits, dynamics and inertials.  Every problem
+gets one sentence that names the file and the element at fault.
+
+``find_pen`` picks the pen frame and the chain of joints from the root to it.
+
+``generate`` writes a new URDF from that parse.  Pinocchio and pybullet read
+only this text, never the user's file: meshes (of any format, found or not),
+materials, ``<gazebo>``, ``<transmission>``, ``<ros2_control>`` and every other
+tag are left out, so none of them can block a load or reach native code.
+Movable joints off the chain to the pen become fixed joints at their zero
+position.  For rendering, the text for pybullet keeps the user's box, sphere
+and cylinder visuals, and draws a link whose visuals were meshes as sticks from
+its origin to its child joints.
+
+Units: metres, radians, kilograms.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import PenFrameError, URDFError
+
+__all__ = ["JointSpec", "LinkSpec", "URDFModel", "parse", "find_pen", "generate", "reach"]
+
+ACTUATED = ("revolute", "continuous")
+_MAX_URDF_BYTES = 16 * 1024 * 1024
+# What the native code behind Arm.from_urdf survives; past each limit, fuzzing (tests/test_fuzz.py)
+# found a crash, a failure inside pybullet, or a blow-up in time or memory.
+_MAX_ELEMENTS = 100_000   # every parser holds the whole XML tree
+_MAX_DEPTH = 64           # a URDF nests about 5 deep
+_MAX_JOINTS = 127         # pybullet's joint-state buffers hold 128 joints
+_MAX_DOF = 64             # Pinocchio's data grows as (degrees of freedom) ** 3
+_MAX_NAME_BYTES = 255     # pybullet copies names into fixed-size buffers
+_MAX_PATH_BYTES = 1023    # longer paths do not fit the file-name buffers of the native readers
+_MAX_MAGNITUDE = 1e6      # m, kg, kg m^2 or rad: larger origins, axes, masses or inertias are absurd
+_DOF = {"revolute": 1, "continuous": 1, "prismatic": 1, "fixed": 0, "planar": 3, "floating": 6}
+_NUMBER = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")  # a plain decimal number
+_SHAPES = {"box": ("size", 3), "sphere": ("radius", 1), "cylinder": ("radius", 1)}
+#: Words that mark a tool frame in a link name, best first (UR's tool0, Franka's grasptarget, ee_link ...).
+_TOOL_WORDS = (("pen", "nib"), ("tcp", "grasp"), ("tool", "flange", "ee", "eef", "effector", "endeffector"), ("tip",))
+#: Words that mark a joint of a gripper, whose jaws the pen does not ride on.
+_GRIPPER_WORDS = ("gripper", "finger", "jaw", "claw")
+_GREY = (0.7, 0.7, 0.7, 1.0)
+_RED = (0.85, 0.1, 0.1, 1.0)
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    """One joint of the URDF as :func:`parse` reads it."""
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    axis: tuple[float, float, float]
+    lower: float
+    upper: float
+    effort: float
+    velocity: float
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    damping: float | None = None
+    friction: float | None = None
+    mimic: str | None = None
+
+
+@dataclass(frozen=True)
+class Visual:
+    """A box, sphere or cylinder visual that pybullet may draw."""
+
+    xyz: tuple[float, ...]
+    rpy: tuple[float, ...]
+    tag: str
+    attrs: tuple[tuple[str, str], ...]
+    rgba: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class LinkSpec:
+    """One link: its inertial (origin xyz, origin rpy, mass, six inertia terms) and its visuals."""
+
+    name: str
+    inertial: tuple | None
+    visuals: tuple[Visual, ...] = ()
+    meshes: bool = False  # had a visual that is not one of our primitives
+
+
+@dataclass
+class URDFModel:
+    """The parse of a URDF file."""
+
+    path: Path
+    name: str
+    links: dict[str, LinkSpec]
+    joints: list[JointSpec]
+    parent_joint: dict[str, JointSpec] = field(default_factory=dict)
+    children: dict[str, list[JointSpec]] = field(default_factory=dict)
+    root: str = ""
+
+
+# ------------------------------------------------------------------ numbers
+def _float(text: str | None, what: str, path: Path, default: float | None = None) -> float:
+    if text is None:
+        if default is None:
+            raise URDFError(f"{path}: {what} is missing.")
+        return default
+    try:
+        value = float(text)
+    except ValueError:
+        raise URDFError(f"{path}: {what} is {text!r}, not a number.") from None
+    if not math.isfinite(value):
+        raise URDFError(f"{path}: {what} is {text!r}, not a finite number.")
+    if not _NUMBER.fullmatch(text.strip()):  # Python also reads '1_0' and non-ASCII digits
+        raise URDFError(f"{path}: {what} is {text!r}, not a number.")
+    return value
+
+
+def _vector(text: str | None, what: str, path: Path, default: tuple[float, ...],
+            bound: bool = False, required: bool = False) -> tuple[float, ...]:
+    if text is None:
+        if required:
+            raise URDFError(f"{path}: {what} is missing.")
+        return default
+    parts = text.split()
+    if len(parts) != len(default):
+        raise URDFError(f"{path}: {what} is {text!r}, expected {len(default)} numbers.")
+    values = tuple(_float(p, what, path) for p in parts)
+    if bound and any(abs(v) > _MAX_MAGNITUDE for v in values):
+        raise URDFError(f"{path}: {what} is {text!r}, beyond the {_MAX_MAGNITUDE:g} that an arm could need.")
+    return values
+
+
+def _origin(el: ET.Element | None, what: str, path: Path) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    if el is None:
+        return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    return (_vector(el.get("xyz"), f"{what} origin xyz", path, (0.0, 0.0, 0.0), bound=True),
+            _vector(el.get("rpy"), f"{what} origin rpy", path, (0.0, 0.0, 0.0), bound=True))
+
+
+# ---------------------------------------------------------------------- XML
+def _read_xml(path: Path, raw: bytes) -> ET.Element:
+    """Parse the bytes of a URDF; refuse what would blow up a parser."""
+    if b"<!ENTITY" in raw or b"<!entity" in raw:
+        raise URDFError(f"{path} declares XML entities, which a URDF never needs; refusing to expand them.")
+    nul = raw.find(b"\x00")
+    if nul >= 0:
+        raise URDFError(f"{path} holds a NUL byte at offset {nul}; a URDF is UTF-8 text.")
+    try:
+        raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise URDFError(f"{path} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}).") from None
+    parser = ET.XMLPullParser(events=("start", "end"))
+    root, depth, count = None, 0, 0
+    try:
+        for chunk in [raw[i:i + (1 << 16)] for i in range(0, len(raw), 1 << 16)] + [b""]:
+            if chunk:
+                parser.feed(chunk)
+            else:
+                parser.close()
+            for event, el in parser.read_events():
+                if event == "end":
+                    depth -= 1
+                    continue
+                root = el if root is None else root
+                depth, count = depth + 1, count + 1
+                if depth > _MAX_DEPTH:
+                    raise URDFError(f"{path} nests elements more than {_MAX_DEPTH} deep, "
+                                    f"too deep to be a URDF.")
+                if count > _MAX_ELEMENTS:
+                    raise URDFError(f"{path} has more than {_MAX_ELEMENTS} XML elements, too many for a URDF.")
+    except ET.ParseError as exc:
+        raise URDFError(f"{path} is not well-formed XML ({exc}).") from None
+    except RecursionError:
+        raise URDFError(f"{path} is nested too deeply to be a URDF.") from None
+    return root
+
+
+def _name(el: ET.Element, what: str, path: Path) -> str | None:
+    name = el.get("name")
+    if name and len(name.encode()) > _MAX_NAME_BYTES:
+        raise URDFError(f"{path}: a {what} name is {len(name.encode())} bytes long, more than the "
+                        f"{_MAX_NAME_BYTES} that pybullet can hold.")
+    return name
+
+
+def _read_bytes(path: Path) -> bytes:
+    if len(os.fsencode(str(path))) > _MAX_PATH_BYTES:
+        raise URDFError(f"URDF path {str(path)[:60]}... is longer than the {_MAX_PATH_BYTES} bytes a URDF "
+                        f"path may have.")
+    try:
+        if not path.exists():
+            raise URDFError(f"URDF file {path} does not exist.")
+        if not path.is_file():
+            raise URDFError(f"URDF path {path} is not a file.")
+        size = path.stat().st_size
+        if size > _MAX_URDF_BYTES:
+            raise URDFError(f"{path} is {size} bytes, more than the {_MAX_URDF_BYTES}-byte limit for a URDF.")
+        return path.read_bytes()
+    except OSError as exc:  # a file name too long for the file system, no permission ...
+        raise URDFError(f"cannot read URDF file {path} ({exc.strerror or exc}).") from None
+
+
+def _compile_xacro(path: Path, raw: bytes) -> bytes:
+    """The URDF that a .xacro file expands to (needs the optional ``xacro`` package)."""
+    _read_xml(path, raw)  # the source itself must be safe to parse
+    try:
+        import xacro
+    except ImportError:
+        raise URDFError(f"{path} is a xacro file; install the 'xacro' extra (pip install 'fep-bullet[xacro]') "
+                        f"to load it, or compile it to a URDF with `xacro {path} -o arm.urdf`.") from None
+    try:
+        text = xacro.process_file(str(path)).toxml()
+    except BaseException as exc:  # xacro raises its own errors, and SystemExit on some of them
+        if isinstance(exc, KeyboardInterrupt):
+            raise
+        detail = " ".join(str(exc).split())[:200] or type(exc).__name__
+        raise URDFError(f"{path} could not be compiled by xacro ({detail}).") from None
+    out = text.encode("utf-8")
+    if len(out) > _MAX_URDF_BYTES:
+        raise URDFError(f"{path} compiles to {len(out)} bytes, more than the {_MAX_URDF_BYTES}-byte limit "
+                        f"for a URDF.")
+    return out
+
+
+# -------------------------------------------------------------------- links
+def _materials(root: ET.Element) -> dict[str, tuple[float, ...]]:
+    """Colours of the robot's named top-level materials (for rendering only; bad ones are skipped)."""
+    out = {}
+    for m in root.findall("material"):
+        rgba = _rgba(m)
+        if m.get("name") and rgba is not None:
+            out[m.get("name")] = rgba
+    return out
+
+
+def _rgba(material: ET.Element | None) -> tuple[float, ...] | None:
+    color = material.find("color") if material is not None else None
+    try:
+        values = tuple(float(v) for v in color.get("rgba", "").split()) if color is not None else ()
+    except ValueError:
+        return None
+    return values if len(values) == 4 and all(0.0 <= v <= 1.0 for v in values) else None
+
+
+def _visual(item: ET.Element, materials: dict) -> Visual | None:
+    """A visual we can hand pybullet: a box, sphere or cylinder with sane numbers; else None."""
+    geometry = item.find("geometry")
+    shapes = list(geometry) if geometry is not None else []
+    if len(shapes) != 1 or shapes[0].tag not in _SHAPES:
+        return None
+    shape = shapes[0]
+    attrs = [_SHAPES[shape.tag]] + ([("length", 1)] if shape.tag == "cylinder" else [])
+    try:
+        xyz, rpy = _origin(item.find("origin"), "visual", Path())
+        values = []
+        for attr, n in attrs:
+            v = _vector(shape.get(attr), attr, Path(), (0.0,) * n, bound=True, required=True)
+            if min(v) <= 0:
+                return None
+            values.append((attr, " ".join(repr(x) for x in v)))
+    except URDFError:
+        return None
+    material = item.find("material")
+    rgba = _rgba(material) or (materials.get(material.get("name")) if material is not None else None) or _GREY
+    return Visual(xyz, rpy, shape.tag, tuple(values), rgba)
+
+
+def _link(path: Path, el: ET.Element, name: str, materials: dict) -> LinkSpec:
+    """Inertia (present where pybullet needs it, finite and of sane size) and the drawable visuals."""
+    inertial = None
+    for inertial_el in el.findall("inertial")[:1]:
+        what = f"link {name!r} inertial"
+        xyz, rpy = _origin(inertial_el.find("origin"), what, path)
+        mass, inertia = inertial_el.find("mass"), inertial_el.find("inertia")
+        if mass is None or inertia is None:
+            raise URDFError(f"{path}: {what} needs both a <mass> and an <inertia>.")
+        m = _float(mass.get("value"), f"{what} mass", path)
+        if not 0.0 <= m <= _MAX_MAGNITUDE:
+            raise URDFError(f"{path}: {what} mass is {m} kg, outside [0, {_MAX_MAGNITUDE:g}].")
+        terms = []
+        for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+            v = _float(inertia.get(key), f"{what} {key}", path)
+            if key[1] == key[2] and -1e-12 <= v < 0:
+                v = 0.0  # exporters write rounding noise such as -5.4e-20 for a zero moment
+            if abs(v) > _MAX_MAGNITUDE or (key in ("ixx", "iyy", "izz") and v < 0):
+                raise URDFError(f"{path}: {what} {key} is {v} kg m^2, outside "
+                                f"[{0 if key[1] == key[2] else -_MAX_MAGNITUDE:g}, {_MAX_MAGNITUDE:g}].")
+            terms.append(v)
+        inertial = (xyz, rpy, m, tuple(terms))
+    items = el.findall("visual")
+    visuals = tuple(v for v in (_visual(item, materials) for item in items) if v is not None)
+    return LinkSpec(name, inertial, visuals, meshes=len(visuals) < len(items))
+
+
+# ------------------------------------------------------------------- joints
+def _joint(path: Path, el: ET.Element, links: dict) -> JointSpec:
+    name = _name(el, "joint", path)
+    jtype = el.get("type")
+    if not name:
+        raise URDFError(f"{path}: a <joint> has no name.")
+    if jtype not in _DOF:
+        raise URDFError(f"{path}: joint {name!r} has unknown type {jtype!r}.")
+    parent_el, child_el = el.find("parent"), el.find("child")
+    parent = parent_el.get("link") if parent_el is not None else None
+    child = child_el.get("link") if child_el is not None else None
+    if not parent or not child:
+        raise URDFError(f"{path}: joint {name!r} needs a <parent link=...> and a <child link=...>.")
+    for role, lk in (("parent", parent), ("child", child)):
+        if lk not in links:
+            raise URDFError(f"{path}: joint {name!r} names {role} link {lk!r}, which is not defined.")
+    xyz, rpy = _origin(el.find("origin"), f"joint {name!r}", path)
+    axis_el = el.find("axis")
+    axis = _vector(axis_el.get("xyz") if axis_el is not None else None, f"joint {name!r} axis", path,
+                   (1.0, 0.0, 0.0), bound=True, required=axis_el is not None)  # <axis/> is a mistake
+    damping = friction = None
+    dynamics = el.find("dynamics")
+    if dynamics is not None:
+        damping = _float(dynamics.get("damping"), f"joint {name!r} dynamics damping", path, 0.0)
+        friction = _float(dynamics.get("friction"), f"joint {name!r} dynamics friction", path, 0.0)
+        if damping < 0 or friction < 0 or max(damping, friction) > _MAX_MAGNITUDE:
+            raise URDFError(f"{path}: joint {name!r} dynamics damping and friction must lie in "
+                            f"[0, {_MAX_MAGNITUDE:g}].")
+    lower, upper, effort, velocity = -math.inf, math.inf, math.inf, math.inf
+    limit = el.find("limit")
+    if jtype in ("revolute", "prismatic"):
+        if limit is None:
+            raise URDFError(f"{path}: {jtype} joint {name!r} has no <limit>.")
+        lower = _float(limit.get("lower"), f"joint {name!r} limit lower", path, 0.0)
+        upper = _float(limit.get("upper"), f"joint {name!r} limit upper", path, 0.0)
+        if lower > upper:
+            raise URDFError(f"{path}: joint {name!r} has lower limit {lower} above upper limit {upper}.")
+    if limit is not None:
+        effort = _float(limit.get("effort"), f"joint {name!r} limit effort", path, math.inf)
+        velocity = _float(limit.get("velocity"), f"joint {name!r} limit velocity", path, math.inf)
+        if effort < 0 or velocity < 0:
+            raise URDFError(f"{path}: joint {name!r} has a negative effort or velocity limit.")
+    if jtype in ACTUATED:
+        norm = math.sqrt(sum(a * a for a in axis))
+        if norm < 1e-9:
+            raise URDFError(f"{path}: joint {name!r} has a zero axis.")
+        axis = tuple(a / norm for a in axis)
+    mimic_el = el.find("mimic")
+    mimic = mimic_el.get("joint") or "?" if mimic_el is not None else None
+    return JointSpec(name, jtype, parent, child, axis, lower, upper, effort, velocity, xyz, rpy,
+                     damping, friction, mimic)
+
+
+# -------------------------------------------------------------------- parse
+def parse(path: Path) -> URDFModel:
+    """Read a URDF (or .xacro) file: links, joints and the tree; raise URDFError for anything malformed."""
+    raw = _read_bytes(path)
+    if path.name.lower().endswith(".xacro"):
+        raw = _compile_xacro(path, raw)
+    root = _read_xml(path, raw)
+    if root.tag != "robot":
+        raise URDFError(f"{path} is not a URDF: its root element is <{root.tag}>, not <robot>.")
+    robot = _name(root, "robot", path) or "arm"
+    link_els, joint_els = root.findall("link"), root.findall("joint")
+    if len(joint_els) > _MAX_JOINTS or len(link_els) > _MAX_JOINTS + 1:
+        raise URDFError(f"{path} has {len(link_els)} links and {len(joint_els)} joints; pybullet "
+                        f"handles at most {_MAX_JOINTS} joints.")
+    materials = _materials(root)
+    links: dict[str, LinkSpec] = {}
+    for el in link_els:
+        name = _name(el, "link", path)
+        if not name:
+            raise URDFError(f"{path}: a <link> has no name.")
+        if name in links:
+            raise URDFError(f"{path}: link name {name!r} is used twice.")
+        links[name] = _link(path, el, name, materials)
+    if not links:
+        raise URDFError(f"{path} has no <link>.")
+    joints: list[JointSpec] = []
+    seen: set[str] = set()
+    for el in joint_els:
+        j = _joint(path, el, links)
+        if j.name in seen:
+            raise URDFError(f"{path}: joint name {j.name!r} is used twice.")
+        seen.add(j.name)
+        joints.append(j)
+    dof = sum(_DOF[j.type] for j in joints)
+    if dof > _MAX_DOF:
+        raise URDFError(f"{path} has {dof} degrees of freedom; fep-bullet handles at most {_MAX_DOF}.")
+    model = URDFModel(path, robot, links, joints)
+    _tree(model)
+    return model
+
+
+def _tree(model: URDFModel) -> None:
+    """Parent joint and children of every link, and the one root; refuse cycles and forests."""
+    path, links = model.path, model.links
+    parent_joint: dict[str, JointSpec] = {}
+    children: dict[str, list[JointSpec]] = {lk: [] for lk in links}
+    for j in model.joints:
+        if j.child in parent_joint:
+            raise URDFError(f"{path}: link {j.child!r} has two parent joints "
+                            f"({parent_joint[j.child].name!r} and {j.name!r}).")
+        parent_joint[j.child] = j
+        children[j.parent].append(j)
+    roots = [lk for lk in links if lk not in parent_joint]
+    if len(roots) != 1:
+        if not roots:
+            raise URDFError(f"{path}: the joints form a cycle; a URDF needs one root link.")
+        raise URDFError(f"{path} has {len(roots)} root links ({', '.join(roots)}); a URDF needs exactly one.")
+    reached, stack = {roots[0]}, [roots[0]]
+    while stack:
+        for j in children[stack.pop()]:
+            if j.child in reached:
+                raise URDFError(f"{path}: the joints form a cycle through link {j.child!r}.")
+            reached.add(j.child)
+            stack.append(j.child)
+    if len(reached) != len(links):
+        missing = sorted(set(links) - reached)
+        raise URDFError(f"{path}: the joints form a cycle through link {missing[0]!r}.")
+    model.parent_joint, model.children, model.root = parent_joint, children, roots[0]
+
+
+# ---------------------------------------------------------------- pen frame
+def _words(name: str) -> list[str]:
+    """Lower-case words of a name: 'jointGripper' and 'joint_gripper' both give ['joint', 'gripper']."""
+    return [w.lower() for w in re.findall(r"[A-Z]?[a-z]+|[A-Z]+(?![a-z])", name)]
+
+
+def _tool_rank(name: str) -> int:
+    """0 for the best tool-frame names, len(_TOOL_WORDS) for names that mark no tool frame."""
+    for rank, group in enumerate(_TOOL_WORDS):
+        if any(w.startswith(g) if g == "grasp" else w in group for w in _words(name) for g in group):
+            return rank
+    return len(_TOOL_WORDS)
+
+
+def _offset(joint: JointSpec) -> np.ndarray:
+    """4x4 transform of a joint's origin (URDF rpy: R = Rz(yaw) Ry(pitch) Rx(roll))."""
+    r, p, y = joint.rpy
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    T = np.eye(4)
+    T[:3, :3] = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                 [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                 [-sp, cp * sr, cp * cr]]
+    T[:3, 3] = joint.xyz
+    return T
+
+
+def _default_pen(model: URDFModel, skip_grippers: bool = True) -> str:
+    """The pen frame when the user names none: a link named 'pen', else the tool frame at the chain's end.
+
+    From the root, follow the one child joint under which the arm still moves
+    (a revolute or continuous joint, not one of a gripper: named with gripper,
+    finger, jaw or claw, unless every joint is); where two branches move, the
+    pen frame is ambiguous.
+    Where none does, the pen is rigidly attached to that link: of the links
+    fixed to it, the one whose name marks the best tool frame (pen; tcp,
+    grasp...; tool, flange, ee, effector; tip), the farthest one among equals;
+    else the one tip of that rigid subtree, or any tip when all of them are at
+    the same place (the pen's orientation does not matter).
+    """
+    path, children = model.path, model.children
+    if "pen" in model.links:
+        return "pen"
+    moves: dict[str, bool] = {}
+
+    def moving(j: JointSpec) -> bool:
+        if j.name not in moves:
+            gripper = skip_grippers and any(w in _GRIPPER_WORDS for w in _words(j.name))
+            moves[j.name] = not gripper and (j.type in ACTUATED or any(moving(c) for c in children[j.child]))
+        return moves[j.name]
+
+    link = model.root
+    if skip_grippers and not any(moving(j) for j in children[link]):
+        return _default_pen(model, skip_grippers=False)  # an arm whose every joint is named like a gripper's
+    while True:
+        ahead = [j for j in children[link] if moving(j)]
+        if len(ahead) > 1:
+            names = ", ".join(repr(j.child) for j in ahead)
+            raise PenFrameError(f"{path}: the chain branches at link {link!r} (children {names}), so the pen "
+                                f"frame is ambiguous; name it with pen_frame= or --pen-frame.")
+        if not ahead:
+            break
+        link = ahead[0].child
+    # The rigid subtree below `link`: every link with its position relative to `link`, and its tips.
+    rigid: list[tuple[str, np.ndarray]] = []
+    tips: list[tuple[str, np.ndarray]] = []
+    stack = [(link, np.eye(4))]
+    while stack:
+        lk, T = stack.pop(0)
+        fixed = [j for j in children[lk] if j.type == "fixed"]
+        rigid.append((lk, T[:3, 3]))
+        if not fixed:
+            tips.append((lk, T[:3, 3]))
+        stack.extend((j.child, T @ _offset(j)) for j in fixed)
+    best = min(_tool_rank(t[0]) for t in rigid)
+    if best < len(_TOOL_WORDS):
+        tools = [t for t in rigid if _tool_rank(t[0]) == best]
+        return max(tools, key=lambda t: float(np.linalg.norm(t[1])))[0]  # the first of the farthest
+    if all(np.allclose(t[1], tips[0][1], rtol=0, atol=1e-9) for t in tips):
+        return tips[0][0]
+    names = ", ".join(repr(t[0]) for t in tips)
+    raise PenFrameError(f"{path}: the chain ends at link {link!r} with several rigid tips ({names}) at different "
+                        f"places, so the pen frame is ambiguous; name it with pen_frame= or --pen-frame.")
+
+
+def find_pen(model: URDFModel, pen_frame: str | None) -> tuple[str, list[JointSpec]]:
+    """Return the pen link and the joints from the root to it, in chain order."""
+    path = model.path
+    if pen_frame is None:
+        pen = _default_pen(model)
+    else:
+        if pen_frame not in model.links:
+            raise PenFrameError(f"{path} has no link named {pen_frame!r} to use as the pen frame "
+                                f"(links: {', '.join(model.links)}).")
+        pen = pen_frame
+    chain: list[JointSpec] = []
+    lk = pen
+    while lk in model.parent_joint:
+        j = model.parent_joint[lk]
+        chain.append(j)
+        lk = j.parent
+    chain.reverse()
+    for j in chain:
+        if j.type in ("prismatic", "floating", "planar"):
+            raise URDFError(f"{path}: joint {j.name!r} on the chain to the pen is {j.type}; "
+                            f"fep-bullet drives chains of revolute joints only.")
+        if j.mimic is not None and j.type in ACTUATED:
+            raise URDFError(f"{path}: joint {j.name!r} on the chain to the pen mimics joint {j.mimic!r}; "
+                            f"fep-bullet drives every joint of the chain on its own, so pick a pen frame "
+                            f"whose chain has no mimic joint.")
+    if not any(j.type in ACTUATED for j in chain):
+        raise URDFError(f"{path} has no revolute joint between the root link {model.root!r} and the pen {pen!r}.")
+    return pen, chain
+
+
+def reach(chain: list[JointSpec]) -> float:
+    """Sum of the joint offsets after the first actuated joint, up to the pen (m): the pen's reach."""
+    first = next(i for i, j in enumerate(chain) if j.type in ACTUATED)
+    return float(sum(math.sqrt(sum(x * x for x in j.xyz)) for j in chain[first + 1:]))
+
+
+# ----------------------------------------------------------------- generate
+def _num(values) -> str:
+    return " ".join(repr(float(v)) for v in values)
+
+
+def _attr(text: str) -> str:
+    """An XML attribute value, quoted and escaped."""
+    return '"' + (text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace('"', "&quot;")
+                  .replace("\n", "&#10;").replace("\r", "&#13;").replace("\t", "&#9;")) + '"'
+
+
+def _stick_rpy(d: np.ndarray) -> tuple[float, float, float]:
+    """rpy that turns a cylinder's z axis along d."""
+    return 0.0, math.atan2(math.hypot(d[0], d[1]), d[2]), math.atan2(d[1], d[0])
+
+
+def _visual_xml(xyz, rpy, shape: str, rgba) -> str:
+    name = "rgba " + _num(rgba)  # one material per colour: pybullet keys materials by name
+    return (f"<visual><origin xyz=\"{_num(xyz)}\" rpy=\"{_num(rpy)}\"/><geometry>{shape}</geometry>"
+            f"<material name=\"{name}\"><color rgba=\"{_num(rgba)}\"/></material></visual>")
+
+
+def generate(model: URDFModel, chain: list[JointSpec], pen: str, geometry: bool) -> str:
+    """URDF text of the arm: every link and joint, the joints off ``chain`` fixed at zero.
+
+    With ``geometry`` (the text for pybullet) links carry simple visuals for
+    rendering; without it (the text for Pinocchio) they carry none.  No text
+    carries a collision shape: the arm is alone in its world.
+    """
+    on_chain = {j.name for j in chain}
+    radius = min(max(0.025 * reach(chain), 0.004), 0.06)
+    lines = [f"<robot name={_attr(model.name)}>"]
+    for link in model.links.values():
+        parts = [f"  <link name={_attr(link.name)}>"]
+        if link.inertial is not None:
+            xyz, rpy, mass, (ixx, ixy, ixz, iyy, iyz, izz) = link.inertial
+            parts.append(f"    <inertial><origin xyz=\"{_num(xyz)}\" rpy=\"{_num(rpy)}\"/>"
+                         f"<mass value=\"{mass!r}\"/><inertia ixx=\"{ixx!r}\" ixy=\"{ixy!r}\" ixz=\"{ixz!r}\" "
+                         f"iyy=\"{iyy!r}\" iyz=\"{iyz!r}\" izz=\"{izz!r}\"/></inertial>")
+        elif geometry:
+            # No inertial means massless; pybullet would give the link 1 kg and 1 kg m^2 instead.
+            parts.append("    <inertial><mass value=\"1e-06\"/>"
+                         "<inertia ixx=\"1e-12\" ixy=\"0\" ixz=\"0\" iyy=\"1e-12\" iyz=\"0\" izz=\"1e-12\"/></inertial>")
+        if geometry:
+            for v in link.visuals:
+                shape = f"<{v.tag} " + " ".join(f"{a}=\"{val}\"" for a, val in v.attrs) + "/>"
+                parts.append("    " + _visual_xml(v.xyz, v.rpy, shape, v.rgba))
+            if link.meshes and not link.visuals:
+                parts.append("    " + _visual_xml((0, 0, 0), (0, 0, 0), f"<sphere radius=\"{1.4 * radius!r}\"/>",
+                                                  _GREY))
+                for j in model.children[link.name]:
+                    d = np.asarray(j.xyz, dtype=float)
+                    length = float(np.linalg.norm(d))
+                    if length > 1e-4:
+                        parts.append("    " + _visual_xml(d / 2, _stick_rpy(d),
+                                                          f"<cylinder radius=\"{radius!r}\" length=\"{length!r}\"/>",
+                                                          _GREY))
+            if link.name == pen and not link.visuals:
+                parts.append("    " + _visual_xml((0, 0, 0), (0, 0, 0), f"<sphere radius=\"{1.6 * radius!r}\"/>",
+                                                  _RED))
+        parts.append("  </link>")
+        lines.extend(parts)
+    for j in model.joints:
+        kind = j.type if j.name in on_chain else "fixed"
+        body = [f"<parent link={_attr(j.parent)}/><child link={_attr(j.child)}/>",
+                f"<origin xyz=\"{_num(j.xyz)}\" rpy=\"{_num(j.rpy)}\"/>"]
+        if kind != "fixed":
+            body.append(f"<axis xyz=\"{_num(j.axis)}\"/>")
+            limit = []
+            if kind == "revolute":
+                limit.append(f"lower=\"{j.lower!r}\" upper=\"{j.upper!r}\"")
+            limit.append(f"effort=\"{(j.effort if math.isfinite(j.effort) else 0.0)!r}\"")
+            limit.append(f"velocity=\"{(j.velocity if math.isfinite(j.velocity) else 0.0)!r}\"")
+            body.append(f"<limit {' '.join(limit)}/>")
+            if j.damping is not None:
+                body.append(f"<dynamics damping=\"{j.damping!r}\" friction=\"{j.friction!r}\"/>")
+        lines.append(f"  <joint name={_attr(j.name)} type=\"{kind}\">{''.join(body)}</joint>")
+    lines.append("</robot>")
+    return "\n".join(lines) + "\n"
