@@ -1,0 +1,116 @@
+"""A corpus of published arm URDFs: each loads, agrees with pybullet, draws and learns.
+
+The arms come from two robot-description packages: ``example-robot-data``
+(installed with the ``test`` extra; its URDFs reference ``package://`` meshes,
+many of them COLLADA) and ``pybullet_data`` (inside pybullet).  Their files are
+found from Python, where pip put them.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+import pybullet_data
+import pytest
+
+from fep_bullet import Arm
+from fep_bullet.cli import main
+from fep_bullet.config import RunConfig
+from fep_bullet.experiments.learn import OUTPUTS
+from fep_bullet.experiments.world import PrimitiveWorld, make_env, make_reservoir, resolve
+from fep_bullet.sim import Simulation
+
+
+def _robots() -> Path:
+    dist = importlib.metadata.distribution("example-robot-data")
+    return Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
+
+
+ERD, PBD = _robots(), Path(pybullet_data.getDataPath())
+#: name: (file, maker, joints driven, pen frame the arm picks by itself)
+ARMS = {
+    "ur5": (ERD / "ur_description/urdf/ur5_robot.urdf", "Universal Robots", 6, "ee_link"),
+    "ur10": (ERD / "ur_description/urdf/ur10_robot.urdf", "Universal Robots", 6, "ee_link"),
+    "panda": (ERD / "panda_description/urdf/panda.urdf", "Franka", 7, "panda_hand_tcp"),
+    "kinova": (ERD / "kinova_description/robots/kinova.urdf", "Kinova", 6, "j2s6s200_end_effector"),
+    "xarm7": (ERD / "xarm_description/urdf/xarm7.urdf", "UFACTORY", 7, "link_eef"),
+    "z1": (ERD / "z1_description/urdf/z1.urdf", "Unitree", 6, "gripperStator"),
+    "so101": (ERD / "so_arm_description/urdf/so101.urdf", "TheRobotStudio", 5, "gripper_frame_link"),
+    "talos_left_arm": (ERD / "talos_data/robots/talos_left_arm.urdf", "PAL Robotics", 6, "wrist_left_ft_tool_link"),
+    "kuka_iiwa": (PBD / "kuka_iiwa/model.urdf", "KUKA", 7, "lbr_iiwa_link_7"),
+    "xarm6": (PBD / "xarm/xarm6_robot.urdf", "UFACTORY", 6, "link6"),
+    "franka_panda": (PBD / "franka_panda/panda.urdf", "Franka", 7, "panda_grasptarget"),
+}
+
+
+def test_the_corpus_spans_two_packages_eight_arms_and_three_makers():
+    assert len(ARMS) >= 8 and len({m for _, m, _, _ in ARMS.values()}) >= 3
+    assert {ERD, PBD} == {f.parents[2] if f.is_relative_to(ERD) else PBD for f, *_ in ARMS.values()}
+    assert any(f.suffix == ".dae" for f in ERD.glob("*/meshes/**/*"))  # meshes no loader of ours reads
+
+
+@pytest.mark.parametrize("name", sorted(ARMS))
+def test_inspect_exits_0_and_names_the_pen(name, capsys):
+    path, _, n, pen = ARMS[name]
+    assert main(["inspect", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert f"pen frame: {pen}" in out and f"actuated joints ({n}," in out
+
+
+@pytest.mark.parametrize("name", sorted(ARMS))
+def test_pinocchio_pen_matches_pybullet_link_frame_from_the_generated_urdf(name):
+    path, _, n, pen = ARMS[name]
+    arm = Arm.from_urdf(path)
+    assert (arm.n_joints, arm.pen_frame) == (n, pen)
+    assert "<mesh" not in arm.sim_urdf and "package://" not in arm.sim_urdf
+    lo, hi = np.maximum(arm.lower, -math.pi), np.minimum(arm.upper, math.pi)
+    qs = np.random.default_rng(7).uniform(lo, hi, size=(50, arm.n_joints))
+    sim = Simulation(arm.sim_urdf, arm.joint_names, arm.initial_posture)
+    try:
+        link = sim.link_index(pen)
+        idx = [sim._idx[i] for i in range(arm.n_joints)]
+        got = []
+        for q in qs:
+            for j, a in zip(idx, q):
+                p.resetJointState(sim.body_id, j, float(a), physicsClientId=sim.client_id)
+            got.append(p.getLinkState(sim.body_id, link, computeForwardKinematics=True,
+                                      physicsClientId=sim.client_id)[4])
+    finally:
+        sim.close()
+    np.testing.assert_allclose(arm.pen_positions(qs), np.array(got), atol=1e-5, rtol=0)
+    # The start posture is away from singularities: the pen can move both ways in the canvas plane.
+    s = np.linalg.svd(arm._basis.T @ arm.jacobian(arm.initial_posture), compute_uv=False)
+    assert s[-1] > 0.05 * arm.reach, s
+
+
+@pytest.mark.parametrize("name", [k for k, v in sorted(ARMS.items()) if v[2] >= 6])
+def test_random_primitives_of_6_and_7_dof_arms_draw_strokes_of_a_tenth_of_the_canvas(name):
+    """With every default, the median random stroke is at least 10% of the canvas width (default arm: 21%)."""
+    cfg = resolve(RunConfig().replace(arm={"urdf": str(ARMS[name][0])}))
+    env = make_env(cfg)
+    try:
+        x = np.random.default_rng(1).normal(size=(20, cfg.reservoir.n_units))
+        _, paths = PrimitiveWorld(env).observe_paths(make_reservoir(cfg, env.n_joints).run(x, cfg.search.steps))
+    finally:
+        env.close()
+    length = np.linalg.norm(np.diff(paths, axis=1), axis=2).sum(axis=1) / cfg.canvas.extent
+    assert np.median(length) >= 0.10, np.median(length)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(ARMS))
+def test_short_learning_run_writes_every_output_with_real_strokes(name, tmp_path):
+    out = tmp_path / name
+    assert main(["learn", "--urdf", str(ARMS[name][0]), "--primitives", "4", "--iterations", "40",
+                 "--out", str(out), "--quiet"]) == 0
+    assert sorted(f.name for f in out.iterdir()) == sorted(OUTPUTS)
+    m = json.loads((out / "metrics.json").read_text())
+    for block in ("initial", "final", "random"):
+        assert m[block]["mean_stroke_length"] > 3.0, (block, m[block])  # pixels, on a 64-pixel canvas
+    cfg = m["config"]
+    assert cfg["canvas"]["extent"] == pytest.approx(Arm.from_urdf(ARMS[name][0]).reach)
