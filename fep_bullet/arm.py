@@ -278,7 +278,7 @@ class Arm:
         pin = self._pin
         J = pin.computeFrameJacobian(self.model, self.data, self._full(q), self._frame_id,
                                      pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        return J[:3, self._idx_v].copy()
+        return J.reshape(6, -1)[:3, self._idx_v]  # (a one-column Jacobian comes back 1-D)
 
     # ----------------------------------------------------------------- canvas
     def project(self, points: np.ndarray) -> np.ndarray:
