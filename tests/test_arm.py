@@ -229,3 +229,62 @@ def test_generated_urdf_keeps_kinematics_and_drops_meshes_and_other_tags(write_u
         assert np.all(np.isfinite(env.run(np.ones((10, 3))).pen_path))
     finally:
         env.close()
+
+
+XACRO = '''<?xml version="1.0"?>
+<robot name="two" xmlns:xacro="http://www.ros.org/wiki/xacro">
+  <xacro:property name="len" value="0.5"/>
+  <xacro:macro name="bar" params="name">
+    <link name="${name}"><inertial><mass value="1"/>
+      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  </xacro:macro>
+  <xacro:bar name="base"/><xacro:bar name="l1"/><xacro:bar name="l2"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="${len} 0 0"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+</robot>
+'''
+
+
+def test_xacro_without_the_extra_is_refused_with_the_command_that_compiles_it(write_urdf, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "xacro", None)  # as if the extra were not installed
+    with pytest.raises(URDFError, match=r"xacro file; install the 'xacro' extra .* `xacro .* -o arm.urdf`"):
+        Arm.from_urdf(write_urdf(XACRO, "arm.urdf.xacro"))
+
+
+def test_xacro_is_compiled_with_the_extra(write_urdf):
+    pytest.importorskip("xacro")
+    arm = Arm.from_urdf(write_urdf(XACRO, "arm.urdf.xacro"))
+    assert arm.joint_names == ("j1", "j2") and arm.pen_frame == "l2" and arm.reach == 0.5
+    np.testing.assert_allclose(arm.pen_position(np.zeros(2)), [0.5, 0, 0], atol=1e-12)
+
+
+def test_mimic_joint_on_the_chain_is_refused_by_name(write_urdf):
+    text = planar_3dof_urdf().replace('<joint name="j3" type="revolute">',
+                                      '<joint name="j3" type="revolute"><mimic joint="j2" multiplier="1"/>')
+    with pytest.raises(URDFError, match="joint 'j3' on the chain to the pen mimics joint 'j2'"):
+        Arm.from_urdf(write_urdf(text))
+
+
+def test_pen_frame_skips_gripper_joints_and_prefers_tool_frames(write_urdf):
+    """Past the last arm joint: a gripper's revolute jaws are not followed; tool0 beats another fixed tip."""
+    text = planar_3dof_urdf().replace('<link name="pen">', '<link name="flange_mount">').replace(
+        '<child link="pen"/>', '<child link="flange_mount"/>')
+    extra = ('<link name="tool0"/><link name="camera"/><link name="gripper_jaw"/>'
+             '<joint name="t" type="fixed"><parent link="flange_mount"/><child link="tool0"/>'
+             '<origin xyz="0.05 0 0"/></joint>'
+             '<joint name="c" type="fixed"><parent link="flange_mount"/><child link="camera"/>'
+             '<origin xyz="0 0.1 0"/></joint>'
+             '<joint name="gripper_joint" type="revolute"><parent link="flange_mount"/><child link="gripper_jaw"/>'
+             '<axis xyz="0 0 1"/><limit lower="0" upper="1" effort="1" velocity="1"/></joint>')
+    arm = Arm.from_urdf(write_urdf(text.replace("</robot>", extra + "</robot>")))
+    assert arm.pen_frame == "tool0" and arm.joint_names == ("j1", "j2", "j3")
+    assert "gripper_joint" in arm.sim_urdf and 'name="gripper_joint" type="fixed"' in arm.sim_urdf
+
+
+def test_derived_defaults_of_the_default_arm_are_todays_settings():
+    arm = Arm.from_urdf()
+    assert arm.default_extent == 2.0 and arm.default_joint_speed == 1.2 and arm.reach == 2.0
