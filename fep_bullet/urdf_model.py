@@ -161,6 +161,29 @@ def _read_xml(path: Path, raw: bytes) -> ET.Element:
         raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise URDFError(f"{path} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}).") from None
+    try:
+        return _parse_bounded(path, raw)
+    except URDFError as exc:
+        # Exporters write attributes such as drake:acceleration without declaring the prefix;
+        # the URDF readers are not namespace-aware and accept them.  Declare each one and read again.
+        fixed = _declare_prefixes(raw) if "unbound prefix" in str(exc) else raw
+        if fixed == raw:
+            raise
+        return _parse_bounded(path, fixed)
+
+
+def _declare_prefixes(raw: bytes) -> bytes:
+    """The bytes with an xmlns declaration for every undeclared prefix, added to the <robot> tag."""
+    used = set(re.findall(rb"[<\s/]([A-Za-z_][\w.\-]*):[A-Za-z_]", raw))
+    declared = set(re.findall(rb"xmlns:([A-Za-z_][\w.\-]*)\s*=", raw)) | {b"xml", b"xmlns"}
+    robot = re.search(rb"<robot\b", raw)
+    if robot is None or not used - declared:
+        return raw
+    decl = b"".join(b' xmlns:%s="urn:fep-bullet:undeclared:%s"' % (p, p) for p in sorted(used - declared))
+    return raw[:robot.end()] + decl + raw[robot.end():]
+
+
+def _parse_bounded(path: Path, raw: bytes) -> ET.Element:
     parser = ET.XMLPullParser(events=("start", "end"))
     root, depth, count = None, 0, 0
     try:

@@ -288,3 +288,12 @@ def test_pen_frame_skips_gripper_joints_and_prefers_tool_frames(write_urdf):
 def test_derived_defaults_of_the_default_arm_are_todays_settings():
     arm = Arm.from_urdf()
     assert arm.default_extent == 2.0 and arm.default_joint_speed == 1.2 and arm.reach == 2.0
+
+
+def test_undeclared_namespace_prefixes_are_read_as_the_urdf_readers_read_them(write_urdf):
+    """Exporters write e.g. drake:acceleration without declaring drake; urdfdom and pybullet accept it."""
+    text = planar_3dof_urdf().replace("<limit ", '<limit drake:acceleration="2.5" ')
+    arm = Arm.from_urdf(write_urdf(text))
+    assert arm.joint_names == ("j1", "j2", "j3")
+    with pytest.raises(URDFError, match="not well-formed XML"):
+        Arm.from_urdf(write_urdf(text.replace("<limit ", "<limit <")))
