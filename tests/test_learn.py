@@ -143,3 +143,14 @@ def test_same_seed_same_repertoire_and_config_repeats_the_run(short_run, tmp_pat
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     np.testing.assert_array_equal(a.reservoir.W_r, b.reservoir.W_r)
     assert (short_run / "history.csv").read_bytes() == (again / "history.csv").read_bytes()
+
+
+def test_mean_stroke_length_is_the_pen_path_length_in_pixels(short_run):
+    from fep_bullet.experiments.metrics import mean_stroke_length
+
+    # A 0.5 m straight stroke and an L of 0.3 + 0.4 m, on 64 pixels over 2 m: 16 and 22.4 pixels.
+    paths = np.array([[[0.0, 0.0], [0.25, 0.0], [0.5, 0.0]], [[0.0, 0.0], [0.3, 0.0], [0.3, 0.4]]])
+    assert mean_stroke_length(paths, 64, 2.0) == pytest.approx((16.0 + 22.4) / 2, rel=1e-12)
+    m = json.loads((short_run / "metrics.json").read_text())
+    for block in ("initial", "final", "random"):
+        assert 1.0 < m[block]["mean_stroke_length"] < 64 * 4, m[block]

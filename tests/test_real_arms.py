@@ -114,3 +114,42 @@ def test_short_learning_run_writes_every_output_with_real_strokes(name, tmp_path
         assert m[block]["mean_stroke_length"] > 3.0, (block, m[block])  # pixels, on a 64-pixel canvas
     cfg = m["config"]
     assert cfg["canvas"]["extent"] == pytest.approx(Arm.from_urdf(ARMS[name][0]).reach)
+
+
+def test_canvas_and_posture_settings_reach_the_run_and_its_config_repeats_it(tmp_path):
+    """--posture, --canvas-normal, --extent, --max-joint-speed: written to config.toml, which repeats the run."""
+    path = ARMS["ur5"][0]
+    args = ["--urdf", str(path), "--posture", "0.1,-1.2,1.5,-0.4,0.8,0", "--canvas-normal", "0,1,0",
+            "--extent", "0.8", "--max-joint-speed", "0.9", "--primitives", "2", "--iterations", "10", "--quiet"]
+    assert main(["learn", *args, "--out", str(tmp_path / "a")]) == 0
+    text = (tmp_path / "a" / "config.toml").read_text()
+    for line in ("initial_posture = [0.1, -1.2, 1.5, -0.4, 0.8, 0.0]", "canvas_normal = [0.0, 1.0, 0.0]",
+                 "extent = 0.8", "max_joint_speed = 0.9"):
+        assert line in text, line
+    cfg = resolve(RunConfig().replace(arm={"urdf": str(path), "canvas_normal": (0.0, 1.0, 0.0),
+                                           "initial_posture": (0.1, -1.2, 1.5, -0.4, 0.8, 0.0)},
+                                      canvas={"extent": 0.8}))
+    env = make_env(cfg)
+    try:
+        np.testing.assert_allclose(env.arm.canvas_normal, [0, 1, 0])
+        np.testing.assert_array_equal(env.arm.initial_posture, [0.1, -1.2, 1.5, -0.4, 0.8, 0.0])
+        assert env.canvas.config.extent == 0.8 and cfg.arm.max_joint_speed == env.arm.default_joint_speed
+    finally:
+        env.close()
+    assert main(["learn", "--config", str(tmp_path / "a" / "config.toml"), "--out", str(tmp_path / "b"),
+                 "--quiet"]) == 0
+    assert (tmp_path / "a" / "history.csv").read_bytes() == (tmp_path / "b" / "history.csv").read_bytes()
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--posture", "0,1"], "initial_posture must be 6 finite angles"),
+    (["--posture", "a,b"], "--posture must be numbers"),
+    (["--canvas-normal", "0,0,0"], "canvas_normal must be 3 finite numbers, not all zero"),
+    (["--extent", "-1"], "canvas.extent must be a positive length"),
+])
+def test_bad_canvas_and_posture_settings_are_one_sentence_and_exit_2(args, fragment, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["learn", "--urdf", str(ARMS["ur5"][0]), *args, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and err.count("\n") == 1
+    assert not out.exists()

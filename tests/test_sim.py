@@ -82,3 +82,18 @@ def test_each_simulation_owns_its_client():
 def test_bad_sim_config(kwargs, field):
     with pytest.raises(ParameterError, match=field):
         SimConfig(**kwargs)
+
+
+def test_default_arm_moves_bit_for_bit_alike_from_its_file_and_from_the_generated_urdf():
+    """pybullet loads the URDF text that Arm generates; for the default arm its physics is the file's."""
+    arm = Arm.from_urdf()
+    v = np.random.default_rng(4).uniform(-1.2, 1.2, size=(600, 2))
+    runs = []
+    for source in (arm.urdf_path, arm.sim_urdf):
+        s = Simulation(source, arm.joint_names, arm.initial_posture)
+        try:
+            runs.append(np.concatenate([s.run(v[i:i + 100]) for i in range(0, 600, 100)]))
+        finally:
+            s.close()
+    assert "<collision" not in arm.sim_urdf
+    np.testing.assert_array_equal(runs[0], runs[1])
