@@ -369,6 +369,7 @@ def _joint(path: Path, el: ET.Element, links: dict) -> JointSpec:
         velocity = _float(limit.get("velocity"), f"joint {name!r} limit velocity", path, math.inf)
         if effort < 0 or velocity < 0:
             raise URDFError(f"{path}: joint {name!r} has a negative effort or velocity limit.")
+        velocity = velocity or math.inf  # velocity="0" is a limit left unset, not a joint that cannot move
     if jtype in ACTUATED:
         norm = math.sqrt(sum(a * a for a in axis))
         if norm < 1e-9:
