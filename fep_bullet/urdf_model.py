@@ -466,14 +466,19 @@ def _tool_rank(name: str) -> int:
 
 
 def _offset(joint: JointSpec) -> np.ndarray:
-    """4x4 transform of a joint's origin (URDF rpy: R = Rz(yaw) Ry(pitch) Rx(roll))."""
-    r, p, y = joint.rpy
+    """4x4 transform of a joint's origin."""
+    return _transform(joint.xyz, joint.rpy)
+
+
+def _transform(xyz, rpy) -> np.ndarray:
+    """4x4 transform of an URDF origin (rpy: R = Rz(yaw) Ry(pitch) Rx(roll))."""
+    r, p, y = rpy
     cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
     T = np.eye(4)
     T[:3, :3] = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
                  [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
                  [-sp, cp * sr, cp * cr]]
-    T[:3, 3] = joint.xyz
+    T[:3, 3] = xyz
     return T
 
 
@@ -593,60 +598,115 @@ def _visual_xml(xyz, rpy, shape: str, rgba) -> str:
             f"<material name=\"{name}\"><color rgba=\"{_num(rgba)}\"/></material></visual>")
 
 
-def generate(model: URDFModel, chain: list[JointSpec], pen: str, geometry: bool) -> str:
-    """URDF text of the arm: every link and joint, the joints off ``chain`` fixed at zero.
+def _rpy(R: np.ndarray) -> tuple[float, float, float]:
+    """URDF roll, pitch, yaw of a rotation matrix (the inverse of :func:`_transform`)."""
+    pitch = -math.asin(max(-1.0, min(1.0, float(R[2, 0]))))
+    if abs(R[2, 0]) < 1.0 - 1e-12:
+        return math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])
+    return 0.0, pitch, math.atan2(-R[0, 1], R[1, 1])  # gimbal lock: put all of the turn in the yaw
 
-    With ``geometry`` (the text for pybullet) links carry simple visuals for
-    rendering; without it (the text for Pinocchio) they carry none.  No text
-    carries a collision shape: the arm is alone in its world.
+
+def _combined_inertial(parts: list[tuple[tuple, np.ndarray]]) -> tuple | None:
+    """One inertial (origin at the centre of mass, axes of the link) for inertials placed by transforms."""
+    pieces = []
+    for (xyz, rpy, mass, (ixx, ixy, ixz, iyy, iyz, izz)), T in parts:
+        frame = T @ _transform(xyz, rpy)
+        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        pieces.append((mass, frame[:3, 3], frame[:3, :3] @ inertia @ frame[:3, :3].T))
+    if not pieces:
+        return None
+    total = sum(m for m, _, _ in pieces)
+    com = sum(m * c for m, c, _ in pieces) / total if total > 0 else np.zeros(3)
+    inertia = sum(I + m * (float(d @ d) * np.eye(3) - np.outer(d, d)) for m, c, I in pieces for d in [c - com])
+    return (tuple(com), (0.0, 0.0, 0.0), total,
+            (inertia[0, 0], inertia[0, 1], inertia[0, 2], inertia[1, 1], inertia[1, 2], inertia[2, 2]))
+
+
+def _placed(T: np.ndarray, xyz, rpy) -> tuple[tuple, tuple]:
+    """xyz and rpy of a frame given in a merged link, expressed in the link it is merged into."""
+    if np.array_equal(T, np.eye(4)):
+        return tuple(xyz), tuple(rpy)
+    M = T @ _transform(xyz, rpy)
+    return tuple(M[:3, 3]), _rpy(M[:3, :3])
+
+
+def generate(model: URDFModel, chain: list[JointSpec], pen: str, geometry: bool) -> str:
+    """URDF text of the arm: its tree, the joints off ``chain`` fixed at zero.
+
+    Without ``geometry`` (the text for Pinocchio) every link and joint is
+    there and no link carries a visual.  With it (the text for pybullet) links
+    carry simple visuals for rendering, and a link held by a fixed joint is
+    merged into its parent (inertia, visuals and child joints), so that
+    pybullet steps only the moving bodies; the pen link stays, for pybullet to
+    report its frame.  No text carries a collision shape: the arm is alone in
+    its world.
     """
     on_chain = {j.name for j in chain}
+    kind = {j.name: j.type if j.name in on_chain else "fixed" for j in model.joints}
+    merged = {j.child for j in model.joints if kind[j.name] == "fixed" and j.child != pen} if geometry else set()
     radius = min(max(0.025 * reach(chain), 0.004), 0.06)
+    placement: dict[str, tuple[str, np.ndarray]] = {}  # kept child link -> (kept parent, transform to its joint)
     lines = [f"<robot name={_attr(model.name)}>"]
     for link in model.links.values():
+        if link.name in merged:
+            continue
+        group = [(link, np.eye(4))]  # the link and the links merged into it, with their placements in it
+        for lk, T in group:
+            for j in model.children[lk.name]:
+                if j.child in merged:
+                    group.append((model.links[j.child], T @ _offset(j)))
+                else:
+                    placement[j.child] = (link.name, T)
         parts = [f"  <link name={_attr(link.name)}>"]
-        if link.inertial is not None:
-            xyz, rpy, mass, (ixx, ixy, ixz, iyy, iyz, izz) = link.inertial
+        inertial = link.inertial if len(group) == 1 else _combined_inertial(
+            [(lk.inertial, T) for lk, T in group if lk.inertial is not None])
+        if inertial is not None:
+            xyz, rpy, mass, (ixx, ixy, ixz, iyy, iyz, izz) = inertial
             parts.append(f"    <inertial><origin xyz=\"{_num(xyz)}\" rpy=\"{_num(rpy)}\"/>"
-                         f"<mass value=\"{mass!r}\"/><inertia ixx=\"{ixx!r}\" ixy=\"{ixy!r}\" ixz=\"{ixz!r}\" "
-                         f"iyy=\"{iyy!r}\" iyz=\"{iyz!r}\" izz=\"{izz!r}\"/></inertial>")
+                         f"<mass value=\"{float(mass)!r}\"/><inertia ixx=\"{float(ixx)!r}\" ixy=\"{float(ixy)!r}\" "
+                         f"ixz=\"{float(ixz)!r}\" iyy=\"{float(iyy)!r}\" iyz=\"{float(iyz)!r}\" "
+                         f"izz=\"{float(izz)!r}\"/></inertial>")
         elif geometry:
             # No inertial means massless; pybullet would give the link 1 kg and 1 kg m^2 instead.
             parts.append("    <inertial><mass value=\"1e-06\"/>"
                          "<inertia ixx=\"1e-12\" ixy=\"0\" ixz=\"0\" iyy=\"1e-12\" iyz=\"0\" izz=\"1e-12\"/></inertial>")
         if geometry:
-            for v in link.visuals:
-                shape = f"<{v.tag} " + " ".join(f"{a}=\"{val}\"" for a, val in v.attrs) + "/>"
-                parts.append("    " + _visual_xml(v.xyz, v.rpy, shape, v.rgba))
-            if link.meshes and not link.visuals:
-                parts.append("    " + _visual_xml((0, 0, 0), (0, 0, 0), f"<sphere radius=\"{1.4 * radius!r}\"/>",
-                                                  _GREY))
-                for j in model.children[link.name]:
-                    d = np.asarray(j.xyz, dtype=float)
-                    length = float(np.linalg.norm(d))
-                    if length > 1e-4:
-                        parts.append("    " + _visual_xml(d / 2, _stick_rpy(d),
-                                                          f"<cylinder radius=\"{radius!r}\" length=\"{length!r}\"/>",
-                                                          _GREY))
+            for lk, T in group:
+                for v in lk.visuals:
+                    shape = f"<{v.tag} " + " ".join(f"{a}=\"{val}\"" for a, val in v.attrs) + "/>"
+                    parts.append("    " + _visual_xml(*_placed(T, v.xyz, v.rpy), shape, v.rgba))
+                if lk.meshes and not lk.visuals:
+                    parts.append("    " + _visual_xml(*_placed(T, (0, 0, 0), (0, 0, 0)),
+                                                      f"<sphere radius=\"{1.4 * radius!r}\"/>", _GREY))
+                    for j in model.children[lk.name]:
+                        d = np.asarray(j.xyz, dtype=float)
+                        length = float(np.linalg.norm(d))
+                        if length > 1e-4:
+                            parts.append("    " + _visual_xml(*_placed(T, d / 2, _stick_rpy(d)),
+                                                              f"<cylinder radius=\"{radius!r}\" "
+                                                              f"length=\"{length!r}\"/>", _GREY))
             if link.name == pen and not link.visuals:
                 parts.append("    " + _visual_xml((0, 0, 0), (0, 0, 0), f"<sphere radius=\"{1.6 * radius!r}\"/>",
                                                   _RED))
         parts.append("  </link>")
         lines.extend(parts)
     for j in model.joints:
-        kind = j.type if j.name in on_chain else "fixed"
-        body = [f"<parent link={_attr(j.parent)}/><child link={_attr(j.child)}/>",
-                f"<origin xyz=\"{_num(j.xyz)}\" rpy=\"{_num(j.rpy)}\"/>"]
-        if kind != "fixed":
+        if j.child in merged:
+            continue
+        parent, T = placement[j.child]
+        xyz, rpy = _placed(T, j.xyz, j.rpy)
+        body = [f"<parent link={_attr(parent)}/><child link={_attr(j.child)}/>",
+                f"<origin xyz=\"{_num(xyz)}\" rpy=\"{_num(rpy)}\"/>"]
+        if kind[j.name] != "fixed":
             body.append(f"<axis xyz=\"{_num(j.axis)}\"/>")
             limit = []
-            if kind == "revolute":
+            if kind[j.name] == "revolute":
                 limit.append(f"lower=\"{j.lower!r}\" upper=\"{j.upper!r}\"")
             limit.append(f"effort=\"{(j.effort if math.isfinite(j.effort) else 0.0)!r}\"")
             limit.append(f"velocity=\"{(j.velocity if math.isfinite(j.velocity) else 0.0)!r}\"")
             body.append(f"<limit {' '.join(limit)}/>")
             if j.damping is not None:
                 body.append(f"<dynamics damping=\"{j.damping!r}\" friction=\"{j.friction!r}\"/>")
-        lines.append(f"  <joint name={_attr(j.name)} type=\"{kind}\">{''.join(body)}</joint>")
+        lines.append(f"  <joint name={_attr(j.name)} type=\"{kind[j.name]}\">{''.join(body)}</joint>")
     lines.append("</robot>")
     return "\n".join(lines) + "\n"

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pybullet as p
 import pytest
 
-from fep_bullet import DEFAULT_POSTURE, Arm, DrawingEnv, default_urdf
+from fep_bullet import DEFAULT_POSTURE, Arm, DrawingEnv, SimConfig, Simulation, default_urdf, urdf_model
 from fep_bullet.errors import InputError, PenFrameError, URDFError
 
 from conftest import (branching_urdf, closed_form_2dof, continuous_urdf, planar_3dof_urdf,
@@ -282,7 +283,33 @@ def test_pen_frame_skips_gripper_joints_and_prefers_tool_frames(write_urdf):
              '<axis xyz="0 0 1"/><limit lower="0" upper="1" effort="1" velocity="1"/></joint>')
     arm = Arm.from_urdf(write_urdf(text.replace("</robot>", extra + "</robot>")))
     assert arm.pen_frame == "tool0" and arm.joint_names == ("j1", "j2", "j3")
-    assert "gripper_joint" in arm.sim_urdf and 'name="gripper_joint" type="fixed"' in arm.sim_urdf
+    # pybullet gets the driven joints and the pen; the jaw, the camera and the mount are merged into l3.
+    assert re.findall(r'<joint name="([^"]+)"', arm.sim_urdf) == ["j1", "j2", "j3", "t"]
+    assert '<joint name="t" type="fixed"><parent link="l3"/>' in arm.sim_urdf
+
+
+def test_links_on_fixed_joints_are_merged_for_pybullet_with_the_same_dynamics(write_urdf):
+    """A heavy, tilted box on a fixed joint: merged into its parent, the arm falls as with the fixed joint."""
+    box = ('<link name="box"><inertial><origin xyz="0.1 0.05 0" rpy="0.3 0 0.2"/><mass value="2"/>'
+           '<inertia ixx="0.01" ixy="0.001" ixz="0" iyy="0.02" iyz="0" izz="0.03"/></inertial></link>'
+           '<joint name="box_joint" type="fixed"><parent link="l2"/><child link="box"/>'
+           '<origin xyz="0.2 0 0.1" rpy="0 0.5 0.1"/></joint>')
+    path = write_urdf(spatial_3dof_urdf().replace("</robot>", box + "</robot>"))
+    arm = Arm.from_urdf(path)
+    assert '<link name="box"' not in arm.sim_urdf and '<link name="tip"' in arm.sim_urdf
+    parsed = urdf_model.parse(path)
+    pen, chain = urdf_model.find_pen(parsed, None)
+    unmerged = urdf_model.generate(parsed, chain, pen, geometry=False)
+    assert '<link name="box"' in unmerged
+    runs = []
+    for text in (arm.sim_urdf, unmerged):
+        s = Simulation(text, arm.joint_names, np.array([0.3, 0.4, -0.5]), SimConfig(motor_force=1e-9))
+        try:
+            runs.append(s.run(np.zeros((100, 3))))  # no motor torque: the arm falls under gravity
+        finally:
+            s.close()
+    assert np.ptp(runs[1], axis=0).max() > 0.5  # it does fall
+    np.testing.assert_allclose(runs[0], runs[1], atol=1e-6, rtol=0)
 
 
 def test_derived_defaults_of_the_default_arm_are_todays_settings():
