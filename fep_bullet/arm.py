@@ -49,7 +49,8 @@ class Arm:
 
     Build it with :meth:`Arm.from_urdf`.  Joint vectors ``q`` are in radians, in
     the order of :attr:`joint_names` (chain order, base to pen).  Joints that are
-    not on the chain to the pen are fixed at their zero position.
+    not on the chain to the pen, and the prismatic, planar or floating ones on
+    it, are fixed at their zero position.
     """
 
     def __init__(self, *, urdf_path: Path, pen_frame: str, joints: list[JointSpec], chain: list[JointSpec],
@@ -71,6 +72,8 @@ class Arm:
         self.sim_urdf = sim_urdf
         #: Sum of the joint offsets from the first actuated joint to the pen (m).
         self.reach = reach(chain)
+        #: Joints on the chain that are not driven (prismatic, planar, floating): fixed at zero.
+        self.held_joints = tuple(j.name for j in chain if j.type not in ACTUATED and j.type != "fixed")
         self.model = model
         self.data = model.createData()
         self._frame_id = model.getFrameId(pen_frame, pin.FrameType.BODY)  # a joint may share the name
@@ -302,6 +305,8 @@ class Arm:
         lines.append(f"canvas plane: normal {fmt(self.canvas_normal)}, u {fmt(self.canvas_u)}, "
                      f"v {fmt(self.canvas_v)}, origin at the pen start")
         lines.append(f"pen start: {fmt(self.pen_start)} m")
+        if self.held_joints:
+            lines.append(f"held at zero on the chain (not revolute): {', '.join(self.held_joints)}")
         lines.append(f"reach: {self.reach:.4g} m; defaults: canvas extent {self.default_extent:.4g} m, "
                      f"joint speed {self.default_joint_speed:.4g} rad/s for a command of 1")
         return "\n".join(lines)

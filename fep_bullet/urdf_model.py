@@ -51,7 +51,7 @@ _SHAPES = {"box": ("size", 3), "sphere": ("radius", 1), "cylinder": ("radius", 1
 #: Words that mark a tool frame in a link name, best first (UR's tool0, Franka's grasptarget, ee_link ...).
 _TOOL_WORDS = (("pen", "nib"), ("tcp", "grasp"), ("tool", "flange", "ee", "eef", "effector", "endeffector"), ("tip",))
 #: Words that mark a joint of a gripper, whose jaws the pen does not ride on.
-_GRIPPER_WORDS = ("gripper", "finger", "jaw", "claw")
+_GRIPPER_WORDS = ("gripper", "finger", "jaw", "claw", "knuckle", "thumb")
 _GREY = (0.7, 0.7, 0.7, 1.0)
 _RED = (0.85, 0.1, 0.1, 1.0)
 
@@ -315,7 +315,7 @@ def _link(path: Path, el: ET.Element, name: str, materials: dict) -> LinkSpec:
         terms = []
         for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
             v = _float(inertia.get(key), f"{what} {key}", path)
-            if key[1] == key[2] and -1e-12 <= v < 0:
+            if key[1] == key[2] and -1e-9 <= v < 0:
                 v = 0.0  # exporters write rounding noise such as -5.4e-20 for a zero moment
             if abs(v) > _MAX_MAGNITUDE or (key in ("ixx", "iyy", "izz") and v < 0):
                 raise URDFError(f"{path}: {what} {key} is {v} kg m^2, outside "
@@ -486,9 +486,9 @@ def _default_pen(model: URDFModel, skip_grippers: bool = True) -> str:
     """The pen frame when the user names none: a link named 'pen', else the tool frame at the chain's end.
 
     From the root, follow the one child joint under which the arm still moves
-    (a revolute or continuous joint, not one of a gripper: named with gripper,
-    finger, jaw or claw, unless every joint is); where two branches move, the
-    pen frame is ambiguous.
+    (a revolute or continuous joint, not one of a gripper: one that mimics
+    another, or is named with gripper, finger, jaw, claw, knuckle or thumb,
+    unless every joint is); where two branches move, the pen frame is ambiguous.
     Where none does, the pen is rigidly attached to that link: of the links
     fixed to it, the one whose name marks the best tool frame (pen; tcp,
     grasp...; tool, flange, ee, effector; tip), the farthest one among equals;
@@ -502,7 +502,7 @@ def _default_pen(model: URDFModel, skip_grippers: bool = True) -> str:
 
     def moving(j: JointSpec) -> bool:
         if j.name not in moves:
-            gripper = skip_grippers and any(w in _GRIPPER_WORDS for w in _words(j.name))
+            gripper = skip_grippers and (j.mimic is not None or any(w in _GRIPPER_WORDS for w in _words(j.name)))
             moves[j.name] = not gripper and (j.type in ACTUATED or any(moving(c) for c in children[j.child]))
         return moves[j.name]
 
@@ -557,10 +557,7 @@ def find_pen(model: URDFModel, pen_frame: str | None) -> tuple[str, list[JointSp
         chain.append(j)
         lk = j.parent
     chain.reverse()
-    for j in chain:
-        if j.type in ("prismatic", "floating", "planar"):
-            raise URDFError(f"{path}: joint {j.name!r} on the chain to the pen is {j.type}; "
-                            f"fep-bullet drives chains of revolute joints only.")
+    for j in chain:  # prismatic, planar and floating joints on it are held at zero, as joints off it
         if j.mimic is not None and j.type in ACTUATED:
             raise URDFError(f"{path}: joint {j.name!r} on the chain to the pen mimics joint {j.mimic!r}; "
                             f"fep-bullet drives every joint of the chain on its own, so pick a pen frame "
@@ -631,7 +628,7 @@ def _placed(T: np.ndarray, xyz, rpy) -> tuple[tuple, tuple]:
 
 
 def generate(model: URDFModel, chain: list[JointSpec], pen: str, geometry: bool) -> str:
-    """URDF text of the arm: its tree, the joints off ``chain`` fixed at zero.
+    """URDF text of the arm: its tree, every joint but the revolute ones of ``chain`` fixed at zero.
 
     Without ``geometry`` (the text for Pinocchio) every link and joint is
     there and no link carries a visual.  With it (the text for pybullet) links
@@ -641,8 +638,8 @@ def generate(model: URDFModel, chain: list[JointSpec], pen: str, geometry: bool)
     report its frame.  No text carries a collision shape: the arm is alone in
     its world.
     """
-    on_chain = {j.name for j in chain}
-    kind = {j.name: j.type if j.name in on_chain else "fixed" for j in model.joints}
+    driven = {j.name for j in chain if j.type in ACTUATED}
+    kind = {j.name: j.type if j.name in driven else "fixed" for j in model.joints}
     merged = {j.child for j in model.joints if kind[j.name] == "fixed" and j.child != pen} if geometry else set()
     radius = min(max(0.025 * reach(chain), 0.004), 0.06)
     placement: dict[str, tuple[str, np.ndarray]] = {}  # kept child link -> (kept parent, transform to its joint)

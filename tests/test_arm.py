@@ -324,3 +324,37 @@ def test_undeclared_namespace_prefixes_are_read_as_the_urdf_readers_read_them(wr
     assert arm.joint_names == ("j1", "j2", "j3")
     with pytest.raises(URDFError, match="not well-formed XML"):
         Arm.from_urdf(write_urdf(text.replace("<limit ", "<limit <")))
+
+
+def test_prismatic_joint_on_the_chain_is_held_at_zero_and_named_by_inspect(write_urdf):
+    """A linear rail under the arm: fixed at zero, the revolute joints driven, and inspect says so."""
+    rail = ('<link name="cart"><inertial><mass value="3"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" '
+            'izz="0.1"/></inertial></link><joint name="rail" type="prismatic"><parent link="cart"/>'
+            '<child link="base"/><axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="100" velocity="1"/></joint>')
+    path = write_urdf(planar_3dof_urdf().replace("</robot>", rail + "</robot>"))
+    arm = Arm.from_urdf(path)
+    plain = Arm.from_urdf(write_urdf(planar_3dof_urdf(), "plain.urdf"))
+    assert arm.joint_names == ("j1", "j2", "j3") and arm.held_joints == ("rail",)
+    assert "held at zero on the chain (not revolute): rail" in arm.describe()
+    qs = random_q(arm, np.random.default_rng(8), 20)
+    np.testing.assert_array_equal(arm.pen_positions(qs), plain.pen_positions(qs))
+    assert "rail" not in arm.sim_urdf and '<link name="base"' not in arm.sim_urdf  # merged into the cart
+
+
+def test_mimic_joints_of_a_gripper_are_not_followed_to_the_pen(write_urdf):
+    """A linkage under the flange: one driven joint and two followers that mimic it (names of no gripper)."""
+    base = planar_3dof_urdf().replace('"pen"', '"flange"')
+    extra = "".join(f'<link name="{n}"/>' for n in ("tool0", "a", "b", "c"))
+    for name, child, mimic in (("drive", "a", ""), ("follow_1", "b", '<mimic joint="drive"/>'),
+                               ("follow_2", "c", '<mimic joint="drive"/>')):
+        extra += (f'<joint name="{name}" type="revolute"><parent link="flange"/><child link="{child}"/>'
+                  f'<origin xyz="0.05 0 0"/><axis xyz="0 0 1"/><limit lower="0" upper="0.8" effort="1" '
+                  f'velocity="1"/>{mimic}</joint>')
+    extra += '<joint name="t" type="fixed"><parent link="flange"/><child link="tool0"/><origin xyz="0.1 0 0"/></joint>'
+    # The followers are not branches of the arm: the one driven joint is followed to its link ...
+    arm = Arm.from_urdf(write_urdf(base.replace("</robot>", extra + "</robot>"), "driven.urdf"))
+    assert arm.joint_names == ("j1", "j2", "j3", "drive") and arm.pen_frame == "a"
+    # ... unless it is named as a gripper's: then the pen is the tool frame on the flange.
+    text = base.replace("</robot>", extra.replace('name="drive"', 'name="gripper_drive"') + "</robot>")
+    arm = Arm.from_urdf(write_urdf(text))
+    assert arm.joint_names == ("j1", "j2", "j3") and arm.pen_frame == "tool0"
