@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pybullet as p
 import pytest
 
-from fep_bullet import DEFAULT_POSTURE, Arm, default_urdf
+from fep_bullet import DEFAULT_POSTURE, Arm, DrawingEnv, SimConfig, Simulation, default_urdf, urdf_model
 from fep_bullet.errors import InputError, PenFrameError, URDFError
 
 from conftest import (branching_urdf, closed_form_2dof, continuous_urdf, planar_3dof_urdf,
@@ -205,17 +206,155 @@ def test_bad_joint_angles():
         Arm.from_urdf(initial_posture=[0.0, 4.0])
 
 
-def test_the_default_arm_is_recognised_by_its_digest_and_other_files_are_checked(write_urdf, monkeypatch):
-    """The shipped arm skips the yourdfpy check (it is loaded with yourdfpy above); any other file does not."""
-    import hashlib
+def test_generated_urdf_keeps_kinematics_and_drops_meshes_and_other_tags(write_urdf, tmp_path):
+    """pybullet and Pinocchio read our text: no mesh, material reference, gazebo or transmission reaches them."""
+    (tmp_path / "broken.dae").write_text("<COLLADA><asset/></COLLADA>")  # pybullet's reader crashes on this
+    text = planar_3dof_urdf().replace(
+        '<geometry><box size="0.5 0.04 0.04"/></geometry></visual>',
+        '<geometry><mesh filename="package://no_such_pkg/meshes/l1.dae"/></geometry><material name=""/></visual>', 1)
+    text = text.replace('<geometry><box size="0.4 0.04 0.04"/></geometry></visual>',
+                        '<geometry><mesh filename="broken.dae"/></geometry></visual>', 1)
+    text = text.replace("</robot>", '<gazebo reference="l1"><material>Gazebo/Grey</material></gazebo>'
+                        '<transmission name="t"><type>x</type><joint name="j1"/></transmission>'
+                        '<ros2_control name="r" type="system"><hardware/></ros2_control></robot>')
+    assert text.count("<mesh") == 2
+    arm = Arm.from_urdf(write_urdf(text))
+    reference = Arm.from_urdf(write_urdf(planar_3dof_urdf(), "plain.urdf"))
+    qs = random_q(arm, np.random.default_rng(5), 20)
+    np.testing.assert_array_equal(arm.pen_positions(qs), reference.pen_positions(qs))
+    for tag in ("<mesh", "gazebo", "transmission", "ros2_control", "<collision", "package://"):
+        assert tag not in arm.sim_urdf
+    assert arm.sim_urdf.count("<cylinder") >= 2  # the mesh links are drawn as sticks
+    env = DrawingEnv(arm)
+    try:
+        assert np.all(np.isfinite(env.run(np.ones((10, 3))).pen_path))
+    finally:
+        env.close()
 
-    import fep_bullet.arm as arm_module
 
-    assert hashlib.sha256(default_urdf().read_bytes()).hexdigest() == arm_module.DEFAULT_URDF_SHA256
-    checked = []
-    monkeypatch.setattr(arm_module, "_check_with_yourdfpy", lambda p: checked.append(p))
-    Arm.from_urdf()
-    assert checked == []
-    copy = write_urdf(default_urdf().read_text() + "\n<!-- a user's copy -->\n")
-    Arm.from_urdf(copy)
-    assert checked == [copy]
+XACRO = '''<?xml version="1.0"?>
+<robot name="two" xmlns:xacro="http://www.ros.org/wiki/xacro">
+  <xacro:property name="len" value="0.5"/>
+  <xacro:macro name="bar" params="name">
+    <link name="${name}"><inertial><mass value="1"/>
+      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  </xacro:macro>
+  <xacro:bar name="base"/><xacro:bar name="l1"/><xacro:bar name="l2"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="${len} 0 0"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+</robot>
+'''
+
+
+def test_xacro_without_the_extra_is_refused_with_the_command_that_compiles_it(write_urdf, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "xacro", None)  # as if the extra were not installed
+    with pytest.raises(URDFError, match=r"xacro file; install the 'xacro' extra .* `xacro .* -o arm.urdf`"):
+        Arm.from_urdf(write_urdf(XACRO, "arm.urdf.xacro"))
+
+
+def test_xacro_is_compiled_with_the_extra(write_urdf):
+    pytest.importorskip("xacro")
+    arm = Arm.from_urdf(write_urdf(XACRO, "arm.urdf.xacro"))
+    assert arm.joint_names == ("j1", "j2") and arm.pen_frame == "l2" and arm.reach == 0.5
+    np.testing.assert_allclose(arm.pen_position(np.zeros(2)), [0.5, 0, 0], atol=1e-12)
+
+
+def test_mimic_joint_on_the_chain_is_refused_by_name(write_urdf):
+    text = planar_3dof_urdf().replace('<joint name="j3" type="revolute">',
+                                      '<joint name="j3" type="revolute"><mimic joint="j2" multiplier="1"/>')
+    with pytest.raises(URDFError, match="joint 'j3' on the chain to the pen mimics joint 'j2'"):
+        Arm.from_urdf(write_urdf(text))
+
+
+def test_pen_frame_skips_gripper_joints_and_prefers_tool_frames(write_urdf):
+    """Past the last arm joint: a gripper's revolute jaws are not followed; tool0 beats another fixed tip."""
+    text = planar_3dof_urdf().replace('<link name="pen">', '<link name="flange_mount">').replace(
+        '<child link="pen"/>', '<child link="flange_mount"/>')
+    extra = ('<link name="tool0"/><link name="camera"/><link name="gripper_jaw"/>'
+             '<joint name="t" type="fixed"><parent link="flange_mount"/><child link="tool0"/>'
+             '<origin xyz="0.05 0 0"/></joint>'
+             '<joint name="c" type="fixed"><parent link="flange_mount"/><child link="camera"/>'
+             '<origin xyz="0 0.1 0"/></joint>'
+             '<joint name="gripper_joint" type="revolute"><parent link="flange_mount"/><child link="gripper_jaw"/>'
+             '<axis xyz="0 0 1"/><limit lower="0" upper="1" effort="1" velocity="1"/></joint>')
+    arm = Arm.from_urdf(write_urdf(text.replace("</robot>", extra + "</robot>")))
+    assert arm.pen_frame == "tool0" and arm.joint_names == ("j1", "j2", "j3")
+    # pybullet gets the driven joints and the pen; the jaw, the camera and the mount are merged into l3.
+    assert re.findall(r'<joint name="([^"]+)"', arm.sim_urdf) == ["j1", "j2", "j3", "t"]
+    assert '<joint name="t" type="fixed"><parent link="l3"/>' in arm.sim_urdf
+
+
+def test_links_on_fixed_joints_are_merged_for_pybullet_with_the_same_dynamics(write_urdf):
+    """A heavy, tilted box on a fixed joint: merged into its parent, the arm falls as with the fixed joint."""
+    box = ('<link name="box"><inertial><origin xyz="0.1 0.05 0" rpy="0.3 0 0.2"/><mass value="2"/>'
+           '<inertia ixx="0.01" ixy="0.001" ixz="0" iyy="0.02" iyz="0" izz="0.03"/></inertial></link>'
+           '<joint name="box_joint" type="fixed"><parent link="l2"/><child link="box"/>'
+           '<origin xyz="0.2 0 0.1" rpy="0 0.5 0.1"/></joint>')
+    path = write_urdf(spatial_3dof_urdf().replace("</robot>", box + "</robot>"))
+    arm = Arm.from_urdf(path)
+    assert '<link name="box"' not in arm.sim_urdf and '<link name="tip"' in arm.sim_urdf
+    parsed = urdf_model.parse(path)
+    pen, chain = urdf_model.find_pen(parsed, None)
+    unmerged = urdf_model.generate(parsed, chain, pen, geometry=False)
+    assert '<link name="box"' in unmerged
+    runs = []
+    for text in (arm.sim_urdf, unmerged):
+        s = Simulation(text, arm.joint_names, np.array([0.3, 0.4, -0.5]), SimConfig(motor_force=1e-9))
+        try:
+            runs.append(s.run(np.zeros((100, 3))))  # no motor torque: the arm falls under gravity
+        finally:
+            s.close()
+    assert np.ptp(runs[1], axis=0).max() > 0.5  # it does fall
+    np.testing.assert_allclose(runs[0], runs[1], atol=1e-6, rtol=0)
+
+
+def test_derived_defaults_of_the_default_arm_are_todays_settings():
+    arm = Arm.from_urdf()
+    assert arm.default_extent == 2.0 and arm.default_joint_speed == 1.2 and arm.reach == 2.0
+
+
+def test_undeclared_namespace_prefixes_are_read_as_the_urdf_readers_read_them(write_urdf):
+    """Exporters write e.g. drake:acceleration without declaring drake; urdfdom and pybullet accept it."""
+    text = planar_3dof_urdf().replace("<limit ", '<limit drake:acceleration="2.5" ')
+    arm = Arm.from_urdf(write_urdf(text))
+    assert arm.joint_names == ("j1", "j2", "j3")
+    with pytest.raises(URDFError, match="not well-formed XML"):
+        Arm.from_urdf(write_urdf(text.replace("<limit ", "<limit <")))
+
+
+def test_prismatic_joint_on_the_chain_is_held_at_zero_and_named_by_inspect(write_urdf):
+    """A linear rail under the arm: fixed at zero, the revolute joints driven, and inspect says so."""
+    rail = ('<link name="cart"><inertial><mass value="3"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" '
+            'izz="0.1"/></inertial></link><joint name="rail" type="prismatic"><parent link="cart"/>'
+            '<child link="base"/><axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="100" velocity="1"/></joint>')
+    path = write_urdf(planar_3dof_urdf().replace("</robot>", rail + "</robot>"))
+    arm = Arm.from_urdf(path)
+    plain = Arm.from_urdf(write_urdf(planar_3dof_urdf(), "plain.urdf"))
+    assert arm.joint_names == ("j1", "j2", "j3") and arm.held_joints == ("rail",)
+    assert "held at zero on the chain (not revolute): rail" in arm.describe()
+    qs = random_q(arm, np.random.default_rng(8), 20)
+    np.testing.assert_array_equal(arm.pen_positions(qs), plain.pen_positions(qs))
+    assert "rail" not in arm.sim_urdf and '<link name="base"' not in arm.sim_urdf  # merged into the cart
+
+
+def test_mimic_joints_of_a_gripper_are_not_followed_to_the_pen(write_urdf):
+    """A linkage under the flange: one driven joint and two followers that mimic it (names of no gripper)."""
+    base = planar_3dof_urdf().replace('"pen"', '"flange"')
+    extra = "".join(f'<link name="{n}"/>' for n in ("tool0", "a", "b", "c"))
+    for name, child, mimic in (("drive", "a", ""), ("follow_1", "b", '<mimic joint="drive"/>'),
+                               ("follow_2", "c", '<mimic joint="drive"/>')):
+        extra += (f'<joint name="{name}" type="revolute"><parent link="flange"/><child link="{child}"/>'
+                  f'<origin xyz="0.05 0 0"/><axis xyz="0 0 1"/><limit lower="0" upper="0.8" effort="1" '
+                  f'velocity="1"/>{mimic}</joint>')
+    extra += '<joint name="t" type="fixed"><parent link="flange"/><child link="tool0"/><origin xyz="0.1 0 0"/></joint>'
+    # The followers are not branches of the arm: the one driven joint is followed to its link ...
+    arm = Arm.from_urdf(write_urdf(base.replace("</robot>", extra + "</robot>"), "driven.urdf"))
+    assert arm.joint_names == ("j1", "j2", "j3", "drive") and arm.pen_frame == "a"
+    # ... unless it is named as a gripper's: then the pen is the tool frame on the flange.
+    text = base.replace("</robot>", extra.replace('name="drive"', 'name="gripper_drive"') + "</robot>")
+    arm = Arm.from_urdf(write_urdf(text))
+    assert arm.joint_names == ("j1", "j2", "j3") and arm.pen_frame == "tool0"
