@@ -323,3 +323,23 @@ class Simulation:
             self.close()
         except Exception:
             pass
+
+    # ------------------------------------------------------ kinematics checks
+    def set_joint_positions(self, q) -> None:
+        """Put the actuated joints at angles ``q`` (rad), at rest, with a zero command.
+
+        Joints off the chain stay where :meth:`reset` put them.  Used by
+        :mod:`fep_bullet.testing` to compare pybullet's kinematics with Pinocchio's.
+        """
+        p, cid = self._p, self._cid
+        for j, a in zip(self._idx, q):
+            p.resetJointState(self._body, j, float(a), 0.0, physicsClientId=cid)
+        self._command = list(self._zero)
+        self._send(self._command)
+        self._q = [float(a) for a in q]
+
+    def link_position(self, link_name: str) -> np.ndarray:
+        """World position (m) of a link's URDF frame, shape (3,), by pybullet's forward kinematics."""
+        state = self._p.getLinkState(self._body, self._link_index[link_name], computeForwardKinematics=True,
+                                     physicsClientId=self._cid)
+        return np.array(state[4])

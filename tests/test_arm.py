@@ -5,20 +5,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pybullet as p
 import pytest
 
 from fep_bullet import DEFAULT_POSTURE, Arm, default_urdf
 from fep_bullet.errors import InputError, PenFrameError, URDFError
+from fep_bullet.testing import (assert_fk_matches_pybullet, assert_fk_matches_yourdfpy,
+                                assert_jacobian_matches_finite_differences, random_configurations)
 
 from conftest import (branching_urdf, closed_form_2dof, continuous_urdf, planar_3dof_urdf,
                       spatial_3dof_urdf)
-
-
-def random_q(arm: Arm, rng: np.random.Generator, n: int) -> np.ndarray:
-    lo = np.maximum(arm.lower, -math.pi)
-    hi = np.minimum(arm.upper, math.pi)
-    return rng.uniform(lo, hi, size=(n, arm.n_joints))
 
 
 def test_default_arm_is_installed_and_found():
@@ -35,7 +30,7 @@ def test_default_arm_is_installed_and_found():
 
 def test_fk_matches_closed_form_on_1000_configurations():
     arm = Arm.from_urdf()
-    qs = random_q(arm, np.random.default_rng(0), 1000)
+    qs = random_configurations(arm, 1000, 0)
     expected = np.array([closed_form_2dof(q) for q in qs])
     np.testing.assert_allclose(arm.pen_positions(qs), expected, atol=1e-9, rtol=0)
     for q, e in zip(qs[:50], expected[:50]):
@@ -54,37 +49,14 @@ def test_pen_start_and_canvas_plane_of_default_arm():
 def test_jacobian_matches_finite_differences_and_closed_form():
     arm = Arm.from_urdf()
     rng = np.random.default_rng(1)
-    for q in random_q(arm, rng, 20):
+    for q in random_configurations(arm, 20, rng):
         J = arm.jacobian(q)
         q1, q12 = q[0], q[0] + q[1]
         closed = np.array([[-math.sin(q1) - math.sin(q12), -math.sin(q12)],
                            [math.cos(q1) + math.cos(q12), math.cos(q12)],
                            [0.0, 0.0]])
         np.testing.assert_allclose(J, closed, atol=1e-9)
-
-
-def _pybullet_link_positions(path, arm: Arm, qs: np.ndarray) -> np.ndarray:
-    cid = p.connect(p.DIRECT)
-    try:
-        body = p.loadURDF(str(path), useFixedBase=True, physicsClientId=cid)
-        names = {}
-        pen_link = None
-        for j in range(p.getNumJoints(body, physicsClientId=cid)):
-            info = p.getJointInfo(body, j, physicsClientId=cid)
-            names[info[1].decode()] = j
-            if info[12].decode() == arm.pen_frame:
-                pen_link = j
-        assert pen_link is not None
-        idx = [names[n] for n in arm.joint_names]
-        out = []
-        for q in qs:
-            for j, a in zip(idx, q):
-                p.resetJointState(body, j, float(a), physicsClientId=cid)
-            out.append(p.getLinkState(body, pen_link, computeForwardKinematics=True,
-                                      physicsClientId=cid)[4])
-        return np.array(out)
-    finally:
-        p.disconnect(physicsClientId=cid)
+    assert_jacobian_matches_finite_differences(arm, samples=20, seed=1, atol=1e-6)
 
 
 @pytest.mark.parametrize("which", ["default", "two_joint_pybullet_data", "planar3", "spatial3"])
@@ -95,9 +67,7 @@ def test_pinocchio_fk_matches_pybullet(which, write_urdf, pybullet_two_joint):
         path = write_urdf(planar_3dof_urdf())
     elif which == "spatial3":
         path = write_urdf(spatial_3dof_urdf())
-    arm = Arm.from_urdf(path)
-    qs = random_q(arm, np.random.default_rng(2), 200)
-    np.testing.assert_allclose(arm.pen_positions(qs), _pybullet_link_positions(path, arm, qs), atol=1e-5)
+    assert_fk_matches_pybullet(path, samples=200, atol=1e-5, seed=2)
 
 
 def test_pybullet_data_arm_tip_is_found(pybullet_two_joint):
@@ -108,19 +78,12 @@ def test_pybullet_data_arm_tip_is_found(pybullet_two_joint):
 
 @pytest.mark.parametrize("which", ["default", "spatial3", "continuous"])
 def test_yourdfpy_fk_matches_pinocchio(which, write_urdf):
-    import yourdfpy
-
     path = {"default": default_urdf(), "spatial3": None, "continuous": None}[which]
     if which == "spatial3":
         path = write_urdf(spatial_3dof_urdf())
     elif which == "continuous":
         path = write_urdf(continuous_urdf())
-    arm = Arm.from_urdf(path)
-    robot = yourdfpy.URDF.load(str(path), build_scene_graph=True, load_meshes=False)
-    for q in random_q(arm, np.random.default_rng(3), 50):
-        robot.update_cfg(dict(zip(arm.joint_names, q)))
-        T = robot.get_transform(arm.pen_frame)
-        np.testing.assert_allclose(arm.pen_position(q), T[:3, 3], atol=1e-9)
+    assert_fk_matches_yourdfpy(path, samples=50, atol=1e-9, seed=3)
 
 
 def test_continuous_joint_uses_cos_sin(write_urdf):

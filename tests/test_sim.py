@@ -7,6 +7,7 @@ import pytest
 
 from fep_bullet import Arm, SimConfig, Simulation
 from fep_bullet.errors import ParameterError
+from fep_bullet.testing import assert_velocity_control_stops_at_limits, assert_velocity_control_tracks
 
 
 @pytest.fixture
@@ -26,16 +27,20 @@ def test_constant_command_moves_joint_at_that_speed(sim):
     # the angle error after 1 s is below 5e-4 rad (measured 1.1e-4 rad on the
     # elbow, from the coupling of the two links), i.e. under 0.02 px of pen.
     np.testing.assert_allclose(moved, [0.8, -0.5], atol=5e-4)
-    np.testing.assert_allclose(np.diff(q[:, 0]), 0.008, atol=1e-5)
     np.testing.assert_allclose(sim.joint_velocities(), [0.8, -0.5], atol=1e-3)
 
 
-def test_joint_stops_at_its_limit(sim):
-    # The elbow starts at 2.094 rad; at 2 rad/s it reaches the 3.14 rad limit in ~0.5 s.
-    q = sim.run(np.tile([0.0, 2.0], (150, 1)))
-    assert q[:, 1].max() <= 3.14 + 1e-4
-    np.testing.assert_allclose(q[-1, 1], 3.14, atol=1e-4)
-    np.testing.assert_allclose(q[-20:, 1], q[-1, 1], atol=1e-3)  # it stays there
+def test_joints_reach_the_commanded_speed_within_one_period():
+    # Both joints at 1.2 rad/s from the start posture and 50 others: from the second 0.01 s
+    # period on, each period's speed is within 1e-3 rad/s of the command (1e-5 rad per period).
+    check = assert_velocity_control_tracks(None, samples=50, atol=1e-3, settle=1)
+    assert check.value < 1e-3
+
+
+def test_joint_stops_at_its_limit():
+    # Each joint, 0.5 rad short of each of its +-3.14 rad limits, driven into it at 2 rad/s (the URDF's
+    # velocity limit) then held there for 20 periods: never past it, and within 1e-4 rad of it at the end.
+    assert_velocity_control_stops_at_limits(None, atol=1e-4, speed=2.0)
 
 
 def test_reset_returns_to_initial_posture(sim):

@@ -1,0 +1,329 @@
+"""Kinematics checks of a URDF arm, for a user's own pytest suite and for ``fep-bullet verify``.
+
+Each check computes one quantity two independent ways, over configurations
+drawn uniformly within the joint limits (a joint without limits within
+[-pi, pi]), and reports the worst case:
+
+- :func:`assert_fk_matches_pybullet`: Pinocchio's pen position against the
+  pen link's frame in pybullet;
+- :func:`assert_fk_matches_yourdfpy`: Pinocchio's pen position against
+  yourdfpy's;
+- :func:`assert_jacobian_matches_finite_differences`: :meth:`Arm.jacobian`
+  against central differences of the pen position;
+- :func:`assert_velocity_control_tracks`: the joints in pybullet move at the
+  commanded speeds;
+- :func:`assert_velocity_control_stops_at_limits`: a joint driven into a limit
+  stops there and stays;
+- :func:`assert_pen_moves_in_canvas_plane`: at the start posture the Jacobian
+  projected on the canvas plane has rank 2.
+
+An ``assert_*`` function raises :class:`AssertionError` naming the worst case
+when its check fails, and returns the :class:`Check` otherwise; the
+``check_*`` function of the same name does the work without raising.  Every
+function takes ``urdf`` (a path, ``None`` for the default arm, or an
+:class:`Arm`) and ``pen_frame``; the sampled ones take ``samples`` and
+``seed`` (the same seed gives the same configurations in every check).  The
+pybullet checks also take ``bullet_urdf``: the file pybullet loads, by
+default the one the package itself gives pybullet for this arm; another file
+is then checked against the arm's Pinocchio model.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .arm import Arm
+from .env import EnvConfig
+from .errors import URDFError
+from .sim import Simulation
+
+__all__ = ["Check", "random_configurations", "check_fk_matches_pybullet", "assert_fk_matches_pybullet",
+           "check_fk_matches_yourdfpy", "assert_fk_matches_yourdfpy",
+           "check_jacobian_matches_finite_differences", "assert_jacobian_matches_finite_differences",
+           "check_velocity_control_tracks", "assert_velocity_control_tracks",
+           "check_velocity_control_stops_at_limits", "assert_velocity_control_stops_at_limits",
+           "check_pen_moves_in_canvas_plane", "assert_pen_moves_in_canvas_plane"]
+
+@dataclass(frozen=True)
+class Check:
+    """The outcome of one check.
+
+    Attributes
+    ----------
+    name
+        What was compared.
+    value
+        The worst error found (for the canvas-plane check: the second singular value).
+    tolerance
+        The bound ``value`` had to respect: at most, or with ``at_least`` at least.
+    unit
+        Unit of ``value`` and ``tolerance``.
+    passed
+        Whether the check passed.
+    worst
+        Where the worst case happened (configuration, joint angles, joint).
+    """
+
+    name: str
+    value: float
+    tolerance: float
+    unit: str
+    passed: bool
+    worst: str
+    at_least: bool = False
+
+    @property
+    def bound(self) -> str:
+        """The tolerance as a bound on the value, e.g. ``<= 1e-05 m``."""
+        return f"{'>=' if self.at_least else '<='} {self.tolerance:.3g} {self.unit}"
+
+    @property
+    def message(self) -> str:
+        """One line: the check, its verdict, the worst case and the tolerance."""
+        verdict = "passed" if self.passed else "FAILED"
+        return f"{self.name} {verdict}: worst {self.value:.3g} {self.unit} (needs {self.bound}) at {self.worst}."
+
+
+def _arm(urdf, pen_frame: str | None) -> Arm:
+    if isinstance(urdf, Arm):
+        return urdf
+    return Arm.from_urdf(urdf, pen_frame=pen_frame)
+
+
+def _simulation(arm: Arm, bullet_urdf) -> Simulation:
+    """The arm in pybullet, loaded from ``bullet_urdf`` or else from the file the package gives pybullet.
+
+    Another file passes the same checks as any URDF before pybullet reads it,
+    and must hold the arm's joints and pen link.
+    """
+    if bullet_urdf is None:
+        path = arm.urdf_path
+    else:
+        path = Path(bullet_urdf)
+        other = Arm.from_urdf(path, pen_frame=arm.pen_frame)
+        if other.joint_names != arm.joint_names:
+            raise URDFError(f"{path} has joints {', '.join(other.joint_names)} on the chain to "
+                            f"{arm.pen_frame!r}, not those of {arm.urdf_path} ({', '.join(arm.joint_names)}).")
+    return Simulation(path, arm.joint_names, arm.initial_posture)
+
+
+def _rng(seed: int | np.random.Generator) -> np.random.Generator:
+    return seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+
+
+def _q(q: np.ndarray) -> str:
+    return "q = (" + ", ".join(f"{a:.4f}" for a in q) + ") rad"
+
+
+def _full_speed(arm: Arm, speed: float | None) -> np.ndarray:
+    """Joint speeds (rad/s): ``speed`` (default: what a command of 1 means in :class:`fep_bullet.DrawingEnv`),
+    capped by each joint's URDF velocity limit as the env caps it."""
+    return np.minimum(EnvConfig().max_joint_speed if speed is None else speed, arm.velocity_limits)
+
+
+def _raise_unless_passed(check: Check) -> Check:
+    if not check.passed:
+        raise AssertionError(check.message)
+    return check
+
+
+def random_configurations(arm: Arm, samples: int, seed: int | np.random.Generator = 0) -> np.ndarray:
+    """Joint angles (rad), shape (samples, n_joints), uniform within the limits (unlimited: [-pi, pi])."""
+    lo = np.maximum(arm.lower, -math.pi)
+    hi = np.minimum(arm.upper, math.pi)
+    return _rng(seed).uniform(lo, hi, size=(samples, arm.n_joints))
+
+
+def _worst_of(name: str, errors: np.ndarray, qs: np.ndarray, tolerance: float, unit: str) -> Check:
+    """The check over sampled configurations: the largest error and where it happened."""
+    i = int(np.argmax(errors))
+    value = float(errors[i])
+    where = f"configuration {i + 1} of {len(qs)}, {_q(qs[i])}"
+    return Check(name, value, tolerance, unit, bool(value <= tolerance), where)
+
+
+# ------------------------------------------------------------------ forward kinematics
+def check_fk_matches_pybullet(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None, samples: int = 50,
+                              atol: float = 1e-5, seed: int | np.random.Generator = 0,
+                              bullet_urdf: str | os.PathLike | None = None) -> Check:
+    """Pinocchio's pen position against pybullet's pen link frame (m), worst over ``samples`` configurations."""
+    arm = _arm(urdf, pen_frame)
+    qs = random_configurations(arm, samples, seed)
+    with _simulation(arm, bullet_urdf) as sim:
+        bullet = []
+        for q in qs:
+            sim.set_joint_positions(q)
+            bullet.append(sim.link_position(arm.pen_frame))
+    errors = np.linalg.norm(arm.pen_positions(qs) - np.array(bullet), axis=1)
+    return _worst_of("FK: Pinocchio vs pybullet", errors, qs, atol, "m")
+
+
+def assert_fk_matches_pybullet(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None, samples: int = 50,
+                               atol: float = 1e-5, seed: int | np.random.Generator = 0,
+                               bullet_urdf: str | os.PathLike | None = None) -> Check:
+    """Raise AssertionError unless Pinocchio and pybullet put the pen within ``atol`` metres of each other."""
+    return _raise_unless_passed(check_fk_matches_pybullet(urdf, pen_frame, samples, atol, seed, bullet_urdf))
+
+
+def check_fk_matches_yourdfpy(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None, samples: int = 50,
+                              atol: float = 1e-9, seed: int | np.random.Generator = 0) -> Check:
+    """Pinocchio's pen position against yourdfpy's (m), worst over ``samples`` configurations."""
+    import yourdfpy
+
+    arm = _arm(urdf, pen_frame)
+    qs = random_configurations(arm, samples, seed)
+    robot = yourdfpy.URDF.load(str(arm.urdf_path), build_scene_graph=True, load_meshes=False,
+                               build_collision_scene_graph=False, load_collision_meshes=False)
+    other = []
+    for q in qs:
+        robot.update_cfg(dict(zip(arm.joint_names, q)))
+        other.append(robot.get_transform(arm.pen_frame)[:3, 3])
+    errors = np.linalg.norm(arm.pen_positions(qs) - np.array(other), axis=1)
+    return _worst_of("FK: Pinocchio vs yourdfpy", errors, qs, atol, "m")
+
+
+def assert_fk_matches_yourdfpy(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None, samples: int = 50,
+                               atol: float = 1e-9, seed: int | np.random.Generator = 0) -> Check:
+    """Raise AssertionError unless Pinocchio and yourdfpy put the pen within ``atol`` metres of each other."""
+    return _raise_unless_passed(check_fk_matches_yourdfpy(urdf, pen_frame, samples, atol, seed))
+
+
+def check_jacobian_matches_finite_differences(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None,
+                                              samples: int = 50, atol: float = 1e-6,
+                                              seed: int | np.random.Generator = 0, step: float = 1e-6) -> Check:
+    """``Arm.jacobian`` against central differences of the pen position (m/rad), largest entry error."""
+    arm = _arm(urdf, pen_frame)
+    qs = random_configurations(arm, samples, seed)
+    errors = np.empty(len(qs))
+    for s, q in enumerate(qs):
+        shifts = step * np.eye(arm.n_joints)
+        fd = (arm.pen_positions(q + shifts) - arm.pen_positions(q - shifts)).T / (2.0 * step)
+        errors[s] = np.max(np.abs(arm.jacobian(q) - fd))
+    return _worst_of("Jacobian vs finite differences", errors, qs, atol, "m/rad")
+
+
+def assert_jacobian_matches_finite_differences(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None,
+                                               samples: int = 50, atol: float = 1e-6,
+                                               seed: int | np.random.Generator = 0, step: float = 1e-6) -> Check:
+    """Raise AssertionError unless every Jacobian entry is within ``atol`` of its central difference."""
+    return _raise_unless_passed(check_jacobian_matches_finite_differences(urdf, pen_frame, samples, atol, seed,
+                                                                          step))
+
+
+# ------------------------------------------------------------------ velocity control
+def check_velocity_control_tracks(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None,
+                                  samples: int = 50, atol: float = 0.01, seed: int | np.random.Generator = 0,
+                                  bullet_urdf: str | os.PathLike | None = None, settle: int = 10,
+                                  steps: int = 20, speed: float | None = None) -> Check:
+    """Joint speeds in pybullet against constant commands (rad/s), from the start posture and ``samples`` others.
+
+    From each posture, at rest, every joint at once is commanded at ``speed``
+    (default: what a command of 1 means in :class:`fep_bullet.DrawingEnv`) away
+    from its nearer limit, slower where the room left would not last ``steps``
+    control periods.  After the first ``settle`` periods (default 10, a tenth
+    of a primitive's 100, for motors whose effort limit makes them accelerate
+    over several periods), the speed over each period must be within ``atol``
+    of the command.
+    """
+    arm = _arm(urdf, pen_frame)
+    speed = _full_speed(arm, speed)
+    postures = np.vstack([arm.initial_posture, random_configurations(arm, samples, seed)])
+    errors = np.empty((len(postures), arm.n_joints))
+    with _simulation(arm, bullet_urdf) as sim:
+        dt = sim.config.control_period
+        for s, q0 in enumerate(postures):
+            up, down = arm.upper - q0, q0 - arm.lower
+            room = np.maximum(up, down)
+            command = np.where(up >= down, 1.0, -1.0) * np.minimum(speed, 0.5 * room / (steps * dt))
+            sim.set_joint_positions(q0)
+            q = np.vstack([q0, sim.run(np.tile(command, (steps, 1)))])
+            errors[s] = np.max(np.abs(np.diff(q[settle:], axis=0) / dt - command), axis=0)
+    i, j = np.unravel_index(int(np.argmax(errors)), errors.shape)
+    where = (f"joint {arm.joint_names[j]!r}, from " + ("the start posture" if i == 0 else
+                                                       f"configuration {i} of {samples}") + f", {_q(postures[i])}")
+    worst = float(errors[i, j])
+    return Check("velocity control: joint speeds", worst, atol, "rad/s", worst <= atol, where)
+
+
+def assert_velocity_control_tracks(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None,
+                                   samples: int = 50, atol: float = 0.01, seed: int | np.random.Generator = 0,
+                                   bullet_urdf: str | os.PathLike | None = None, settle: int = 10,
+                                   steps: int = 20, speed: float | None = None) -> Check:
+    """Raise AssertionError unless, after ``settle`` periods, every joint moves within ``atol`` of its command."""
+    return _raise_unless_passed(check_velocity_control_tracks(urdf, pen_frame, samples, atol, seed, bullet_urdf,
+                                                              settle, steps, speed))
+
+
+def check_velocity_control_stops_at_limits(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None,
+                                           atol: float = 1e-3, bullet_urdf: str | os.PathLike | None = None,
+                                           approach: float = 0.5, hold: int = 20,
+                                           speed: float | None = None) -> Check:
+    """How far each limited joint, driven at ``speed`` into each of its limits, ends from it (rad).
+
+    The joint starts ``approach`` rad from the limit (less for a short range),
+    the others at the start posture, and is commanded into the limit until
+    ``hold`` control periods after it should have arrived.  The error is the
+    larger of the overshoot and the distance from the limit over those last
+    ``hold`` periods.  Joints without limits (continuous) are skipped.
+    ``speed`` defaults to what a command of 1 means in :class:`fep_bullet.DrawingEnv`.
+    """
+    arm = _arm(urdf, pen_frame)
+    speed = _full_speed(arm, speed)
+    cases: list[tuple[float, str]] = []
+    with _simulation(arm, bullet_urdf) as sim:
+        dt = sim.config.control_period
+        for i, joint in enumerate(arm.joints):
+            lo, hi = arm.lower[i], arm.upper[i]
+            if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo and speed[i] > 0):
+                continue  # no limits (continuous), or a joint that cannot move
+            d = min(approach, (hi - lo) / 2.0)
+            for limit, sign, side in ((hi, 1.0, "upper"), (lo, -1.0, "lower")):
+                q0 = arm.initial_posture.copy()
+                q0[i] = limit - sign * d
+                sim.set_joint_positions(q0)
+                commands = np.zeros((math.ceil(d / (speed[i] * dt)) + hold, arm.n_joints))
+                commands[:, i] = sign * speed[i]
+                q = sim.run(commands)[:, i]
+                error = max(float(np.max(sign * (q - limit))), float(np.max(np.abs(q[-hold:] - limit))))
+                cases.append((error, f"joint {joint.name!r} driven into its {side} limit {limit:.4g} rad, "
+                                     f"ending at {q[-1]:.4f} rad"))
+    error, where = max(cases, key=lambda c: c[0]) if cases else (0.0, "no joint with limits")
+    return Check("velocity control: stops at limits", error, atol, "rad", error <= atol, where)
+
+
+def assert_velocity_control_stops_at_limits(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None,
+                                            atol: float = 1e-3, bullet_urdf: str | os.PathLike | None = None,
+                                            approach: float = 0.5, hold: int = 20,
+                                           speed: float | None = None) -> Check:
+    """Raise AssertionError unless every limited joint driven into a limit stops within ``atol`` rad of it."""
+    return _raise_unless_passed(check_velocity_control_stops_at_limits(urdf, pen_frame, atol, bullet_urdf,
+                                                                       approach, hold, speed))
+
+
+# ------------------------------------------------------------------ the canvas plane
+def check_pen_moves_in_canvas_plane(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None,
+                                    tol: float = 1e-6) -> Check:
+    """Second singular value (m/rad) of the Jacobian projected on the canvas plane, at the start posture.
+
+    Above ``tol`` the projected Jacobian has rank 2: joint speeds can move the
+    pen in any direction of the canvas from where it starts.
+    """
+    arm = _arm(urdf, pen_frame)
+    q0 = arm.initial_posture
+    J = np.stack([arm.canvas_u, arm.canvas_v]) @ arm.jacobian(q0)
+    s = np.linalg.svd(J, compute_uv=False)
+    sigma2 = float(s[1]) if s.size > 1 else 0.0
+    rank = int(np.sum(s > tol))
+    return Check("pen moves in the canvas plane", sigma2, tol, "m/rad", rank == 2,
+                 f"the start posture {_q(q0)} (rank {rank} of 2)", at_least=True)
+
+
+def assert_pen_moves_in_canvas_plane(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None,
+                                     tol: float = 1e-6) -> Check:
+    """Raise AssertionError unless the pen can move in every canvas direction from the start posture."""
+    return _raise_unless_passed(check_pen_moves_in_canvas_plane(urdf, pen_frame, tol))
