@@ -143,3 +143,31 @@ def test_same_seed_same_repertoire_and_config_repeats_the_run(short_run, tmp_pat
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     np.testing.assert_array_equal(a.reservoir.W_r, b.reservoir.W_r)
     assert (short_run / "history.csv").read_bytes() == (again / "history.csv").read_bytes()
+
+
+def test_summary_line_says_how_many_filters_won_against_chance(short_run):
+    from fep_bullet.experiments.learn import chance_index_error, summary_line
+
+    # Winners drawn at random on a ring of n: the mean ring distance, (0+1+1+2+2+3+3+4)/8 for n = 8.
+    assert chance_index_error(8) == 2.0 and chance_index_error(10) == 2.5
+    m = json.loads((short_run / "metrics.json").read_text())
+    f = m["final"]
+    line = summary_line(m, 8, short_run)
+    assert (f"{f['distinct_winners']}/8 filters won a primitive, mean index error {f['mean_index_error']:.2f} "
+            f"(chance 2.0, {m['initial']['mean_index_error']:.2f} before learning)") in line
+
+
+def test_quick_preset_sets_its_values_under_the_options():
+    from fep_bullet.cli import build_parser
+    from fep_bullet.config import RunConfig
+    from fep_bullet.experiments.learn import PRESETS, config_from_args
+
+    def cfg(*args):
+        return config_from_args(build_parser().parse_args(["learn", "--out", "x", *args]))
+
+    quick = cfg("--preset", "quick")
+    assert (quick.search.primitives, quick.search.iterations, quick.kohonen.learning_rate) == (
+        10, PRESETS["quick"]["search"]["iterations"], 0.03)
+    assert quick.replace(search={"primitives": 50, "iterations": 20000}, kohonen={"learning_rate": 0.01}) == cfg()
+    assert cfg("--preset", "quick", "--iterations", "50").search.iterations == 50
+    assert cfg() == RunConfig().replace(reservoir={"seed": 0})

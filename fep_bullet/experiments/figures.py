@@ -46,6 +46,8 @@ def plot_training_curves(learner, path: Path, bins: int = 100) -> None:
 def plot_primitives(detail: dict[str, np.ndarray], filters: np.ndarray, size: int, final: dict[str, Any],
                     path: Path) -> None:
     """Paper's fig. 7: each primitive's drawing (blue) over its Kohonen filter k (red)."""
+    from .learn import chance_index_error
+
     plt = _pyplot()
     images = detail["images"]
     winners = detail["winners"]
@@ -53,7 +55,17 @@ def plot_primitives(detail: dict[str, np.ndarray], filters: np.ndarray, size: in
     n = images.shape[0]
     cols = min(10, n)
     rows = int(np.ceil(n / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(1.3 * cols, 1.45 * rows + 0.6), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(1.3 * cols, 1.45 * rows + 0.9), squeeze=False)
+    # Every panel shows the same square window: the pixels inked by any primitive or held by any
+    # filter, with a margin (strokes of 1 s cover a small part of the canvas).
+    norm = filters / np.maximum(filters.max(axis=1, keepdims=True), 1e-12)
+    used = ((images > 0.5) | (norm > 0.1)).any(axis=0).reshape(size, size)
+    rs, cs = np.nonzero(used) if used.any() else (np.array([0, size - 1]), np.array([0, size - 1]))
+    half = max(rs.max() - rs.min(), cs.max() - cs.min()) / 2 + 3
+    r_mid, c_mid = (rs.max() + rs.min()) / 2, (cs.max() + cs.min()) / 2
+    half = min(half, size / 2)
+    r_mid = min(max(r_mid, half - 0.5), size - 0.5 - half)
+    c_mid = min(max(c_mid, half - 0.5), size - 0.5 - half)
     for k in range(rows * cols):
         ax = axes[k // cols, k % cols]
         ax.set_xticks([])
@@ -69,11 +81,16 @@ def plot_primitives(detail: dict[str, np.ndarray], filters: np.ndarray, size: in
         ink = images[k].reshape(size, size) > 0.5
         rgb[ink] = (0.1, 0.2, 0.95)
         ax.imshow(rgb, interpolation="nearest")
+        ax.set_xlim(c_mid - half, c_mid + half)
+        ax.set_ylim(r_mid + half, r_mid - half)
         d = paths[k, -1] - paths[k, 0]
         ang = np.degrees(np.arctan2(d[1], d[0]))
         colour = "black" if winners[k] == k else "darkorange"
-        ax.set_title(f"k={k} iw={winners[k]}\n{ang:+.0f}°", fontsize=6, color=colour)
-    fig.suptitle(f"Primitives (blue) over their Kohonen filters (red). Mean index error "
-                 f"{final['mean_index_error']:.2f}, distinct winners {final['distinct_winners']}/{n}, "
-                 f"stroke-direction vs ring correlation {final['topology_correlation']:+.2f}", fontsize=8)
+        ax.set_title(f"primitive {k}: filter {winners[k]}\nstroke {ang:+.0f}°", fontsize=6, color=colour)
+    fig.suptitle(f"{final['distinct_winners']}/{n} filters won a primitive, mean index error "
+                 f"{final['mean_index_error']:.2f} (chance {chance_index_error(n):.1f})\n"
+                 f"Panel k: primitive k's drawing (blue) over Kohonen filter k (red); its title names the filter "
+                 f"the drawing matches best (orange when not k).\nShown: {2 * half:.0f} of the canvas's {size} px. "
+                 f"Stroke direction against ring position: circular correlation "
+                 f"{final['topology_correlation']:+.2f}", fontsize=7)
     save_figure(fig, path)

@@ -274,11 +274,22 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
 
 
+#: Named settings for ``learn --preset``, applied over the config file and under the other options.
+#: ``quick``: the README's first run, chosen over seeds 0-5 (README, "Quick start"): n = 10 primitives in
+#: E = 6000 iterations, with a Kohonen learning rate of 0.03 instead of 0.01, so that the map settles
+#: within the shorter run.
+PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    "quick": {"search": {"primitives": 10, "iterations": 6000}, "kohonen": {"learning_rate": 0.03}},
+}
+
+
 def config_from_args(args: argparse.Namespace) -> RunConfig:
-    """The config file (if any) with the command-line options on top."""
+    """The config file (if any), then the preset (if any), with the command-line options on top."""
     raw = read_toml(args.config) if args.config else {}
     cfg = from_dict(raw, args.config) if args.config else RunConfig()
-    changes: dict[str, dict[str, Any]] = {}
+    preset = getattr(args, "preset", None)
+    changes: dict[str, dict[str, Any]] = {section: dict(values) for section, values in
+                                          PRESETS.get(preset, {}).items()}
     if args.urdf is not None:
         changes.setdefault("arm", {})["urdf"] = str(Path(args.urdf).resolve())
     if args.pen_frame is not None:
@@ -342,17 +353,31 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     finally:
         for sig, h in old.items():
             signal.signal(sig, h)
-    f, i = m["final"], m["initial"]
-    print(f"learned {cfg.search.primitives} primitives in {m['wall_seconds']:.1f} s "
-          f"({m['rollouts_per_second']:.0f} rollouts/s); mean index error {i['mean_index_error']:.2f} -> "
-          f"{f['mean_index_error']:.2f}, complexity {i['complexity']:.2f} -> {f['complexity']:.2f}, "
-          f"distinct winners {f['distinct_winners']}/{cfg.search.primitives}; wrote {out}/")
+    print(summary_line(m, cfg.search.primitives, out))
     return 0
+
+
+def chance_index_error(n: int) -> float:
+    """Mean index error of winners drawn at random: the mean ring distance from a neuron (2.5 for n = 10)."""
+    from controllers.kohonen import ring_distance
+
+    return float(ring_distance(n)[0].mean())
+
+
+def summary_line(m: dict[str, Any], n: int, out: Path) -> str:
+    """The line ``learn`` prints: what the run reached, against chance and against its start."""
+    f, i = m["final"], m["initial"]
+    return (f"learned {n} primitives in {m['wall_seconds']:.1f} s ({m['rollouts_per_second']:.0f} rollouts/s): "
+            f"{f['distinct_winners']}/{n} filters won a primitive, mean index error {f['mean_index_error']:.2f} "
+            f"(chance {chance_index_error(n):.1f}, {i['mean_index_error']:.2f} before learning), complexity "
+            f"{i['complexity']:.2f} -> {f['complexity']:.2f} nats; wrote {out}/")
 
 
 def register(sub) -> None:
     p = sub.add_parser("learn", help="learn a repertoire of motor primitives (paper section II)")
     add_run_options(p)
+    p.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                   help="named settings: 'quick' learns 10 primitives in about 20 s (README, Quick start)")
     p.add_argument("--out", default=None, help="run folder to write")
     p.add_argument("--resume", default=None, metavar="DIR", help="continue the interrupted run in DIR")
     p.add_argument("--checkpoint-every", type=int, default=None, metavar="N",
