@@ -34,6 +34,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Union
 
 import numpy as np
 
@@ -48,6 +49,11 @@ __all__ = ["Check", "random_configurations", "check_fk_matches_pybullet", "asser
            "check_velocity_control_tracks", "assert_velocity_control_tracks",
            "check_velocity_control_stops_at_limits", "assert_velocity_control_stops_at_limits",
            "check_pen_moves_in_canvas_plane", "assert_pen_moves_in_canvas_plane"]
+
+#: A URDF file, ``None`` for the default arm, or an :class:`Arm` already built.
+UrdfArg = Union[str, os.PathLike, Arm, None]
+PathArg = Union[str, os.PathLike, None]
+
 
 @dataclass(frozen=True)
 class Check:
@@ -148,9 +154,9 @@ def _worst_of(name: str, errors: np.ndarray, qs: np.ndarray, tolerance: float, u
 
 
 # ------------------------------------------------------------------ forward kinematics
-def check_fk_matches_pybullet(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None, samples: int = 50,
+def check_fk_matches_pybullet(urdf: UrdfArg = None, pen_frame: str | None = None, samples: int = 50,
                               atol: float = 1e-5, seed: int | np.random.Generator = 0,
-                              bullet_urdf: str | os.PathLike | None = None) -> Check:
+                              bullet_urdf: PathArg = None) -> Check:
     """Pinocchio's pen position against pybullet's pen link frame (m), worst over ``samples`` configurations."""
     arm = _arm(urdf, pen_frame)
     qs = random_configurations(arm, samples, seed)
@@ -163,14 +169,14 @@ def check_fk_matches_pybullet(urdf: str | os.PathLike | Arm | None = None, pen_f
     return _worst_of("FK: Pinocchio vs pybullet", errors, qs, atol, "m")
 
 
-def assert_fk_matches_pybullet(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None, samples: int = 50,
+def assert_fk_matches_pybullet(urdf: UrdfArg = None, pen_frame: str | None = None, samples: int = 50,
                                atol: float = 1e-5, seed: int | np.random.Generator = 0,
-                               bullet_urdf: str | os.PathLike | None = None) -> Check:
+                               bullet_urdf: PathArg = None) -> Check:
     """Raise AssertionError unless Pinocchio and pybullet put the pen within ``atol`` metres of each other."""
     return _raise_unless_passed(check_fk_matches_pybullet(urdf, pen_frame, samples, atol, seed, bullet_urdf))
 
 
-def check_fk_matches_yourdfpy(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None, samples: int = 50,
+def check_fk_matches_yourdfpy(urdf: UrdfArg = None, pen_frame: str | None = None, samples: int = 50,
                               atol: float = 1e-9, seed: int | np.random.Generator = 0) -> Check:
     """Pinocchio's pen position against yourdfpy's (m), worst over ``samples`` configurations."""
     import yourdfpy
@@ -187,13 +193,13 @@ def check_fk_matches_yourdfpy(urdf: str | os.PathLike | Arm | None = None, pen_f
     return _worst_of("FK: Pinocchio vs yourdfpy", errors, qs, atol, "m")
 
 
-def assert_fk_matches_yourdfpy(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None, samples: int = 50,
+def assert_fk_matches_yourdfpy(urdf: UrdfArg = None, pen_frame: str | None = None, samples: int = 50,
                                atol: float = 1e-9, seed: int | np.random.Generator = 0) -> Check:
     """Raise AssertionError unless Pinocchio and yourdfpy put the pen within ``atol`` metres of each other."""
     return _raise_unless_passed(check_fk_matches_yourdfpy(urdf, pen_frame, samples, atol, seed))
 
 
-def check_jacobian_matches_finite_differences(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None,
+def check_jacobian_matches_finite_differences(urdf: UrdfArg = None, pen_frame: str | None = None,
                                               samples: int = 50, atol: float = 1e-6,
                                               seed: int | np.random.Generator = 0, step: float = 1e-6) -> Check:
     """``Arm.jacobian`` against central differences of the pen position (m/rad), largest entry error."""
@@ -207,7 +213,7 @@ def check_jacobian_matches_finite_differences(urdf: str | os.PathLike | Arm | No
     return _worst_of("Jacobian vs finite differences", errors, qs, atol, "m/rad")
 
 
-def assert_jacobian_matches_finite_differences(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None,
+def assert_jacobian_matches_finite_differences(urdf: UrdfArg = None, pen_frame: str | None = None,
                                                samples: int = 50, atol: float = 1e-6,
                                                seed: int | np.random.Generator = 0, step: float = 1e-6) -> Check:
     """Raise AssertionError unless every Jacobian entry is within ``atol`` of its central difference."""
@@ -216,9 +222,9 @@ def assert_jacobian_matches_finite_differences(urdf: str | os.PathLike | Arm | N
 
 
 # ------------------------------------------------------------------ velocity control
-def check_velocity_control_tracks(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None,
+def check_velocity_control_tracks(urdf: UrdfArg = None, pen_frame: str | None = None,
                                   samples: int = 50, atol: float = 0.01, seed: int | np.random.Generator = 0,
-                                  bullet_urdf: str | os.PathLike | None = None, settle: int = 10,
+                                  bullet_urdf: PathArg = None, settle: int = 10,
                                   steps: int = 20, speed: float | None = None) -> Check:
     """Joint speeds in pybullet against constant commands (rad/s), from the start posture and ``samples`` others.
 
@@ -250,17 +256,17 @@ def check_velocity_control_tracks(urdf: str | os.PathLike | Arm | None = None, p
     return Check("velocity control: joint speeds", worst, atol, "rad/s", worst <= atol, where)
 
 
-def assert_velocity_control_tracks(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None,
+def assert_velocity_control_tracks(urdf: UrdfArg = None, pen_frame: str | None = None,
                                    samples: int = 50, atol: float = 0.01, seed: int | np.random.Generator = 0,
-                                   bullet_urdf: str | os.PathLike | None = None, settle: int = 10,
+                                   bullet_urdf: PathArg = None, settle: int = 10,
                                    steps: int = 20, speed: float | None = None) -> Check:
     """Raise AssertionError unless, after ``settle`` periods, every joint moves within ``atol`` of its command."""
     return _raise_unless_passed(check_velocity_control_tracks(urdf, pen_frame, samples, atol, seed, bullet_urdf,
                                                               settle, steps, speed))
 
 
-def check_velocity_control_stops_at_limits(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None,
-                                           atol: float = 1e-3, bullet_urdf: str | os.PathLike | None = None,
+def check_velocity_control_stops_at_limits(urdf: UrdfArg = None, pen_frame: str | None = None,
+                                           atol: float = 1e-3, bullet_urdf: PathArg = None,
                                            approach: float = 0.5, hold: int = 20,
                                            speed: float | None = None) -> Check:
     """How far each limited joint, driven at ``speed`` into each of its limits, ends from it (rad).
@@ -296,8 +302,8 @@ def check_velocity_control_stops_at_limits(urdf: str | os.PathLike | Arm | None 
     return Check("velocity control: stops at limits", error, atol, "rad", error <= atol, where)
 
 
-def assert_velocity_control_stops_at_limits(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None,
-                                            atol: float = 1e-3, bullet_urdf: str | os.PathLike | None = None,
+def assert_velocity_control_stops_at_limits(urdf: UrdfArg = None, pen_frame: str | None = None,
+                                            atol: float = 1e-3, bullet_urdf: PathArg = None,
                                             approach: float = 0.5, hold: int = 20,
                                            speed: float | None = None) -> Check:
     """Raise AssertionError unless every limited joint driven into a limit stops within ``atol`` rad of it."""
@@ -306,7 +312,7 @@ def assert_velocity_control_stops_at_limits(urdf: str | os.PathLike | Arm | None
 
 
 # ------------------------------------------------------------------ the canvas plane
-def check_pen_moves_in_canvas_plane(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None,
+def check_pen_moves_in_canvas_plane(urdf: UrdfArg = None, pen_frame: str | None = None,
                                     tol: float = 1e-6) -> Check:
     """Second singular value (m/rad) of the Jacobian projected on the canvas plane, at the start posture.
 
@@ -323,7 +329,7 @@ def check_pen_moves_in_canvas_plane(urdf: str | os.PathLike | Arm | None = None,
                  f"the start posture {_q(q0)} (rank {rank} of 2)", at_least=True)
 
 
-def assert_pen_moves_in_canvas_plane(urdf: str | os.PathLike | Arm | None = None, pen_frame: str | None = None,
+def assert_pen_moves_in_canvas_plane(urdf: UrdfArg = None, pen_frame: str | None = None,
                                      tol: float = 1e-6) -> Check:
     """Raise AssertionError unless the pen can move in every canvas direction from the start posture."""
     return _raise_unless_passed(check_pen_moves_in_canvas_plane(urdf, pen_frame, tol))

@@ -166,8 +166,11 @@ def test_quick_preset_sets_its_values_under_the_options():
         return config_from_args(build_parser().parse_args(["learn", "--out", "x", *args]))
 
     quick = cfg("--preset", "quick")
-    assert (quick.search.primitives, quick.search.iterations, quick.kohonen.learning_rate) == (
-        10, PRESETS["quick"]["search"]["iterations"], 0.03)
-    assert quick.replace(search={"primitives": 50, "iterations": 20000}, kohonen={"learning_rate": 0.01}) == cfg()
+    assert PRESETS["quick"] == {"search": {"primitives": 10, "iterations": 3000, "pairs": 2},
+                                "kohonen": {"learning_rate": 0.05}}
+    assert (quick.search.primitives, quick.search.iterations, quick.search.pairs, quick.kohonen.learning_rate) == (
+        10, 3000, 2, 0.05)
+    assert quick.replace(search={"primitives": 50, "iterations": 20000, "pairs": 1},
+                         kohonen={"learning_rate": 0.01}) == cfg()
     assert cfg("--preset", "quick", "--iterations", "50").search.iterations == 50
     assert cfg() == RunConfig().replace(reservoir={"seed": 0})

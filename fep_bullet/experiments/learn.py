@@ -275,11 +275,11 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
 
 
 #: Named settings for ``learn --preset``, applied over the config file and under the other options.
-#: ``quick``: the README's first run, chosen over seeds 0-5 (README, "Quick start"): n = 10 primitives in
-#: E = 6000 iterations, with a Kohonen learning rate of 0.03 instead of 0.01, so that the map settles
-#: within the shorter run.
+#: ``quick``: the README's first run, chosen by measurement over seeds (README, "Why these settings"):
+#: n = 10 primitives, E = 3000 iterations of two antithetic pairs (12 000 rollouts), and a Kohonen
+#: learning rate of 0.05 instead of 0.01, so that the map settles within the shorter run.
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
-    "quick": {"search": {"primitives": 10, "iterations": 6000}, "kohonen": {"learning_rate": 0.03}},
+    "quick": {"search": {"primitives": 10, "iterations": 3000, "pairs": 2}, "kohonen": {"learning_rate": 0.05}},
 }
 
 
@@ -377,7 +377,8 @@ def register(sub) -> None:
     p = sub.add_parser("learn", help="learn a repertoire of motor primitives (paper section II)")
     add_run_options(p)
     p.add_argument("--preset", choices=sorted(PRESETS), default=None,
-                   help="named settings: 'quick' learns 10 primitives in about 20 s (README, Quick start)")
+                   help="named settings: 'quick' learns 10 primitives in about 20 s (README, Quick start); the "
+                        "other options override it")
     p.add_argument("--out", default=None, help="run folder to write")
     p.add_argument("--resume", default=None, metavar="DIR", help="continue the interrupted run in DIR")
     p.add_argument("--checkpoint-every", type=int, default=None, metavar="N",
