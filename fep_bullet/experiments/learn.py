@@ -377,7 +377,7 @@ def register(sub) -> None:
     p = sub.add_parser("learn", help="learn a repertoire of motor primitives (paper section II)")
     add_run_options(p)
     p.add_argument("--preset", choices=sorted(PRESETS), default=None,
-                   help="named settings: 'quick' learns 10 primitives in about 20 s (README, Quick start); the "
+                   help="named settings: 'quick' learns 10 primitives in about 15 s (README, Quick start); the "
                         "other options override it")
     p.add_argument("--out", default=None, help="run folder to write")
     p.add_argument("--resume", default=None, metavar="DIR", help="continue the interrupted run in DIR")
