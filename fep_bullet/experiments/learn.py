@@ -284,11 +284,30 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
 
 
+#: Named settings for ``learn --preset``, applied over the config file and under the other options.
+#: ``quick``: the README's first run, chosen by measurement over seeds (README, "Why these settings"):
+#: n = 10 primitives, E = 3000 iterations of two antithetic pairs (12 000 rollouts), and a Kohonen
+#: learning rate of 0.05 instead of 0.01, so that the map settles within the shorter run.
+PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    "quick": {"search": {"primitives": 10, "iterations": 3000, "pairs": 2}, "kohonen": {"learning_rate": 0.05}},
+}
+
+
+def numbers(text: str, opt: str) -> tuple[float, ...]:
+    """The numbers of a comma-separated option such as ``--posture 0,-1.2,1.5``."""
+    try:
+        return tuple(float(v) for v in text.replace(",", " ").split())
+    except ValueError:
+        raise ConfigError(f"--{opt.replace('_', '-')} must be numbers separated by commas, got {text!r}.") from None
+
+
 def config_from_args(args: argparse.Namespace) -> RunConfig:
-    """The config file (if any) with the command-line options on top."""
+    """The config file (if any), then the preset (if any), with the command-line options on top."""
     raw = read_toml(args.config) if args.config else {}
     cfg = from_dict(raw, args.config) if args.config else RunConfig()
-    changes: dict[str, dict[str, Any]] = {}
+    preset = getattr(args, "preset", None)
+    changes: dict[str, dict[str, Any]] = {section: dict(values) for section, values in
+                                          PRESETS.get(preset, {}).items()}
     if args.urdf is not None:
         changes.setdefault("arm", {})["urdf"] = str(Path(args.urdf).resolve())
     if args.pen_frame is not None:
@@ -296,12 +315,7 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
     for opt, key in (("posture", "initial_posture"), ("canvas_normal", "canvas_normal")):
         text = getattr(args, opt, None)
         if text is not None:
-            try:
-                values = tuple(float(v) for v in text.replace(",", " ").split())
-            except ValueError:
-                raise ConfigError(f"--{opt.replace('_', '-')} must be numbers separated by commas, "
-                                  f"got {text!r}.") from None
-            changes.setdefault("arm", {})[key] = values
+            changes.setdefault("arm", {})[key] = numbers(text, opt)
     if getattr(args, "max_joint_speed", None) is not None:
         changes.setdefault("arm", {})["max_joint_speed"] = args.max_joint_speed
     if getattr(args, "extent", None) is not None:
@@ -365,17 +379,32 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     finally:
         for sig, h in old.items():
             signal.signal(sig, h)
-    f, i = m["final"], m["initial"]
-    print(f"learned {cfg.search.primitives} primitives in {m['wall_seconds']:.1f} s "
-          f"({m['rollouts_per_second']:.0f} rollouts/s); mean index error {i['mean_index_error']:.2f} -> "
-          f"{f['mean_index_error']:.2f}, complexity {i['complexity']:.2f} -> {f['complexity']:.2f}, "
-          f"distinct winners {f['distinct_winners']}/{cfg.search.primitives}; wrote {out}/")
+    print(summary_line(m, cfg.search.primitives, out))
     return 0
+
+
+def chance_index_error(n: int) -> float:
+    """Mean index error of winners drawn at random: the mean ring distance from a neuron (2.5 for n = 10)."""
+    from controllers.kohonen import ring_distance
+
+    return float(ring_distance(n)[0].mean())
+
+
+def summary_line(m: dict[str, Any], n: int, out: Path) -> str:
+    """The line ``learn`` prints: what the run reached, against chance and against its start."""
+    f, i = m["final"], m["initial"]
+    return (f"learned {n} primitives in {m['wall_seconds']:.1f} s ({m['rollouts_per_second']:.0f} rollouts/s): "
+            f"{f['distinct_winners']}/{n} filters won a primitive, mean index error {f['mean_index_error']:.2f} "
+            f"(chance {chance_index_error(n):.1f}, {i['mean_index_error']:.2f} before learning), complexity "
+            f"{i['complexity']:.2f} -> {f['complexity']:.2f} nats; wrote {out}/")
 
 
 def register(sub) -> None:
     p = sub.add_parser("learn", help="learn a repertoire of motor primitives (paper section II)")
     add_run_options(p)
+    p.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                   help="named settings: 'quick' learns 10 primitives in about 15 s (README, Quick start); the "
+                        "other options override it")
     p.add_argument("--out", default=None, help="run folder to write")
     p.add_argument("--resume", default=None, metavar="DIR", help="continue the interrupted run in DIR")
     p.add_argument("--checkpoint-every", type=int, default=None, metavar="N",
