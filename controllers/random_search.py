@@ -7,7 +7,10 @@ Each iteration ``e`` of ``E`` (the paper's algorithm 1):
    turn each command sequence into an image (the ``observe`` callable);
 3. for each image, in order: the Kohonen winner ``i_w`` under the map as it
    stands, the free energy ``F1`` of that image for goal ``k``, then one Kohonen
-   update with that image (eqs 4-5, standard rule);
+   update with that image (eqs 4-5, standard rule).  With
+   ``search.update_order = "paper"`` the order is the printed algorithm's:
+   both images pass through the map (winner, then update) before either free
+   energy is computed, and both are scored against the map after both updates;
 4. move ``x_k`` with the normalised antithetic step (notes, item 8).
 
 The schedules of ``sigma``, the Kohonen width and the Kohonen learning rate are
@@ -89,6 +92,11 @@ class SearchConfig:
         ``"unit"`` (default, notes item 8): the step moves along ``delta / sigma``,
         so its length does not shrink with the search std; ``"probe"``: along
         ``delta / sigma_high``, so the step shrinks with the probe.
+    update_order
+        ``"interleaved"`` (default): each rollout is scored against the map as it
+        stands, then the map learns it (+ before -); ``"paper"``: as algorithm 1
+        is printed, both rollouts update the map (eqs 4-5) before both free
+        energies are computed against the updated map.
     sigma_high, sigma_low, sigma_switch, sigma_sharpness
         The search std schedule ``sigma(e/E)`` (see ``schedules.search_std``).
     x_init_std
@@ -104,6 +112,7 @@ class SearchConfig:
     step_size: float = 0.05
     step_size_early: float | None = None
     step_scaling: str = "unit"
+    update_order: str = "interleaved"
     sigma_high: float = 1.0
     sigma_low: float = 0.01
     sigma_switch: float = 0.75
@@ -125,6 +134,9 @@ class SearchConfig:
         _positive("search.x_init_std", self.x_init_std, strict=False)
         if self.step_scaling not in ("unit", "probe"):
             raise ParameterError(f"search.step_scaling must be 'unit' or 'probe', got {self.step_scaling!r}.")
+        if self.update_order not in ("interleaved", "paper"):
+            raise ParameterError(f"search.update_order must be 'interleaved' or 'paper', "
+                                 f"got {self.update_order!r}.")
         if not (isinstance(self.sigma_switch, (int, float)) and 0.0 <= self.sigma_switch <= 1.0):
             raise ParameterError(f"search.sigma_switch must be in [0, 1], got {self.sigma_switch!r}.")
         if not (isinstance(self.scale_rate, (int, float)) and 0.0 < self.scale_rate <= 1.0):
@@ -367,16 +379,28 @@ class Learner:
         iws = np.empty(B, dtype=np.int64)
         ring, winner_form = self.kohonen, self.fe.inaccuracy == "winner"
         log_prior = self._log_priors[k]
-        for b in range(B):
-            o = O[b]
-            iw = ring.winner(o)
-            ll = self._row_loglik(o, iw if winner_form else k)
-            comp[b] = -log_prior[iw]
-            inacc[b] = -ll
-            f[b] = comp[b] + inacc[b]
-            iws[b] = iw
-            if lr_k > 0.0:
-                self._terms_ok[ring.update(o, iw, width_sq, lr_k)] = False
+        if s.update_order == "interleaved":
+            for b in range(B):
+                o = O[b]
+                iw = ring.winner(o)
+                ll = self._row_loglik(o, iw if winner_form else k)
+                comp[b] = -log_prior[iw]
+                inacc[b] = -ll
+                f[b] = comp[b] + inacc[b]
+                iws[b] = iw
+                if lr_k > 0.0:
+                    self._terms_ok[ring.update(o, iw, width_sq, lr_k)] = False
+        else:  # "paper": simulate_kohonen for every rollout, then every free_energy
+            for b in range(B):
+                iw = ring.winner(O[b])
+                iws[b] = iw
+                if lr_k > 0.0:
+                    self._terms_ok[ring.update(O[b], iw, width_sq, lr_k)] = False
+            for b in range(B):
+                iw = int(iws[b])
+                comp[b] = -log_prior[iw]
+                inacc[b] = -self._row_loglik(O[b], iw if winner_form else k)
+                f[b] = comp[b] + inacc[b]
         P = s.pairs
         diff = f[:P] - f[P:]
         mean_abs = float(np.mean(np.abs(diff)))

@@ -78,12 +78,18 @@ def plain_learning(reservoir, observe, d, search, kohonen_cfg, fe, rng):
         comp, inacc, iws = [], [], []
         for o in O:
             iw = ring.winner(o)
-            target = iw if fe.inaccuracy == "winner" else k
-            comp.append(-priors[k][iw])
-            inacc.append(-log_likelihood_row(o, ring.filters[target], fe.eps))
+            if search.update_order == "interleaved":
+                target = iw if fe.inaccuracy == "winner" else k
+                comp.append(-priors[k][iw])
+                inacc.append(-log_likelihood_row(o, ring.filters[target], fe.eps))
             iws.append(iw)
             if lr_k > 0.0:
                 ring.update(o, iw, width * width, lr_k)
+        if search.update_order == "paper":  # both maps updated, then both scores (algorithm 1 as printed)
+            for o, iw in zip(O, iws):
+                target = iw if fe.inaccuracy == "winner" else k
+                comp.append(-priors[k][iw])
+                inacc.append(-log_likelihood_row(o, ring.filters[target], fe.eps))
         f = np.array(comp) + np.array(inacc)
         mean_abs = float(np.mean(np.abs(f[:P] - f[P:])))
         scale = mean_abs if scale <= 0.0 else scale + search.scale_rate * (mean_abs - scale)
@@ -92,8 +98,9 @@ def plain_learning(reservoir, observe, d, search, kohonen_cfg, fe, rng):
     return x, ring.filters.copy(), hist
 
 
-@pytest.mark.parametrize("pairs, inaccuracy", [(1, "goal"), (2, "winner")])
-def test_learner_with_lookahead_equals_the_plain_loop_bit_for_bit(pairs, inaccuracy):
+@pytest.mark.parametrize("pairs, inaccuracy, order", [(1, "goal", "interleaved"), (2, "winner", "interleaved"),
+                                                     (1, "goal", "paper")])
+def test_learner_with_lookahead_equals_the_plain_loop_bit_for_bit(pairs, inaccuracy, order):
     """Look-ahead reservoir batches and cached likelihood rows change no bit of a run."""
     from controllers.random_search import FreeEnergyConfig, KohonenConfig, Learner, SearchConfig
     from controllers.reservoir import Reservoir, ReservoirConfig
@@ -104,7 +111,7 @@ def test_learner_with_lookahead_equals_the_plain_loop_bit_for_bit(pairs, inaccur
         world = PrimitiveWorld(env)
         reservoir = Reservoir(ReservoirConfig(seed=4), env.n_joints)
         # Few primitives, so that repeated k within a look-ahead batch happen often.
-        search = SearchConfig(primitives=6, iterations=120, pairs=pairs)
+        search = SearchConfig(primitives=6, iterations=120, pairs=pairs, update_order=order)
         kc, fe = KohonenConfig(), FreeEnergyConfig(inaccuracy=inaccuracy)
         x_ref, W_ref, hist = plain_learning(reservoir, world.observe, world.d, search, kc, fe,
                                             np.random.default_rng(11))

@@ -143,3 +143,37 @@ def test_same_seed_same_repertoire_and_config_repeats_the_run(short_run, tmp_pat
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     np.testing.assert_array_equal(a.reservoir.W_r, b.reservoir.W_r)
     assert (short_run / "history.csv").read_bytes() == (again / "history.csv").read_bytes()
+
+
+def test_paper_update_order_scores_both_rollouts_after_both_map_updates():
+    """update_order = "paper": the first iteration's F uses the map after both Kohonen updates."""
+    from controllers.free_energy import log_likelihood_row, log_ring_prior
+
+    def make(order):
+        res = Reservoir(ReservoirConfig(n_units=30, seed=2), 2)
+        return Learner.create(res, toy_observe, 144, SearchConfig(primitives=4, iterations=50, steps=20,
+                                                                  update_order=order),
+                              KohonenConfig(), FreeEnergyConfig(), np.random.default_rng(5))
+    paper, inter = make("paper"), make("interleaved")
+    W0 = paper.kohonen.filters.copy()
+    paper.step()
+    k = int(paper.history.k[0])
+    # Replay the first iteration's rollouts by hand against the map after both updates.
+    rng = np.random.default_rng(5)
+    rng.normal(size=(4, 30)), rng.uniform(size=(4, 144))  # the initial x and filters
+    assert int(rng.integers(4)) == k
+    delta = rng.normal(0.0, paper.history.sigma[0], size=(1, 30))
+    x0 = inter.x[k]
+    O = toy_observe(paper.reservoir.run(np.concatenate([x0 + delta, x0 - delta]), 20))
+    W = paper.kohonen.filters
+    assert not np.array_equal(W, W0)
+    lp = log_ring_prior(k, 4, 8.0, True)
+    iws = paper.history.winners[0]
+    comp = np.mean([-lp[i] for i in iws])
+    inacc = np.mean([-log_likelihood_row(o, W[k], 5e-4) for o in O])
+    assert paper.history.complexity[0] == comp
+    assert paper.history.inaccuracy[0] == pytest.approx(inacc, rel=1e-12)
+    inter.step()
+    assert inter.history.inaccuracy[0] != paper.history.inaccuracy[0]  # the order matters
+    with pytest.raises(Exception, match="update_order"):
+        SearchConfig(update_order="backwards")
