@@ -52,3 +52,23 @@ def test_bad_sweep_values(tmp_path, args, fragment):
     proc = subprocess.run([sys.executable, "-m", "fep_bullet", "sweep-beta", "--out", str(tmp_path / "s"), *args],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2 and fragment in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_finished_run_of_another_config_is_refused_or_rerun(tmp_path):
+    out = tmp_path / "s"
+
+    def run(iterations, *extra):
+        return subprocess.run([sys.executable, "-m", "fep_bullet", "sweep-beta", "--betas", "4", "--seeds", "1",
+                               "--iterations", str(iterations), "--primitives", "4", "--workers", "1",
+                               "--out", str(out), *extra], capture_output=True, text=True, timeout=600)
+
+    assert run(60).returncode == 0
+    refused = run(40)
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr
+    assert "search.iterations (60 there, 40 asked for)" in refused.stderr and "--rerun" in refused.stderr
+    assert len(refused.stderr.strip().splitlines()) == 1
+    assert json.loads((out / "beta_sweep.json").read_text())["iterations"] == 60  # nothing was touched
+    assert run(40, "--rerun").returncode == 0
+    assert json.loads((out / "beta_sweep.json").read_text())["iterations"] == 40
+    run_dir = next((out / "runs").iterdir())
+    assert json.loads((run_dir / "metrics.json").read_text())["iterations"] == 40

@@ -1,22 +1,25 @@
 """``fep-bullet evaluate-chaining``: learned against random repertoires (the paper's fig. 10).
 
 For each repertoire size n and each of R repertoires it learns a repertoire
-(seed drawn from the evaluation's seed; its reservoir from the same seed) and
-makes a random one on the same reservoir with x_k ~ N(0, 1).  Every letter is
+(seed drawn from the evaluation's seed and n, so every size has reservoirs of
+its own; the reservoir from the same seed) and makes a random one on the same
+reservoir with x_k ~ N(0, 1).  Every letter is
 then chained with both.  The classifier (filters from the train split,
 temperature fixed on the test split) is built once, before any chaining, and
 saved in ``OUT/classifier.npz``; no setting is ever chosen from chaining
 results.
 
 Learning runs and chaining runs go to a process pool (``--workers``); each
-worker has its own pybullet client.  Finished learning runs are kept, so an
-interrupted evaluation resumes.
+worker has its own pybullet client.  Finished learning runs of the same
+config are kept, so an interrupted evaluation resumes; one of another config
+is refused (or, with ``--rerun``, run again).  ``chaining.json`` holds every
+chain and, for each measure of :data:`CHAIN_METRICS`, the paired statistics
+of :func:`paired_statistics`.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 import os
 from pathlib import Path
 from typing import Any
@@ -48,45 +51,116 @@ def _chain_task(task: dict[str, Any]) -> dict[str, Any]:
         out = {}
         with one_blas_thread():
             for letter in task["letters"]:
-                s = chain_letter(rep, letter, clf, env, steps=task["steps"])
+                s = chain_letter(rep, letter, clf, env, steps=task["steps"], ambiguity=task["ambiguity"])
                 out[letter] = {"complexity": s["complexity"], "hit": s["hit"], "ks": s["ks"]}
     finally:
         env.close()
     return {"size": task["size"], "index": task["index"], "kind": task["kind"], "letters": out}
 
 
-def _summary(values: list[float]) -> dict[str, float]:
-    v = np.asarray(values, dtype=float)
-    sem = float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else 0.0
-    return {"mean": float(v.mean()), "sem": sem, "ci95_low": float(v.mean() - 1.96 * sem),
-            "ci95_high": float(v.mean() + 1.96 * sem), "count": int(v.size)}
+#: Per-chain measures the statistics are computed for, and whether lower (-1) or higher (+1) is better.
+#: A worker's per-letter record may carry more fields; any listed here flows into ``statistics``.
+CHAIN_METRICS: dict[str, int] = {"complexity": -1, "hit": +1}
+
+
+def size_seeds(seed: int, n: int, count: int) -> list[int]:
+    """The run (and reservoir) seeds of the ``count`` repertoires of size ``n``: a stream per size.
+
+    Every size gets reservoirs of its own, so the repertoires of different
+    sizes are independent units and the pooled test needs no clustering
+    across sizes.
+    """
+    return [int(s) for s in np.random.SeedSequence([seed, n]).generate_state(count, dtype=np.uint32)]
+
+
+def chain_records(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One flat record per chain: size, repertoire index, kind, letter and every per-chain field."""
+    return [{"size": res["size"], "repertoire": res["index"], "kind": res["kind"], "letter": L, **fields}
+            for res in results for L, fields in res["letters"].items()]
+
+
+def repertoire_means(records: list[dict[str, Any]], metric: str, size: int, kind: str,
+                     repertoires: int) -> np.ndarray:
+    """The mean of ``metric`` over letters for each repertoire of one size and kind, shape (repertoires,)."""
+    out = np.zeros(repertoires)
+    counts = np.zeros(repertoires)
+    for rec in records:
+        if rec["size"] == size and rec["kind"] == kind:
+            out[rec["repertoire"]] += float(rec[metric])
+            counts[rec["repertoire"]] += 1
+    if np.any(counts == 0):
+        raise ValueError(f"no chains of kind {kind!r} for some repertoire of size {size}.")
+    return out / counts
+
+
+def paired_statistics(records: list[dict[str, Any]], metric: str, sizes: list[int], repertoires: int,
+                      rng: np.random.Generator) -> dict[str, Any]:
+    """Learned minus random for ``metric``, the repertoire being the unit.
+
+    Per size: each repertoire's difference is its learned chains' mean minus
+    the mean of the random repertoire built on the same reservoir (over the
+    letters), and :func:`stats.paired_summary` of those differences gives the
+    mean, a bootstrap interval that resamples repertoires, the exact
+    sign-flip p-value, the effect size and the repertoires that effect would
+    need for power 0.8.  Pooled: the same over every (size, repertoire)
+    unit; the sizes have independent reservoirs (:func:`size_seeds`), so
+    these units are independent.
+    """
+    from .stats import bootstrap_interval, paired_summary
+
+    per_size, pooled = {}, []
+    for n in sizes:
+        lm = repertoire_means(records, metric, n, "learned", repertoires)
+        rm = repertoire_means(records, metric, n, "random", repertoires)
+        entry = paired_summary(lm - rm, rng)
+        for kind, v in (("learned", lm), ("random", rm)):
+            lo, hi = bootstrap_interval(v, rng)
+            entry[kind] = {"mean": float(v.mean()), "bootstrap95_low": lo, "bootstrap95_high": hi,
+                           "per_repertoire": v.tolist()}
+        per_size[str(n)] = entry
+        pooled.extend(lm - rm)
+    return {"metric": metric, "better": "lower" if CHAIN_METRICS.get(metric, -1) < 0 else "higher",
+            "unit": "repertoire (mean over letters)", "per_size": per_size,
+            "pooled": paired_summary(np.array(pooled), rng)}
 
 
 def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, letters: list[str], out: Path,
                       workers: int, seed: int = 0, data: str | None = None, steps: int = 5,
-                      backend: str = "process", address: str | None = None) -> dict[str, Any]:
+                      backend: str = "process", address: str | None = None, ambiguity: str = "tempered",
+                      letter_size: float | None = None, learned_dir: Path | None = None,
+                      rerun: bool = False) -> dict[str, Any]:
+    """Learn the repertoires (or reuse finished ones of the same config), chain every letter, write the report.
+
+    ``learned_dir`` (default ``out/learned``) holds the learning runs, so
+    several evaluations (other letters, controls) can share them.  Finished
+    runs whose config differs are refused unless ``rerun``
+    (:func:`sweep.prepare_run`); so is a saved classifier of other letters or
+    letter size.
+    """
+    from ..classifier import DEFAULT_LETTER_SIZE, LetterClassifier
     from .chain import build_classifier
-    from .sweep import map_runs, parallel_map, run_seeds
+    from .stats import EXACT_UNITS
+    from .sweep import map_runs, parallel_map, prepare_run
 
+    letter_size = DEFAULT_LETTER_SIZE if letter_size is None else float(letter_size)
+    out.mkdir(parents=True, exist_ok=True)
+    learned_dir = out / "learned" if learned_dir is None else Path(learned_dir)
     clf_path = out / "classifier.npz"
-    if clf_path.is_file():
-        from ..classifier import LetterClassifier
-
-        clf = LetterClassifier.load(clf_path)
-    else:
-        clf = build_classifier(letters, data)
+    clf = LetterClassifier.load(clf_path) if clf_path.is_file() else None
+    if clf is not None and (tuple(clf.letters) != tuple(letters) or float(clf.letter_size) != letter_size):
+        if not rerun:
+            raise ConfigError(f"{clf_path} was built for letters {' '.join(clf.letters)} at letter size "
+                              f"{clf.letter_size:g} m, not {' '.join(letters)} at {letter_size:g} m; pass --rerun "
+                              f"to rebuild it, or choose another --out.")
+        clf = None
+    if clf is None:
+        clf = build_classifier(letters, data, letter_size=letter_size)
         clf.save(clf_path)
-    seeds = run_seeds(seed, repertoires)
     learn_tasks, keys = [], []
     for n in sizes:
-        for r, s in enumerate(seeds):
-            folder = out / "learned" / f"n{n}_r{r}"
-            folder.mkdir(parents=True, exist_ok=True)
+        for r, s in enumerate(size_seeds(seed, n, repertoires)):
             cfg = base.replace(seed=s, search={"primitives": n}, reservoir={"seed": s})
-            toml_path = folder / "config.toml"
-            if not (folder / "metrics.json").is_file():
-                fio.write_text(toml_path, to_toml(cfg))
-            learn_tasks.append((str(toml_path), str(folder)))
+            learn_tasks.append(prepare_run(learned_dir / f"n{n}_r{r}", cfg, rerun))
             keys.append((n, r, s))
     learn_metrics = map_runs(learn_tasks, workers, backend, address)
     chain_tasks = []
@@ -95,27 +169,24 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
             chain_tasks.append({"repertoire": str(Path(folder) / "repertoire.npz"), "kind": kind,
                                 "random_seed": int(np.random.SeedSequence([seed, n, r, 1]).generate_state(1)[0]),
                                 "classifier": str(clf_path), "letters": list(letters), "steps": steps,
-                                "size": n, "index": r})
-    results = parallel_map(_chain_task, chain_tasks, workers, backend, address)
-    by = {(res["size"], res["index"], res["kind"]): res["letters"] for res in results}
-    report: dict[str, Any] = {"sizes": sizes, "repertoires": repertoires, "letters": letters, "steps": steps,
-                              "iterations": base.search.iterations, "seed": seed, "run_seeds": seeds,
-                              "temperature": float(clf.temperature), "learned": {}, "random": {},
-                              "hit_rate": {}, "paired": {}, "per_letter": {}, "diversity": {}}
+                                "ambiguity": ambiguity, "size": n, "index": r})
+    records = chain_records(parallel_map(_chain_task, chain_tasks, workers, backend, address))
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
+    report: dict[str, Any] = {
+        "sizes": sizes, "repertoires": repertoires, "letters": list(letters), "steps": steps,
+        "ambiguity": ambiguity, "letter_size": letter_size, "iterations": base.search.iterations, "seed": seed,
+        "run_seeds": {str(n): size_seeds(seed, n, repertoires) for n in sizes},
+        "design": ("independent reservoir seeds for every size (a stream per size); each learned repertoire is "
+                   "paired with a random one (x_k ~ N(0, 1)) on the same reservoir; the unit of every interval "
+                   "and test is the repertoire, its letters' mean; bootstrap intervals resample repertoires; "
+                   f"sign-flip tests are exact up to {EXACT_UNITS} units"),
+        "temperature": float(clf.temperature),
+        "statistics": {m: paired_statistics(records, m, sizes, repertoires, rng) for m in CHAIN_METRICS},
+        "per_letter": {str(n): {L: {kind: [rec["complexity"] for rec in records if rec["size"] == n
+                                           and rec["letter"] == L and rec["kind"] == kind]
+                                    for kind in ("learned", "random")} for L in letters} for n in sizes},
+        "diversity": {}, "chains": records}
     for n in sizes:
-        lc = [by[(n, r, "learned")][L]["complexity"] for r in range(repertoires) for L in letters]
-        rc = [by[(n, r, "random")][L]["complexity"] for r in range(repertoires) for L in letters]
-        lh = [by[(n, r, "learned")][L]["hit"] for r in range(repertoires) for L in letters]
-        rh = [by[(n, r, "random")][L]["hit"] for r in range(repertoires) for L in letters]
-        report["learned"][str(n)] = _summary(lc)
-        report["random"][str(n)] = _summary(rc)
-        report["hit_rate"][str(n)] = {"learned": float(np.mean(lh)), "random": float(np.mean(rh))}
-        report["paired"][str(n)] = {"learned_lower": int(sum(a < b for a, b in zip(lc, rc))),
-                                    "random_lower": int(sum(a > b for a, b in zip(lc, rc))),
-                                    "ties": int(sum(a == b for a, b in zip(lc, rc)))}
-        report["per_letter"][str(n)] = {
-            L: {"learned": [by[(n, r, "learned")][L]["complexity"] for r in range(repertoires)],
-                "random": [by[(n, r, "random")][L]["complexity"] for r in range(repertoires)]} for L in letters}
         ms = [m["final"] for (nn, _, _), m in zip(keys, learn_metrics) if nn == n]
         report["diversity"][str(n)] = {k: float(np.mean([m[k] for m in ms])) for k in
                                        ("mean_index_error", "distinct_winners", "mean_pairwise_iou",
@@ -125,28 +196,44 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
     return report
 
 
-def plot_chaining(report: dict[str, Any], path: Path) -> None:
+def plot_chaining(report: dict[str, Any], path: Path, metric: str = "complexity") -> None:
+    """Left: learned and random means per size; right: their paired difference.  Bars: bootstrap 95%
+    intervals over repertoires."""
     from ..plots import _pyplot, save_figure
 
     plt = _pyplot()
+    st = report["statistics"][metric]
     sizes = report["sizes"]
     x = np.arange(len(sizes))
-    fig, ax = plt.subplots(figsize=(6, 3.6))
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.6))
     for off, kind, colour in ((-0.2, "learned", "tab:blue"), (0.2, "random", "tab:gray")):
-        m = [report[kind][str(n)]["mean"] for n in sizes]
-        e = [1.96 * report[kind][str(n)]["sem"] for n in sizes]
-        ax.bar(x + off, m, width=0.38, yerr=e, capsize=3, color=colour, label=kind)
+        e = [st["per_size"][str(n)][kind] for n in sizes]
+        m = np.array([v["mean"] for v in e])
+        err = np.array([[v["mean"] - v["bootstrap95_low"] for v in e], [v["bootstrap95_high"] - v["mean"] for v in e]])
+        ax.bar(x + off, m, width=0.38, yerr=err, capsize=3, color=colour, label=kind)
     ax.set_xticks(x, [str(n) for n in sizes])
     ax.set_xlabel("repertoire size n")
-    ax.set_ylabel("final complexity KL(q ∥ p) (nats)")
-    ax.set_title(f"{report['repertoires']} repertoires × letters {' '.join(report['letters'])}, "
-                 f"E = {report['iterations']}; bars: 95% intervals", fontsize=8)
+    ax.set_ylabel("final complexity KL(q ∥ p) (nats)" if metric == "complexity" else metric)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, axis="y")
+    entries = [st["per_size"][str(n)] for n in sizes] + [st["pooled"]]
+    d = np.array([v["mean_difference"] for v in entries])
+    err = np.array([d - [v["bootstrap95_low"] for v in entries], [v["bootstrap95_high"] for v in entries] - d])
+    xs = np.arange(len(entries))
+    bx.errorbar(xs, d, yerr=err, fmt="o", capsize=3, color="tab:blue")
+    bx.axhline(0.0, color="black", lw=0.8)
+    bx.set_xticks(xs, [str(n) for n in sizes] + ["pooled"])
+    bx.set_xlabel("repertoire size n")
+    bx.set_ylabel("learned − random (paired)")
+    bx.grid(alpha=0.3, axis="y")
+    fig.suptitle(f"{report['repertoires']} repertoires per size × letters {' '.join(report['letters'])}, "
+                 f"E = {report['iterations']}, ambiguity {report['ambiguity']}, letters {report['letter_size']:g} m; "
+                 f"bars: bootstrap 95% intervals over repertoires", fontsize=8)
     save_figure(fig, path)
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from ..classifier import _check_letter_size
     from ..letters import LETTERS
     from .learn import config_from_args, prepare_out
 
@@ -158,30 +245,48 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     bad = [L for L in args.letters if L not in LETTERS]
     if bad:
         raise ConfigError(f"unknown letter {bad[0]!r} in --letters; the data set has: {' '.join(LETTERS)}.")
+    _check_letter_size(args.letter_size)
     out = Path(args.out)
     if not (out / "learned").is_dir():
         out = prepare_out(out, args.overwrite)
     rep = evaluate_chaining(cfg, list(args.sizes), args.repertoires, list(args.letters), out, args.workers,
-                            args.eval_seed, args.data, args.steps, args.backend, args.address)
-    for n in rep["sizes"]:
-        lrn, rnd, pr = rep["learned"][str(n)], rep["random"][str(n)], rep["paired"][str(n)]
-        print(f"n={n:>3}: learned {lrn['mean']:.3f} ± {1.96 * lrn['sem']:.3f}, random {rnd['mean']:.3f} ± "
-              f"{1.96 * rnd['sem']:.3f} nats; paired: learned lower {pr['learned_lower']}, random lower "
-              f"{pr['random_lower']}, ties {pr['ties']}; hits {rep['hit_rate'][str(n)]['learned']:.2f} vs "
-              f"{rep['hit_rate'][str(n)]['random']:.2f}")
+                            args.eval_seed, args.data, args.steps, args.backend, args.address, args.ambiguity,
+                            args.letter_size, rerun=args.rerun)
+    print_chaining(rep)
     print(f"wrote {out}/chaining.json")
     return 0
 
 
+def print_chaining(rep: dict[str, Any]) -> None:
+    """The paired statistics of a chaining report, one line per size and the pooled test."""
+    st = rep["statistics"]["complexity"]
+    hits = rep["statistics"]["hit"]["per_size"]
+    for n in rep["sizes"]:
+        e = st["per_size"][str(n)]
+        print(f"n={n:>3}: learned {e['learned']['mean']:.3f}, random {e['random']['mean']:.3f} nats; learned - "
+              f"random {e['mean_difference']:+.3f} [{e['bootstrap95_low']:+.3f}, {e['bootstrap95_high']:+.3f}], "
+              f"sign-flip p = {e['sign_flip_p']:.3g}, d = {e['effect_size']:+.2f}, power 0.8 needs "
+              f"{e['units_for_power_0.8']} repertoires; hits {hits[str(n)]['learned']['mean']:.2f} vs "
+              f"{hits[str(n)]['random']['mean']:.2f}")
+    p = st["pooled"]
+    print(f"pooled over {p['units']} repertoires: learned - random {p['mean_difference']:+.3f} "
+          f"[{p['bootstrap95_low']:+.3f}, {p['bootstrap95_high']:+.3f}] nats, sign-flip p = {p['sign_flip_p']:.3g}, "
+          f"power 0.8 needs {p['units_for_power_0.8']} repertoires")
+
+
 def register(sub) -> None:
+    from ..classifier import AMBIGUITIES, DEFAULT_LETTER_SIZE
     from .learn import add_run_options
 
     p = sub.add_parser("evaluate-chaining", help="learned vs random repertoires for chaining (paper fig. 10)")
     add_run_options(p)
     p.add_argument("--sizes", type=int, nargs="+", default=list(DEFAULT_SIZES))
-    p.add_argument("--repertoires", type=int, default=5)
+    p.add_argument("--repertoires", type=int, default=5, help="repertoires per size (default 5, the paper's)")
     p.add_argument("--letters", nargs="+", default=["c", "h", "l", "s", "r"])
     p.add_argument("--steps", type=int, default=5, help="primitives per chain (M)")
+    p.add_argument("--ambiguity", choices=AMBIGUITIES, default="tempered", help="ambiguity term of the EFE")
+    p.add_argument("--letter-size", type=float, default=DEFAULT_LETTER_SIZE,
+                   help="median letter extent on the canvas, m (default 0.7)")
     p.add_argument("--eval-seed", type=int, default=0)
     p.add_argument("--data", default=None, help="Character Trajectories location (else $FEP_BULLET_DATA or the cache)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
@@ -189,4 +294,6 @@ def register(sub) -> None:
     p.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
     p.add_argument("--out", required=True)
     p.add_argument("--overwrite", action="store_true")
+    p.add_argument("--rerun", action="store_true",
+                   help="rerun finished runs whose config differs from the one asked for (default: refuse)")
     p.set_defaults(func=_cmd_evaluate)

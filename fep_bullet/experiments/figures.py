@@ -75,5 +75,6 @@ def plot_primitives(detail: dict[str, np.ndarray], filters: np.ndarray, size: in
         ax.set_title(f"k={k} iw={winners[k]}\n{ang:+.0f}°", fontsize=6, color=colour)
     fig.suptitle(f"Primitives (blue) over their Kohonen filters (red). Mean index error "
                  f"{final['mean_index_error']:.2f}, distinct winners {final['distinct_winners']}/{n}, "
-                 f"stroke-direction vs ring correlation {final['topology_correlation']:+.2f}", fontsize=8)
+                 f"stroke direction vs ring: R = {final['topology_alignment']:.2f} (s = "
+                 f"{final['topology_direction']:+d}, permutation p = {final['topology_p_value']:.3g})", fontsize=8)
     save_figure(fig, path)

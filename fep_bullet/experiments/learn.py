@@ -51,12 +51,22 @@ def seeds_for(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
     return np.random.default_rng(a), np.random.default_rng(b)
 
 
-def evaluate(learner: Learner, world: PrimitiveWorld, x: np.ndarray) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """Noise-free rollouts of ``x`` scored against the map as it stands."""
+def permutation_rng(seed: int, which: int) -> np.random.Generator:
+    """The permutation test's generator for evaluation ``which`` (0 initial, 1 final, 2 random) of a run.
+
+    A stream of its own (independent of :func:`seeds_for`'s), made afresh for
+    each evaluation, so a resumed run draws the same permutations.
+    """
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2, which)))
+
+
+def evaluate(learner: Learner, world: PrimitiveWorld, x: np.ndarray,
+             rng: np.random.Generator) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """Noise-free rollouts of ``x`` scored against the map as it stands (``rng``: the R3 test's permutations)."""
     A = learner.reservoir.run(x, learner.search.steps)
     images, paths = world.observe_paths(A)
     iw, comp, inacc = learner.score(images, np.arange(x.shape[0]))
-    m = repertoire_metrics(iw, comp, inacc, images, paths)
+    m = repertoire_metrics(iw, comp, inacc, images, paths, rng)
     return m, {"images": images, "paths": paths, "winners": iw}
 
 
@@ -166,14 +176,14 @@ def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoi
             except (KeyError, ValueError) as exc:
                 raise ConfigError(f"checkpoint {ckpt} does not fit this run's config ({exc}).") from None
         else:
-            initial, _ = evaluate(learner, world, learner.x)
+            initial, _ = evaluate(learner, world, learner.x, permutation_rng(cfg.seed, 0))
             wall = 0.0
         x_random = eval_rng.normal(0.0, 1.0, size=learner.x.shape)
 
         wall = _train(learner, quiet, ckpt, initial, wall, checkpoint_every, checkpoint_seconds, stop)
 
-        final, detail = evaluate(learner, world, learner.x)
-        random_m, _ = evaluate(learner, world, x_random)
+        final, detail = evaluate(learner, world, learner.x, permutation_rng(cfg.seed, 1))
+        random_m, _ = evaluate(learner, world, x_random, permutation_rng(cfg.seed, 2))
     finally:
         env.close()
     E = cfg.search.iterations

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from controllers.kohonen import ring_distance
@@ -35,23 +33,51 @@ def direction_spread(angles: np.ndarray) -> float:
     return float(np.abs(np.mean(np.exp(1j * np.asarray(angles)))))
 
 
-def circular_correlation(a: np.ndarray, b: np.ndarray) -> float:
-    """Circular-circular correlation (Jammalamadaka & SenGupta) of two angle samples, in [-1, 1].
+def _turning(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean resultant lengths of ``theta_k - 2 pi k / n`` and ``theta_k + 2 pi k / n`` over the last axis."""
+    phase = 2 * np.pi * np.arange(theta.shape[-1]) / theta.shape[-1]
+    return (np.abs(np.mean(np.exp(1j * (theta - phase)), axis=-1)),
+            np.abs(np.mean(np.exp(1j * (theta + phase)), axis=-1)))
 
-    Its sign says whether ``b`` turns with ``a`` (+) or against it (-).
+
+def ring_alignment(angles: np.ndarray) -> tuple[float, int]:
+    """How well stroke direction follows ring position: ``(R, s)``.
+
+    ``R`` is the mean resultant length of ``theta_k - s * 2 pi k / n`` over
+    the ``n`` primitives, for the better of the two turning directions
+    ``s = +1`` (direction turns with k) and ``s = -1`` (against it).  A
+    constant offset between direction and ring position does not change it:
+    a perfect ring scores 1 at any offset, in either direction; directions
+    unrelated to k score about ``1.29 sqrt(pi / (4 n))`` (0.16 at n = 50, the
+    larger of two near-Rayleigh lengths).  Ties go to ``s = +1``.
     """
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    ma = math.atan2(np.sin(a).sum(), np.cos(a).sum())
-    mb = math.atan2(np.sin(b).sum(), np.cos(b).sum())
-    sa, sb = np.sin(a - ma), np.sin(b - mb)
-    den = math.sqrt(float((sa ** 2).sum() * (sb ** 2).sum()))
-    return float((sa * sb).sum() / den) if den > 0 else float("nan")
+    plus, minus = _turning(np.asarray(angles, dtype=float).reshape(-1))
+    return (float(plus), 1) if plus >= minus else (float(minus), -1)
+
+
+def ring_alignment_test(angles: np.ndarray, rng: np.random.Generator, permutations: int = 999) -> dict[str, float]:
+    """:func:`ring_alignment` with a permutation p-value (the R3 test).
+
+    The null distribution shuffles which primitive sits at which ring
+    position (``permutations`` draws of ``rng.permutation``); each shuffle is
+    scored like the data, taking the better direction, so the choice of
+    ``s`` is part of the null.  ``p = (1 + #{R_perm >= R}) / (1 + permutations)``.
+    Returns ``alignment`` (R), ``direction`` (s), ``p_value`` and
+    ``null_mean`` (the mean R of the shuffles: the chance level).
+    """
+    theta = np.asarray(angles, dtype=float).reshape(-1)
+    R, s = ring_alignment(theta)
+    null = np.maximum(*_turning(np.stack([theta[rng.permutation(theta.size)] for _ in range(permutations)])))
+    p = (1 + int(np.sum(null >= R - 1e-12))) / (1 + permutations)
+    return {"alignment": R, "direction": s, "p_value": float(p), "null_mean": float(null.mean())}
 
 
 def repertoire_metrics(winners: np.ndarray, complexity: np.ndarray, inaccuracy: np.ndarray,
-                       images: np.ndarray, paths: np.ndarray) -> dict[str, float]:
-    """The ``initial``/``final`` block of ``metrics.json`` (means over k)."""
+                       images: np.ndarray, paths: np.ndarray, rng: np.random.Generator) -> dict[str, float]:
+    """The ``initial``/``final`` block of ``metrics.json`` (means over k).
+
+    ``rng`` draws the permutations of the topology test (R3).
+    """
     n = winners.shape[0]
     k = np.arange(n)
     angles = stroke_angles(paths)
@@ -63,5 +89,4 @@ def repertoire_metrics(winners: np.ndarray, complexity: np.ndarray, inaccuracy: 
         "distinct_winners": int(np.unique(winners).size),
         "mean_pairwise_iou": mean_pairwise_iou(images),
         "direction_spread": direction_spread(angles),
-        "topology_correlation": circular_correlation(2 * np.pi * k / n, angles),
-    }
+    } | {f"topology_{key}": v for key, v in ring_alignment_test(angles, rng).items()}

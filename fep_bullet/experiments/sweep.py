@@ -4,13 +4,17 @@ Every (beta, seed) run is an independent learning run in its own process, with
 its own pybullet client, written to ``OUT/runs/beta_<b>_seed_<s>/``.  The run
 seeds are drawn from the sweep's seed, and the same run seeds are used for
 every beta (paired comparisons).  A run whose ``metrics.json`` already exists
-is kept, so an interrupted sweep resumes where it stopped.  Results do not
-depend on the number of workers.
+is kept if its ``config.toml`` is the config asked for, so an interrupted
+sweep resumes where it stopped; a finished or interrupted run of another
+config is refused with a sentence naming the first key that differs, or run
+again under ``--rerun`` (:func:`prepare_run`).  Results do not depend on the
+number of workers.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -22,12 +26,12 @@ from typing import Any
 import numpy as np
 
 from .. import io as fio
-from ..config import RunConfig, from_dict, to_toml
+from ..config import RunConfig, from_dict, load_config, to_toml
 from ..errors import ConfigError
 
 PAPER_BETAS = (2 ** -5, 2 ** -4, 2 ** -3, 2 ** -2, 2 ** -1, 1.0, 2.0, 4.0, 8.0, 16.0)
 NUMERIC = ("mean_index_error", "complexity", "inaccuracy", "free_energy", "distinct_winners",
-           "mean_pairwise_iou", "direction_spread", "topology_correlation")
+           "mean_pairwise_iou", "direction_spread", "topology_alignment")
 
 
 def run_seeds(sweep_seed: int, count: int) -> list[int]:
@@ -47,6 +51,47 @@ def _run_one(task: tuple[str, str]) -> dict[str, Any]:
         return json.loads(done.read_text())
     cfg = from_dict(read_toml(toml_path), toml_path)
     return run_learning(cfg, folder_p, quiet=True, resume=True)
+
+
+def config_difference(old: RunConfig, new: RunConfig) -> str | None:
+    """The first key (``section.key``) whose value differs between two configs, with both values, or None."""
+    a, b = dataclasses.asdict(old), dataclasses.asdict(new)
+    for section in a:
+        if a[section] == b[section]:
+            continue
+        if not isinstance(a[section], dict):
+            return f"{section} ({a[section]!r} there, {b[section]!r} asked for)"
+        for key in a[section]:
+            if a[section][key] != b[section][key]:
+                return f"{section}.{key} ({a[section][key]!r} there, {b[section][key]!r} asked for)"
+    return None
+
+
+def prepare_run(folder: Path, cfg: RunConfig, rerun: bool = False) -> tuple[str, str]:
+    """The ``(config.toml, folder)`` task of one learning run, after checking what ``folder`` holds.
+
+    A folder with a finished run (``metrics.json``) or an interrupted one (a
+    checkpoint) is reused only if its ``config.toml`` is ``cfg``.  Otherwise
+    a :class:`ConfigError` names the first differing key, or, with
+    ``rerun``, the old run is discarded and the run starts afresh.
+    """
+    from .learn import CHECKPOINT
+
+    folder.mkdir(parents=True, exist_ok=True)
+    toml_path = folder / "config.toml"
+    started = [folder / name for name in ("metrics.json", CHECKPOINT) if (folder / name).is_file()]
+    if started:
+        diff = config_difference(load_config(toml_path), cfg) if toml_path.is_file() else "config.toml (missing)"
+        if diff is not None:
+            if not rerun:
+                raise ConfigError(f"{folder} holds a run of another config, which differs at {diff}; pass --rerun "
+                                  f"to replace it, or choose another --out.")
+            for path in started:
+                path.unlink()
+            started = []
+    if not started:
+        fio.write_text(toml_path, to_toml(cfg))
+    return (str(toml_path), str(folder))
 
 
 def parallel_map(fn: Callable[[Any], Any], tasks: list, workers: int, backend: str = "process",
@@ -75,8 +120,9 @@ def beta_key(beta: float) -> str:
 
 
 def sweep_beta(base: RunConfig, betas: Sequence[float], seeds: int, out: Path, workers: int,
-               sweep_seed: int = 0, backend: str = "process", address: str | None = None) -> dict[str, Any]:
-    """Run the sweep and write ``beta_sweep.json`` and ``beta_sweep.png``."""
+               sweep_seed: int = 0, backend: str = "process", address: str | None = None,
+               rerun: bool = False) -> dict[str, Any]:
+    """Run the sweep and write ``beta_sweep.json`` and ``beta_sweep.png`` (``rerun``: see :func:`prepare_run`)."""
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     seed_list = run_seeds(sweep_seed, seeds)
@@ -85,12 +131,7 @@ def sweep_beta(base: RunConfig, betas: Sequence[float], seeds: int, out: Path, w
     for beta in betas:
         for s in seed_list:
             cfg = base.replace(seed=s, free_energy={"beta": float(beta)}, reservoir={"seed": s})
-            folder = runs_dir / f"beta_{beta_key(beta)}_seed_{s}"
-            folder.mkdir(exist_ok=True)
-            toml_path = folder / "config.toml"
-            if not (folder / "metrics.json").is_file():
-                fio.write_text(toml_path, to_toml(cfg))
-            tasks.append((str(toml_path), str(folder)))
+            tasks.append(prepare_run(runs_dir / f"beta_{beta_key(beta)}_seed_{s}", cfg, rerun))
             keys.append((beta, s))
     results = map_runs(tasks, workers, backend, address)
     table: dict[str, Any] = {}
@@ -154,7 +195,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     resuming = (out / "runs").is_dir()
     if not resuming:
         out = prepare_out(out, args.overwrite)
-    s = sweep_beta(cfg, args.betas, args.seeds, out, args.workers, args.sweep_seed, args.backend, args.address)
+    s = sweep_beta(cfg, args.betas, args.seeds, out, args.workers, args.sweep_seed, args.backend, args.address,
+                   args.rerun)
     for key, e in sorted(s["betas"].items(), key=lambda kv: kv[1]["beta"]):
         print(f"beta {key:>8}: mean index error {e['mean']['mean_index_error']:.2f} ± "
               f"{e['sem']['mean_index_error']:.2f}, distinct winners {e['mean']['distinct_winners']:.1f}")
@@ -175,5 +217,7 @@ def register(sub) -> None:
     p.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
     p.add_argument("--out", required=True)
     p.add_argument("--overwrite", action="store_true")
+    p.add_argument("--rerun", action="store_true",
+                   help="rerun finished runs whose config differs from the one asked for (default: refuse)")
     p.set_defaults(func=_cmd_sweep)
 
