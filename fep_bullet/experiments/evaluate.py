@@ -128,7 +128,7 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
                       workers: int, seed: int = 0, data: str | None = None, steps: int = 5,
                       backend: str = "process", address: str | None = None, ambiguity: str = "tempered",
                       letter_size: float | None = None, learned_dir: Path | None = None,
-                      rerun: bool = False) -> dict[str, Any]:
+                      rerun: bool = False, progress: bool = False) -> dict[str, Any]:
     """Learn the repertoires (or reuse finished ones of the same config), chain every letter, write the report.
 
     ``learned_dir`` (default ``out/learned``) holds the learning runs, so
@@ -162,7 +162,7 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
             cfg = base.replace(seed=s, search={"primitives": n}, reservoir={"seed": s})
             learn_tasks.append(prepare_run(learned_dir / f"n{n}_r{r}", cfg, rerun))
             keys.append((n, r, s))
-    learn_metrics = map_runs(learn_tasks, workers, backend, address)
+    learn_metrics = map_runs(learn_tasks, workers, backend, address, "learning runs" if progress else None)
     chain_tasks = []
     for (n, r, s), (toml_path, folder) in zip(keys, learn_tasks):
         for kind in ("learned", "random"):
@@ -170,7 +170,8 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
                                 "random_seed": int(np.random.SeedSequence([seed, n, r, 1]).generate_state(1)[0]),
                                 "classifier": str(clf_path), "letters": list(letters), "steps": steps,
                                 "ambiguity": ambiguity, "size": n, "index": r})
-    records = chain_records(parallel_map(_chain_task, chain_tasks, workers, backend, address))
+    records = chain_records(parallel_map(_chain_task, chain_tasks, workers, backend, address,
+                                         "repertoires chained" if progress else None))
     rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
     report: dict[str, Any] = {
         "sizes": sizes, "repertoires": repertoires, "letters": list(letters), "steps": steps,

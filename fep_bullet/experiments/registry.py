@@ -6,10 +6,10 @@ COMMANDS: list = []
 
 
 def _load() -> None:
-    from . import bench, chain, data, evaluate, learn, sweep
+    from . import bench, chain, data, evaluate, learn, reproduce, sweep
 
     COMMANDS.extend([learn.register, sweep.register, chain.register, evaluate.register, bench.register,
-                     data.register])
+                     data.register, reproduce.register])
 
 
 _load()

@@ -18,8 +18,9 @@ import dataclasses
 import json
 import math
 import os
+import sys
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -95,24 +96,42 @@ def prepare_run(folder: Path, cfg: RunConfig, rerun: bool = False) -> tuple[str,
 
 
 def parallel_map(fn: Callable[[Any], Any], tasks: list, workers: int, backend: str = "process",
-                 address: str | None = None) -> list:
-    """``[fn(t) for t in tasks]`` on a process pool (spawned workers) or as Ray tasks, in task order."""
+                 address: str | None = None, progress: str | None = None) -> list:
+    """``[fn(t) for t in tasks]`` on a process pool (spawned workers) or as Ray tasks, in task order.
+
+    With ``progress`` (a label), a line ``label: done/total`` goes to stderr as each task finishes.
+    """
+    def tick(done: int) -> None:
+        if progress:
+            print(f"  {progress}: {done}/{len(tasks)}", file=sys.stderr, flush=True)
+
     if backend == "ray":
         from .ray_backend import map_ray
 
-        return map_ray(fn, tasks, address=address, workers=workers)
+        out = map_ray(fn, tasks, address=address, workers=workers)
+        tick(len(tasks))
+        return out
     if workers <= 1 or len(tasks) <= 1:
-        return [fn(t) for t in tasks]
+        out = []
+        for t in tasks:
+            out.append(fn(t))
+            tick(len(out))
+        return out
     import multiprocessing as mp
 
+    results: list = [None] * len(tasks)
     with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-        return list(pool.map(fn, tasks))
+        futures = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
+        for done, fut in enumerate(as_completed(futures), start=1):
+            results[futures[fut]] = fut.result()
+            tick(done)
+    return results
 
 
 def map_runs(tasks: list[tuple[str, str]], workers: int, backend: str = "process",
-             address: str | None = None) -> list[dict[str, Any]]:
+             address: str | None = None, progress: str | None = None) -> list[dict[str, Any]]:
     """Learning runs ``(config.toml, folder)`` in parallel; finished ones are read back, not rerun."""
-    return parallel_map(_run_one, tasks, workers, backend, address)
+    return parallel_map(_run_one, tasks, workers, backend, address, progress)
 
 
 def beta_key(beta: float) -> str:
@@ -121,7 +140,7 @@ def beta_key(beta: float) -> str:
 
 def sweep_beta(base: RunConfig, betas: Sequence[float], seeds: int, out: Path, workers: int,
                sweep_seed: int = 0, backend: str = "process", address: str | None = None,
-               rerun: bool = False) -> dict[str, Any]:
+               rerun: bool = False, progress: str | None = None) -> dict[str, Any]:
     """Run the sweep and write ``beta_sweep.json`` and ``beta_sweep.png`` (``rerun``: see :func:`prepare_run`)."""
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
@@ -133,7 +152,7 @@ def sweep_beta(base: RunConfig, betas: Sequence[float], seeds: int, out: Path, w
             cfg = base.replace(seed=s, free_energy={"beta": float(beta)}, reservoir={"seed": s})
             tasks.append(prepare_run(runs_dir / f"beta_{beta_key(beta)}_seed_{s}", cfg, rerun))
             keys.append((beta, s))
-    results = map_runs(tasks, workers, backend, address)
+    results = map_runs(tasks, workers, backend, address, progress)
     table: dict[str, Any] = {}
     for (beta, s), m in zip(keys, results):
         entry = table.setdefault(beta_key(beta), {"beta": beta, "runs": []})

@@ -1,0 +1,689 @@
+"""``fep-bullet reproduce --out DIR``: the whole study, the verdicts on R1-R4, and one report.
+
+Stages (each resumes: a finished run of the same config is read back, one of
+another config is refused, see :func:`sweep.prepare_run`):
+
+1. learning over seeds, full protocol, for three variants: the default, the
+   paper's update order (``search.update_order = "paper"``) and the
+   probe-scaled step (``search.step_scaling = "probe"``);
+2. measures of every seed's repertoire: diversity, stroke length and the R3
+   ring test, and the same for ``random_draws`` random repertoires
+   (x_k ~ N(0, 1)) on the same reservoir;
+3. both beta sweeps (``goal`` and ``winner``);
+4. chaining, learned against random, on the paper's letters and on five
+   other letters, sharing one set of learned repertoires;
+5. the chaining controls: ``--ambiguity none`` and letter sizes 0.5 and 1.0 m
+   (0.7 m, the default, is the main evaluation);
+6. ``report.json``, ``report.md`` and ``figures/``.
+
+Every verdict is computed by :func:`verdicts` from :data:`TARGETS` and every
+default decision by :data:`DECISIONS`; both were written before this module
+was first run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import io as fio
+from ..config import RunConfig
+from ..errors import ConfigError
+from .evaluate import DEFAULT_SIZES
+from .sweep import PAPER_BETAS
+
+PAPER_LETTERS = ("c", "h", "l", "s", "r")
+
+
+def _other_letters() -> tuple[str, ...]:
+    """Five letters drawn (not chosen) from those the paper's set leaves out: e g n o q."""
+    from ..letters import LETTERS
+
+    rest = [L for L in LETTERS if L not in PAPER_LETTERS]
+    return tuple(sorted(str(L) for L in np.random.default_rng(0).choice(rest, 5, replace=False)))
+
+
+#: Thresholds of every verdict, fixed before any run of this module.
+TARGETS: dict[str, float] = {
+    "index_error": 0.75,         # final mean cyclic |i_w - k| of the default (goal) form at most this
+    "complexity_fraction": 0.10,  # final complexity at most this fraction of the initial one
+    "distinct_fraction": 0.9,     # at least this fraction of the n filters win a primitive
+    "iou_vs_random": 1.5,         # mean pairwise IoU at most this times the random repertoires' mean
+    "spread_vs_random": 1.0,      # direction spread at most this times the random repertoires' mean
+    "r1_plateau_tolerance": 0.10,  # R1: inaccuracy of the last 4% at most 10% above its lowest later bin
+    "r2_rho": -0.8,               # R2: Spearman rho(beta, mean index error) over beta <= 1 at most this
+    "r3_alignment": 0.5,          # R3: ring alignment R of the mean at least this ...
+    "r3_alpha": 0.05,             # ... and the permutation p of every seed below this
+    "r4_alpha": 0.05,             # R4: two-sided pooled sign-flip p below this, learned lower
+    "size_rho": -0.8,             # learned complexity against n: Spearman rho at most this
+}
+
+#: How each control decides a default or an explanation, fixed before any run of this module.
+DECISIONS: dict[str, str] = {
+    "step_scaling": ("'probe' becomes the default iff its final free energy (noise-free, complexity + "
+                     "inaccuracy) is lower than the default's on every seed; otherwise 'unit' stays"),
+    "update_order": "measured and reported only: the default stays 'interleaved' whatever the result",
+    "h_ambiguity": ("the 'h' gap is put on the ambiguity term iff, with --ambiguity none, the learned repertoires' "
+                    "mean final complexity of 'h' minus that of 'r' (over sizes and repertoires) is below half "
+                    "of the tempered one; otherwise the ambiguity term does not explain it"),
+}
+
+VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
+    "default": {},
+    "paper_order": {"search": {"update_order": "paper"}},
+    "probe_step": {"search": {"step_scaling": "probe"}},
+}
+LETTER_SIZES = (0.5, 1.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class Scale:
+    """How big the study is.  ``full`` is the paper's protocol; ``quick`` and ``smoke`` run the same stages small."""
+
+    name: str
+    primitives: int
+    iterations: int
+    seeds: int
+    betas: tuple[float, ...]
+    sweep_seeds: int
+    sweep_iterations: int
+    sizes: tuple[int, ...]
+    repertoires: int
+    chain_iterations: int
+    random_draws: int
+    permutations: int = 999
+
+
+SCALES: dict[str, Scale] = {
+    "full": Scale("full", 50, 20_000, 5, PAPER_BETAS, 3, 20_000, DEFAULT_SIZES, 10, 20_000, 10),
+    "quick": Scale("quick", 10, 1000, 5, (2 ** -5, 2 ** -2, 1.0, 8.0), 2, 400, (5, 10), 3, 400, 10),
+    "smoke": Scale("smoke", 6, 100, 2, (0.25, 0.5, 1.0), 1, 60, (4,), 2, 60, 2, 99),
+}
+
+
+# --------------------------------------------------------------------------
+# Progress
+# --------------------------------------------------------------------------
+
+
+class Progress:
+    """One line per stage on stderr, with the elapsed time."""
+
+    def __init__(self, stages: int) -> None:
+        self.stages, self.i, self.t0 = stages, 0, time.perf_counter()
+
+    def stage(self, text: str) -> None:
+        self.i += 1
+        print(f"[{self.i}/{self.stages}] {time.perf_counter() - self.t0:7.0f} s  {text}", file=sys.stderr, flush=True)
+
+
+# --------------------------------------------------------------------------
+# Measures of one run
+# --------------------------------------------------------------------------
+
+
+def _stroke_lengths(paths: np.ndarray) -> np.ndarray:
+    """Length (m) of each pen path (n, T + 1, 2)."""
+    return np.linalg.norm(np.diff(paths, axis=1), axis=2).sum(axis=1)
+
+
+def _measure(world, reservoir, x: np.ndarray, T: int, rng: np.random.Generator, permutations: int) -> dict[str, float]:
+    from .metrics import direction_spread, mean_pairwise_iou, ring_alignment_test, stroke_angles
+
+    images, paths = world.observe_paths(reservoir.run(x, T))
+    angles = stroke_angles(paths)
+    return {"mean_pairwise_iou": mean_pairwise_iou(images), "direction_spread": direction_spread(angles),
+            "stroke_length": float(_stroke_lengths(paths).mean()),
+            **{f"topology_{k}": v for k, v in ring_alignment_test(angles, rng, permutations).items()}}
+
+
+def measure_run(task: tuple[str, int, int]) -> dict[str, Any]:
+    """Worker: diversity, stroke length and R3 of a run's repertoire and of ``draws`` random ones on its reservoir.
+
+    Written to ``measures.json`` in the run folder and read back when the settings match.
+    """
+    from .chain import load_repertoire, repertoire_config
+    from .threads import one_blas_thread
+    from .world import PrimitiveWorld, make_env
+
+    folder, draws, permutations = Path(task[0]), int(task[1]), int(task[2])
+    cache = folder / "measures.json"
+    settings = {"random_draws": draws, "permutations": permutations}
+    if cache.is_file():
+        old = json.loads(cache.read_text())
+        if old.get("settings") == settings:
+            return old
+    rep = load_repertoire(folder / "repertoire.npz")
+    cfg = repertoire_config(rep)
+    env = make_env(cfg)
+    try:
+        world = PrimitiveWorld(env)
+        T = cfg.search.steps
+        with one_blas_thread():
+            learned = _measure(world, rep.reservoir, rep.x, T, np.random.default_rng([cfg.seed, 12]), permutations)
+            draw_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 11]))
+            perm_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 13]))
+            random = [_measure(world, rep.reservoir, draw_rng.normal(0.0, 1.0, size=rep.x.shape), T, perm_rng,
+                               permutations) for _ in range(draws)]
+    finally:
+        env.close()
+    keys = list(learned)
+    out = {"settings": settings, "learned": learned, "random_draws": random,
+           "random_mean": {k: float(np.mean([r[k] for r in random])) for k in keys},
+           "random_sd": {k: float(np.std([r[k] for r in random], ddof=1)) if draws > 1 else math.nan for k in keys}}
+    fio.write_json(cache, out)
+    return out
+
+
+def history_summary(folder: Path, bins: int = 50) -> dict[str, Any]:
+    """R1's numbers from a run's ``history.csv``: binned curves, the fall and the late climb."""
+    data = np.genfromtxt(folder / "history.csv", delimiter=",", names=True)
+    inacc, comp, sigma = data["inaccuracy"], data["complexity"], data["sigma"]
+    E = inacc.size
+    w = max(1, E // 25)  # 4% of E
+    edges = np.linspace(0, E, bins + 1).astype(int)
+    binned_inacc = np.array([inacc[a:b].mean() for a, b in zip(edges[:-1], edges[1:])])
+    binned_comp = np.array([comp[a:b].mean() for a, b in zip(edges[:-1], edges[1:])])
+    after = edges[:-1] >= int(0.6 * E)
+    lowest = float(binned_inacc[after].min())
+    at_floor = np.flatnonzero(sigma <= 1.05 * float(sigma.min()))
+    last_inacc = float(inacc[-w:].mean())
+    return {"inaccuracy_at_0.6E": float(inacc[max(0, int(0.6 * E) - w // 2):int(0.6 * E) + w // 2].mean()),
+            "inaccuracy_last_4pct": last_inacc, "complexity_first_4pct": float(comp[:w].mean()),
+            "complexity_last_4pct": float(comp[-w:].mean()), "inaccuracy_lowest_bin_after_0.6E": lowest,
+            "lowest_bin_start": int(edges[:-1][after][int(np.argmin(binned_inacc[after]))]),
+            "late_climb_nats": last_inacc - lowest, "sigma_floor_from": int(at_floor[0]) if at_floor.size else E,
+            "bin_starts": edges[:-1].tolist(), "binned_inaccuracy": binned_inacc.tolist(),
+            "binned_complexity": binned_comp.tolist()}
+
+
+# --------------------------------------------------------------------------
+# The stages
+# --------------------------------------------------------------------------
+
+
+def _seed_runs(out: Path, scale: Scale, rerun: bool) -> tuple[list, list]:
+    from .sweep import prepare_run
+
+    tasks, keys = [], []
+    base = RunConfig().replace(search={"primitives": scale.primitives, "iterations": scale.iterations})
+    for variant, change in VARIANTS.items():
+        for s in range(scale.seeds):
+            cfg = base.replace(seed=s, reservoir={"seed": s}, **change)
+            tasks.append(prepare_run(out / "learning" / variant / f"seed_{s}", cfg, rerun))
+            keys.append((variant, s))
+    return tasks, keys
+
+
+def _evaluation(out: Path, name: str, scale: Scale, letters: tuple[str, ...], workers: int, backend: str,
+                address: str | None, data: str | None, rerun: bool, ambiguity: str = "tempered",
+                letter_size: float | None = None) -> dict[str, Any]:
+    """One chaining evaluation in ``out/chaining/<name>``; its ``chaining.json`` is reused when its settings match."""
+    from ..classifier import DEFAULT_LETTER_SIZE
+    from .evaluate import evaluate_chaining
+
+    folder = out / "chaining" / name
+    size = DEFAULT_LETTER_SIZE if letter_size is None else letter_size
+    want = {"sizes": list(scale.sizes), "repertoires": scale.repertoires, "letters": list(letters),
+            "iterations": scale.chain_iterations, "ambiguity": ambiguity, "letter_size": size}
+    done = folder / "chaining.json"
+    if done.is_file():
+        old = json.loads(done.read_text())
+        if {k: old.get(k) for k in want} == want:
+            return old
+    base = RunConfig().replace(search={"iterations": scale.chain_iterations})
+    return evaluate_chaining(base, list(scale.sizes), scale.repertoires, list(letters), folder, workers, 0, data,
+                             5, backend, address, ambiguity, size, learned_dir=out / "chaining" / "learned",
+                             rerun=rerun, progress=True)
+
+
+def run_study(out: Path, scale: Scale, workers: int, backend: str = "process", address: str | None = None,
+              data: str | None = None, rerun: bool = False, command: str = "") -> dict[str, Any]:
+    """Every stage, then the report; returns ``report.json``'s content."""
+    from .sweep import map_runs, parallel_map, sweep_beta
+
+    plan = [("paper_letters", PAPER_LETTERS, "tempered", None), ("other_letters", _other_letters(), "tempered", None),
+            ("ambiguity_none", PAPER_LETTERS, "none", None)]
+    plan += [(f"letter_size_{s:g}", PAPER_LETTERS, "tempered", s) for s in LETTER_SIZES]
+    progress = Progress(5 + len(plan))
+    tasks, keys = _seed_runs(out, scale, rerun)
+    progress.stage(f"learning: {len(tasks)} runs ({len(VARIANTS)} variants x {scale.seeds} seeds, "
+                   f"n = {scale.primitives}, E = {scale.iterations})")
+    metrics = map_runs(tasks, workers, backend, address, "learning runs")
+    progress.stage(f"measures: diversity, stroke length and R3 of {len(tasks)} repertoires and "
+                   f"{scale.random_draws} random ones each")
+    measures = parallel_map(measure_run, [(t[1], scale.random_draws, scale.permutations) for t in tasks], workers,
+                            backend, address, "repertoires measured")
+    learning = {}
+    for (variant, s), (_, folder), m, ms in zip(keys, tasks, metrics, measures):
+        learning.setdefault(variant, []).append({"seed": s, "folder": folder, "initial": m["initial"],
+                                                 "final": m["final"], "wall_seconds": m["wall_seconds"],
+                                                 "measures": ms, "history": history_summary(Path(folder))})
+    sweeps = {}
+    for form in ("goal", "winner"):
+        progress.stage(f"beta sweep, {form}: {len(scale.betas)} betas x {scale.sweep_seeds} seeds, "
+                       f"E = {scale.sweep_iterations}")
+        base = RunConfig().replace(search={"primitives": scale.primitives, "iterations": scale.sweep_iterations},
+                                   free_energy={"inaccuracy": form})
+        sweeps[form] = sweep_beta(base, scale.betas, scale.sweep_seeds, out / f"sweep_{form}", workers, 0, backend,
+                                  address, rerun, "runs")
+    chaining = {}
+    for name, letters, ambiguity, size in plan:
+        progress.stage(f"chaining, {name}: sizes {' '.join(map(str, scale.sizes))} x {scale.repertoires} "
+                       f"repertoires, letters {' '.join(letters)}")
+        chaining[name] = _evaluation(out, name, scale, letters, workers, backend, address, data, rerun, ambiguity,
+                                     size)
+    progress.stage("report")
+    report = build_report(scale, learning, sweeps, chaining, command)
+    write_report(out, report, sweeps)
+    return report
+
+
+# --------------------------------------------------------------------------
+# Verdicts
+# --------------------------------------------------------------------------
+
+
+def _check(name: str, values: list[float], threshold: float, below: bool) -> dict[str, Any]:
+    """A target on the mean and on the worst seed: ``below`` means the value must be <= threshold."""
+    v = np.asarray(values, dtype=float)
+    worst = float(v.max() if below else v.min())
+    ok = (lambda x: x <= threshold) if below else (lambda x: x >= threshold)
+    return {"target": name, "mean": float(v.mean()), "sd": float(v.std(ddof=1)) if v.size > 1 else math.nan,
+            "worst": worst, "per_seed": v.tolist(), "threshold": threshold, "direction": "<=" if below else ">=",
+            "pass_mean": bool(ok(float(v.mean()))), "pass_worst": bool(ok(worst))}
+
+
+def _grade(checks: list[dict[str, Any]], core: int) -> str:
+    """``reproduces`` if every check passes on the mean and the worst seed; ``partly`` if the first ``core``
+    checks pass on the mean; else ``not reproduced``."""
+    if all(c["pass_mean"] and c["pass_worst"] for c in checks):
+        return "reproduces"
+    if all(c["pass_mean"] for c in checks[:core]):
+        return "partly"
+    return "not reproduced"
+
+
+def learning_targets(runs: list[dict[str, Any]], n: int) -> list[dict[str, Any]]:
+    """Section II's targets for the default variant, each on the mean over seeds and on the worst seed."""
+    rnd = lambda r, k: r["measures"]["random_mean"][k]  # noqa: E731
+    return [
+        _check("mean index error", [r["final"]["mean_index_error"] for r in runs], TARGETS["index_error"], True),
+        _check("complexity, final / initial", [r["final"]["complexity"] / r["initial"]["complexity"] for r in runs],
+               TARGETS["complexity_fraction"], True),
+        _check("distinct winners / n", [r["final"]["distinct_winners"] / n for r in runs],
+               TARGETS["distinct_fraction"], False),
+        _check("mean pairwise IoU / random", [r["measures"]["learned"]["mean_pairwise_iou"] / rnd(r, "mean_pairwise_iou")
+                                              for r in runs], TARGETS["iou_vs_random"], True),
+        _check("direction spread / random", [r["measures"]["learned"]["direction_spread"] / rnd(r, "direction_spread")
+                                             for r in runs], TARGETS["spread_vs_random"], True),
+    ]
+
+
+def r1_verdict(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    h = [r["history"] for r in runs]
+    checks = [
+        _check("inaccuracy, last 4% minus around 0.6E (nats)",
+               [x["inaccuracy_last_4pct"] - x["inaccuracy_at_0.6E"] for x in h], 0.0, True),
+        _check("complexity, last 4% / first 4%", [x["complexity_last_4pct"] / x["complexity_first_4pct"] for x in h],
+               1.0, True),
+        _check("plateau: last-4% inaccuracy / lowest later bin",
+               [x["inaccuracy_last_4pct"] / x["inaccuracy_lowest_bin_after_0.6E"] for x in h],
+               1.0 + TARGETS["r1_plateau_tolerance"], True),
+    ]
+    return {"verdict": _grade(checks, 2), "checks": checks}
+
+
+def _rho(betas: list[float], values: list[float]) -> float:
+    from scipy.stats import spearmanr
+
+    if len(betas) < 3 or np.ptp(values) == 0:  # undefined: too few points, or a flat curve
+        return math.nan
+    return float(spearmanr(betas, values).statistic)
+
+
+def r2_verdict(sweep: dict[str, Any]) -> dict[str, Any]:
+    entries = sorted((e for e in sweep["betas"].values() if e["beta"] <= 1.0), key=lambda e: e["beta"])
+    betas = [e["beta"] for e in entries]
+    seeds = sweep["seeds"]
+    per_seed = [_rho(betas, [next(r["mean_index_error"] for r in e["runs"] if r["seed"] == s) for e in entries])
+                for s in seeds]
+    mean_rho = _rho(betas, [e["mean"]["mean_index_error"] for e in entries])
+    check = _check("Spearman rho over beta <= 1", per_seed, TARGETS["r2_rho"], True)
+    check["mean"] = mean_rho  # the rho of the mean curve, as the paper's figure shows it
+    check["pass_mean"] = bool(mean_rho <= TARGETS["r2_rho"])
+    if not math.isfinite(mean_rho):
+        return {"verdict": "not measured (rho undefined: fewer than 3 betas <= 1, or a flat curve)",
+                "checks": [check]}
+    return {"verdict": _grade([check], 1), "checks": [check]}
+
+
+def r3_verdict(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Reproduces: every seed's permutation p below the level and R at least the threshold on the mean and the
+    worst seed; partly: every p below the level but R short of it."""
+    p = _check("permutation p", [r["measures"]["learned"]["topology_p_value"] for r in runs], TARGETS["r3_alpha"],
+               True)
+    p["pass_mean"] = p["pass_worst"] = bool(p["worst"] < TARGETS["r3_alpha"])
+    checks = [p, _check("ring alignment R", [r["measures"]["learned"]["topology_alignment"] for r in runs],
+                        TARGETS["r3_alignment"], False)]
+    return {"verdict": _grade(checks, 1), "checks": checks,
+            "directions": [r["measures"]["learned"]["topology_direction"] for r in runs],
+            "random_alignment_mean": float(np.mean([r["measures"]["random_mean"]["topology_alignment"] for r in runs]))}
+
+
+def r4_verdict(evaluation: dict[str, Any]) -> dict[str, Any]:
+    """Learned lower than random at every size, and pooled, by the clustered tests of ``chaining.json``."""
+    st = evaluation["statistics"]["complexity"]
+    sizes = evaluation["sizes"]
+    diffs = {str(n): st["per_size"][str(n)]["mean_difference"] for n in sizes}
+    pooled = st["pooled"]
+    lower_everywhere = all(d < 0 for d in diffs.values())
+    significant = pooled["sign_flip_p"] < TARGETS["r4_alpha"]
+    if significant and pooled["mean_difference"] > 0:
+        verdict = "reversed: random lower"
+    elif significant and lower_everywhere:
+        verdict = "reproduces"
+    elif significant:
+        verdict = "partly: pooled learned lower, not at every size"
+    else:
+        verdict = "not reproduced: no pooled difference at the 5% level"
+    learned = [st["per_size"][str(n)]["learned"]["mean"] for n in sizes]
+    trend = _rho(sizes, learned)
+    return {"verdict": verdict, "mean_difference_by_size": diffs, "learned_lower_at_every_size": lower_everywhere,
+            "pooled": pooled, "size_trend_rho": trend,
+            "size_trend": ("not measured (rho undefined: fewer than 3 sizes)" if not math.isfinite(trend)
+                           else "learned complexity falls with n" if trend <= TARGETS["size_rho"]
+                           else "no clear fall with n")}
+
+
+def _paired_control(base: list[dict[str, Any]], other: list[dict[str, Any]], key: str) -> dict[str, Any]:
+    from .stats import sign_flip_test
+
+    a = np.array([r["final"][key] for r in base])
+    b = np.array([r["final"][key] for r in other])
+    d = b - a
+    return {"default": a.tolist(), "variant": b.tolist(), "difference": d.tolist(), "mean_difference": float(d.mean()),
+            "variant_lower_on": int(np.sum(d < 0)), "seeds": int(d.size),
+            "sign_flip_p": sign_flip_test(d, np.random.default_rng(0))}
+
+
+def controls(learning: dict[str, list], chaining: dict[str, dict]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for variant in ("paper_order", "probe_step"):
+        out[variant] = {key: _paired_control(learning["default"], learning[variant], key)
+                        for key in ("free_energy", "complexity", "inaccuracy", "mean_index_error")}
+        out[variant]["late_climb_nats"] = [r["history"]["late_climb_nats"] for r in learning[variant]]
+        out[variant]["topology_alignment"] = [r["measures"]["learned"]["topology_alignment"] for r in learning[variant]]
+    out["default_late_climb_nats"] = [r["history"]["late_climb_nats"] for r in learning["default"]]
+    fe = out["probe_step"]["free_energy"]
+    out["step_scaling_decision"] = ("probe" if fe["variant_lower_on"] == fe["seeds"] and fe["seeds"] > 0 else "unit")
+
+    def h_gap(ev):
+        pl = ev["per_letter"]
+        mean = {L: float(np.mean([v for n in ev["sizes"] for v in pl[str(n)][L]["learned"]])) for L in ev["letters"]}
+        return mean["h"] - mean["r"], mean
+
+    g_t, m_t = h_gap(chaining["paper_letters"])
+    g_n, m_n = h_gap(chaining["ambiguity_none"])
+    out["ambiguity"] = {"h_minus_r_tempered": g_t, "h_minus_r_none": g_n, "letter_means_tempered": m_t,
+                        "letter_means_none": m_n,
+                        "explains_h": bool(abs(g_n) < 0.5 * abs(g_t))}
+    return out
+
+
+def build_report(scale: Scale, learning: dict[str, list], sweeps: dict[str, dict], chaining: dict[str, dict],
+                 command: str = "") -> dict[str, Any]:
+    default = learning["default"]
+    return {
+        "command": command, "commit": _commit(), "scale": dataclasses.asdict(scale), "targets": TARGETS,
+        "decisions": DECISIONS,
+        "verdicts": {"R1": r1_verdict(default), "R2_winner": r2_verdict(sweeps["winner"]),
+                     "R2_goal": r2_verdict(sweeps["goal"]), "R3": r3_verdict(default),
+                     "R4": r4_verdict(chaining["paper_letters"]),
+                     "R4_other_letters": r4_verdict(chaining["other_letters"])},
+        "learning_targets": learning_targets(default, scale.primitives),
+        "controls": controls(learning, chaining),
+        "chaining_controls": {name: r4_verdict(ev) for name, ev in chaining.items()},
+        "learning": learning,
+        "sweeps": sweeps,
+        "chaining": {name: {k: v for k, v in ev.items() if k != "chains"} for name, ev in chaining.items()},
+    }
+
+
+def _commit() -> str:
+    here = Path(__file__).resolve().parents[2]
+    try:
+        proc = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    sha = proc.stdout.strip() if proc.returncode == 0 else "unknown"
+    return f"{sha} (with uncommitted changes)" if dirty and sha != "unknown" else sha
+
+
+# --------------------------------------------------------------------------
+# Report files
+# --------------------------------------------------------------------------
+
+
+def _f(x: Any, digits: int = 3) -> str:
+    if x is None:
+        return "—"
+    if isinstance(x, (bool, np.bool_)):
+        return "yes" if x else "no"
+    if isinstance(x, (int, np.integer)):
+        return str(int(x))
+    if isinstance(x, float) and not math.isfinite(x):
+        return "—"
+    return f"{x:.{digits}g}" if abs(x) >= 1e-3 or x == 0 else f"{x:.2e}"
+
+
+def _check_rows(checks: list[dict[str, Any]]) -> list[str]:
+    rows = ["| target | mean (sd) | worst seed | each seed | threshold | mean passes | worst passes |",
+            "|---|---|---|---|---|---|---|"]
+    for c in checks:
+        rows.append(f"| {c['target']} | {_f(c['mean'])} ({_f(c['sd'], 2)}) | {_f(c['worst'])} | "
+                    f"{', '.join(_f(v) for v in c['per_seed'])} | {c['direction']} {_f(c['threshold'])} | "
+                    f"{_f(c['pass_mean'])} | {_f(c['pass_worst'])} |")
+    return rows
+
+
+def _chain_rows(ev: dict[str, Any]) -> list[str]:
+    st, hits = ev["statistics"]["complexity"], ev["statistics"]["hit"]
+    rows = ["| n | learned | random | learned − random [bootstrap 95%] | sign-flip p | d | repertoires for power 0.8 "
+            "| hits learned : random |", "|---|---|---|---|---|---|---|---|"]
+    entries = [(str(n), st["per_size"][str(n)], hits["per_size"][str(n)]) for n in ev["sizes"]]
+    for n, e, h in entries:
+        rows.append(f"| {n} | {_f(e['learned']['mean'])} | {_f(e['random']['mean'])} | {e['mean_difference']:+.3f} "
+                    f"[{e['bootstrap95_low']:+.3f}, {e['bootstrap95_high']:+.3f}] | {_f(e['sign_flip_p'])} | "
+                    f"{_f(e['effect_size'], 2)} | {_f(e['units_for_power_0.8'])} | {h['learned']['mean']:.2f} : "
+                    f"{h['random']['mean']:.2f} |")
+    p = st["pooled"]
+    rows.append(f"| pooled ({p['units']} repertoires) | | | {p['mean_difference']:+.3f} [{p['bootstrap95_low']:+.3f}, "
+                f"{p['bootstrap95_high']:+.3f}] | {_f(p['sign_flip_p'])} | {_f(p['effect_size'], 2)} | "
+                f"{_f(p['units_for_power_0.8'])} | |")
+    return rows
+
+
+def report_markdown(r: dict[str, Any]) -> str:
+    sc, v, ctl = r["scale"], r["verdicts"], r["controls"]
+    L: list[str] = ["# fep-bullet: the study, as `fep-bullet reproduce` measured it", "",
+                    "```bash", r["command"] or "fep-bullet reproduce", "```", "",
+                    f"Commit `{r['commit']}`.  Scale `{sc['name']}`: learning n = {sc['primitives']}, "
+                    f"E = {sc['iterations']}, seeds 0-{sc['seeds'] - 1}; beta sweeps {len(sc['betas'])} betas x "
+                    f"{sc['sweep_seeds']} seeds at E = {sc['sweep_iterations']}; chaining sizes "
+                    f"{', '.join(map(str, sc['sizes']))} x {sc['repertoires']} repertoires at E = "
+                    f"{sc['chain_iterations']}; {sc['random_draws']} random repertoires per seed; "
+                    f"{sc['permutations']} permutations per R3 test.", "",
+                    "Thresholds and decision rules (`fep_bullet/experiments/reproduce.py`, `TARGETS` and "
+                    "`DECISIONS`) were written before the first run.", "", "## Verdicts", "",
+                    "| claim | verdict |", "|---|---|"]
+    L += [f"| R1, training curves fall then plateau | {v['R1']['verdict']} |",
+          f"| R2, index error falls with beta, `winner` (printed) form | {v['R2_winner']['verdict']} |",
+          f"| R2, same with the default `goal` form | {v['R2_goal']['verdict']} |",
+          f"| R3, stroke direction follows the ring | {v['R3']['verdict']} |",
+          f"| R4, learned beats random for chaining (paper letters) | {v['R4']['verdict']} |",
+          f"| R4 on other letters ({' '.join(r['chaining']['other_letters']['letters'])}) | "
+          f"{v['R4_other_letters']['verdict']} |", ""]
+    L += ["## Section II: learning over seeds (default variant)", ""] + _check_rows(r["learning_targets"]) + [""]
+    rb = r["learning"]["default"]
+    keys = ("mean_pairwise_iou", "direction_spread", "stroke_length", "topology_alignment")
+    L += [f"Random baselines: mean (sd over {sc['random_draws']} draws) of each seed's random repertoires, "
+          "then the mean over seeds.", "", "| measure | learned (mean over seeds) | random | sd of the draws |",
+          "|---|---|---|---|"]
+    for k in keys:
+        L.append(f"| {k} | {_f(float(np.mean([x['measures']['learned'][k] for x in rb])))} | "
+                 f"{_f(float(np.mean([x['measures']['random_mean'][k] for x in rb])))} | "
+                 f"{_f(float(np.mean([x['measures']['random_sd'][k] for x in rb])))} |")
+    L += ["", "### R1: training curves", ""] + _check_rows(v["R1"]["checks"]) + [""]
+    L += ["### R3: ring alignment (rotation-invariant; permutation test)", ""] + _check_rows(v["R3"]["checks"])
+    L += ["", f"Turning direction s per seed: {v['R3']['directions']}; random repertoires' mean R: "
+          f"{_f(v['R3']['random_alignment_mean'])}.", ""]
+    L += ["## R2: beta sweeps", ""]
+    for form in ("winner", "goal"):
+        s = r["sweeps"][form]
+        entries = sorted(s["betas"].values(), key=lambda e: e["beta"])
+        L += [f"`{form}`: mean index error (s.e. over {len(s['seeds'])} seeds) by beta", "",
+              "| beta | " + " | ".join(f"{e['beta']:g}" for e in entries) + " |",
+              "|---|" + "---|" * len(entries),
+              "| mean | " + " | ".join(f"{e['mean']['mean_index_error']:.2f}" for e in entries) + " |",
+              "| s.e. | " + " | ".join(f"{e['sem']['mean_index_error']:.2f}" for e in entries) + " |", ""]
+        L += _check_rows(v[f"R2_{form}"]["checks"]) + [""]
+    L += ["## R4: chaining, learned against random", "",
+          "Unit: the repertoire (its letters' mean); every size has reservoirs of its own; each learned repertoire "
+          "is paired with a random one on the same reservoir.", ""]
+    for name, ev in r["chaining"].items():
+        cv = r["chaining_controls"][name]
+        L += [f"### {name}: letters {' '.join(ev['letters'])}, ambiguity {ev['ambiguity']}, letter size "
+              f"{ev['letter_size']:g} m", ""] + _chain_rows(ev)
+        L += ["", f"Verdict: {cv['verdict']}; learned complexity against n: {cv['size_trend']} "
+              f"(rho {_f(cv['size_trend_rho'], 2)}).", ""]
+    L += ["## Controls", ""]
+    for variant, label in (("paper_order", "paper's update order"), ("probe_step", "probe-scaled step")):
+        c = ctl[variant]
+        L += [f"### {label} against the default, paired by seed", "", "| final measure | default | variant | "
+              "variant − default | variant lower on | sign-flip p |", "|---|---|---|---|---|---|"]
+        for key in ("free_energy", "complexity", "inaccuracy", "mean_index_error"):
+            e = c[key]
+            L.append(f"| {key} | {_f(float(np.mean(e['default'])))} | {_f(float(np.mean(e['variant'])))} | "
+                     f"{e['mean_difference']:+.3f} | {e['variant_lower_on']}/{e['seeds']} | {_f(e['sign_flip_p'])} |")
+        L += ["", f"Late climb (last-4% inaccuracy minus its lowest bin after 0.6E, nats): default "
+              f"{', '.join(_f(x) for x in ctl['default_late_climb_nats'])}; variant "
+              f"{', '.join(_f(x) for x in c['late_climb_nats'])}.", ""]
+    L += [f"Step-scaling decision ({DECISIONS['step_scaling']}): **{ctl['step_scaling_decision']}**.", "",
+          f"Ambiguity control: h − r learned complexity {ctl['ambiguity']['h_minus_r_tempered']:+.3f} nats "
+          f"(tempered), {ctl['ambiguity']['h_minus_r_none']:+.3f} (none). Rule: {DECISIONS['h_ambiguity']}. "
+          f"Result: the ambiguity term {'explains' if ctl['ambiguity']['explains_h'] else 'does not explain'} "
+          "the 'h' gap.", ""]
+    return "\n".join(L) + "\n"
+
+
+def _late_climb_figure(r: dict[str, Any], path: Path) -> None:
+    from ..plots import _pyplot, save_figure
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for variant, colour in (("default", "tab:blue"), ("paper_order", "tab:green"), ("probe_step", "tab:red")):
+        runs = r["learning"][variant]
+        x = np.array(runs[0]["history"]["bin_starts"])
+        y = np.array([run["history"]["binned_inaccuracy"] for run in runs])
+        ax.plot(x, y.mean(axis=0), color=colour, label=f"{variant} (mean of {len(runs)} seeds)")
+        ax.fill_between(x, y.min(axis=0), y.max(axis=0), color=colour, alpha=0.15, lw=0)
+    floor = r["learning"]["default"][0]["history"]["sigma_floor_from"]
+    ax.axvline(floor, color="0.4", ls="--", lw=0.8, label="search std at its floor")
+    ax.set_xlabel("iteration e")
+    ax.set_ylabel("inaccuracy (nats, binned)")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    save_figure(fig, path)
+
+
+def write_report(out: Path, report: dict[str, Any], sweeps: dict[str, dict]) -> None:
+    from .sweep import plot_sweep
+
+    figs = out / "figures"
+    figs.mkdir(exist_ok=True)
+    for run in report["learning"]["default"]:
+        src = Path(run["folder"])
+        shutil.copyfile(src / "training_curves.png", figs / f"training_curves_seed{run['seed']}.png")
+        shutil.copyfile(src / "primitives.png", figs / f"primitives_seed{run['seed']}.png")
+    plot_sweep(sweeps["winner"], figs / "beta_sweep.png", others=(sweeps["goal"],))
+    for name in report["chaining"]:
+        shutil.copyfile(out / "chaining" / name / "chaining.png", figs / f"chaining_{name}.png")
+    _late_climb_figure(report, figs / "late_climb.png")
+    fio.write_json(out / "report.json", report)
+    fio.write_text(out / "report.md", report_markdown(report))
+
+
+# --------------------------------------------------------------------------
+# CLI
+# --------------------------------------------------------------------------
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    scale = SCALES["quick" if args.quick else args.scale]
+    changes: dict[str, Any] = {}
+    for key, least in (("seeds", 2), ("sweep_seeds", 1), ("sweep_iterations", 1), ("repertoires", 2),
+                       ("chain_iterations", 1)):
+        value = getattr(args, key)
+        if value is not None:
+            if value < least:
+                raise ConfigError(f"--{key.replace('_', '-')} must be >= {least}, got {value}.")
+            changes[key] = value
+    if args.sizes is not None:
+        if min(args.sizes) < 2:
+            raise ConfigError(f"--sizes must all be >= 2, got {args.sizes}.")
+        changes["sizes"] = tuple(args.sizes)
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}.")
+    if changes:
+        scale = dataclasses.replace(scale, name=f"{scale.name}, changed: {', '.join(sorted(changes))}", **changes)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file, not a folder.")
+    out.mkdir(parents=True, exist_ok=True)
+    flags = [f"--out {out}", "--quick" if args.quick else f"--scale {args.scale}"]
+    flags += [f"--{k.replace('_', '-')} {' '.join(map(str, v)) if isinstance(v, tuple) else v}"
+              for k, v in changes.items()]
+    flags += [f"--workers {args.workers}"] + ([f"--backend {args.backend}"] if args.backend != "process" else [])
+    r = run_study(out, scale, args.workers, args.backend, args.address, args.data, args.rerun,
+                  "fep-bullet reproduce " + " ".join(flags))
+    for claim, entry in r["verdicts"].items():
+        print(f"{claim}: {entry['verdict']}")
+    print(f"step scaling decision: {r['controls']['step_scaling_decision']}; wrote {out}/report.md, report.json "
+          f"and figures/")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("reproduce", help="run the whole study and write report.md, report.json and every figure")
+    p.add_argument("--out", required=True, help="study folder (an interrupted study resumes in it)")
+    p.add_argument("--quick", action="store_true", help="the same stages, small (a few minutes)")
+    p.add_argument("--scale", choices=tuple(SCALES), default="full",
+                   help="full (default, the paper's protocol), quick (= --quick) or smoke (the test suite's)")
+    p.add_argument("--seeds", type=int, default=None, help="learning seeds per variant (full: 5)")
+    p.add_argument("--sweep-seeds", type=int, default=None, help="seeds per beta (full: 3)")
+    p.add_argument("--sweep-iterations", type=int, default=None, help="E of the beta sweeps (full: 20000)")
+    p.add_argument("--repertoires", type=int, default=None, help="chaining repertoires per size (full: 10)")
+    p.add_argument("--chain-iterations", type=int, default=None, help="E of the chaining repertoires (full: 20000)")
+    p.add_argument("--sizes", type=int, nargs="+", default=None, help="chaining repertoire sizes (full: 10 .. 50)")
+    p.add_argument("--data", default=None, help="Character Trajectories location (else $FEP_BULLET_DATA or the cache)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--backend", choices=("process", "ray"), default="process")
+    p.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
+    p.add_argument("--rerun", action="store_true",
+                   help="rerun finished runs whose config differs from the one asked for (default: refuse)")
+    p.set_defaults(func=_cmd_reproduce)
