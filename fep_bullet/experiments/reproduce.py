@@ -3,9 +3,10 @@
 Stages (each resumes: a finished run of the same config is read back, one of
 another config is refused, see :func:`sweep.prepare_run`):
 
-1. learning over seeds, full protocol, for three variants: the default, the
-   paper's update order (``search.update_order = "paper"``) and the
-   probe-scaled step (``search.step_scaling = "probe"``);
+1. learning over seeds, full protocol, for three variants (:data:`VARIANTS`):
+   the unit step (``search.step_scaling = "unit"``), the probe-scaled step
+   (``"probe"``) and the paper's update order (``search.update_order =
+   "paper"``, with the unit step); one of the first two is the default;
 2. measures of every seed's repertoire: diversity, stroke length and the R3
    ring test, and the same for ``random_draws`` random repertoires
    (x_k ~ N(0, 1)) on the same reservoir;
@@ -79,11 +80,21 @@ DECISIONS: dict[str, str] = {
                     "of the tempered one; otherwise the ambiguity term does not explain it"),
 }
 
+#: The learning variants, each spelt out in full so that its runs do not depend on the defaults.  One of
+#: them is the default protocol (:func:`default_variant`); the claims of section II are measured on it.
 VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
-    "default": {},
-    "paper_order": {"search": {"update_order": "paper"}},
-    "probe_step": {"search": {"step_scaling": "probe"}},
+    "unit_step": {"search": {"step_scaling": "unit", "update_order": "interleaved"}},
+    "probe_step": {"search": {"step_scaling": "probe", "update_order": "interleaved"}},
+    "paper_order": {"search": {"step_scaling": "unit", "update_order": "paper"}},
 }
+#: Paired controls: (variant, reference, what is compared).
+CONTROLS = (("paper_order", "unit_step", "the paper's update order against the interleaved one (unit step)"),
+            ("probe_step", "unit_step", "the probe-scaled step against the unit step"))
+
+
+def default_variant() -> str:
+    """The variant whose settings are the default protocol's."""
+    return next(v for v, change in VARIANTS.items() if RunConfig().replace(**change) == RunConfig())
 LETTER_SIZES = (0.5, 1.0)
 
 
@@ -413,19 +424,21 @@ def _paired_control(base: list[dict[str, Any]], other: list[dict[str, Any]], key
     a = np.array([r["final"][key] for r in base])
     b = np.array([r["final"][key] for r in other])
     d = b - a
-    return {"default": a.tolist(), "variant": b.tolist(), "difference": d.tolist(), "mean_difference": float(d.mean()),
+    return {"reference": a.tolist(), "variant": b.tolist(), "difference": d.tolist(), "mean_difference": float(d.mean()),
             "variant_lower_on": int(np.sum(d < 0)), "seeds": int(d.size),
             "sign_flip_p": sign_flip_test(d, np.random.default_rng(0))}
 
 
 def controls(learning: dict[str, list], chaining: dict[str, dict]) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    for variant in ("paper_order", "probe_step"):
-        out[variant] = {key: _paired_control(learning["default"], learning[variant], key)
+    for variant, ref, what in CONTROLS:
+        out[variant] = {key: _paired_control(learning[ref], learning[variant], key)
                         for key in ("free_energy", "complexity", "inaccuracy", "mean_index_error")}
-        out[variant]["late_climb_nats"] = [r["history"]["late_climb_nats"] for r in learning[variant]]
-        out[variant]["topology_alignment"] = [r["measures"]["learned"]["topology_alignment"] for r in learning[variant]]
-    out["default_late_climb_nats"] = [r["history"]["late_climb_nats"] for r in learning["default"]]
+        out[variant]["reference"] = ref
+        out[variant]["what"] = what
+    out["late_climb_nats"] = {v: [r["history"]["late_climb_nats"] for r in runs] for v, runs in learning.items()}
+    out["topology_alignment"] = {v: [r["measures"]["learned"]["topology_alignment"] for r in runs]
+                                 for v, runs in learning.items()}
     fe = out["probe_step"]["free_energy"]
     out["step_scaling_decision"] = ("probe" if fe["variant_lower_on"] == fe["seeds"] and fe["seeds"] > 0 else "unit")
 
@@ -444,10 +457,11 @@ def controls(learning: dict[str, list], chaining: dict[str, dict]) -> dict[str, 
 
 def build_report(scale: Scale, learning: dict[str, list], sweeps: dict[str, dict], chaining: dict[str, dict],
                  command: str = "") -> dict[str, Any]:
-    default = learning["default"]
+    name = default_variant()
+    default = learning[name]
     return {
         "command": command, "commit": _commit(), "scale": dataclasses.asdict(scale), "targets": TARGETS,
-        "decisions": DECISIONS,
+        "decisions": DECISIONS, "default_variant": name,
         "verdicts": {"R1": r1_verdict(default), "R2_winner": r2_verdict(sweeps["winner"]),
                      "R2_goal": r2_verdict(sweeps["goal"]), "R3": r3_verdict(default),
                      "R4": r4_verdict(chaining["paper_letters"]),
@@ -537,8 +551,9 @@ def report_markdown(r: dict[str, Any]) -> str:
           f"| R4, learned beats random for chaining (paper letters) | {v['R4']['verdict']} |",
           f"| R4 on other letters ({' '.join(r['chaining']['other_letters']['letters'])}) | "
           f"{v['R4_other_letters']['verdict']} |", ""]
-    L += ["## Section II: learning over seeds (default variant)", ""] + _check_rows(r["learning_targets"]) + [""]
-    rb = r["learning"]["default"]
+    L += [f"## Section II: learning over seeds (the default protocol: variant `{r['default_variant']}`)", ""]
+    L += _check_rows(r["learning_targets"]) + [""]
+    rb = r["learning"][r["default_variant"]]
     keys = ("mean_pairwise_iou", "direction_spread", "stroke_length", "topology_alignment")
     L += [f"Random baselines: mean (sd over {sc['random_draws']} draws) of each seed's random repertoires, "
           "then the mean over seeds.", "", "| measure | learned (mean over seeds) | random | sd of the draws |",
@@ -571,17 +586,21 @@ def report_markdown(r: dict[str, Any]) -> str:
         L += ["", f"Verdict: {cv['verdict']}; learned complexity against n: {cv['size_trend']} "
               f"(rho {_f(cv['size_trend_rho'], 2)}).", ""]
     L += ["## Controls", ""]
-    for variant, label in (("paper_order", "paper's update order"), ("probe_step", "probe-scaled step")):
+    for variant, ref, what in CONTROLS:
         c = ctl[variant]
-        L += [f"### {label} against the default, paired by seed", "", "| final measure | default | variant | "
-              "variant − default | variant lower on | sign-flip p |", "|---|---|---|---|---|---|"]
+        L += [f"### `{variant}` against `{ref}`: {what}, paired by seed", "", f"| final measure (noise-free) | {ref} "
+              f"| {variant} | {variant} − {ref} | {variant} lower on | sign-flip p |", "|---|---|---|---|---|---|"]
         for key in ("free_energy", "complexity", "inaccuracy", "mean_index_error"):
             e = c[key]
-            L.append(f"| {key} | {_f(float(np.mean(e['default'])))} | {_f(float(np.mean(e['variant'])))} | "
+            L.append(f"| {key} | {_f(float(np.mean(e['reference'])))} | {_f(float(np.mean(e['variant'])))} | "
                      f"{e['mean_difference']:+.3f} | {e['variant_lower_on']}/{e['seeds']} | {_f(e['sign_flip_p'])} |")
-        L += ["", f"Late climb (last-4% inaccuracy minus its lowest bin after 0.6E, nats): default "
-              f"{', '.join(_f(x) for x in ctl['default_late_climb_nats'])}; variant "
-              f"{', '.join(_f(x) for x in c['late_climb_nats'])}.", ""]
+        L.append("")
+    L += ["Late climb (inaccuracy of the last 4% of training minus its lowest bin after 0.6E, nats, per seed) and R3 "
+          "alignment per seed:", "", "| variant | late climb | R3 alignment |", "|---|---|---|"]
+    for v in ctl["late_climb_nats"]:
+        L.append(f"| {v} | {', '.join(_f(x) for x in ctl['late_climb_nats'][v])} | "
+                 f"{', '.join(_f(x) for x in ctl['topology_alignment'][v])} |")
+    L.append("")
     L += [f"Step-scaling decision ({DECISIONS['step_scaling']}): **{ctl['step_scaling_decision']}**.", "",
           f"Ambiguity control: h − r learned complexity {ctl['ambiguity']['h_minus_r_tempered']:+.3f} nats "
           f"(tempered), {ctl['ambiguity']['h_minus_r_none']:+.3f} (none). Rule: {DECISIONS['h_ambiguity']}. "
@@ -595,13 +614,13 @@ def _late_climb_figure(r: dict[str, Any], path: Path) -> None:
 
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 3.6))
-    for variant, colour in (("default", "tab:blue"), ("paper_order", "tab:green"), ("probe_step", "tab:red")):
+    for variant, colour in (("unit_step", "tab:blue"), ("paper_order", "tab:green"), ("probe_step", "tab:red")):
         runs = r["learning"][variant]
         x = np.array(runs[0]["history"]["bin_starts"])
         y = np.array([run["history"]["binned_inaccuracy"] for run in runs])
         ax.plot(x, y.mean(axis=0), color=colour, label=f"{variant} (mean of {len(runs)} seeds)")
         ax.fill_between(x, y.min(axis=0), y.max(axis=0), color=colour, alpha=0.15, lw=0)
-    floor = r["learning"]["default"][0]["history"]["sigma_floor_from"]
+    floor = r["learning"]["unit_step"][0]["history"]["sigma_floor_from"]
     ax.axvline(floor, color="0.4", ls="--", lw=0.8, label="search std at its floor")
     ax.set_xlabel("iteration e")
     ax.set_ylabel("inaccuracy (nats, binned)")
@@ -616,7 +635,7 @@ def write_report(out: Path, report: dict[str, Any], sweeps: dict[str, dict]) -> 
 
     figs = out / "figures"
     figs.mkdir(exist_ok=True)
-    for run in report["learning"]["default"]:
+    for run in report["learning"][report["default_variant"]]:
         src = Path(run["folder"])
         shutil.copyfile(src / "training_curves.png", figs / f"training_curves_seed{run['seed']}.png")
         shutil.copyfile(src / "primitives.png", figs / f"primitives_seed{run['seed']}.png")

@@ -1,0 +1,142 @@
+"""``fep-bullet reproduce``: the verdict rules on cases with known answers, and the whole pipeline at smoke scale."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fep_bullet.experiments import reproduce as rp
+
+
+# --------------------------------------------------------------------------
+# Verdict rules
+# --------------------------------------------------------------------------
+
+
+def _evaluation(diffs: dict[int, float], p: float) -> dict:
+    per_size = {str(n): {"mean_difference": d, "learned": {"mean": 2.0 - 0.5 * i}, "random": {"mean": 1.0}}
+                for i, (n, d) in enumerate(diffs.items())}
+    pooled = {"mean_difference": float(np.mean(list(diffs.values()))), "sign_flip_p": p}
+    return {"sizes": list(diffs), "statistics": {"complexity": {"per_size": per_size, "pooled": pooled}}}
+
+
+@pytest.mark.parametrize("diffs, p, verdict", [
+    ({10: -0.3, 20: -0.2, 30: -0.1}, 0.01, "reproduces"),
+    ({10: -0.3, 20: -0.2, 30: +0.05}, 0.01, "partly: pooled learned lower, not at every size"),
+    ({10: -0.3, 20: -0.2, 30: -0.1}, 0.06, "not reproduced: no pooled difference at the 5% level"),
+    ({10: +0.3, 20: +0.2, 30: +0.1}, 0.01, "reversed: random lower"),
+])
+def test_r4_verdict(diffs, p, verdict):
+    v = rp.r4_verdict(_evaluation(diffs, p))
+    assert v["verdict"] == verdict
+    assert v["size_trend_rho"] == pytest.approx(-1.0)  # learned means fall with n by construction
+
+
+def _run(final: dict, history: dict | None = None, measures: dict | None = None) -> dict:
+    return {"final": final, "initial": {"complexity": 100.0}, "history": history or {}, "measures": measures or {}}
+
+
+def test_r1_verdict_sees_the_late_climb():
+    flat = {"inaccuracy_at_0.6E": 48.0, "inaccuracy_last_4pct": 30.0, "complexity_first_4pct": 60.0,
+            "complexity_last_4pct": 5.0, "inaccuracy_lowest_bin_after_0.6E": 29.0}
+    climb = {**flat, "inaccuracy_last_4pct": 35.0, "inaccuracy_lowest_bin_after_0.6E": 20.0}  # 35 / 20 > 1.1
+    assert rp.r1_verdict([_run({}, flat)] * 3)["verdict"] == "reproduces"
+    v = rp.r1_verdict([_run({}, flat), _run({}, climb)])
+    assert v["verdict"] == "partly"  # falls on the mean and the worst seed, but one seed climbs again
+    assert v["checks"][2]["worst"] == pytest.approx(1.75) and not v["checks"][2]["pass_worst"]
+    rising = {**flat, "inaccuracy_last_4pct": 60.0, "inaccuracy_lowest_bin_after_0.6E": 40.0}
+    assert rp.r1_verdict([_run({}, rising)] * 2)["verdict"] == "not reproduced"
+
+
+def test_r3_verdict():
+    def m(R, p):
+        return {"learned": {"topology_alignment": R, "topology_p_value": p, "topology_direction": 1},
+                "random_mean": {"topology_alignment": 0.16}}
+    assert rp.r3_verdict([_run({}, measures=m(0.8, 0.001)), _run({}, measures=m(0.6, 0.002))])["verdict"] == \
+        "reproduces"
+    assert rp.r3_verdict([_run({}, measures=m(0.3, 0.001)), _run({}, measures=m(0.4, 0.01))])["verdict"] == "partly"
+    assert rp.r3_verdict([_run({}, measures=m(0.8, 0.001)), _run({}, measures=m(0.6, 0.2))])["verdict"] == \
+        "not reproduced"
+
+
+def test_r2_verdict_uses_the_mean_curve_and_every_seed():
+    def sweep(curves):  # curves[seed] = index errors for betas 1/4, 1/2, 1, 8
+        betas = (0.25, 0.5, 1.0, 8.0)
+        return {"seeds": list(range(len(curves))), "betas": {
+            f"{b:g}": {"beta": b, "runs": [{"seed": s, "mean_index_error": c[i]} for s, c in enumerate(curves)],
+                       "mean": {"mean_index_error": float(np.mean([c[i] for c in curves]))}}
+            for i, b in enumerate(betas)}}
+    assert rp.r2_verdict(sweep([[5, 4, 3, 1], [6, 5, 2, 1]]))["verdict"] == "reproduces"
+    assert rp.r2_verdict(sweep([[9, 5, 1, 1], [3, 4, 3.5, 1]]))["verdict"] == "partly"  # mean falls, one seed not
+    assert rp.r2_verdict(sweep([[1, 2, 3, 1], [1, 2, 3, 1]]))["verdict"] == "not reproduced"
+
+
+def test_step_scaling_decision_follows_its_rule():
+    def runs(fe):
+        return [{"final": {"free_energy": f, "complexity": 0.0, "inaccuracy": f, "mean_index_error": 0.0},
+                 "history": {"late_climb_nats": 0.0}, "measures": {"learned": {"topology_alignment": 0.5}}}
+                for f in fe]
+    ev = {"sizes": [10], "letters": ["h", "r"], "per_letter": {"10": {"h": {"learned": [2.0]},
+                                                                      "r": {"learned": [0.5]}}}}
+    base = {"unit_step": runs([30, 31, 32]), "paper_order": runs([30, 31, 32])}
+    lower_everywhere = rp.controls(dict(base, probe_step=runs([29, 30, 31.9])), {"paper_letters": ev,
+                                                                                 "ambiguity_none": ev})
+    assert lower_everywhere["step_scaling_decision"] == "probe"
+    one_higher = rp.controls(dict(base, probe_step=runs([20, 20, 32.1])), {"paper_letters": ev, "ambiguity_none": ev})
+    assert one_higher["step_scaling_decision"] == "unit"
+    assert one_higher["ambiguity"]["h_minus_r_tempered"] == 1.5 and not one_higher["ambiguity"]["explains_h"]
+
+
+# --------------------------------------------------------------------------
+# The pipeline, end to end, at smoke scale
+# --------------------------------------------------------------------------
+
+
+def _reproduce(out, *extra):
+    return subprocess.run([sys.executable, "-m", "fep_bullet", "reproduce", "--scale", "smoke", "--workers", "1",
+                           "--out", str(out), *extra], capture_output=True, text=True, timeout=1200)
+
+
+@pytest.mark.slow
+def test_reproduce_smoke_writes_the_report_and_resumes(tmp_path):
+    out = tmp_path / "study"
+    proc = _reproduce(out)
+    assert proc.returncode == 0, proc.stderr
+    assert "[1/10]" in proc.stderr and "[10/10]" in proc.stderr  # progress, stage by stage
+    report = json.loads((out / "report.json").read_text())
+    assert set(report["verdicts"]) == {"R1", "R2_winner", "R2_goal", "R3", "R4", "R4_other_letters"}
+    for v in report["verdicts"].values():
+        assert v["verdict"].split(":")[0] in ("reproduces", "partly", "not reproduced", "reversed") or \
+            v["verdict"].startswith("not measured")
+    assert report["targets"] == rp.TARGETS and report["scale"]["name"] == "smoke"
+    assert report["default_variant"] == rp.default_variant()
+    assert [r["seed"] for r in report["learning"][rp.default_variant()]] == [0, 1]
+    assert len(report["learning"]["probe_step"][0]["measures"]["random_draws"]) == 2
+    assert report["chaining"]["other_letters"]["letters"] == ["e", "g", "n", "o", "q"]
+    assert report["chaining"]["ambiguity_none"]["ambiguity"] == "none"
+    md = (out / "report.md").read_text()
+    assert md.startswith("# fep-bullet") and "fep-bullet reproduce --out" in md and "| R3," in md
+    for name in ("beta_sweep", "late_climb", "training_curves_seed0", "primitives_seed1", "chaining_paper_letters",
+                 "chaining_other_letters", "chaining_ambiguity_none", "chaining_letter_size_0.5"):
+        assert (out / "figures" / f"{name}.png").read_bytes()[:4] == b"\x89PNG", name
+
+    # Run again: every run is finished with the same config, so nothing is learned again.
+    stamps = {p: p.stat().st_mtime_ns for p in out.rglob("metrics.json")}
+    again = _reproduce(out)
+    assert again.returncode == 0, again.stderr
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("metrics.json")} == stamps
+    assert json.loads((out / "report.json").read_text())["verdicts"] == report["verdicts"]
+
+    # Another scale in the same folder is refused with one sentence naming the differing key.
+    other = _reproduce(out, "--chain-iterations", "70")
+    assert other.returncode == 2 and "Traceback" not in other.stderr
+    assert "differs at search.iterations (60 there, 70 asked for)" in other.stderr
+
+
+def test_bad_values_are_refused(tmp_path):
+    proc = _reproduce(tmp_path / "s", "--seeds", "1")
+    assert proc.returncode == 2 and "--seeds must be >= 2, got 1." in proc.stderr and "Traceback" not in proc.stderr
