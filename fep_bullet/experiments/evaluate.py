@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from .. import io as fio
-from ..config import RunConfig, to_toml
+from ..config import RunConfig
 from ..errors import ConfigError
 
 DEFAULT_SIZES = (10, 20, 30, 40, 50)

@@ -562,10 +562,12 @@ def report_markdown(r: dict[str, Any]) -> str:
         L.append(f"| {k} | {_f(float(np.mean([x['measures']['learned'][k] for x in rb])))} | "
                  f"{_f(float(np.mean([x['measures']['random_mean'][k] for x in rb])))} | "
                  f"{_f(float(np.mean([x['measures']['random_sd'][k] for x in rb])))} |")
-    L += ["", "### R1: training curves", ""] + _check_rows(v["R1"]["checks"]) + [""]
+    L += ["", "### R1: training curves", ""] + _check_rows(v["R1"]["checks"])
+    L += ["", "![training curves, seed 0](figures/training_curves_seed0.png)", "",
+          "![late climb of inaccuracy, by variant](figures/late_climb.png)", ""]
     L += ["### R3: ring alignment (rotation-invariant; permutation test)", ""] + _check_rows(v["R3"]["checks"])
     L += ["", f"Turning direction s per seed: {v['R3']['directions']}; random repertoires' mean R: "
-          f"{_f(v['R3']['random_alignment_mean'])}.", ""]
+          f"{_f(v['R3']['random_alignment_mean'])}.", "", "![primitives, seed 0](figures/primitives_seed0.png)", ""]
     L += ["## R2: beta sweeps", ""]
     for form in ("winner", "goal"):
         s = r["sweeps"][form]
@@ -576,6 +578,7 @@ def report_markdown(r: dict[str, Any]) -> str:
               "| mean | " + " | ".join(f"{e['mean']['mean_index_error']:.2f}" for e in entries) + " |",
               "| s.e. | " + " | ".join(f"{e['sem']['mean_index_error']:.2f}" for e in entries) + " |", ""]
         L += _check_rows(v[f"R2_{form}"]["checks"]) + [""]
+    L += ["![beta sweeps](figures/beta_sweep.png)", ""]
     L += ["## R4: chaining, learned against random", "",
           "Unit: the repertoire (its letters' mean); every size has reservoirs of its own; each learned repertoire "
           "is paired with a random one on the same reservoir.", ""]
@@ -584,7 +587,7 @@ def report_markdown(r: dict[str, Any]) -> str:
         L += [f"### {name}: letters {' '.join(ev['letters'])}, ambiguity {ev['ambiguity']}, letter size "
               f"{ev['letter_size']:g} m", ""] + _chain_rows(ev)
         L += ["", f"Verdict: {cv['verdict']}; learned complexity against n: {cv['size_trend']} "
-              f"(rho {_f(cv['size_trend_rho'], 2)}).", ""]
+              f"(rho {_f(cv['size_trend_rho'], 2)}).", "", f"![chaining, {name}](figures/chaining_{name}.png)", ""]
     L += ["## Controls", ""]
     for variant, ref, what in CONTROLS:
         c = ctl[variant]
@@ -605,7 +608,10 @@ def report_markdown(r: dict[str, Any]) -> str:
           f"Ambiguity control: h − r learned complexity {ctl['ambiguity']['h_minus_r_tempered']:+.3f} nats "
           f"(tempered), {ctl['ambiguity']['h_minus_r_none']:+.3f} (none). Rule: {DECISIONS['h_ambiguity']}. "
           f"Result: the ambiguity term {'explains' if ctl['ambiguity']['explains_h'] else 'does not explain'} "
-          "the 'h' gap.", ""]
+          "the 'h' gap.", "", "| letter | learned, tempered ambiguity | learned, no ambiguity |", "|---|---|---|"]
+    for letter, value in ctl["ambiguity"]["letter_means_tempered"].items():
+        L.append(f"| {letter} | {_f(value)} | {_f(ctl['ambiguity']['letter_means_none'][letter])} |")
+    L.append("")
     return "\n".join(L) + "\n"
 
 
