@@ -93,14 +93,16 @@ def plain_learning(reservoir, observe, d, search, kohonen_cfg, fe, rng):
         f = np.array(comp) + np.array(inacc)
         mean_abs = float(np.mean(np.abs(f[:P] - f[P:])))
         scale = mean_abs if scale <= 0.0 else scale + search.scale_rate * (mean_abs - scale)
-        x[k] = schedules.antithetic_step(x[k], delta, f[:P], f[P:], sigma, scale, lr=search.step_size)
+        along = sigma if search.step_scaling == "unit" else search.sigma_high
+        x[k] = schedules.antithetic_step(x[k], delta, f[:P], f[P:], along, scale, lr=search.step_size)
         hist.append((k, iws, np.mean(comp), np.mean(inacc)))
     return x, ring.filters.copy(), hist
 
 
-@pytest.mark.parametrize("pairs, inaccuracy, order", [(1, "goal", "interleaved"), (2, "winner", "interleaved"),
-                                                     (1, "goal", "paper")])
-def test_learner_with_lookahead_equals_the_plain_loop_bit_for_bit(pairs, inaccuracy, order):
+@pytest.mark.parametrize("pairs, inaccuracy, order, scaling", [(1, "goal", "interleaved", "unit"),
+                                                              (2, "winner", "interleaved", "probe"),
+                                                              (1, "goal", "paper", "unit")])
+def test_learner_with_lookahead_equals_the_plain_loop_bit_for_bit(pairs, inaccuracy, order, scaling):
     """Look-ahead reservoir batches and cached likelihood rows change no bit of a run."""
     from controllers.random_search import FreeEnergyConfig, KohonenConfig, Learner, SearchConfig
     from controllers.reservoir import Reservoir, ReservoirConfig
@@ -111,7 +113,7 @@ def test_learner_with_lookahead_equals_the_plain_loop_bit_for_bit(pairs, inaccur
         world = PrimitiveWorld(env)
         reservoir = Reservoir(ReservoirConfig(seed=4), env.n_joints)
         # Few primitives, so that repeated k within a look-ahead batch happen often.
-        search = SearchConfig(primitives=6, iterations=120, pairs=pairs, update_order=order)
+        search = SearchConfig(primitives=6, iterations=120, pairs=pairs, update_order=order, step_scaling=scaling)
         kc, fe = KohonenConfig(), FreeEnergyConfig(inaccuracy=inaccuracy)
         x_ref, W_ref, hist = plain_learning(reservoir, world.observe, world.d, search, kc, fe,
                                             np.random.default_rng(11))
