@@ -89,9 +89,13 @@ class SearchConfig:
         lambda while the Kohonen map is still learning (e/E < kohonen.freeze_at);
         ``None`` means ``step_size`` throughout.
     step_scaling
-        ``"unit"`` (default, notes item 8): the step moves along ``delta / sigma``,
-        so its length does not shrink with the search std; ``"probe"``: along
-        ``delta / sigma_high``, so the step shrinks with the probe.
+        ``"probe"`` (default): the step moves along ``delta / sigma_high``, so it
+        shrinks with the probe and stays about 1/20 of the probe's length;
+        ``"unit"`` (the default until the 5-seed control of docs/RESULTS.md
+        chose ``"probe"`` by its pre-stated rule): along ``delta / sigma``, so
+        its length (about ``step_size * sqrt(n_r)``) does not shrink with the
+        search std, and once the std reaches its floor each step is about five
+        times the probe that estimated its direction.
     update_order
         ``"interleaved"`` (default): each rollout is scored against the map as it
         stands, then the map learns it (+ before -); ``"paper"``: as algorithm 1
@@ -111,7 +115,7 @@ class SearchConfig:
     pairs: int = 1
     step_size: float = 0.05
     step_size_early: float | None = None
-    step_scaling: str = "unit"
+    step_scaling: str = "probe"
     update_order: str = "interleaved"
     sigma_high: float = 1.0
     sigma_low: float = 0.01
