@@ -73,7 +73,8 @@ TARGETS: dict[str, float] = {
 #: How each control decides a default or an explanation, fixed before any run of this module.
 DECISIONS: dict[str, str] = {
     "step_scaling": ("'probe' becomes the default iff its final free energy (noise-free, complexity + "
-                     "inaccuracy) is lower than the default's on every seed; otherwise 'unit' stays"),
+                     "inaccuracy) is lower than that of 'unit' (the default when this rule was written) on every "
+                     "seed; otherwise 'unit' stays"),
     "update_order": "measured and reported only: the default stays 'interleaved' whatever the result",
     "h_ambiguity": ("the 'h' gap is put on the ambiguity term iff, with --ambiguity none, the learned repertoires' "
                     "mean final complexity of 'h' minus that of 'r' (over sizes and repertoires) is below half "
