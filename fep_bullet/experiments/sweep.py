@@ -163,11 +163,12 @@ def sweep_beta(base: RunConfig, betas: Sequence[float], seeds: int, out: Path, w
         entry["sem"] = {k: float(np.std([r[k] for r in entry["runs"]], ddof=1) / math.sqrt(len(entry["runs"])))
                         if len(entry["runs"]) > 1 else 0.0 for k in NUMERIC}
     low = [b for b in betas if b <= 1.0]
-    rho = float("nan")
-    if len(low) >= 3:
+    curve = [table[beta_key(b)]["mean"]["mean_index_error"] for b in low]
+    rho = float("nan")  # undefined for fewer than 3 points or a flat curve
+    if len(low) >= 3 and np.ptp(curve) > 0:
         from scipy.stats import spearmanr
 
-        rho = float(spearmanr(low, [table[beta_key(b)]["mean"]["mean_index_error"] for b in low]).statistic)
+        rho = float(spearmanr(low, curve).statistic)
     summary = {"inaccuracy": base.free_energy.inaccuracy, "iterations": base.search.iterations,
                "primitives": base.search.primitives, "pairs": base.search.pairs, "seeds": seed_list,
                "sweep_seed": sweep_seed, "spearman_rho_beta_le_1": rho, "betas": table}
