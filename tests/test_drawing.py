@@ -31,21 +31,25 @@ def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_pat
     quality = DrawingQuality.load(out / "quality.npz")
     assert quality.letters == ("c", "s")
     saved = json.loads((out / "chaining.json").read_text())
-    assert saved["classes"] == "paper" and len(saved["chains"]) == 2  # learned and random
-    for rec in saved["chains"]:
-        for L, c in rec["letters"].items():
-            img = np.zeros(64 * 64)
-            img[c["ink"]] = 1.0
-            # The record's drawing gives back its quality; the verdict is the letter's threshold.
-            assert c["quality"] == pytest.approx(quality.quality(img, L), abs=1e-12)
-            assert c["looks_like"] == (c["quality"] >= quality.threshold(L))
-            assert c["quality_threshold"] == quality.threshold(L)
+    # One record per chain: (learned, random) x (c, s).
+    assert saved["classes"] == "paper" and len(saved["chains"]) == 4
+    for c in saved["chains"]:
+        L = c["letter"]
+        img = np.zeros(64 * 64)
+        img[c["ink"]] = 1.0
+        # The record's drawing gives back its quality; the verdict is the letter's threshold.
+        assert c["quality"] == pytest.approx(quality.quality(img, L), abs=1e-12)
+        assert c["looks_like"] == (c["quality"] >= quality.threshold(L))
+        assert c["quality_threshold"] == quality.threshold(L)
     dr = report["drawing"]["3"]
     for kind in ("learned", "random"):
-        recs = [r["letters"] for r in saved["chains"] if r["kind"] == kind][0]
+        recs = [c for c in saved["chains"] if c["kind"] == kind]
         assert dr[kind]["chains"] == 2
-        assert dr[kind]["looks_like"] == sum(c["looks_like"] for c in recs.values())
-        assert dr[kind]["mean_quality"] == pytest.approx(np.mean([c["quality"] for c in recs.values()]))
+        assert dr[kind]["looks_like"] == sum(c["looks_like"] for c in recs)
+        assert dr[kind]["mean_quality"] == pytest.approx(np.mean([c["quality"] for c in recs]))
+        # The quality's paired statistics are those of the same records.
+        assert report["statistics"]["quality"]["per_size"]["3"][kind]["mean"] == pytest.approx(
+            dr[kind]["mean_quality"])
     assert (out / "drawings.png").read_bytes()[:4] == b"\x89PNG"
 
     reach = drawing.reachable(out, chains=15, data_location=str(DATA))
@@ -87,9 +91,8 @@ def test_chain_with_all_twenty_letters_as_hidden_states(tmp_path):
 
 def _ev(qualities: dict, classes: str) -> dict:
     """An evaluation record with given learned qualities {(size, index): {letter: q}} (threshold 0.9)."""
-    chains = [{"size": n, "index": r, "kind": "learned",
-               "letters": {L: {"quality": q, "looks_like": q >= 0.9, "hit": True} for L, q in qs.items()}}
-              for (n, r), qs in qualities.items()]
+    chains = [{"size": n, "repertoire": r, "kind": "learned", "letter": L, "quality": q, "looks_like": q >= 0.9,
+               "hit": True} for (n, r), qs in qualities.items() for L, q in qs.items()]
     return {"sizes": [10], "repertoires": 3, "letters": ["c", "s"], "run_seeds": [1, 2, 3], "classes": classes,
             "chains": chains, "drawing": {}}
 

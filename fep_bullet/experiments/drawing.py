@@ -171,11 +171,12 @@ def reachable(folder: Path, chains: int, seed: int = 0, workers: int = 1,
         raise ConfigError(f"--eval {folder} holds no chaining.json; run `fep-bullet evaluate-chaining` there first.")
     ev = json.loads(report_path.read_text())
     quality = DrawingQuality.load(folder / "quality.npz")
+    learned = Path(ev.get("learned_dir", folder / "learned"))
     tasks = []
     for n in ev["sizes"]:
         for r in range(ev["repertoires"]):
             for kind in ("learned", "random"):
-                tasks.append({"repertoire": str(folder / "learned" / f"n{n}_r{r}" / "repertoire.npz"), "kind": kind,
+                tasks.append({"repertoire": str(learned / f"n{n}_r{r}" / "repertoire.npz"), "kind": kind,
                               "random_seed": int(np.random.SeedSequence([ev["seed"], n, r, 1]).generate_state(1)[0]),
                               "chain_seed": int(np.random.SeedSequence([seed, n, r, 2]).generate_state(1)[0]),
                               "quality": str(folder / "quality.npz"), "letters": ev["letters"],
@@ -249,9 +250,10 @@ def looks_like_table(ev: dict[str, Any]) -> list[dict[str, Any]]:
     for L in ev["letters"]:
         for n in ev["sizes"]:
             for kind in ("learned", "random"):
-                q = [c["letters"][L]["quality"] for c in ev["chains"] if c["size"] == n and c["kind"] == kind]
-                hit = [c["letters"][L]["hit"] for c in ev["chains"] if c["size"] == n and c["kind"] == kind]
-                yes = [c["letters"][L]["looks_like"] for c in ev["chains"] if c["size"] == n and c["kind"] == kind]
+                chains = [c for c in ev["chains"] if c["size"] == n and c["kind"] == kind and c["letter"] == L]
+                q = [c["quality"] for c in chains]
+                hit = [c["hit"] for c in chains]
+                yes = [c["looks_like"] for c in chains]
                 rows.append({"letter": L, "size": n, "kind": kind, "looks_like": int(sum(yes)), "chains": len(q),
                              "median_quality": float(np.median(q)), "best_quality": float(np.max(q)),
                              "hits": int(sum(hit))})
@@ -269,8 +271,14 @@ def compare_classes(paper: dict[str, Any], other: dict[str, Any]) -> dict[str, A
             (other["sizes"], other["repertoires"], other["letters"], other["run_seeds"]):
         raise ConfigError("the two evaluations differ in sizes, repertoires, letters or run seeds; "
                           "the comparison needs the same repertoires.")
-    a = {(c["size"], c["index"]): c["letters"] for c in paper["chains"] if c["kind"] == "learned"}
-    b = {(c["size"], c["index"]): c["letters"] for c in other["chains"] if c["kind"] == "learned"}
+    def by_repertoire(ev: dict[str, Any]) -> dict[tuple[int, int], dict[str, Any]]:
+        out: dict[tuple[int, int], dict[str, Any]] = {}
+        for c in ev["chains"]:
+            if c["kind"] == "learned":
+                out.setdefault((c["size"], c["repertoire"]), {})[c["letter"]] = c
+        return out
+
+    a, b = by_repertoire(paper), by_repertoire(other)
     letters = paper["letters"]
     diffs = np.array([np.mean([b[key][L]["quality"] - a[key][L]["quality"] for L in letters]) for key in sorted(a)])
     count_a = int(sum(a[key][L]["looks_like"] for key in a for L in letters))

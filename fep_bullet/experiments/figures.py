@@ -91,6 +91,7 @@ def plot_primitives(detail: dict[str, np.ndarray], filters: np.ndarray, size: in
                  f"{final['mean_index_error']:.2f} (chance {chance_index_error(n):.1f})\n"
                  f"Panel k: primitive k's drawing (blue) over Kohonen filter k (red); its title names the filter "
                  f"the drawing matches best (orange when not k).\nShown: {2 * half:.0f} of the canvas's {size} px. "
-                 f"Stroke direction against ring position: circular correlation "
-                 f"{final['topology_correlation']:+.2f}", fontsize=7)
+                 f"Stroke direction against ring position: R = {final['topology_alignment']:.2f} "
+                 f"(s = {final['topology_direction']:+d}, permutation p = {final['topology_p_value']:.3g})",
+                 fontsize=7)
     save_figure(fig, path)

@@ -6,10 +6,10 @@ COMMANDS: list = []
 
 
 def _load() -> None:
-    from . import bench, chain, data, drawing, evaluate, learn, sweep, verify
+    from . import bench, chain, data, drawing, evaluate, learn, reproduce, sweep, verify
 
     COMMANDS.extend([learn.register, sweep.register, chain.register, evaluate.register, bench.register,
-                     data.register, drawing.register, verify.register])
+                     data.register, drawing.register, verify.register, reproduce.register])
 
 
 _load()
