@@ -1,11 +1,11 @@
 """Chaining motor primitives by expected free energy (paper section III); numpy only, logs in nats.
 
 The agent holds preferences ``p(σ)`` over letter states (0.96 on the target,
-0.01 on each other letter, notes item 15) and a classifier that turns an
+0.01 on each other letter, as the paper sets them) and a classifier that turns an
 image ``o`` into a posterior ``q(σ | o)``.  To choose the next primitive it
 tries every primitive ``k`` from the current arm and canvas state (a perfect
-forward model: run, look, rewind; notes item 16) and scores the resulting
-``q_k`` with the expected free energy (eq 11, sign corrected; notes item 13)::
+forward model: run, look, rewind; docs/FAITHFULNESS.md row 16) and scores the resulting
+``q_k`` with the expected free energy (eq 11, sign corrected; docs/FAITHFULNESS.md row 13)::
 
     G(k) = KL(q_k || p) + sum_i q_k(σ_i) A(σ_i)
 

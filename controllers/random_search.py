@@ -80,7 +80,7 @@ class SearchConfig:
     iterations
         E (paper: 20 000).
     steps
-        T, control steps per primitive (notes item 10: 100).
+        T, control steps per primitive (docs/FAITHFULNESS.md row 10: 100).
     pairs
         Antithetic pairs per iteration (paper: 1).
     step_size

@@ -36,9 +36,9 @@ canvas coordinates and it reaches 2 m).
 Classifier
 ----------
 Filters are the mean image of each letter over the TRAIN split, clipped into
-``[eps, 1 - eps]`` (eps = 5e-4, notes item 6); the likelihood is the
+``[eps, 1 - eps]`` (eps = 5e-4, docs/FAITHFULNESS.md row 6); the likelihood is the
 per-pixel Bernoulli model of eq (7).  With 4096 independent pixels the exact
-posterior is almost one-hot (notes item 14), so the classifier reports the
+posterior is almost one-hot (docs/FAITHFULNESS.md row 14), so the classifier reports the
 tempered posterior ``q(σ | o) = softmax(log p(o | σ) / temperature)`` under a
 flat prior.  The temperature is fixed by a criterion that never looks at
 chaining: it minimises the mean negative log-likelihood of the true letter on
@@ -53,7 +53,7 @@ split per letter by alternation: even positions train, odd positions test.
 
 Ambiguity
 ---------
-The expected free energy (notes item 13, sign corrected) is
+The expected free energy (docs/FAITHFULNESS.md row 13, sign corrected) is
 ``G(k) = KL(q_k || p) + sum_i q_k(σ_i) A(σ_i)``.  ``A`` is derived from the
 same tempered likelihood as the classifier: the classifier's evidence for
 ``σ`` is ``log p(o | σ) / temperature``, i.e. it scores an observation with
@@ -118,7 +118,7 @@ __all__ = [
 #: The "none of these letters" state of ``--classes none`` (see fep_bullet/experiments/drawing.py).
 NONE_STATE = "none"
 
-#: The paper's letters c h i s r, with 'l' for the missing 'i' (notes item 12).
+#: The paper's letters c h i s r, with 'l' for the missing 'i' (docs/FAITHFULNESS.md row 12).
 DEFAULT_LETTERS: tuple[str, ...] = ("c", "h", "l", "s", "r")
 
 #: Median letter size on the canvas, metres (see the module docstring).

@@ -8,7 +8,7 @@ from the current arm and canvas state, the world is rewound (pybullet's
 primitive of lowest expected free energy is executed
 (:func:`controllers.chaining.greedy_chain`).  The arm state carries over
 between primitives, the reservoir restarts from ``x_k``, and the canvas
-accumulates (notes item 16).  ``T`` (steps per primitive) is the
+accumulates (docs/FAITHFULNESS.md row 16).  ``T`` (steps per primitive) is the
 repertoire's ``search.steps``.
 
 Outputs in ``--out``: ``chain_<letter>.json`` (chosen primitives, the EFE of
