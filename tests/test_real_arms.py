@@ -10,20 +10,17 @@ from __future__ import annotations
 
 import importlib.metadata
 import json
-import math
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
 import pybullet_data
 import pytest
 
-from fep_bullet import Arm
+from fep_bullet import Arm, testing
 from fep_bullet.cli import main
 from fep_bullet.config import RunConfig
 from fep_bullet.experiments.learn import OUTPUTS
 from fep_bullet.experiments.world import PrimitiveWorld, make_env, make_reservoir, resolve
-from fep_bullet.sim import Simulation
 
 
 def _robots() -> Path:
@@ -68,21 +65,8 @@ def test_pinocchio_pen_matches_pybullet_link_frame_from_the_generated_urdf(name)
     arm = Arm.from_urdf(path)
     assert (arm.n_joints, arm.pen_frame) == (n, pen)
     assert "<mesh" not in arm.sim_urdf and "package://" not in arm.sim_urdf
-    lo, hi = np.maximum(arm.lower, -math.pi), np.minimum(arm.upper, math.pi)
-    qs = np.random.default_rng(7).uniform(lo, hi, size=(50, arm.n_joints))
-    sim = Simulation(arm.sim_urdf, arm.joint_names, arm.initial_posture)
-    try:
-        link = sim.link_index(pen)
-        idx = [sim._idx[i] for i in range(arm.n_joints)]
-        got = []
-        for q in qs:
-            for j, a in zip(idx, q):
-                p.resetJointState(sim.body_id, j, float(a), physicsClientId=sim.client_id)
-            got.append(p.getLinkState(sim.body_id, link, computeForwardKinematics=True,
-                                      physicsClientId=sim.client_id)[4])
-    finally:
-        sim.close()
-    np.testing.assert_allclose(arm.pen_positions(qs), np.array(got), atol=1e-5, rtol=0)
+    # pybullet loads the URDF generated from the parse (the default of fep_bullet.testing's checks).
+    assert testing.assert_fk_matches_pybullet(arm, samples=50, atol=1e-5, seed=7).value < 1e-5
     # The start posture is away from singularities: the pen can move both ways in the canvas plane.
     s = np.linalg.svd(arm._basis.T @ arm.jacobian(arm.initial_posture), compute_uv=False)
     assert s[-1] > 0.05 * arm.reach, s
