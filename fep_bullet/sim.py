@@ -27,6 +27,29 @@ from controllers.errors import ParameterError
 
 _first = itemgetter(0)
 
+
+def _pybullet():
+    """pybullet, imported with its "pybullet build time" banner (printed by its C code) kept off the terminal."""
+    import ctypes
+    import sys
+
+    if "pybullet" not in sys.modules:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        saved = [os.dup(fd) for fd in (1, 2)]
+        quiet = os.open(os.devnull, os.O_WRONLY)
+        try:
+            for fd in (1, 2):
+                os.dup2(quiet, fd)
+            import pybullet  # noqa: F401
+            ctypes.CDLL(None).fflush(None)  # C's buffers too, when the stream is a pipe or a file
+        finally:
+            for fd, old in zip((1, 2), saved):
+                os.dup2(old, fd)
+                os.close(old)
+            os.close(quiet)
+    return sys.modules["pybullet"]
+
 __all__ = ["SimConfig", "Simulation", "Snapshot"]
 
 
@@ -98,8 +121,7 @@ class Simulation:
 
     def __init__(self, urdf: str | Path, joint_names: tuple[str, ...],
                  initial_posture: np.ndarray, config: SimConfig | None = None) -> None:
-        import pybullet as p
-
+        p = _pybullet()
         self._p = p
         self.config = config or SimConfig()
         self._cid = p.connect(p.GUI if self.config.gui else p.DIRECT)

@@ -124,3 +124,9 @@ def test_data_download_keeps_nothing_that_fails_the_checksum(tmp_path):
 
 def test_data_missing_folder(tmp_path):
     assert_user_error(run_cli("data", "info", "--data", str(tmp_path / "nope")), "no Character Trajectories data")
+
+
+def test_a_run_prints_its_summary_and_not_pybullets_build_banner(tmp_path):
+    proc = run_cli("learn", "--primitives", "2", "--iterations", "4", "--quiet", "--out", str(tmp_path / "r"))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("learned 2 primitives") and proc.stderr == ""
