@@ -310,8 +310,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
     for r in looks_like_table(ev):
         print(f"{r['letter']:<7}{r['size']:>4} {r['kind']:<8}{r['looks_like']:>5} / {r['chains']:<2}"
               f"{r['median_quality']:>10.2f}{r['best_quality']:>8.2f}{r['hits']:>4}/{r['chains']}")
-    total = sum(c["letters"][L]["looks_like"] for c in ev["chains"] for L in ev["letters"])
-    print(f"all chains: {total} of {len(ev['chains']) * len(ev['letters'])} look like their letter")
+    total = sum(c["looks_like"] for c in ev["chains"])
+    print(f"all chains: {total} of {len(ev['chains'])} look like their letter")
     if args.against:
         other = _records(Path(args.against))
         c = compare_classes(ev, other)
