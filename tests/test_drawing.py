@@ -23,7 +23,7 @@ DATA = Path(os.environ["FEP_BULLET_DATA"])
 
 
 @pytest.mark.slow
-def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_path):
+def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_path, capsys):
     base = RunConfig().replace(search={"iterations": 20, "steps": 30})
     out = tmp_path / "eval"
     out.mkdir()
@@ -51,6 +51,12 @@ def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_pat
         assert report["statistics"]["quality"]["per_size"]["3"][kind]["mean"] == pytest.approx(
             dr[kind]["mean_quality"])
     assert (out / "drawings.png").read_bytes()[:4] == b"\x89PNG"
+    # drawing-report counts the same records.
+    from fep_bullet.cli import main
+
+    assert main(["drawing-report", "--eval", str(out)]) == 0
+    looks = sum(c["looks_like"] for c in saved["chains"])
+    assert f"all chains: {looks} of 4 look like their letter" in capsys.readouterr().out
 
     reach = drawing.reachable(out, chains=15, data_location=str(DATA))
     assert set(reach["letter_extent_m"]) == {"c", "s"}
