@@ -28,6 +28,9 @@ from controllers.errors import ParameterError
 _first = itemgetter(0)
 
 
+__all__ = ["SimConfig", "Simulation", "Snapshot"]
+
+
 def _pybullet():
     """pybullet, imported with its "pybullet build time" banner (printed by its C code) kept off the terminal."""
     import ctypes
@@ -49,8 +52,6 @@ def _pybullet():
                 os.close(old)
             os.close(quiet)
     return sys.modules["pybullet"]
-
-__all__ = ["SimConfig", "Simulation", "Snapshot"]
 
 
 @dataclass(frozen=True)

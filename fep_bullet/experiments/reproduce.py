@@ -145,18 +145,13 @@ class Progress:
 # --------------------------------------------------------------------------
 
 
-def _stroke_lengths(paths: np.ndarray) -> np.ndarray:
-    """Length (m) of each pen path (n, T + 1, 2)."""
-    return np.linalg.norm(np.diff(paths, axis=1), axis=2).sum(axis=1)
-
-
 def _measure(world, reservoir, x: np.ndarray, T: int, rng: np.random.Generator, permutations: int) -> dict[str, float]:
-    from .metrics import direction_spread, mean_pairwise_iou, ring_alignment_test, stroke_angles
+    from .metrics import direction_spread, mean_pairwise_iou, mean_stroke_length, ring_alignment_test, stroke_angles
 
     images, paths = world.observe_paths(reservoir.run(x, T))
     angles = stroke_angles(paths)
     return {"mean_pairwise_iou": mean_pairwise_iou(images), "direction_spread": direction_spread(angles),
-            "stroke_length": float(_stroke_lengths(paths).mean()),
+            "stroke_length": mean_stroke_length(paths, 1, 1.0),  # metres: one "pixel" per metre
             **{f"topology_{k}": v for k, v in ring_alignment_test(angles, rng, permutations).items()}}
 
 
