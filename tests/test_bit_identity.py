@@ -1,0 +1,123 @@
+"""Refactoring guard: short runs of `learn`, `chain` and `evaluate-chaining` give the same bits as the
+recorded ones.
+
+The digests below were recorded with the code of commit f79f2c3 (the last one before the module
+redesign) by running this file with ``FEP_BULLET_PRINT_DIGESTS=1``.  A change that alters any of
+these outputs, even in the last bit, fails here: update the digests only for a change that is meant
+to alter results, and say so in the commit.
+
+Floating-point sums in OpenBLAS depend on the kernel chosen for the CPU, so the digests hold for the
+architecture they were recorded on; elsewhere the test is skipped with that reason.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+RECORDED_ON = "Haswell"
+
+#: Run-dependent fields: wall times and the folders a run was written to.
+VOLATILE = {"wall_seconds", "rollouts_per_second", "ms_per_step", "learned_dir", "repertoire"}
+
+DIGESTS = {
+    "learn_default": "3852b136ac2b8d59688d2c5c80ffa1ba728a4226d2b21d78b3af734b938a163f",
+    "learn_variant": "c8ae93d02cf20038bb1ef96b12da4e75db17804830c486d917fc292570851533",
+    "chain_paper": "f125eaced94a97d187d3da5b2b07864352017755a5ee0acb9f2c805673cf8553",
+    "chain_none": "7cda0f88ba9845509e0eb627148c817bed76ca8efe1464c251622780708dbf31",
+    "evaluate": "be071bef24996a8337c5a2a33223342b4390c22083c862817a9f443243924847",
+}
+
+VARIANT_TOML = """[search]
+step_scaling = "unit"
+update_order = "paper"
+pairs = 2
+[free_energy]
+inaccuracy = "winner"
+"""
+
+
+def _blas_architecture() -> str:
+    from threadpoolctl import threadpool_info
+
+    return next((i.get("architecture", "") for i in threadpool_info() if i.get("user_api") == "blas"), "")
+
+
+def _strip(value):
+    if isinstance(value, dict):
+        return {k: _strip(v) for k, v in sorted(value.items()) if k not in VOLATILE}
+    if isinstance(value, list):
+        return [_strip(v) for v in value]
+    return value
+
+
+def _json_digest(h, path: Path) -> None:
+    # repr of a float is exact, so the canonical text changes with any bit of any number.
+    h.update(json.dumps(_strip(json.loads(path.read_text())), sort_keys=True, default=repr).encode())
+
+
+def _npz_digest(h, path: Path) -> None:
+    with zipfile.ZipFile(path) as z:
+        for name in sorted(z.namelist()):
+            if name == "config_toml.npy":  # the config's text, not a result
+                continue
+            a = np.load(io.BytesIO(z.read(name)), allow_pickle=False)
+            h.update(f"{name}{a.dtype.str}{a.shape}".encode())
+            h.update(np.ascontiguousarray(a).tobytes())
+
+
+def _run_digest(folder: Path) -> str:
+    h = hashlib.sha256()
+    for f in sorted(folder.rglob("*")):
+        if f.suffix == ".npz":
+            _npz_digest(h, f)
+        elif f.suffix == ".json":
+            _json_digest(h, f)
+        elif f.suffix == ".csv":
+            h.update(f.read_bytes())
+        else:
+            continue
+        h.update(str(f.relative_to(folder)).encode())
+    return h.hexdigest()
+
+
+def _cli(tmp: Path, *args: str) -> None:
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    proc = subprocess.run([sys.executable, "-m", "fep_bullet", *args], cwd=tmp, env=env,
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+
+
+@pytest.fixture(scope="module")
+def digests(tmp_path_factory):
+    arch = _blas_architecture()
+    if arch != RECORDED_ON and not os.environ.get("FEP_BULLET_PRINT_DIGESTS"):
+        pytest.skip(f"digests were recorded with OpenBLAS's {RECORDED_ON} kernels; this machine uses {arch!r}")
+    tmp = tmp_path_factory.mktemp("bits")
+    (tmp / "variant.toml").write_text(VARIANT_TOML)
+    _cli(tmp, "learn", "--primitives", "8", "--iterations", "300", "--seed", "5", "--out", "A")
+    _cli(tmp, "learn", "--config", "variant.toml", "--primitives", "6", "--iterations", "200", "--seed", "2",
+         "--out", "B")
+    _cli(tmp, "chain", "--repertoire", "A/repertoire.npz", "--letter", "c", "--classes", "paper", "--out", "C")
+    _cli(tmp, "chain", "--repertoire", "B/repertoire.npz", "--letter", "s", "--out", "D")
+    _cli(tmp, "evaluate-chaining", "--sizes", "4", "--repertoires", "2", "--iterations", "60", "--letters", "c",
+         "s", "--workers", "1", "--out", "E")
+    got = {name: _run_digest(tmp / folder) for name, folder in
+           zip(DIGESTS, ("A", "B", "C", "D", "E"))}
+    if os.environ.get("FEP_BULLET_PRINT_DIGESTS"):
+        print(json.dumps(got, indent=4))
+    return got
+
+
+@pytest.mark.parametrize("name", list(DIGESTS))
+def test_outputs_are_bit_identical_to_the_recorded_ones(digests, name):
+    assert digests[name] == DIGESTS[name]
