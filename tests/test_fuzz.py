@@ -957,10 +957,15 @@ def mutate_lines(raw: bytes, op: tuple) -> bytes:
     return b"\n".join(lines)
 
 
-def check_letters(location: Path, kind: str) -> None:
+def check_letters(location: Path, kind: str) -> letters.CharacterTrajectories | None:
+    """Load `location`: it raises DataError, or what it gives satisfies the invariants of the data set."""
     data = guarded(kind, lambda: letters.load(location), (DataError,))
     if data is not None:
-        assert all(np.all(np.isfinite(s.path)) and s.path.shape[1] == 2 for s in data)
+        assert len(data) >= 1 and set(data.splits()) <= {"train", "test", "all"}
+        for s in data:
+            assert s.letter in letters.LETTERS and s.path.dtype == np.float64 and s.path.ndim == 2
+            assert s.path.shape[0] >= 1 and s.path.shape[1] == 2 and np.all(np.isfinite(s.path))
+    return data
 
 
 @fuzz(400)
@@ -1009,7 +1014,7 @@ def test_random_bytes_as_data_files_raise_data_error(workdir, raw, name):
     folder = fresh(workdir, ".data")
     folder.mkdir()
     (folder / name).write_bytes(raw)
-    check_letters(folder, "data random bytes")
+    assert check_letters(folder, "data random bytes") is None, "random bytes loaded as letters"
     discard(folder)
 
 

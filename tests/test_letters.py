@@ -582,6 +582,28 @@ def test_mat_with_junk_bytes(tmp_path: Path) -> None:
         read_uci_mat(path)
 
 
+def test_mat_file_that_crashes_scipys_reader_raises_data_error(tmp_path: Path) -> None:
+    """One damaged type byte makes scipy's MATLAB v5 reader index past a table and crash the interpreter
+    (scipy 1.17 does, on this file); the loader must refuse the file instead of dying with it."""
+    cells = _cells([np.ones((3, 4))])
+    path = tmp_path / "m.mat"
+    scipy.io.savemat(path, {"mixout": cells})
+    raw = path.read_bytes()
+    tag = next(i for i in range(128, len(raw), 4) if raw[i:i + 4] == (9).to_bytes(4, "little"))  # the miDOUBLE data
+    path.write_bytes(raw[:tag] + b"\xeb" + raw[tag + 1:])
+    with pytest.raises(DataError, match=r"m\.mat is (a corrupt|not a readable) MATLAB file"):
+        load(path)
+
+
+def test_files_larger_than_max_bytes_are_refused_unread(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    folder = write_dimension_folder(tmp_path)
+    path = folder / "CharacterTrajectoriesDimension1_TRAIN.arff"
+    monkeypatch.setattr(letters, "MAX_BYTES", 100)
+    with pytest.raises(DataError) as info:
+        read_arff_dimensions(folder)
+    assert str(info.value) == f"{path} has {path.stat().st_size} bytes, more than the 100 a data file may have."
+
+
 def test_unknown_letter(tmp_path: Path) -> None:
     data = read_arff_dimensions(write_dimension_folder(tmp_path))
     with pytest.raises(DataError) as info:
