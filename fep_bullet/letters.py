@@ -34,7 +34,6 @@ from pathlib import Path
 
 import numpy as np
 from numpy.lib.recfunctions import structured_to_unstructured
-from scipy.io import arff, loadmat
 from tqdm import tqdm
 
 from fep_bullet.errors import ChecksumError, DataError, InputError
@@ -109,9 +108,6 @@ class CharacterTrajectories:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "samples", tuple(self.samples))
-        for sample in self.samples:
-            if not isinstance(sample, LetterSample):
-                raise InputError(f"CharacterTrajectories holds LetterSample objects, not {type(sample).__name__}.")
 
     def __len__(self) -> int:
         return len(self.samples)
@@ -135,7 +131,8 @@ class CharacterTrajectories:
     def split(self, name: str) -> CharacterTrajectories:
         """The samples of split `name`; DataError if none carries it."""
         chosen = tuple(s for s in self.samples if s.split == name)
-        _check(chosen, f"the data from {self.source} has no split {name!r}; it has: {' '.join(self.splits()) or 'no samples'}.")
+        _check(chosen, f"the data from {self.source} has no split {name!r}; "
+                       f"it has: {' '.join(self.splits()) or 'no samples'}.")
         return CharacterTrajectories(chosen, self.source)
 
     def counts(self) -> dict[str, int]:
@@ -174,30 +171,36 @@ def _folder(folder: str | os.PathLike[str]) -> Path:
 def _loadarff(path: Path, kind: str, meaning: str, count: int = 0) -> tuple[list[np.ndarray], np.ndarray]:
     """Read an ARFF file with scipy, check it holds `count` (0: one or more) attributes of type `kind`
     then the nominal class, and return their columns and the labels, ``(n,)`` ints 1..20."""
+    from scipy.io import arff  # imported here: scipy.io takes about 0.5 s, paid only by commands that read data
+
     raw = _read_bytes(path)
     try:
         data, meta = arff.loadarff(io.StringIO(raw.decode("utf-8")))
     except UnicodeDecodeError as exc:
-        raise DataError(f"{path} is corrupt: byte 0x{raw[exc.start]:02x} at offset {exc.start} is not text.") from None
+        raise DataError(f"{path} is corrupt: byte 0x{raw[exc.start]:02x} at offset {exc.start} is not text.") \
+            from None
     except StopIteration:
         raise DataError(f"{path} is truncated: it has no @data line.") from None
     except IndexError:  # scipy indexes past the values of a short row
         raise DataError(f"{path} is corrupt: a data row has fewer values than its header declares.") from None
-    except Exception as exc:  # scipy raises ValueError, IndexError, ParseArffError ... on damaged text
+    except Exception as exc:  # scipy raises ValueError, ParseArffError, NotImplementedError ... on damaged text
         raise DataError(f"{path} is not a readable ARFF file ({_reason(exc)}).") from None
     names, types = meta.names(), meta.types()
     layout = [kind] * (count or max(len(names) - 1, 1)) + ["nominal"]
     for number, (name, have, want) in enumerate(zip(names, types, layout), start=1):
         expected = meaning if want == kind else f"the nominal class {{1,...,{len(LETTERS)}}}"
-        _check(have == want, f"{path} has the wrong layout: attribute {number} {name!r} is {have}, expected {expected}.")
-    _check(len(names) == len(layout), f"{path} has the wrong layout: it has {len(names)} attributes, expected {meaning}.")
+        _check(have == want, f"{path} has the wrong layout: attribute {number} {name!r} is {have}, "
+                             f"expected {expected}.")
+    _check(len(names) == len(layout), f"{path} has the wrong layout: it has {len(names)} attributes, "
+                                      f"expected {meaning}.")
     for value in meta[names[-1]][1]:
         _check(value in _LABELS, f"{path} has the wrong layout: class value {value!r} of attribute {names[-1]!r} "
                                  f"is not a label 1..{len(LETTERS)}.")
     _check(len(data), f"{path} is truncated: its @data section has no rows.")
     labels = [value.decode("utf-8", "replace") for value in data[names[-1]]]
     for row, label in enumerate(labels, start=1):
-        _check(label in _LABELS, f"{path} is corrupt: row {row} has label {label!r}, expected one of 1..{len(LETTERS)}.")
+        _check(label in _LABELS, f"{path} is corrupt: row {row} has label {label!r}, "
+                                 f"expected one of 1..{len(LETTERS)}.")
     return [data[name] for name in names[:-1]], np.array([_LABELS[label] for label in labels])
 
 
@@ -209,9 +212,10 @@ def _lengths(path: Path, values: np.ndarray, what: str) -> np.ndarray:
                         f"which is not a finite {what}.")
     isnan = np.isnan(values)
     lengths = np.where(isnan.any(axis=1), isnan.argmax(axis=1), values.shape[1])
-    row = int(np.argmax(isnan.sum(axis=1) != values.shape[1] - lengths))
-    _check(isnan[row].sum() == values.shape[1] - lengths[row], f"{path} is corrupt: row {row + 1} has a missing "
-           f"{what} at step {lengths[row]} followed by numbers, but padding may only come at the end.")
+    gaps = np.flatnonzero(isnan.sum(axis=1) != values.shape[1] - lengths)
+    if len(gaps):
+        raise DataError(f"{path} is corrupt: row {gaps[0] + 1} has a missing {what} at step {lengths[gaps[0]]} "
+                        "followed by numbers, but padding may only come at the end.")
     return lengths
 
 
@@ -240,7 +244,8 @@ def _read_dimension_split(folder: Path, split: str) -> list[LetterSample]:
     for dim in (1, 2, 3):
         path = folder / _DIMENSION_NAME.format(dim=dim, split=split.upper())
         if dim < 3 or path.exists():  # the force is optional
-            _check(path.is_file(), f"{path} is missing; the per-dimension layout needs Dimension1 (x) and Dimension2 (y).")
+            _check(path.is_file(), f"{path} is missing; the per-dimension layout needs Dimension1 (x) "
+                                   "and Dimension2 (y).")
             files.append((path, *_read_dimension_file(path)))
     (xpath, x, labels, xlen), (_, y, _, ylen) = files[:2]
     for path, _, other, _ in files[1:]:
@@ -254,8 +259,8 @@ def _read_dimension_split(folder: Path, split: str) -> list[LetterSample]:
 def read_arff_dimensions(folder: str | os.PathLike[str]) -> CharacterTrajectories:
     """Read UEA's per-dimension ARFF files of `folder`, train then test."""
     folder = _folder(folder)
-    return CharacterTrajectories(tuple(s for split in ("train", "test") for s in _read_dimension_split(folder, split)),
-                                 str(folder))
+    samples = [s for split in ("train", "test") for s in _read_dimension_split(folder, split)]
+    return CharacterTrajectories(tuple(samples), str(folder))
 
 
 def _read_multivariate_file(path: Path, split: str) -> list[LetterSample]:
@@ -264,9 +269,10 @@ def _read_multivariate_file(path: Path, split: str) -> list[LetterSample]:
     _check(channels in ([2], [3]), f"{path} has the wrong layout: its rows have {channels} channels, "
                                    "expected 3 (x velocity, y velocity, force) or 2 in every row.")
     kinds = {field[0].kind for field in (series[0].dtype.fields or {}).values()}
-    _check(kinds == {"f"}, f"{path} has the wrong layout: its relational attribute holds no numeric time steps alone.")
+    _check(kinds == {"f"}, f"{path} has the wrong layout: its relational attribute holds other than numeric steps.")
     values = np.stack([structured_to_unstructured(value) for value in series])  # (n, channels, T)
-    x, y, *_ = (_lengths(path, values[:, c], f"{name} value") for c, name in enumerate(["x", "y", "force"][:channels[0]]))
+    whats = ("x value", "y value", "force value")[:channels[0]]
+    x, y, *_ = (_lengths(path, values[:, c], what) for c, what in enumerate(whats))
     return _samples(path, values[:, 0], values[:, 1], np.minimum(x, y), labels, split)
 
 
@@ -291,7 +297,7 @@ def read_arff_multivariate(location: str | os.PathLike[str]) -> CharacterTraject
     folder, samples = _folder(location), []
     for split in ("train", "test"):
         path = folder / _MULTIVARIATE_NAME.format(split=split.upper())
-        _check(path.is_file(), f"{path} is missing; the multivariate layout needs both the TRAIN and the TEST file.")
+        _check(path.is_file(), f"{path} is missing; the multivariate layout needs the TRAIN and the TEST file.")
         samples += _read_multivariate_file(path, split)
     return CharacterTrajectories(tuple(samples), str(folder))
 
@@ -318,18 +324,23 @@ def _scipy_fails_on(raw: bytes) -> str:
     if raw[124:126] not in (b"\x00\x01", b"\x01\x00") or hashlib.sha256(raw).hexdigest() == UCI_SHA256:
         return ""
     try:
-        code = subprocess.run([sys.executable, "-c", _MAT_PROBE], input=raw, capture_output=True, timeout=600).returncode
+        code = subprocess.run([sys.executable, "-c", _MAT_PROBE], input=raw, capture_output=True,
+                              timeout=600).returncode
     except subprocess.TimeoutExpired:
         return "does not finish"
     except (OSError, subprocess.SubprocessError):
         return ""  # no child process to try it in: read it here
-    return f"needs more than {_MAT_MEMORY >> 20} MB of memory" if code == 3 else f"crashes (signal {-code})" if code < 0 else ""
+    if code == 3:
+        return f"needs more than {_MAT_MEMORY >> 20} MB of memory"
+    return f"crashes (signal {-code})" if code < 0 else ""
 
 
 def read_uci_mat(path: str | os.PathLike[str]) -> CharacterTrajectories:
     """Read UCI's ``mixoutALL_shifted.mat``: ``mixout``, a 1×N cell array of 3×L arrays (x velocity,
     y velocity, force), and ``consts.charlabels`` (1×N), 1-based indices into ``consts.key`` (a char
     or cell array of letters).  Columns all zero are cut off both ends of each series."""
+    from scipy.io import loadmat  # imported here, as in _loadarff
+
     path = Path(path).expanduser()
     raw, layout = _read_bytes(path), f"{path} has the wrong layout:"
     failure = _scipy_fails_on(raw)
@@ -337,7 +348,8 @@ def read_uci_mat(path: str | os.PathLike[str]) -> CharacterTrajectories:
     try:
         mat = loadmat(io.BytesIO(raw))
     except NotImplementedError:
-        raise DataError(f"{path} is a MATLAB v7.3 (HDF5) file, which this reader cannot open; save it as v7.") from None
+        raise DataError(f"{path} is a MATLAB v7.3 (HDF5) file, which this reader cannot open; "
+                        "save it as v7.") from None
     except Exception as exc:  # scipy raises ValueError, TypeError, OSError, MatReadError ... on junk
         raise DataError(f"{path} is not a readable MATLAB file ({_reason(exc)}).") from None
     for name in ("mixout", "consts"):
@@ -348,7 +360,7 @@ def read_uci_mat(path: str | os.PathLike[str]) -> CharacterTrajectories:
     _check(isinstance(consts, np.ndarray) and consts.size == 1, f"{layout} consts is not a single struct.")
     for field in ("charlabels", "key"):
         _check(field in (consts.dtype.names or ()), f"{layout} the struct consts has no field {field!r}.")
-    cells, key, labels = mixout.ravel(), np.asarray(consts.flat[0]["key"]), np.asarray(consts.flat[0]["charlabels"])
+    cells, key, labels = (np.asarray(a) for a in (mixout.ravel(), consts.flat[0]["key"], consts.flat[0]["charlabels"]))
     _check(key.dtype.kind in "OU", f"{layout} consts.key is a {key.dtype} array, expected letters.")
     if key.dtype == object:
         key = ["".join(map(str, np.ravel(cell))) for cell in key.flat]
@@ -356,13 +368,15 @@ def read_uci_mat(path: str | os.PathLike[str]) -> CharacterTrajectories:
         key = list(str(key.flat[0])) if key.size == 1 else [str(c) for c in key.flat]
     _check(key, f"{layout} consts.key is empty.")
     for number, entry in enumerate(key, start=1):
-        _check(entry in LETTERS, f"{layout} consts.key entry {number} is {entry!r}, not one of the letters {' '.join(LETTERS)}.")
+        _check(entry in LETTERS, f"{layout} consts.key entry {number} is {entry!r}, "
+                                 f"not one of the letters {' '.join(LETTERS)}.")
     _check(labels.dtype.kind in "iuf" and labels.size == cells.size, f"{layout} consts.charlabels has {labels.size} "
            f"{labels.dtype} values, expected {cells.size} numbers (one per mixout cell).")
     labels = labels.ravel().astype(np.float64)
-    index = int(np.argmax((labels != np.round(labels)) | (labels < 1) | (labels > len(key))))
-    _check(labels[index] == round(labels[index]) and 1 <= labels[index] <= len(key), f"{path} is corrupt: "
-           f"consts.charlabels({index + 1}) is {labels[index]:g}, expected an index 1..{len(key)} into consts.key.")
+    bad = np.flatnonzero(~np.isin(labels, np.arange(1, len(key) + 1)))
+    if len(bad):
+        raise DataError(f"{path} is corrupt: consts.charlabels({bad[0] + 1}) is {labels[bad[0]]:g}, "
+                        f"expected an index 1..{len(key)} into consts.key.")
     samples = []
     for index, cell in enumerate(cells):
         data, name = np.asarray(cell), f"mixout{{{index + 1}}}"
@@ -397,8 +411,9 @@ def load(data: str | os.PathLike[str] | None = None) -> CharacterTrajectories:
     per-dimension ARFF files, the multivariate ones or ``mixoutALL_shifted.mat``; a file may be a
     ``.mat``, a multivariate ``.arff`` or a per-dimension one (then its split is read from its folder)."""
     location, origin = data_location(data)
-    _check(os.path.exists(location), f"no Character Trajectories data at {location} ({origin}); run `fep-bullet data "
-           f"download` to fetch it, or set {DATA_ENV_VAR} to the folder or file that holds it.")
+    _check(os.path.exists(location),  # False, not OSError, for a name too long for the file system
+           f"no Character Trajectories data at {location} ({origin}); run `fep-bullet data download` "
+           f"to fetch it, or set {DATA_ENV_VAR} to the folder or file that holds it.")
     if location.is_dir():
         for name, read in ((_DIMENSION_NAME, read_arff_dimensions), (_MULTIVARIATE_NAME, read_arff_multivariate)):
             if any((location / name.format(dim=d, split=s)).is_file() for d in (1, 2) for s in ("TRAIN", "TEST")):
@@ -419,8 +434,8 @@ def load(data: str | os.PathLike[str] | None = None) -> CharacterTrajectories:
                                  str(location.parent))
 
 
-def download(dest_folder: str | os.PathLike[str] | None = None, url: str = UCI_URL, sha256: str | None = UCI_SHA256,
-             progress: bool = True, *, timeout: float = 60.0) -> Path:
+def download(dest_folder: str | os.PathLike[str] | None = None, url: str = UCI_URL,
+             sha256: str | None = UCI_SHA256, progress: bool = True, *, timeout: float = 60.0) -> Path:
     """Fetch `url` (http, https or file) into `dest_folder` (default: where load() looks) under the
     last part of its path, and return the file.  The bytes go to a hidden temporary file, renamed into
     place only if their sha256 is `sha256` (None: unchecked), else ChecksumError and nothing is left.
@@ -449,14 +464,15 @@ def download(dest_folder: str | os.PathLike[str] | None = None, url: str = UCI_U
                 out.flush()
                 os.fsync(out.fileno())
             except urllib.error.HTTPError as exc:
-                raise DataError(f"could not download {url}: the server answered HTTP {exc.code} {exc.reason}.") from None
+                raise DataError(f"could not download {url}: the server answered HTTP {exc.code} {exc.reason}.") \
+                    from None
             except (OSError, ValueError, http.client.HTTPException) as exc:
                 raise DataError(f"could not download {url} ({_reason(exc)}).") from None
         _check(total is None or os.path.getsize(temp) == total,
                f"the download of {url} stopped after {os.path.getsize(temp)} of {total} bytes.")
-        digest = hashlib.sha256(_read_bytes(Path(temp))).hexdigest()
-        if expected and digest != expected:
-            raise ChecksumError(f"{target} was not saved because the file from {url} has sha256 {digest}, expected {expected}.")
+        if expected and (digest := hashlib.sha256(_read_bytes(Path(temp))).hexdigest()) != expected:
+            raise ChecksumError(f"{target} was not saved because the file from {url} has sha256 {digest}, "
+                                f"expected {expected}.")
         os.replace(temp, target)
     except OSError as exc:
         raise DataError(f"cannot move the download into {target} ({_reason(exc)}).") from None

@@ -4,18 +4,16 @@ from __future__ import annotations
 
 import argparse
 
+from ..letters import LETTERS, UCI_SHA256, UCI_URL, download, load
+
 
 def _cmd_download(args: argparse.Namespace) -> int:
-    from ..letters import UCI_SHA256, UCI_URL, download
-
     path = download(args.dest, url=args.url or UCI_URL, sha256=UCI_SHA256, progress=not args.quiet)
     print(f"downloaded and verified (sha256 {UCI_SHA256[:12]}...): {path}")
     return 0
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
-    from ..letters import LETTERS, load
-
     data = load(args.data)
     counts = data.counts()
     print(f"{len(data)} samples from {data.source}")
