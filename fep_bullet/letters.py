@@ -366,7 +366,6 @@ def read_uci_mat(path: str | os.PathLike[str]) -> CharacterTrajectories:
         key = ["".join(map(str, np.ravel(cell))) for cell in key.flat]
     else:  # a char array: one string of all the letters, or one letter per entry
         key = list(str(key.flat[0])) if key.size == 1 else [str(c) for c in key.flat]
-    _check(key, f"{layout} consts.key is empty.")
     for number, entry in enumerate(key, start=1):
         _check(entry in LETTERS, f"{layout} consts.key entry {number} is {entry!r}, "
                                  f"not one of the letters {' '.join(LETTERS)}.")
