@@ -974,7 +974,7 @@ def check_letters(location: Path, kind: str) -> letters.CharacterTrajectories | 
        as_file=st.booleans(), drop=st.booleans())
 @example(layout="dimensions", which=0, ops=[("insert line", 1, "@attribute 'q'")], as_file=False, drop=False)
 @example(layout="dimensions", which=0, ops=[("replace token", 6, 2, "{" + "1" * 5000)], as_file=False, drop=False)
-def test_damaged_arff_files_load_or_raise_data_error(workdir, layout, which, ops, as_file, drop):
+def test_damaged_arff_files_load_valid_letters_or_raise_data_error(workdir, layout, which, ops, as_file, drop):
     folder = fresh(workdir, ".data")
     folder.mkdir()
     files = data_files(layout)
@@ -995,7 +995,7 @@ def test_damaged_arff_files_load_or_raise_data_error(workdir, layout, which, ops
 
 @fuzz(25)
 @given(ops=st.lists(FILE_OPS, min_size=1, max_size=4))
-def test_damaged_mat_file_loads_or_raises_data_error(workdir, ops):
+def test_damaged_mat_file_loads_valid_letters_or_raises_data_error(workdir, ops):
     folder = fresh(workdir, ".data")
     folder.mkdir()
     (raw,) = data_files("mat").values()
