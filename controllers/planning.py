@@ -1,0 +1,205 @@
+"""Planners that chain primitives by expected free energy: greedy (the paper's) and beam search.
+
+Both drive the same :class:`controllers.chaining.ChainWorld` protocol (run,
+look, rewind through ``snapshot``/``restore``/``release``) with the same
+``score(image) -> (G, q)`` callable, and return a
+:class:`controllers.chaining.ChainResult`, so every consumer of a chain takes
+either.  :func:`planner` picks one by name, for a ``--planner greedy|beam``
+option.
+
+Greedy (:func:`controllers.chaining.greedy_chain`) executes, at each of the
+``M`` steps, the primitive whose own image has the lowest ``G``.
+:func:`beam_chain` minimises ``G`` of the drawing after all ``M`` primitives:
+it keeps the ``B`` best prefixes of each length (ranked by ``G`` of their
+image), extends each by every primitive, and finally executes the sequence of
+lowest final ``G``.  Width 1 is greedy, call for call; width ``n`` with
+``M = 2`` tries all ``n**2`` sequences.  The world is deterministic and rewinds
+exactly (docs/FAITHFULNESS.md row 16), so the plan is made once, from the
+state at the call, and not revised while it is executed.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from controllers.chaining import ChainResult, ChainWorld, Score, expected_free_energy, greedy_chain
+from controllers.errors import ParameterError
+
+__all__ = ["PLANNERS", "Planner", "beam_chain", "beam_rollouts", "planner"]
+
+#: The planners :func:`planner` knows.
+PLANNERS: tuple[str, ...] = ("greedy", "beam")
+
+#: ``plan(world, commands, score, steps, log_pref=None) -> ChainResult``.
+Planner = Callable[..., ChainResult]
+
+
+def _whole(value: object) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def beam_rollouts(n: int, steps: int, width: int) -> int:
+    """Number of ``world.run`` calls :func:`beam_chain` makes: ``n * sum_m b_m + sum_{m>=1} b_m + 1``.
+
+    ``b_0 = 1`` and ``b_m = min(width, n * b_{m-1})`` prefixes are kept at
+    depths ``m = 1 .. steps - 1``; each is extended by all ``n`` primitives
+    (trials), and each kept prefix is entered once more to snapshot it (one
+    run), as is the final sequence's last primitive.  Width 1 gives greedy's
+    ``steps * (n + 1)``.
+    """
+    kept, total, beam = 0, 0, 1
+    for m in range(steps):
+        total += n * beam
+        if m < steps - 1:
+            beam = min(width, n * beam)
+            kept += beam
+    return total + kept + 1
+
+
+def _score(score: Score, image: np.ndarray, step: int, k: int) -> tuple[float, np.ndarray]:
+    g, q = score(image)
+    g = float(g)
+    if math.isnan(g):
+        raise ParameterError(f"chaining.score returned NaN for candidate {k} at step {step}.")
+    return g, np.asarray(q, dtype=np.float64)
+
+
+class _Node:
+    """A kept prefix: its world snapshot, its primitives, and the trial images and G of its children."""
+
+    __slots__ = ("snap", "ks", "parent", "image", "trial_image", "efe", "images")
+
+    def __init__(self, snap, ks, parent, image, trial_image) -> None:
+        self.snap, self.ks, self.parent = snap, ks, parent
+        self.image, self.trial_image = image, trial_image
+        self.efe: np.ndarray | None = None  # G of each child, filled when the node is extended
+        self.images: list[np.ndarray] = []
+
+
+def beam_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: int = 5, width: int = 3,
+               log_pref: np.ndarray | None = None) -> ChainResult:
+    """Chain ``steps`` primitives minimising the expected free energy of the final drawing, by beam search.
+
+    Depth by depth, every kept prefix (a world snapshot) is extended by every
+    primitive ``k``: restore the prefix's snapshot, run ``commands[k]``, score
+    the image.  Of all extensions the ``width`` of lowest ``G`` are kept (ties
+    go to the earlier prefix, then the lower ``k``, so width 1 makes greedy's
+    choices); each kept one is entered by restoring its parent and running its
+    last primitive once more, and snapshotted.  At the last depth the
+    extension of lowest ``G`` is executed the same way, and every snapshot is
+    released.  The world ends in the state after the chosen sequence.  Reset
+    it yourself before the chain.
+
+    Parameters
+    ----------
+    world : ChainWorld
+    commands : array_like, shape (n, T, n_joints)
+        The commands of every primitive (as for :func:`controllers.chaining.greedy_chain`).
+    score : callable
+        ``score(image) -> (G, q)``, ``G`` in nats, ``q`` of shape (m,); deterministic.
+    steps : int
+        ``M`` (>= 1).
+    width : int
+        ``B``, prefixes kept per depth (>= 1).
+    log_pref : array_like, shape (m,), optional
+        ``log p(σ)``; when given, the complexity ``KL(q || p)`` after each step is returned.
+
+    Returns
+    -------
+    ChainResult
+        ``ks``: the executed sequence; ``efe[m, k]``: ``G`` of primitive ``k``
+        tried after ``ks[:m]`` (greedy's quantity, so width 1 gives greedy's
+        array bit for bit); ``images``, ``q_steps``: after each executed step;
+        ``rewind_exact[m]``: the executed image equals its trial image.  The
+        world makes :func:`beam_rollouts` runs.
+
+    Raises
+    ------
+    ParameterError
+        If ``commands`` is not a finite (n, T, n_joints) array, ``steps`` or
+        ``width`` is not an integer >= 1, or ``score`` returns NaN.
+    """
+    A = np.asarray(commands, dtype=np.float64)
+    if A.ndim != 3 or min(A.shape) < 1 or not np.all(np.isfinite(A)):
+        raise ParameterError(f"chaining.commands must be a finite array of shape (n, T, n_joints) with all "
+                             f"sizes >= 1, got shape {A.shape}.")
+    for name, v in (("steps", steps), ("width", width)):
+        if not _whole(v) or v < 1:
+            raise ParameterError(f"chaining.{name} must be an integer >= 1, got {v!r}.")
+    n = A.shape[0]
+    t0 = time.perf_counter()
+    root = _Node(world.snapshot(), (), None, None, None)
+    beam, live = [root], [root]
+    try:
+        for m in range(steps):
+            cands: list[tuple[float, int, int, np.ndarray]] = []  # (G, prefix rank, k, trial image)
+            for rank, node in enumerate(beam):
+                node.efe = np.empty(n)
+                for k in range(n):
+                    world.restore(node.snap)
+                    image = np.array(world.run(A[k]), dtype=np.float64, copy=True)
+                    node.efe[k] = _score(score, image, m, k)[0]
+                    cands.append((node.efe[k], rank, k, image))
+            cands.sort(key=lambda c: c[:3])
+            last = m == steps - 1
+            children = []
+            for g, rank, k, trial in cands[:1 if last else width]:
+                parent = beam[rank]
+                world.restore(parent.snap)
+                image = np.array(world.run(A[k]), dtype=np.float64, copy=True)
+                children.append(_Node(None if last else world.snapshot(), parent.ks + (k,), parent, image, trial))
+                if not last:
+                    live.append(children[-1])
+            for node in beam:  # parents are no longer needed once their children are entered
+                world.release(node.snap)
+                live.remove(node)
+            beam = children
+    finally:
+        for node in live:
+            world.release(node.snap)
+    path = [beam[0]]
+    while path[-1].parent is not root:
+        path.append(path[-1].parent)
+    path.reverse()
+    parents = [root] + path[:-1]
+    images = np.stack([node.image for node in path])
+    q_steps = np.stack([_score(score, image, m, path[m].ks[-1])[1] for m, image in enumerate(images)])
+    seconds = (time.perf_counter() - t0) / steps
+    comp = comp_steps = None
+    if log_pref is not None:
+        # The complexity is G without its ambiguity term (all-zero ambiguity adds exactly 0).
+        comp_steps = np.asarray(expected_free_energy(q_steps, np.asarray(log_pref, dtype=np.float64),
+                                                     np.zeros(q_steps.shape[1])), dtype=np.float64).reshape(-1)
+        comp = float(comp_steps[-1])
+    return ChainResult(ks=np.array(path[-1].ks, dtype=np.int64), efe=np.stack([p.efe for p in parents]),
+                       q_steps=q_steps, q=q_steps[-1].copy(), complexity=comp, complexity_steps=comp_steps,
+                       images=images, rewind_exact=np.array([np.array_equal(p.image, p.trial_image) for p in path]),
+                       seconds_per_step=seconds)
+
+
+def planner(name: str, width: int | None = None) -> Planner:
+    """The planner called ``name`` (one of :data:`PLANNERS`), as ``plan(world, commands, score, steps, log_pref)``.
+
+    ``width`` is the beam's ``B`` (default 3); the greedy planner takes only
+    ``width`` None or 1.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name or a width the planner does not take.
+    """
+    if name == "greedy":
+        if width not in (None, 1):
+            raise ParameterError(f"the greedy planner keeps one prefix; got width {width!r} (use 'beam').")
+        return greedy_chain
+    if name == "beam":
+        width = 3 if width is None else width
+        if not _whole(width) or width < 1:
+            raise ParameterError(f"the beam width must be an integer >= 1, got {width!r}.")
+        return functools.partial(beam_chain, width=int(width))
+    raise ParameterError(f"unknown planner {name!r}; choose one of {', '.join(PLANNERS)}.")
