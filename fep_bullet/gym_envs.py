@@ -1,0 +1,287 @@
+"""Gymnasium environments: the drawing arm (``fep_bullet/Draw-v0``) and chaining primitives (``fep_bullet/Chain-v0``).
+
+Importing this module registers both ids, so ``gymnasium.make("fep_bullet.gym_envs:fep_bullet/Chain-v0",
+letter="c")`` works without a separate import.  Needs the ``gym`` extra.
+
+- :class:`DrawEnv`: a continuous-control arm.  Action: joint velocities in
+  [-1, 1]^n_joints for one control period (clipped there; 1 means the arm's
+  maximum joint speed, as in :meth:`fep_bullet.env.DrawingEnv.run`).
+  Observation: a Dict of ``joints`` (rad, shape (n_joints,)) and ``pen``
+  (canvas metres, shape (2,)), and ``canvas`` with ``canvas_image=True``.
+- :class:`ChainEnv`: Discrete(n) actions, each running one primitive of a
+  :class:`controllers.repertoire.Repertoire` (T control steps) from the arm's
+  current state; the observation is the canvas; an episode is M primitives.
+
+Canvas observations are images of shape (size, size, 1), uint8, 255 where
+inked.  Rewards come from the letter posterior: with an EFE scorer
+``score(image) -> (G, q)`` (:meth:`fep_bullet.classifier.LetterClassifier.scorer`),
+the reward of a step is the drop in expected free energy,
+``r_m = G(o_{m-1}) - G(o_m)`` with ``o_0`` the blank canvas, so an episode's
+return is ``G(blank) - G(final drawing)``: maximising it is minimising the
+planners' objective (:mod:`controllers.planning`).
+
+The worlds are deterministic: ``reset(seed=...)`` seeds ``self.np_random``
+(Gymnasium's convention) and nothing here draws from a global generator.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from controllers.chaining import kl
+from controllers.planning import Planner
+from controllers.repertoire import Repertoire
+from controllers.reservoir import Reservoir
+
+from .classifier import DEFAULT_LETTERS, LetterClassifier
+from .config import RunConfig, to_toml
+from .env import DrawingEnv, EnvConfig
+from .errors import ConfigError, InputError
+from .experiments.chain import EnvWorld, build_classifier, chain_env, load_repertoire, repertoire_config
+from .experiments.world import make_arm
+
+__all__ = ["ChainEnv", "DrawEnv", "ENV_IDS", "random_repertoire", "register_envs"]
+
+#: The registered ids and their classes.
+ENV_IDS = {"fep_bullet/Draw-v0": "DrawEnv", "fep_bullet/Chain-v0": "ChainEnv"}
+
+
+def _canvas_space(size: int) -> spaces.Box:
+    return spaces.Box(0, 255, (size, size, 1), np.uint8)
+
+
+def _canvas_obs(image: np.ndarray) -> np.ndarray:
+    return (np.asarray(image) > 0.5).astype(np.uint8)[..., None] * np.uint8(255)
+
+
+def _rgb(image: np.ndarray, tint: np.ndarray | None = None) -> np.ndarray:
+    """White paper, black ink, and an optional map in [0, 1] tinted red, as (size, size, 3) uint8."""
+    rgb = np.full(image.shape + (3,), 255.0)
+    if tint is not None:
+        rgb[..., 1:] -= 120.0 * tint[..., None]
+    rgb[np.asarray(image) > 0.5] = 0.0
+    return rgb.astype(np.uint8)
+
+
+def random_repertoire(n: int, rng: np.random.Generator, config: RunConfig | None = None) -> Repertoire:
+    """n primitives with ``x_k ~ N(0, 1)`` on the reservoir and arm of ``config`` (default: the defaults).
+
+    The reservoir's weights come from ``config.reservoir.seed``; ``rng`` draws only the ``x_k``, shape
+    (n, n_units).  The filters are blank (a random repertoire has learned none).
+    """
+    config = config or RunConfig()
+    reservoir = Reservoir(config.reservoir, make_arm(config).n_joints)
+    x = rng.normal(0.0, 1.0, size=(int(n), reservoir.n_units))
+    return Repertoire(x, reservoir, np.zeros((int(n), config.canvas.size ** 2)), to_toml(config))
+
+
+class DrawEnv(gym.Env):
+    """An arm drawing on a canvas, one joint-velocity command per control period.
+
+    Parameters
+    ----------
+    urdf : path, optional
+        Any arm :meth:`fep_bullet.env.DrawingEnv.from_urdf` loads (default: the package's arm).
+    pen_frame : str, optional
+        The pen link (default: the one the arm picks).
+    config : EnvConfig, optional
+        Joint speed, simulation and canvas (:class:`fep_bullet.env.EnvConfig`).
+    canvas_image : bool
+        Add the canvas image (size, size, 1) to the observation, key ``canvas``.
+    max_steps : int
+        Control steps per episode; the episode is then truncated (default 500, i.e. 5 s).
+    score : callable, optional
+        ``score(flat image) -> (G, q)``; the reward is then the drop in ``G`` (else 0).
+    render_mode : "rgb_array" or None
+        ``render()`` returns the canvas as RGB, (size, size, 3) uint8.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
+
+    def __init__(self, urdf: str | Path | None = None, pen_frame: str | None = None,
+                 config: EnvConfig | None = None, canvas_image: bool = False, max_steps: int = 500,
+                 score=None, render_mode: str | None = None) -> None:
+        if render_mode not in (None, "rgb_array"):
+            raise ConfigError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}.")
+        if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+            raise ConfigError(f"max_steps must be an integer >= 1, got {max_steps!r}.")
+        self.world = DrawingEnv.from_urdf(urdf, pen_frame=pen_frame, config=config)
+        self.render_mode, self.max_steps, self.score = render_mode, max_steps, score
+        self.canvas_image = bool(canvas_image)
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.world.config.sim.control_period)}
+        n = self.world.n_joints
+        self.action_space = spaces.Box(-1.0, 1.0, (n,), np.float32)
+        obs = {"joints": spaces.Box(-np.inf, np.inf, (n,), np.float64),
+               "pen": spaces.Box(-np.inf, np.inf, (2,), np.float64)}
+        if self.canvas_image:
+            obs["canvas"] = _canvas_space(self.world.canvas.config.size)
+        self.observation_space = spaces.Dict(obs)
+        self._t, self._g = 0, 0.0
+
+    def _obs(self, joints: np.ndarray, pen: np.ndarray) -> dict[str, np.ndarray]:
+        obs = {"joints": np.array(joints, dtype=np.float64), "pen": np.array(pen, dtype=np.float64)}
+        if self.canvas_image:
+            obs["canvas"] = _canvas_obs(self.world.canvas.image)
+        return obs
+
+    def _efe(self) -> dict[str, Any]:
+        if self.score is None:
+            return {}
+        g, q = self.score(self.world.canvas.image.reshape(-1))
+        return {"efe": float(g), "q": np.asarray(q, dtype=np.float64)}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.world.reset()
+        self._t = 0
+        info = self._efe()
+        self._g = info.get("efe", 0.0)
+        return self._obs(self.world.sim.joint_positions(), np.zeros(2)), info
+
+    def step(self, action):
+        v = np.clip(np.asarray(action, dtype=np.float64).reshape(1, -1), -1.0, 1.0)
+        r = self.world.run(v)
+        self._t += 1
+        info = self._efe()
+        g = info.get("efe", 0.0)
+        reward, self._g = self._g - g, g
+        return (self._obs(r.joint_angles[-1], r.pen_path[-1]), float(reward), False, self._t >= self.max_steps,
+                info)
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return _rgb(self.world.canvas.image)
+        return None
+
+    def close(self) -> None:
+        self.world.close()
+
+
+class ChainEnv(gym.Env):
+    """Chaining primitives towards a letter: action k runs primitive k from the arm's current state.
+
+    Parameters
+    ----------
+    repertoire : Repertoire, path, or None
+        A repertoire (or ``repertoire.npz`` / its run folder, from ``fep-bullet learn``); None: a
+        :func:`random_repertoire` of ``n`` primitives from ``default_rng(repertoire_seed)``.
+    letter : str
+        The target, one of the classifier's letters.
+    classifier : LetterClassifier, path, or None
+        The letter model; None fits one on ``letters`` from ``data`` (as ``fep-bullet chain
+        --classes paper`` does).
+    steps : int
+        ``M``, primitives per episode.
+    ambiguity : str
+        The ambiguity term of ``G`` (one of :data:`fep_bullet.classifier.AMBIGUITIES`).
+    T : int, optional
+        Control steps per primitive (default: the repertoire's ``search.steps``).
+    render_mode : "rgb_array" or None
+        ``render()`` returns the canvas as RGB with the target's filter tinted red.
+
+    Each step's ``info`` holds ``efe`` (``G`` of the canvas, nats), ``q`` (posterior, (m,)),
+    ``complexity`` (``KL(q || p)``, nats) and ``hit`` (the argmax of ``q`` is the target).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(self, repertoire: Repertoire | str | Path | None = None, letter: str = "c",
+                 classifier: LetterClassifier | str | Path | None = None, steps: int = 5,
+                 ambiguity: str = "tempered", T: int | None = None, n: int = 10, repertoire_seed: int = 0,
+                 letters: tuple[str, ...] = DEFAULT_LETTERS, data: str | Path | None = None,
+                 render_mode: str | None = None) -> None:
+        if render_mode not in (None, "rgb_array"):
+            raise ConfigError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}.")
+        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+            raise ConfigError(f"steps must be an integer >= 1, got {steps!r}.")
+        if repertoire is None:
+            repertoire = random_repertoire(n, np.random.default_rng(repertoire_seed))
+        elif not isinstance(repertoire, Repertoire):
+            repertoire = load_repertoire(repertoire)
+        if classifier is None:
+            classifier = build_classifier(letters, data)
+        elif not isinstance(classifier, LetterClassifier):
+            classifier = LetterClassifier.load(classifier)
+        self.repertoire, self.classifier, self.letter, self.steps = repertoire, classifier, letter, steps
+        self.scorer = classifier.scorer(letter, ambiguity)
+        self.target = classifier.index(letter)
+        cfg = repertoire_config(repertoire)
+        self.T = cfg.search.steps if T is None else T
+        self.world = chain_env(cfg, classifier.canvas)
+        self.commands = repertoire.commands(int(self.T))
+        if self.commands.shape[2] != self.world.n_joints:
+            self.world.close()
+            raise InputError(f"the repertoire's reservoir has {self.commands.shape[2]} outputs but the arm has "
+                             f"{self.world.n_joints} joints.")
+        for k in range(repertoire.n):
+            self.world.check_commands(self.commands[k])
+        self.render_mode = render_mode
+        self.action_space = spaces.Discrete(repertoire.n)
+        self.observation_space = _canvas_space(classifier.canvas.size)
+        self._m, self._g = 0, math.nan
+
+    def _info(self) -> dict[str, Any]:
+        g, q = self.scorer(self.world.canvas.image.reshape(-1))
+        return {"efe": float(g), "q": q, "complexity": float(kl(q, self.scorer.preferences)),
+                "hit": bool(int(np.argmax(q)) == self.target), "step": self._m}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.world.reset()
+        self._m = 0
+        info = self._info()
+        self._g = info["efe"]
+        return _canvas_obs(self.world.canvas.image), info
+
+    def step(self, action):
+        k = int(action)
+        if not self.action_space.contains(k):
+            raise InputError(f"action {action!r} is not a primitive index in [0, {self.action_space.n}).")
+        self.world.run(self.commands[k])
+        self._m += 1
+        info = self._info()
+        reward, self._g = self._g - info["efe"], info["efe"]
+        return _canvas_obs(self.world.canvas.image), float(reward), self._m >= self.steps, False, info
+
+    def plan(self, plan: Planner) -> list[int]:
+        """The primitives a planner (:func:`controllers.planning.planner`) chooses for the rest of the episode.
+
+        The planner runs and rewinds the env's own world from its current state; the world is then
+        put back, so stepping the returned actions draws what the planner saw.
+        """
+        if self._m >= self.steps:
+            raise InputError("the episode is over: reset the env before planning again.")
+        snap = self.world.snapshot()
+        try:
+            result = plan(EnvWorld(self.world), self.commands, self.scorer, self.steps - self._m,
+                          log_pref=self.scorer.log_pref)
+            self.world.restore(snap)
+        finally:
+            self.world.release(snap)
+        return [int(k) for k in result.ks]
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        c = self.classifier
+        f = c.means[self.target].reshape(c.canvas.size, c.canvas.size)
+        return _rgb(self.world.canvas.image, f / max(float(f.max()), 1e-12))
+
+    def close(self) -> None:
+        self.world.close()
+
+
+def register_envs() -> None:
+    """Register :data:`ENV_IDS` with Gymnasium (again harmless)."""
+    for env_id, cls in ENV_IDS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=f"{__name__}:{cls}")
+
+
+register_envs()
