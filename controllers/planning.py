@@ -70,15 +70,14 @@ def _score(score: Score, image: np.ndarray, step: int, k: int) -> tuple[float, n
 
 
 class _Node:
-    """A kept prefix: its world snapshot, its primitives, and the trial images and G of its children."""
+    """A kept prefix: its world snapshot, its primitives, its executed and trial images, and its children's G."""
 
-    __slots__ = ("snap", "ks", "parent", "image", "trial_image", "efe", "images")
+    __slots__ = ("snap", "ks", "parent", "image", "trial_image", "efe")
 
     def __init__(self, snap, ks, parent, image, trial_image) -> None:
         self.snap, self.ks, self.parent = snap, ks, parent
         self.image, self.trial_image = image, trial_image
-        self.efe: np.ndarray | None = None  # G of each child, filled when the node is extended
-        self.images: list[np.ndarray] = []
+        self.efe: np.ndarray | None = None  # G of each child, shape (n,), filled when the node is extended
 
 
 def beam_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: int = 5, width: int = 3,

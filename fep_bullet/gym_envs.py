@@ -64,7 +64,7 @@ def _rgb(image: np.ndarray, tint: np.ndarray | None = None) -> np.ndarray:
     """White paper, black ink, and an optional map in [0, 1] tinted red, as (size, size, 3) uint8."""
     rgb = np.full(image.shape + (3,), 255.0)
     if tint is not None:
-        rgb[..., 1:] -= 120.0 * tint[..., None]
+        rgb[..., 1:] -= 200.0 * tint[..., None]
     rgb[np.asarray(image) > 0.5] = 0.0
     return rgb.astype(np.uint8)
 
@@ -175,13 +175,19 @@ class ChainEnv(gym.Env):
         The target, one of the classifier's letters.
     classifier : LetterClassifier, path, or None
         The letter model; None fits one on ``letters`` from ``data`` (as ``fep-bullet chain
-        --classes paper`` does).
+        --classes paper`` does; for the chain command's default model pass
+        :func:`fep_bullet.experiments.drawing.none_classifier`'s).
     steps : int
         ``M``, primitives per episode.
     ambiguity : str
         The ambiguity term of ``G`` (one of :data:`fep_bullet.classifier.AMBIGUITIES`).
     T : int, optional
         Control steps per primitive (default: the repertoire's ``search.steps``).
+    n, repertoire_seed : int
+        Size and generator seed of the random repertoire made when ``repertoire`` is None.
+    letters, data : optional
+        The letter set and data (:func:`fep_bullet.letters.load`) of the classifier fitted when
+        ``classifier`` is None.
     render_mode : "rgb_array" or None
         ``render()`` returns the canvas as RGB with the target's filter tinted red.
 
