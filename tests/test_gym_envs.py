@@ -242,3 +242,17 @@ def test_draw_env_reward_with_a_scorer_is_the_drop_in_expected_free_energy():
         assert g[-1] == clf.scorer("a")(env.world.canvas.image.reshape(-1))[0]
     finally:
         env.close()
+
+
+def test_the_policies_example_runs():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "examples" / "chain_env_policies.py"
+    out = subprocess.run([sys.executable, str(script), "--n", "4", "--steps", "2", "--episodes", "2", "--width", "2",
+                          "--rl-steps", "256"], capture_output=True, text=True, timeout=600, check=True).stdout
+    lines = out.splitlines()
+    assert lines[0] == "letter 'c', 4 primitives, M = 2, T = 100"
+    for name in ("random (2 episodes)", "greedy", "beam (B = 2)"):
+        assert any(line.startswith(name) and "complexity" in line and "hit" in line for line in lines), out
