@@ -11,8 +11,9 @@ Greedy (:func:`controllers.chaining.greedy_chain`) executes, at each of the
 ``M`` steps, the primitive whose own image has the lowest ``G``.
 :func:`beam_chain` minimises ``G`` of the drawing after all ``M`` primitives:
 it keeps the ``B`` best prefixes of each length (ranked by ``G`` of their
-image), extends each by every primitive, and finally executes the sequence of
-lowest final ``G``.  Width 1 is greedy, call for call; width ``n`` with
+image, greedy's prefix always among them), extends each by every primitive,
+and finally executes the sequence of lowest final ``G``, which is never above
+greedy's.  Width 1 is greedy, call for call; width ``n`` with
 ``M = 2`` tries all ``n**2`` sequences.  The world is deterministic and rewinds
 exactly (docs/FAITHFULNESS.md row 16), so the plan is made once, from the
 state at the call, and not revised while it is executed.
@@ -88,8 +89,10 @@ def beam_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: int
     primitive ``k``: restore the prefix's snapshot, run ``commands[k]``, score
     the image.  Of all extensions the ``width`` of lowest ``G`` are kept (ties
     go to the earlier prefix, then the lower ``k``, so width 1 makes greedy's
-    choices); each kept one is entered by restoring its parent and running its
-    last primitive once more, and snapshotted.  At the last depth the
+    choices), the last of them giving way to greedy's own prefix when that one
+    is not among them: the final ``G`` is then never above greedy's.  Each kept
+    extension is entered by restoring its parent and running its last
+    primitive once more, and snapshotted.  At the last depth the
     extension of lowest ``G`` is executed the same way, and every snapshot is
     released.  The world ends in the state after the chosen sequence.  Reset
     it yourself before the chain.
@@ -134,6 +137,7 @@ def beam_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: int
     t0 = time.perf_counter()
     root = _Node(world.snapshot(), (), None, None, None)
     beam, live = [root], [root]
+    greedy = 0  # rank in the beam of the prefix greedy would have drawn, which is always kept
     try:
         for m in range(steps):
             cands: list[tuple[float, int, int, np.ndarray]] = []  # (G, prefix rank, k, trial image)
@@ -146,8 +150,14 @@ def beam_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: int
                     cands.append((node.efe[k], rank, k, image))
             cands.sort(key=lambda c: c[:3])
             last = m == steps - 1
+            kept = cands[:1 if last else width]
+            if not last:  # keep greedy's own step from its prefix, so the result is never worse than greedy's
+                ahead = next(c for c in cands if c[1] == greedy)
+                if not any(c is ahead for c in kept):
+                    kept[-1] = ahead
+                greedy = next(i for i, c in enumerate(kept) if c is ahead)
             children = []
-            for g, rank, k, trial in cands[:1 if last else width]:
+            for g, rank, k, trial in kept:
                 parent = beam[rank]
                 world.restore(parent.snap)
                 image = np.array(world.run(A[k]), dtype=np.float64, copy=True)

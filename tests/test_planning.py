@@ -120,6 +120,27 @@ def test_beam_of_width_1_is_greedy_on_the_toy_world(seed):
     assert worlds[0].runs == worlds[1].runs == beam_rollouts(n, M, 1)
 
 
+def test_beam_is_never_worse_than_greedy():
+    n, M = 5, 4
+    for seed in range(30):
+        table, score = _table_score(n, M, seed)
+        g = greedy_chain(SequenceWorld(n, M), _commands(n), score, steps=M)
+        for width in (2, 3, 7):
+            b = beam_chain(SequenceWorld(n, M), _commands(n), score, steps=M, width=width)
+            assert table[tuple(b.ks)] <= table[tuple(g.ks)]
+    # Seed 7, width 3: ranking by G alone (emulated on the table) drops greedy's prefix at depth 3, and every
+    # sequence that ranking can still reach costs more than greedy's; the beam keeps greedy's prefix instead.
+    table, score = _table_score(n, M, 7)
+    g = tuple(greedy_chain(SequenceWorld(n, M), _commands(n), score, steps=M).ks)
+    kept = [()]
+    for depth in range(1, M):
+        kept = sorted((p + (k,) for p in kept for k in range(n)), key=table.get)[:3]
+    assert g[:M - 1] not in kept
+    assert min(table[p + (k,)] for p in kept for k in range(n)) > table[g]
+    b = beam_chain(SequenceWorld(n, M), _commands(n), score, steps=M, width=3)
+    assert table[tuple(b.ks)] <= table[g]
+
+
 def test_beam_breaks_ties_by_the_lower_k_as_greedy_does():
     def score(image):  # every sequence costs the same
         return 1.0, np.array([1.0])
@@ -197,6 +218,9 @@ def test_beam_on_the_drawing_env():
         env.reset()
         b1 = beam_chain(EnvWorld(env), A, score, steps=3, width=1, log_pref=score.log_pref)
         _assert_same_result(g, b1)  # width 1 is greedy, bit for bit, on pybullet too
+        env.reset()
+        b3 = beam_chain(EnvWorld(env), A, score, steps=3, width=3, log_pref=score.log_pref)
+        assert score(b3.images[-1])[0] <= score(g.images[-1])[0]
 
         # M = 2, n = 4, width 4: every sequence is tried; brute force from resets agrees.
         A4 = A[:4]
