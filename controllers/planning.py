@@ -8,7 +8,8 @@ either.  :func:`planner` picks one by name, for a ``--planner greedy|beam``
 option.
 
 Greedy (:func:`controllers.chaining.greedy_chain`) executes, at each of the
-``M`` steps, the primitive whose own image has the lowest ``G``.
+``M`` steps, the primitive whose own image has the lowest ``G`` (the expected
+free energy of eq 11 with the ambiguity added, nats; docs/FAITHFULNESS.md row 13).
 :func:`beam_chain` minimises ``G`` of the drawing after all ``M`` primitives:
 it keeps the ``B`` best prefixes of each length (ranked by ``G`` of their
 image, greedy's prefix always among them), extends each by every primitive,
