@@ -1,47 +1,33 @@
-"""The learner of section II: random search on the reservoir's initial states.
+"""The learner of section II: random search on the reservoir's initial states (algorithm 1).
 
-Each iteration ``e`` of ``E`` (the paper's algorithm 1):
+Each iteration ``e`` of ``E``: draw a primitive ``k`` and ``P`` perturbations
+``delta ~ N(0, sigma(e/E)^2)``; run the reservoir from ``x_k ± delta`` and let
+the world turn the commands (B, T, n_joints) into images (B, d) (``observe``);
+score each image (Kohonen winner, then ``F1`` for goal ``k``, eqs 4 and 6-10)
+and let the map learn it, in that order per image (``update_order =
+"interleaved"``) or, as printed, both map updates before both scores
+(``"paper"``); then move ``x_k`` by the normalised antithetic step
+(``schedules.antithetic_step``).  Schedules are functions of ``e / E``.
 
-1. draw a primitive ``k`` uniformly and ``P`` perturbations ``delta ~ N(0, sigma(e)^2)``;
-2. run the reservoir from ``x_k + delta`` and ``x_k - delta`` and let the world
-   turn each command sequence into an image (the ``observe`` callable);
-3. for each image, in order: the Kohonen winner ``i_w`` under the map as it
-   stands, the free energy ``F1`` of that image for goal ``k``, then one Kohonen
-   update with that image (eqs 4-5, standard rule).  With
-   ``search.update_order = "paper"`` the order is the printed algorithm's:
-   both images pass through the map (winner, then update) before either free
-   energy is computed, and both are scored against the map after both updates;
-4. move ``x_k`` with the normalised antithetic step (notes, item 8).
-
-The schedules of ``sigma``, the Kohonen width and the Kohonen learning rate are
-functions of ``e / E`` (``controllers.schedules``), so a short run keeps the
-same phases as the full protocol.
-
-This module is numpy only.  The world is reached through ``observe``, which
-takes commands of shape (B, T, n_joints) in (-1, 1) and returns images of
-shape (B, d) with values in {0, 1}.
-
-Two things make the loop faster without changing a bit of its results
-(``tests/test_fast_path.py`` runs it against a plain loop):
-
-- look-ahead: the draws of the coming iterations are made early, in the plain
-  loop's order, and their reservoirs run as one batch (up to
-  :data:`LOOKAHEAD_ROWS` rows) until an iteration repeats a ``k`` of the batch;
-- each filter row's likelihood terms are kept until the Kohonen map changes
-  that row, so a frozen or narrow-neighbourhood map is not re-logged.
+Two things make it faster without changing a bit (``tests/test_fast_path.py``
+checks it against a plain loop): the coming iterations' draws are made early,
+in order, and their reservoirs run as one batch of up to :data:`LOOKAHEAD_ROWS`
+rows until a ``k`` repeats; and each filter row's likelihood terms are cached
+(``free_energy.Likelihood``) until the map changes that row.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from controllers import kernels, schedules
-from controllers.errors import ParameterError
-from controllers.free_energy import BernoulliModel, log_ring_prior, row_terms
+from controllers.errors import ParameterError, is_int
+from controllers.free_energy import Likelihood, complexity, log_ring_prior
 from controllers.kohonen import KohonenRing
 from controllers.reservoir import Reservoir
 
@@ -49,20 +35,17 @@ __all__ = ["SearchConfig", "KohonenConfig", "FreeEnergyConfig", "Learner", "Hist
 
 Observe = Callable[[np.ndarray], np.ndarray]
 
-#: Largest batch (rows) of one look-ahead reservoir run.  With this machine's
-#: OpenBLAS, every even batch size up to 32 gives each row bit-identically
-#: the result of a batch of 2 (``tests/test_fast_path.py`` checks it), so
-#: running several iterations' reservoirs together changes no result.
+#: Largest batch (rows) of one look-ahead reservoir run: every even batch up to
+#: 32 gives each row the bits of a batch of 2 (``tests/test_fast_path.py``).
 LOOKAHEAD_ROWS: int = 32
 
 
 def _positive(name: str, value, integer: bool = False, minimum: float = 0.0, strict: bool = True) -> None:
     if integer:
-        ok = isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-        ok = ok and (value > minimum if strict else value >= minimum)
+        ok = is_int(value)
     else:
         ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-        ok = ok and (value > minimum if strict else value >= minimum)
+    ok = ok and (value > minimum if strict else value >= minimum)
     if not ok:
         rel = ">" if strict else ">="
         kind = "an integer" if integer else "a finite number"
@@ -71,7 +54,7 @@ def _positive(name: str, value, integer: bool = False, minimum: float = 0.0, str
 
 @dataclass(frozen=True)
 class SearchConfig:
-    """Random search (algorithm 1 of the paper; notes, items 8-11).
+    """Random search (algorithm 1 of the paper; docs/FAITHFULNESS.md).
 
     Attributes
     ----------
@@ -90,12 +73,8 @@ class SearchConfig:
         ``None`` means ``step_size`` throughout.
     step_scaling
         ``"probe"`` (default): the step moves along ``delta / sigma_high``, so it
-        shrinks with the probe and stays about 1/20 of the probe's length;
-        ``"unit"`` (the default until the 5-seed control of docs/RESULTS.md
-        chose ``"probe"`` by its pre-stated rule): along ``delta / sigma``, so
-        its length (about ``step_size * sqrt(n_r)``) does not shrink with the
-        search std, and once the std reaches its floor each step is about five
-        times the probe that estimated its direction.
+        shrinks with the probe; ``"unit"``: along ``delta / sigma``, so its
+        length does not (docs/RESULTS.md compares them).
     update_order
         ``"interleaved"`` (default): each rollout is scored against the map as it
         stands, then the map learns it (+ before -); ``"paper"``: as algorithm 1
@@ -132,9 +111,12 @@ class SearchConfig:
         _positive("search.step_size", self.step_size, strict=False)
         if self.step_size_early is not None:
             _positive("search.step_size_early", self.step_size_early, strict=False)
-        _positive("search.sigma_high", self.sigma_high, strict=False)
+        _positive("search.sigma_high", self.sigma_high, strict=True)
         _positive("search.sigma_low", self.sigma_low, strict=False)
-        _positive("search.sigma_sharpness", self.sigma_sharpness, strict=False)
+        if not self.sigma_low <= self.sigma_high:
+            raise ParameterError(f"search.sigma_low must be <= search.sigma_high={self.sigma_high!r}, "
+                                 f"got {self.sigma_low!r}.")
+        _positive("search.sigma_sharpness", self.sigma_sharpness, strict=True)
         _positive("search.x_init_std", self.x_init_std, strict=False)
         if self.step_scaling not in ("unit", "probe"):
             raise ParameterError(f"search.step_scaling must be 'unit' or 'probe', got {self.step_scaling!r}.")
@@ -154,7 +136,7 @@ class SearchConfig:
 
 @dataclass(frozen=True)
 class KohonenConfig:
-    """The Kohonen ring and its schedules (notes, items 3, 4, 9).
+    """The Kohonen ring and its schedules (docs/FAITHFULNESS.md).
 
     Attributes
     ----------
@@ -200,7 +182,7 @@ class KohonenConfig:
 
 @dataclass(frozen=True)
 class FreeEnergyConfig:
-    """The free energy F1 (eqs 6-10; notes, items 5-7).
+    """The free energy F1 (eqs 6-10; docs/FAITHFULNESS.md).
 
     Attributes
     ----------
@@ -253,10 +235,9 @@ class History:
 class Learner:
     """State and loop of the random search.
 
-    Build it with :meth:`Learner.create`; call :meth:`step` E times (or
-    :meth:`run`).  Everything that decides the rest of the run is in the
-    attributes: ``x``, the Kohonen filters, ``e``, ``scale``, the generator
-    and the history (see :meth:`state_arrays`).
+    Build it with :meth:`create`; call :meth:`step` E times (or :meth:`run`).
+    ``x``, the Kohonen filters, ``e``, ``scale``, the generator and the history
+    decide the rest of the run (see :meth:`state_arrays`).
     """
 
     reservoir: Reservoir
@@ -270,8 +251,6 @@ class Learner:
     history: History
     e: int = 0
     scale: float = 0.0
-    lookahead_rows: int = LOOKAHEAD_ROWS
-    _log_priors: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
 
     @classmethod
     def create(cls, reservoir: Reservoir, observe: Observe, d: int, search: SearchConfig,
@@ -280,63 +259,50 @@ class Learner:
         n = search.primitives
         x = rng.normal(0.0, search.x_init_std, size=(n, reservoir.n_units))
         ring = KohonenRing.random(n, d, rng, low=kohonen.init_low, high=kohonen.init_high)
-        hist = History.empty(search.iterations, 2 * search.pairs)
-        return cls(reservoir, observe, search, kohonen, fe, rng, x, ring, hist)
+        return cls(reservoir, observe, search, kohonen, fe, rng, x, ring, History.empty(search.iterations,
+                                                                                          2 * search.pairs))
 
     def __post_init__(self) -> None:
         n = self.search.primitives
-        self._log_priors = np.stack([log_ring_prior(k, n, self.fe.beta, self.fe.cyclic) for k in range(n)])
+        self.log_priors = np.stack([log_ring_prior(k, n, self.fe.beta, self.fe.cyclic) for k in range(n)])
         self._reset_caches()
         kernels.backend()  # load the compiled kernels now, not inside the first timed iteration
 
     def _reset_caches(self) -> None:
-        """Forget the look-ahead draws and the per-row likelihood terms."""
-        # Look-ahead: draws (k, delta, sigma, generator state before the draw) of
-        # the coming iterations, in order, and the commands of a prefix of them.
+        """Forget the look-ahead draws and the cached likelihood rows."""
+        # Draws (k, delta, sigma, generator state before the draw) of the coming
+        # iterations, in order, and the commands of a prefix of them.
         self._queue: list[tuple[int, np.ndarray, float, dict]] = []
         self._ready: list[np.ndarray] = []
-        # Likelihood terms (free_energy.row_terms) of each filter row, valid
-        # while the row is unchanged by the Kohonen map.
-        n, d = self.search.primitives, self.kohonen.d
-        self._terms_a = np.empty((n, d))
-        self._terms_b = np.empty(n)
-        self._terms_ok = np.zeros(n, dtype=bool)
+        self.likelihood = Likelihood(self.kohonen.filters, self.fe.eps)
 
-    # ------------------------------------------------------------------ core
     @property
     def done(self) -> bool:
         return self.e >= self.search.iterations
 
-    def score(self, O: np.ndarray, goals: np.ndarray, model: BernoulliModel | None = None,
-              winners: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Winners, complexity and inaccuracy of images ``O`` (B, d) for goals (B,), map unchanged."""
-        model = model or BernoulliModel(self.kohonen.filters, self.fe.eps)
-        iw = self.kohonen.winners(O) if winners is None else winners
-        loglik = model.log_likelihood(O)  # (B, n)
-        rows = np.arange(O.shape[0])
-        comp = -self._log_priors[goals, iw]
+    def score(self, O: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Winners, complexity and inaccuracy (nats) of images ``O`` (B, d) for goals (B,), map unchanged.
+
+        The likelihood is taken as the end-of-run metrics always have (``log1p=False``).
+        """
+        iw = self.kohonen.winners(O)
+        loglik = Likelihood(self.kohonen.filters, self.fe.eps, log1p=False)(O)  # (B, n)
         target = iw if self.fe.inaccuracy == "winner" else goals
-        inacc = -loglik[rows, target]
-        return iw, comp, inacc
+        return iw, complexity(self.log_priors[goals], iw), -loglik[np.arange(O.shape[0]), target]
 
     def _fill(self) -> None:
-        """Draw ahead and run the reservoirs of the next iterations as one batch.
+        """Draw ahead, in the plain loop's order, and run the next iterations' reservoirs as one batch.
 
-        The draws are those of the plain loop, in the same order: for each
-        iteration, ``k`` then ``delta ~ N(0, sigma(e/E)^2)``.  The batch stops
-        before an iteration whose ``k`` repeats one already in it, because
-        that ``x_k`` will have moved by then; that iteration stays queued and
-        opens the next batch.  So every command sequence equals the one the
-        plain loop computes when it reaches the iteration.
+        The batch stops before an iteration whose ``k`` repeats one in it (that
+        ``x_k`` will have moved); that iteration stays queued and opens the next.
         """
         s = self.search
         rng, n_r, q = self.rng, self.reservoir.n_units, self._queue
         rows = 2 * s.pairs
-        cap = max(1, self.lookahead_rows // rows)
         taken = {entry[0] for entry in q}
         e = self.e + len(q)
         repeat = False
-        while len(q) < cap and e < s.iterations:
+        while len(q) < max(1, LOOKAHEAD_ROWS // rows) and e < s.iterations:
             state = rng.bit_generator.state
             k = int(rng.integers(s.primitives))
             sigma = s.sigma(e / s.iterations)
@@ -347,19 +313,9 @@ class Learner:
                 break
             taken.add(k)
         m = len(q) - 1 if repeat else len(q)
-        x = self.x
-        U = np.concatenate([np.concatenate([x[k] + d, x[k] - d]) for k, d, _, _ in q[:m]])
+        U = np.concatenate([np.concatenate([self.x[k] + d, self.x[k] - d]) for k, d, _, _ in q[:m]])
         A = self.reservoir.run(U, s.steps)
         self._ready = [A[j * rows:(j + 1) * rows] for j in range(m)]
-
-    def _row_loglik(self, o: np.ndarray, i: int) -> float:
-        """``log p(o | s_i)``, as ``free_energy.log_likelihood_row`` computes it."""
-        if not self._terms_ok[i]:
-            a, b = row_terms(self.kohonen.filters[i], self.fe.eps)
-            self._terms_a[i] = a
-            self._terms_b[i] = b
-            self._terms_ok[i] = True
-        return float(o @ self._terms_a[i] + self._terms_b[i])
 
     def step(self) -> None:
         """One iteration of algorithm 1."""
@@ -367,63 +323,47 @@ class Learner:
         if e >= s.iterations:
             raise ParameterError(f"the run is complete: all {s.iterations} iterations are done.")
         frac = e / s.iterations
-        n = s.primitives
-        width = self.kohonen_config.width(frac, n)
-        width_sq = width * width
-        lr_k = self.kohonen_config.rate(frac)
+        width = self.kohonen_config.width(frac, s.primitives)
+        width_sq, lr_k = width * width, self.kohonen_config.rate(frac)
         if not self._ready:
             self._fill()
         k, delta, sigma, _ = self._queue.pop(0)
-        xk = self.x[k]
-        O = self.observe(self._ready.pop(0))  # commands of x_k + delta, then x_k - delta
+        O = self.observe(self._ready.pop(0))  # images of x_k + delta, then x_k - delta
         B = O.shape[0]
-        f = np.empty(B)
-        comp = np.empty(B)
-        inacc = np.empty(B)
+        f, comp, inacc = np.empty(B), np.empty(B), np.empty(B)
         iws = np.empty(B, dtype=np.int64)
-        ring, winner_form = self.kohonen, self.fe.inaccuracy == "winner"
-        log_prior = self._log_priors[k]
-        if s.update_order == "interleaved":
+        ring, lik, log_prior = self.kohonen, self.likelihood, self.log_priors[k]
+        winner_form = self.fe.inaccuracy == "winner"
+
+        def learn(b: int) -> None:
+            if lr_k > 0.0:
+                lik.stale(ring.update(O[b], int(iws[b]), width_sq, lr_k))
+
+        def score(b: int) -> None:
+            iw = int(iws[b])
+            comp[b] = complexity(log_prior, iw)
+            inacc[b] = -lik.row(O[b], iw if winner_form else k)
+            f[b] = comp[b] + inacc[b]
+
+        for b in range(B):
+            iws[b] = ring.winner(O[b])
+            if s.update_order == "interleaved":
+                score(b)
+            learn(b)
+        if s.update_order == "paper":  # simulate_kohonen for every rollout, then every free_energy
             for b in range(B):
-                o = O[b]
-                iw = ring.winner(o)
-                ll = self._row_loglik(o, iw if winner_form else k)
-                comp[b] = -log_prior[iw]
-                inacc[b] = -ll
-                f[b] = comp[b] + inacc[b]
-                iws[b] = iw
-                if lr_k > 0.0:
-                    self._terms_ok[ring.update(o, iw, width_sq, lr_k)] = False
-        else:  # "paper": simulate_kohonen for every rollout, then every free_energy
-            for b in range(B):
-                iw = ring.winner(O[b])
-                iws[b] = iw
-                if lr_k > 0.0:
-                    self._terms_ok[ring.update(O[b], iw, width_sq, lr_k)] = False
-            for b in range(B):
-                iw = int(iws[b])
-                comp[b] = -log_prior[iw]
-                inacc[b] = -self._row_loglik(O[b], iw if winner_form else k)
-                f[b] = comp[b] + inacc[b]
+                score(b)
         P = s.pairs
-        diff = f[:P] - f[P:]
-        mean_abs = float(np.mean(np.abs(diff)))
-        if self.scale <= 0.0:
-            self.scale = mean_abs
-        else:
-            self.scale += s.scale_rate * (mean_abs - self.scale)
+        mean_abs = float(np.mean(np.abs(f[:P] - f[P:])))
+        self.scale = mean_abs if self.scale <= 0.0 else self.scale + s.scale_rate * (mean_abs - self.scale)
         lam = s.step_size
         if s.step_size_early is not None and frac < self.kohonen_config.freeze_at:
             lam = s.step_size_early
         along = sigma if s.step_scaling == "unit" else s.sigma_high
-        self.x[k] = schedules.antithetic_step(xk, delta, f[:P], f[P:], along, self.scale, lr=lam)
+        self.x[k] = schedules.antithetic_step(self.x[k], delta, f[:P], f[P:], along, self.scale, lr=lam)
         h = self.history
-        h.k[e] = k
-        h.winners[e] = iws
-        h.complexity[e] = comp.mean()
-        h.inaccuracy[e] = inacc.mean()
-        h.sigma[e] = sigma
-        h.sigma_k[e] = width
+        h.k[e], h.winners[e], h.sigma[e], h.sigma_k[e] = k, iws, sigma, width
+        h.complexity[e], h.inaccuracy[e] = comp.mean(), inacc.mean()
         self.e = e + 1
 
     def run(self, until: int | None = None, callback: Callable[["Learner"], None] | None = None) -> None:
@@ -434,45 +374,33 @@ class Learner:
             if callback is not None:
                 callback(self)
 
-    # ------------------------------------------------------------ evaluation
     def evaluate(self, x: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """One noise-free rollout of each ``x_k`` scored against the map as it stands.
+        """One noise-free rollout of each ``x_k`` (default: ``self.x``), scored by :meth:`score`.
 
-        Returns arrays: ``images`` (n, d), ``winners``, ``complexity``,
-        ``inaccuracy`` (n,).  The map is not updated.
+        Returns arrays ``images`` (n, d), ``winners``, ``complexity``, ``inaccuracy`` (n,).
         """
         x = self.x if x is None else x
         O = self.observe(self.reservoir.run(x, self.search.steps))
-        goals = np.arange(x.shape[0])
-        iw, comp, inacc = self.score(O, goals)
+        iw, comp, inacc = self.score(O, np.arange(x.shape[0]))
         return {"images": O, "winners": iw, "complexity": comp, "inaccuracy": inacc}
 
-    # ------------------------------------------------------------- state I/O
+    _HISTORY = ("k", "winners", "complexity", "inaccuracy", "sigma", "sigma_k")
+
     def state_arrays(self) -> dict[str, np.ndarray]:
-        """Every array that decides the rest of the run (for checkpoints).
-
-        The generator's state is included as JSON text (``rng_state``).
-        """
-        import json
-
-        h = self.history
+        """Every array that decides the rest of the run (for checkpoints); the generator state as JSON text."""
+        state = self._queue[0][3] if self._queue else self.rng.bit_generator.state
         return {"x": self.x.copy(), "filters": self.kohonen.filters.copy(),
                 "half_sq": self.kohonen.half_sq.copy(), "e": np.array(self.e),
-                "rng_state": np.array(json.dumps(self._queue[0][3] if self._queue
-                                                 else self.rng.bit_generator.state)),
-                "scale": np.array(self.scale), "hist_k": h.k.copy(), "hist_winners": h.winners.copy(),
-                "hist_complexity": h.complexity.copy(), "hist_inaccuracy": h.inaccuracy.copy(),
-                "hist_sigma": h.sigma.copy(), "hist_sigma_k": h.sigma_k.copy()}
+                "rng_state": np.array(json.dumps(state)), "scale": np.array(self.scale),
+                **{f"hist_{key}": getattr(self.history, key).copy() for key in self._HISTORY}}
 
     def load_state(self, arrays: dict[str, np.ndarray]) -> None:
         """Restore what :meth:`state_arrays` saved (shapes must match this run's config)."""
-        import json
-
         n, n_r = self.x.shape
         E, B = self.history.winners.shape
-        expect = {"x": (n, n_r), "filters": (n, self.kohonen.d), "half_sq": (n,), "hist_k": (E,),
-                  "hist_winners": (E, B), "hist_complexity": (E,), "hist_inaccuracy": (E,),
-                  "hist_sigma": (E,), "hist_sigma_k": (E,), "e": (), "scale": ()}
+        expect = {"x": (n, n_r), "filters": (n, self.kohonen.d), "half_sq": (n,),
+                  **{f"hist_{key}": (E, B) if key == "winners" else (E,) for key in self._HISTORY},
+                  "e": (), "scale": ()}
         for key, shape in expect.items():
             if key not in arrays or arrays[key].shape != shape:
                 got = arrays[key].shape if key in arrays else "missing"
@@ -482,14 +410,8 @@ class Learner:
             raise ParameterError(f"checkpoint iteration {e} is outside [0, {E}].")
         self.x = arrays["x"].astype(np.float64).copy()
         self.kohonen = KohonenRing.restore(arrays["filters"], arrays["half_sq"])
-        self.e = e
-        self.scale = float(arrays["scale"])
-        h = self.history
-        h.k[...] = arrays["hist_k"]
-        h.winners[...] = arrays["hist_winners"]
-        h.complexity[...] = arrays["hist_complexity"]
-        h.inaccuracy[...] = arrays["hist_inaccuracy"]
-        h.sigma[...] = arrays["hist_sigma"]
-        h.sigma_k[...] = arrays["hist_sigma_k"]
+        self.e, self.scale = e, float(arrays["scale"])
+        for key in self._HISTORY:
+            getattr(self.history, key)[...] = arrays[f"hist_{key}"]
         self.rng.bit_generator.state = json.loads(str(arrays["rng_state"]))
         self._reset_caches()

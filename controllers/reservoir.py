@@ -1,27 +1,17 @@
 """Random recurrent network (echo-state reservoir) that turns an initial state into commands.
 
-The reservoir follows equations (1)-(3) of Annabi, Pitti & Quoy (2020)::
+Equations (1)-(3) of the paper, time in control steps (``tau`` in steps)::
 
     u(t) = (1 - 1/tau) u(t-1) + (1/tau) W_r r(t-1)
     r(t) = tanh(u(t))
     a(t) = tanh(W_o r(t))
 
-The activation signal ``x`` of a primitive is the initial pre-activation
-``u(0)``; no input enters the network afterwards.  Time is counted in control
-steps (dimensionless): ``tau`` is expressed in steps.
-
-Two initialisations of the recurrent weights are offered:
-
-``"laje"`` (default)
-    Non-null coefficients ~ N(0, sigma_r2 / (p_connect * n_units)), the scaling
-    of Laje & Buonomano (2013).  The circular law puts the spectral radius
-    near ``sqrt(sigma_r2)`` (1.22; measured 1.25-1.49 over seeds 0-4 with the
-    paper's values) and the activity is self-sustained over an episode.
-``"literal"``
-    Non-null coefficients ~ N(0, sigma_r2 / n_units), the formula printed in
-    the paper.  The spectral radius is then near
-    ``sqrt(p_connect * sigma_r2)`` (0.39; measured 0.40-0.47) and the
-    activity dies out within an episode (mean |r| ~ 4e-4 after 100 steps).
+A primitive's activation signal ``x`` is the initial pre-activation ``u(0)``;
+no input enters afterwards.  Non-null recurrent coefficients are drawn with
+variance ``sigma_r2 / (p_connect n_units)`` (``init="laje"``, the scaling of
+Laje & Buonomano 2013: self-sustained activity) or ``sigma_r2 / n_units`` as
+printed (``"literal"``: the activity dies out within an episode);
+docs/FAITHFULNESS.md rows 1 and 1b, measured values in docs/RESULTS.md.
 """
 
 from __future__ import annotations
@@ -31,16 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.errors import ParameterError
+from controllers.errors import ParameterError, is_int as _is_int
 
 __all__ = ["INITS", "ReservoirConfig", "Reservoir"]
 
-#: The recurrent-weight initialisations understood by :class:`ReservoirConfig`.
+#: The weight initialisations understood by :class:`ReservoirConfig`.
 INITS: frozenset[str] = frozenset({"laje", "literal"})
-
-
-def _is_int(value: object) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
 
 
 def _is_real(value: object) -> bool:
@@ -51,38 +37,15 @@ def _is_real(value: object) -> bool:
 
 @dataclass(frozen=True)
 class ReservoirConfig:
-    """Hyper-parameters of the reservoir; the defaults are the paper's.
+    """Hyper-parameters of the reservoir; the defaults are the paper's.  Checked at construction.
 
-    Parameters
-    ----------
-    n_units : int
-        Number of recurrent units ``n_r`` (>= 1).
-    tau : float
-        Time constant of the leaky integration, in control steps (>= 1).
-    p_connect : float
-        Probability ``p_r`` that a recurrent coefficient is non-null, in (0, 1].
-    sigma_r2 : float
-        Variance factor ``sigma_r^2`` of the recurrent weights (> 0); see the
-        module docstring for how ``init`` scales it.
-    init : str
-        ``"laje"`` (default) or ``"literal"``.
-    sigma_o2 : float
-        Variance factor ``sigma_o^2`` of the readout weights (> 0).
-    readout_init : str
-        ``"laje"`` (default): readout variance ``sigma_o2 / n_units``, the
-        readout scaling of Laje & Buonomano (2013), whose initialisation the
-        paper cites; ``"literal"``: variance ``sigma_o2`` as printed.  With the
-        literal readout (``sigma_o^2 = 1``) the pre-activation ``W_o r`` has a
-        std of about 3 and half of all commands are saturated (``|a| > 0.95``);
-        the search then drives primitives to the few noise-robust bang-bang
-        strokes and the repertoire collapses (see docs/RESULTS.md).
-    seed : int
-        Seed of ``np.random.default_rng`` that draws the weights (>= 0).
-
-    Raises
-    ------
-    ParameterError
-        At construction, if a field is out of range (see :meth:`validate`).
+    ``n_units`` (>= 1); ``tau``, leak time constant in control steps (>= 1);
+    ``p_connect``, probability of a non-null recurrent coefficient, in (0, 1];
+    ``sigma_r2``, ``sigma_o2``: variance factors (> 0) of the recurrent and
+    readout weights; ``init``, ``readout_init``: ``"laje"`` (variance divided by
+    ``p_connect n_units``, resp. ``n_units``) or ``"literal"`` (as printed; with
+    the literal readout half the commands saturate, docs/RESULTS.md); ``seed``
+    of ``np.random.default_rng`` that draws the weights (>= 0).
     """
 
     n_units: int = 100
@@ -95,16 +58,6 @@ class ReservoirConfig:
     readout_init: str = "laje"
 
     def __post_init__(self) -> None:
-        self.validate()
-
-    def validate(self) -> None:
-        """Check every field.
-
-        Raises
-        ------
-        ParameterError
-            Naming the first invalid field and its value.
-        """
         if not _is_int(self.n_units) or self.n_units < 1:
             raise ParameterError(f"reservoir.n_units must be an integer >= 1, got {self.n_units!r}.")
         if not _is_real(self.tau) or not math.isfinite(self.tau) or self.tau < 1:
@@ -138,51 +91,20 @@ class ReservoirConfig:
 
 
 class Reservoir:
-    """Leaky-tanh recurrent network with a fixed random readout.
+    """Leaky-tanh recurrent network with a fixed random readout of ``n_outputs`` command channels.
 
-    Parameters
-    ----------
-    config : ReservoirConfig
-        Hyper-parameters, including the seed.
-    n_outputs : int
-        Number of command channels ``n_o`` (2 joint velocities for the arm).
-
-    Attributes
-    ----------
-    config : ReservoirConfig
-    n_outputs : int
-    W_r : np.ndarray, shape (n_units, n_units), float64, read-only
-        Recurrent weights.
-    W_o : np.ndarray, shape (n_outputs, n_units), float64, read-only
-        Readout weights.
-
-    Notes
-    -----
-    The weights are drawn from ``np.random.default_rng(config.seed)`` in this
-    order, so that a reservoir is fully determined by ``(config, n_outputs)``:
-
-    1. the connection mask, ``rng.random((n_units, n_units)) < p_connect``;
-    2. a full matrix ``Z = rng.standard_normal((n_units, n_units))``; the
-       recurrent weights are ``W_r = mask * sqrt(var) * Z`` (entries of ``Z``
-       outside the mask are drawn and discarded; self-connections are allowed);
-    3. ``W_o = sqrt(readout_variance) * rng.standard_normal((n_outputs, n_units))``.
-
-    Because the mask and ``Z`` do not depend on ``p_connect`` or the variance,
-    ``W_r`` does not depend on ``n_outputs``, and masks are nested when only
-    ``p_connect`` grows.
-
-    The weight arrays are read-only because :meth:`run` caches ``W_r.T / tau``
-    and ``W_o.T``; build a new reservoir (e.g. with :meth:`from_weights`) to
-    change them.
+    The weights come from ``np.random.default_rng(config.seed)`` in this order:
+    the mask ``rng.random((n, n)) < p_connect``; ``Z = rng.standard_normal((n,
+    n))``, ``W_r = mask * sqrt(var) * Z`` (self-connections allowed); then
+    ``W_o = sqrt(readout_variance) * rng.standard_normal((n_outputs, n))``.  So
+    ``W_r`` does not depend on ``n_outputs``, and masks are nested as
+    ``p_connect`` grows.  ``W_r`` (n, n) and ``W_o`` (n_outputs, n) are
+    read-only, since :meth:`run` caches ``W_r.T / tau`` and ``W_o.T``.
     """
 
     __slots__ = ("config", "n_outputs", "W_r", "W_o", "_leak", "_WrT_tau", "_WoT", "_scratch")
 
     def __init__(self, config: ReservoirConfig, n_outputs: int) -> None:
-        if not isinstance(config, ReservoirConfig):
-            raise ParameterError(f"reservoir.config must be a ReservoirConfig, got {type(config).__name__}.")
-        if not _is_int(n_outputs) or n_outputs < 1:
-            raise ParameterError(f"reservoir.n_outputs must be an integer >= 1, got {n_outputs!r}.")
         n = config.n_units
         rng = np.random.default_rng(config.seed)
         mask = rng.random((n, n)) < config.p_connect
@@ -193,29 +115,12 @@ class Reservoir:
 
     @classmethod
     def from_weights(cls, W_r: np.ndarray, W_o: np.ndarray, config: ReservoirConfig) -> Reservoir:
-        """Build a reservoir from saved weights instead of drawing them.
+        """A reservoir of saved weights ``W_r`` (n_units, n_units) and ``W_o`` (n_outputs, n_units), copied.
 
-        Parameters
-        ----------
-        W_r : array_like, shape (n_units, n_units)
-            Recurrent weights; copied to float64.
-        W_o : array_like, shape (n_outputs, n_units)
-            Readout weights; copied to float64.
-        config : ReservoirConfig
-            Its ``n_units`` must match the weights; its ``tau`` is used by the
-            dynamics.  The seed and variance fields are kept for the record only.
-
-        Returns
-        -------
-        Reservoir
-
-        Raises
-        ------
-        ParameterError
-            If a shape does not match ``config.n_units`` or a weight is not finite.
+        ``config.n_units`` must match them and its ``tau`` drives the dynamics;
+        its seed and variances are kept for the record.  A wrong shape or a
+        non-finite weight raises ``ParameterError`` (this reads files).
         """
-        if not isinstance(config, ReservoirConfig):
-            raise ParameterError(f"reservoir.config must be a ReservoirConfig, got {type(config).__name__}.")
         n = config.n_units
         W_r = np.array(W_r, dtype=np.float64, copy=True)
         W_o = np.array(W_o, dtype=np.float64, copy=True)
@@ -258,17 +163,10 @@ class Reservoir:
         """Largest modulus of the eigenvalues of ``W_r`` (dimensionless)."""
         return float(np.max(np.abs(np.linalg.eigvals(self.W_r))))
 
-    def _prepare(self, x0: np.ndarray, T: int) -> tuple[np.ndarray, bool]:
-        if not _is_int(T) or T < 1:
-            raise ParameterError(f"reservoir.run T must be an integer >= 1, got {T!r}.")
+    @staticmethod
+    def _prepare(x0: np.ndarray) -> tuple[np.ndarray, bool]:
         x0 = np.asarray(x0, dtype=np.float64)
-        n = self.config.n_units
-        single = x0.ndim == 1
-        if x0.shape[-1:] != (n,) or x0.ndim not in (1, 2):
-            raise ParameterError(f"reservoir.run x0 must have shape ({n},) or (B, {n}), got {x0.shape}.")
-        if not np.isfinite(x0).all():
-            raise ParameterError("reservoir.run x0 must be finite, got a NaN or infinite value.")
-        return (x0[None, :] if single else x0), single
+        return (x0[None, :] if x0.ndim == 1 else x0), x0.ndim == 1
 
     def _integrate(self, U0: np.ndarray, T: int, R: np.ndarray, first: int) -> None:
         """Write r(first .. T) of the rows of ``U0`` (B, n) into ``R`` (T + 1 - first, B, n).
@@ -294,42 +192,19 @@ class Reservoir:
             r = tanh(u, out=R[j])
 
     def run(self, x0: np.ndarray, T: int) -> np.ndarray:
-        """Generate the commands a(1..T) of one or several primitives.
+        """Commands a(1..T) of one or several primitives from ``x0`` = u(0), shape (n_units,) or (B, n_units).
 
-        Parameters
-        ----------
-        x0 : array_like, shape (n_units,) or (B, n_units)
-            Initial pre-activation u(0) (the activation signal), dimensionless.
-        T : int
-            Number of control steps (>= 1).
+        Returns shape (T, n_outputs) or (B, T, n_outputs), float64, a new
+        C-contiguous array; row ``t - 1`` holds a(t), in (-1, 1)
+        (dimensionless; the world scales them to joint speeds).  ``T >= 1``.
 
-        Returns
-        -------
-        np.ndarray, shape (T, n_outputs) or (B, T, n_outputs), float64
-            Commands a(1..T), C-contiguous, each in (-1, 1) (dimensionless; the
-            caller scales them, e.g. by a maximum joint speed in rad/s).  Row
-            ``t - 1`` holds a(t).  In float64 a command rounds to exactly +-1
-            when ``|W_o r(t)|`` exceeds about 19.
-
-        Raises
-        ------
-        ParameterError
-            If ``T`` < 1, or ``x0`` has the wrong shape or is not finite.
-
-        Notes
-        -----
-        All rows of a batch are integrated together: one matrix product per
-        step over the batch, and one readout product over all the stored
-        r(1..T) at the end.  Results are deterministic for a given input.  A
-        batch row agrees with a single run of the same ``x0`` to rounding
-        (measured ~2e-15, tested to 1e-12), but bit-identity is not
-        guaranteed: BLAS may pick different kernels for different batch sizes.
-
-        The r(t) history lives in a scratch buffer kept between calls of the
-        same ``(T, B)``; one reservoir must therefore not run in two threads
-        at once.  The returned array is always new.
+        A batch is integrated together (one matrix product per step); a row
+        agrees with a single run to ~1e-15 but BLAS may pick other kernels for
+        other batch sizes.  The r(t) history lives in a scratch buffer kept
+        between calls of the same shape, so one reservoir must not run in two
+        threads at once.
         """
-        U0, single = self._prepare(x0, T)
+        U0, single = self._prepare(x0)
         B, n = U0.shape
         R = self._scratch
         if R is None or R.shape != (T, B, n):
@@ -344,21 +219,8 @@ class Reservoir:
         return np.ascontiguousarray(A.reshape(T, B, self.n_outputs).transpose(1, 0, 2))
 
     def states(self, x0: np.ndarray, T: int) -> np.ndarray:
-        """Reservoir activities r(0..T), for tests and diagnostics.
-
-        Parameters
-        ----------
-        x0 : array_like, shape (n_units,) or (B, n_units)
-            Initial pre-activation u(0).
-        T : int
-            Number of control steps (>= 1).
-
-        Returns
-        -------
-        np.ndarray, shape (T + 1, n_units) or (B, T + 1, n_units), float64
-            Row ``t`` holds r(t) = tanh(u(t)); row 0 is tanh(x0).
-        """
-        U0, single = self._prepare(x0, T)
+        """Activities r(0..T) (row 0 is tanh(x0)), shape (T + 1, n_units) or (B, T + 1, n_units)."""
+        U0, single = self._prepare(x0)
         B, n = U0.shape
         R = np.empty((T + 1, B, n))
         self._integrate(U0, T, R, first=0)

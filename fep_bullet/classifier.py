@@ -1,78 +1,22 @@
-"""Letter observations and the letter classifier of the chaining experiment (paper section III).
+"""The world half of the chaining experiment (paper section III): letter images and the fitted letter filters.
 
-Observations
-------------
-Letters are drawn by the same rasteriser (:mod:`fep_bullet.canvas`) as the
-primitives the arm chains, on the *chaining canvas* :data:`CHAIN_CANVAS`,
-which is the learning canvas itself: 64 x 64 pixels covering ``extent = 2.0``
-m (3.1 cm per pixel), stroke width 1, centred on the pen's start.
+Letters are drawn by the primitives' rasteriser (:mod:`fep_bullet.canvas`) on
+:data:`CHAIN_CANVAS`, the learning canvas (64 x 64 pixels over 2 m, stroke
+width 1, centred on the pen's start).  A sample (cumulative velocity steps,
+data units, :mod:`fep_bullet.letters`) is placed by prepending the origin, so
+the pen starts where the letter starts, and multiplying by ONE global factor
+(m per data unit) that makes the median over the whole data set of
+``max(x extent, y extent)`` equal ``letter_size``; y points up.  The default
+0.7 m is the median reach of 5 randomly chained primitives (docs/RESULTS.md).
 
-The letter size follows the reach of M = 5 chained primitives, measured on
-random chains (primitives drawn uniformly, not chosen by the agent), never on
-chaining outcomes.  With the default reservoir (Laje readout scaling) one
-primitive's pen path is about 0.41 m long (median; 0.46 m for random x_k), and
-the larger of the x and y extents of a 5-primitive random chain has a median
-of 0.69 m for a learned n = 50 repertoire and 0.67 m for a random one (10th-90th
-percentile 0.46-1.03 m; 300 chains each).  Hence ``letter_size = 0.7`` m.
-
-Placement of a letter sample (a path of cumulative velocity steps in data
-units, see :mod:`fep_bullet.letters`):
-
-1. the origin ``(0, 0)`` is prepended, so the stroke starts where the pen
-   starts (the canvas origin): the pen starts where the letter starts;
-2. the path is multiplied by ONE global factor ``scale`` (metres per data
-   unit), chosen so that the median, over all samples of the data set (all
-   20 letters, both splits), of ``max(x extent, y extent)`` equals
-   ``letter_size`` (default 0.7 m).  The factor does not depend on which
-   letters are classified, so a letter looks the same in every letter set.
-   The data set's median extent is 51.35 data units, so the default factor is
-   ``0.7 / 51.35 = 0.0136`` m per unit and a median letter spans 22 pixels;
-3. y points up, as in the data and on the canvas.
-
-Most letters extend left of and below their first point, inside the canvas
-and inside the default arm's reach (its shoulder is at (-0.71, -0.71) m in
-canvas coordinates and it reaches 2 m).
-
-Classifier
-----------
-Filters are the mean image of each letter over the TRAIN split, clipped into
-``[eps, 1 - eps]`` (eps = 5e-4, docs/FAITHFULNESS.md row 6); the likelihood is the
-per-pixel Bernoulli model of eq (7).  With 4096 independent pixels the exact
-posterior is almost one-hot (docs/FAITHFULNESS.md row 14), so the classifier reports the
-tempered posterior ``q(σ | o) = softmax(log p(o | σ) / temperature)`` under a
-flat prior.  The temperature is fixed by a criterion that never looks at
-chaining: it minimises the mean negative log-likelihood of the true letter on
-the TEST split (filters from TRAIN).  The NLL is convex in ``1/temperature``
-(a log-sum-exp of linear functions minus a linear one), hence unimodal in
-``log temperature``: a grid over log-temperature followed by a bounded Brent
-refinement finds it.  Measured for the default letters c h l s r on the
-default canvas: 17.45; argmax accuracy 0.905 on the test split (chance 0.2).
-
-If the data carry only the ``"all"`` split (the UCI MATLAB file), samples are
-split per letter by alternation: even positions train, odd positions test.
-
-Ambiguity
----------
-The expected free energy (docs/FAITHFULNESS.md row 13, sign corrected) is
-``G(k) = KL(q_k || p) + sum_i q_k(σ_i) A(σ_i)``.  ``A`` is derived from the
-same tempered likelihood as the classifier: the classifier's evidence for
-``σ`` is ``log p(o | σ) / temperature``, i.e. it scores an observation with
-the per-observation surprise ``-log p(o | σ) / temperature``.  The expected
-surprise under ``p(o | σ)`` is ``H(p(o | σ)) / temperature``, where ``H`` is
-the sum of the per-pixel Bernoulli entropies of the clipped filter (nats).
-So ``A(σ) = H(p(o | σ)) / temperature`` (``ambiguity="tempered"``, the
-default).  Taken raw (``"raw"``, for the record) the entropies of the default
-letters range from 106.5 ('r') to 178.9 ('h') nats, 72 nats apart, while the
-preference term is worth at most ``ln(0.96 / 0.01) = 4.56`` nats: the raw
-ambiguity alone decides, and every target selects an 'r'-like drawing.
-Tempered, they range from 6.10 to 10.25 nats (4.1 apart): about as large as
-the preference term, so the ambiguity keeps a real say.
-``"none"`` drops the term (``G`` is then the complexity).
-
-Files
------
-:meth:`LetterClassifier.save` writes an ``.npz`` of plain numeric and unicode
-arrays, read back with ``allow_pickle=False``.
+:class:`LetterClassifier` fits the model's parts on data: the filters are the
+mean TRAIN image of each letter (clipped into ``[eps, 1 - eps]``, eq 7), and the
+temperature of the posterior minimises the mean NLL of the true letter on the
+TEST split (convex in ``1 / T``: a grid over ``log T`` then a bounded Brent
+refinement).  Data with only the ``"all"`` split are split per letter by
+alternation.  The model itself (tempered posterior, preferences, ambiguity,
+risk, expected free energy) is in :mod:`controllers.chaining`.  Files are
+``.npz`` of plain arrays, read with ``allow_pickle=False``.
 """
 
 from __future__ import annotations
@@ -86,8 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from controllers.chaining import expected_free_energy, kl, preferences, softmax_posterior
-from controllers.free_energy import DEFAULT_EPS, BernoulliModel, clip_filters
+from controllers.chaining import (AMBIGUITIES, EFEScorer, ambiguity, bernoulli_entropy, preferences, risk,
+                                  tempered_posterior)
+from controllers.free_energy import DEFAULT_EPS, Likelihood, clip_filters
 from controllers.repertoire import RepertoireFileError, read_npz
 
 from .canvas import Canvas, CanvasConfig
@@ -124,11 +69,8 @@ DEFAULT_LETTERS: tuple[str, ...] = ("c", "h", "l", "s", "r")
 #: Median letter size on the canvas, metres (see the module docstring).
 DEFAULT_LETTER_SIZE: float = 0.7
 
-#: The chaining canvas: 64 x 64 pixels over 4 m, stroke width 1.
+#: The chaining canvas: 64 x 64 pixels over 2 m, stroke width 1.
 CHAIN_CANVAS = CanvasConfig(size=64, extent=2.0, stroke_width=1)
-
-#: The ambiguity terms understood by :meth:`LetterClassifier.ambiguity`.
-AMBIGUITIES: tuple[str, ...] = ("tempered", "raw", "none")
 
 #: Version of the classifier file layout.
 FORMAT_VERSION = 1
@@ -470,37 +412,6 @@ def _check_ambiguity(kind: str) -> str:
     return kind
 
 
-class EFEScorer:
-    """``score(image) -> (G, q)`` for one target letter (a :data:`controllers.chaining.Score`).
-
-    Attributes
-    ----------
-    classifier : LetterClassifier
-    target : str
-    preferences : numpy.ndarray, shape (m,)
-        ``p(σ)``.
-    log_pref : numpy.ndarray, shape (m,)
-        ``log p(σ)``.
-    ambiguity : numpy.ndarray, shape (m,)
-        ``A(σ)``, nats.
-    kind : str
-        Which ambiguity (one of :data:`AMBIGUITIES`).
-    """
-
-    def __init__(self, classifier: "LetterClassifier", target: str, ambiguity: str = "tempered",
-                 high: float = 0.96, low: float = 0.01) -> None:
-        self.classifier = classifier
-        self.target = target
-        self.kind = _check_ambiguity(ambiguity)
-        self.preferences = classifier.preferences(target, high, low)
-        self.log_pref = np.log(self.preferences)
-        self.ambiguity = classifier.ambiguity(ambiguity)
-
-    def __call__(self, image: np.ndarray) -> tuple[float, np.ndarray]:
-        q = self.classifier.posterior(image)
-        return float(expected_free_energy(q, self.log_pref, self.ambiguity)), q
-
-
 @dataclass
 class LetterClassifier:
     """Mean-image Bernoulli classifier over a letter set, with a tempered posterior.
@@ -555,9 +466,9 @@ class LetterClassifier:
         if not (isinstance(self.eps, (int, float, np.floating)) and 0.0 < self.eps < 0.5):
             raise ConfigError(f"eps must be in (0, 0.5), got {self.eps!r}.")
         self.eps = float(self.eps)
-        self._model = BernoulliModel(means, self.eps)
-        w = clip_filters(means, self.eps)
-        self._entropy = -(w * np.log(w) + (1.0 - w) * np.log1p(-w)).sum(axis=1)
+        # log(1 - w) as np.log(1 - w): the chaining outputs have always been computed so.
+        self._likelihood = Likelihood(means, self.eps, log1p=False)
+        self._entropy = bernoulli_entropy(clip_filters(means, self.eps))
         self._entropy.flags.writeable = False
 
     # --------------------------------------------------------------- building
@@ -722,7 +633,7 @@ class LetterClassifier:
         -------
         numpy.ndarray, shape (m,) or (B, m)
         """
-        return self._model.log_likelihood(self._images(o))
+        return self._likelihood(self._images(o))
 
     def posterior(self, o: np.ndarray, temperature: float | None = None) -> np.ndarray:
         """Tempered posterior ``q(σ | o)`` under a flat prior, shape (m,) or (B, m).
@@ -734,7 +645,7 @@ class LetterClassifier:
         temperature : float, optional
             Override :attr:`temperature`.
         """
-        return softmax_posterior(self.log_likelihood(o), self.temperature if temperature is None else temperature)
+        return tempered_posterior(self.log_likelihood(o), self.temperature if temperature is None else temperature)
 
     def predict(self, o: np.ndarray) -> np.ndarray:
         """Index of the most likely letter, shape () or (B,), int64."""
@@ -750,57 +661,21 @@ class LetterClassifier:
                             self.temperature if temperature is None else temperature)
 
     def ambiguity(self, kind: str = "tempered") -> np.ndarray:
-        """``A(σ_j)``, nats, shape (m,).
-
-        Parameters
-        ----------
-        kind : str
-            ``"tempered"`` (default): ``H / temperature``, the expected
-            surprise of the tempered model (module docstring); ``"raw"``: the
-            untempered ``H``; ``"none"``: zeros.
-        """
-        kind = _check_ambiguity(kind)
-        if kind == "tempered":
-            return self._entropy / self.temperature
-        if kind == "raw":
-            return self._entropy.copy()
-        return np.zeros(self.m)
+        """``A(σ_j)``, nats, shape (m,): see :func:`controllers.chaining.ambiguity`."""
+        return ambiguity(self._entropy, self.temperature, _check_ambiguity(kind))
 
     def preferences(self, target: str, high: float = 0.96, low: float = 0.01) -> np.ndarray:
         """``p(σ)``: ``high`` on ``target``, ``low`` on the others, normalised; shape (m,)."""
         return preferences(self.index(target), self.m, high, low)
 
-    def expected_free_energy(self, o: np.ndarray, target: str, ambiguity: str = "tempered",
-                             high: float = 0.96, low: float = 0.01) -> tuple[float | np.ndarray, np.ndarray]:
-        """``G = KL(q || p) + sum_i q_i A_i`` of image(s) for a target letter.
-
-        Parameters
-        ----------
-        o : array_like
-            As in :meth:`log_likelihood`.
-        target : str
-        ambiguity : str
-            One of :data:`AMBIGUITIES`.
-        high, low : float
-            Preference weights.
-
-        Returns
-        -------
-        tuple
-            ``(G, q)``: a float or shape (B,) in nats, and the posterior.
-        """
-        q = self.posterior(o)
-        p = self.preferences(target, high, low)
-        return expected_free_energy(q, np.log(p), self.ambiguity(ambiguity)), q
-
-    def complexity(self, o: np.ndarray, target: str, high: float = 0.96, low: float = 0.01) -> float | np.ndarray:
-        """``KL(q(σ | o) || p(σ))``, nats."""
-        q = self.posterior(o)
-        return kl(q, np.broadcast_to(self.preferences(target, high, low), q.shape))
+    def risk(self, o: np.ndarray, target: str, high: float = 0.96, low: float = 0.01) -> float | np.ndarray:
+        """``KL(q(σ | o) || p(σ))`` of image(s) for a target letter, nats."""
+        return risk(self.posterior(o), np.log(self.preferences(target, high, low)))
 
     def scorer(self, target: str, ambiguity: str = "tempered", high: float = 0.96, low: float = 0.01) -> EFEScorer:
-        """A ``score(image) -> (G, q)`` callable for :func:`controllers.chaining.greedy_chain`."""
-        return EFEScorer(self, target, ambiguity, high, low)
+        """``score(image(s)) -> (G, q)`` for a target letter (:func:`controllers.chaining.greedy_chain` uses it)."""
+        return EFEScorer(self.log_likelihood, self.temperature, self.preferences(target, high, low),
+                         self.ambiguity(ambiguity))
 
     # ------------------------------------------------------------------- I/O
     def to_arrays(self) -> dict[str, np.ndarray]:

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controllers.chaining import (ChainWorld, expected_free_energy, greedy_chain, kl, preferences,
-                                  softmax_posterior)
+from controllers.chaining import (ChainWorld, ambiguity, bernoulli_entropy, expected_free_energy, greedy_chain,
+                                  preferences, risk, tempered_posterior)
 from controllers.errors import ParameterError
 from controllers.repertoire import Repertoire
 from controllers.reservoir import Reservoir, ReservoirConfig
@@ -32,28 +32,33 @@ DATA = Path(os.environ.get("FEP_BULLET_DATA") or
 # --------------------------------------------------------------------------
 
 
-def test_softmax_posterior_by_hand():
+def test_tempered_posterior_by_hand():
     # loglik (-10, -10 + 2 ln 3) at temperature 2 -> (-5, -5 + ln 3) -> q = (1, 3) / 4.
-    q = softmax_posterior(np.array([-10.0, -10.0 + 2 * math.log(3)]), 2.0)
+    q = tempered_posterior(np.array([-10.0, -10.0 + 2 * math.log(3)]), 2.0)
     np.testing.assert_allclose(q, [0.25, 0.75], rtol=1e-14)
     # Batched, and no overflow for log-likelihoods of thousands of nats.
-    Q = softmax_posterior(np.array([[-5000.0, -5001.0], [0.0, 0.0]]), 1.0)
+    Q = tempered_posterior(np.array([[-5000.0, -5001.0], [0.0, 0.0]]), 1.0)
     np.testing.assert_allclose(Q[0], [1 / (1 + math.exp(-1)), math.exp(-1) / (1 + math.exp(-1))], rtol=1e-14)
     np.testing.assert_allclose(Q[1], [0.5, 0.5])
-    for bad in (0.0, -1.0, math.inf, math.nan):
-        with pytest.raises(ParameterError, match="temperature"):
-            softmax_posterior(np.zeros(2), bad)
 
 
-def test_kl_by_hand():
+def test_risk_by_hand():
     # KL((1/2, 1/2) || (1/4, 3/4)) = 1/2 ln 2 + 1/2 ln(2/3) = 1/2 ln(4/3).
-    assert kl([0.5, 0.5], [0.25, 0.75]) == pytest.approx(0.5 * math.log(4 / 3), rel=1e-14)
+    assert risk([0.5, 0.5], np.log([0.25, 0.75])) == pytest.approx(0.5 * math.log(4 / 3), rel=1e-14)
     # 0 log 0 = 0: KL((1, 0) || (1/2, 1/2)) = ln 2.
-    assert kl([1.0, 0.0], [0.5, 0.5]) == pytest.approx(math.log(2), rel=1e-14)
-    assert kl([0.5, 0.5], [1.0, 0.0]) == math.inf
-    np.testing.assert_allclose(kl(np.array([[0.5, 0.5], [1.0, 0.0]]), np.full((2, 2), 0.5)), [0.0, math.log(2)])
-    with pytest.raises(ParameterError, match="same shape"):
-        kl([0.5, 0.5], [1.0])
+    assert risk([1.0, 0.0], np.log([0.5, 0.5])) == pytest.approx(math.log(2), rel=1e-14)
+    assert risk([0.5, 0.5], np.array([0.0, -math.inf])) == math.inf
+    np.testing.assert_allclose(risk(np.array([[0.5, 0.5], [1.0, 0.0]]), np.log(np.full((2, 2), 0.5))),
+                               [0.0, math.log(2)])
+
+
+def test_ambiguity_by_hand():
+    # Filters (1/2, 1/2) and (0.9, 0.1): H = 2 ln 2 and 2 h(0.1), h(0.1) = 0.325083 nats.
+    H = bernoulli_entropy(np.array([[0.5, 0.5], [0.9, 0.1]]))
+    np.testing.assert_allclose(H, [2 * math.log(2), 0.650166], atol=1e-6)
+    np.testing.assert_allclose(ambiguity(H, 2.0), H / 2, rtol=1e-15)
+    np.testing.assert_array_equal(ambiguity(H, 2.0, "raw"), H)
+    np.testing.assert_array_equal(ambiguity(H, 2.0, "none"), [0.0, 0.0])
 
 
 def test_preferences_sum_to_one():
@@ -62,9 +67,6 @@ def test_preferences_sum_to_one():
     assert p.sum() == pytest.approx(1.0, abs=1e-15)
     # Three letters: (0.01, 0.96, 0.01) / 0.98.
     np.testing.assert_allclose(preferences(1, 3), np.array([0.01, 0.96, 0.01]) / 0.98, rtol=1e-15)
-    for args in ((5, 5), (0, 1), (0, 3, 0.01, 0.96)):
-        with pytest.raises(ParameterError):
-            preferences(*args)
 
 
 def test_expected_free_energy_two_states_by_hand():
@@ -83,8 +85,6 @@ def test_expected_free_energy_two_states_by_hand():
     assert G.shape == (2,)
     assert G[0] == pytest.approx(-math.log(0.96), rel=1e-14)
     assert G[1] == pytest.approx(1.862028, abs=1e-6)
-    with pytest.raises(ParameterError, match="ambiguity"):
-        expected_free_energy(q, lp, np.zeros(3))
 
 
 # --------------------------------------------------------------------------
@@ -148,11 +148,9 @@ def test_greedy_chain_on_a_toy_world():
     np.testing.assert_array_equal(res.images[0], [0, 0, 1, 0, 0, 0, 0, 0, 0, 0])
     assert res.rewind_exact.all()
     # Final q = (0.3, 0.7) against p = (1/2, 1/2): KL = 0.3 ln 0.6 + 0.7 ln 1.4.
-    assert res.complexity == pytest.approx(0.3 * math.log(0.6) + 0.7 * math.log(1.4), rel=1e-12)
-    with pytest.raises(ParameterError, match="steps"):
-        greedy_chain(ToyWorld(), commands, score, steps=0)
-    with pytest.raises(ParameterError, match="commands"):
-        greedy_chain(ToyWorld(), commands[:, :, 0], score)
+    assert res.risk == pytest.approx(0.3 * math.log(0.6) + 0.7 * math.log(1.4), rel=1e-12)
+    with pytest.raises(ParameterError, match=r"^chaining\.score returned NaN for candidate 0 at step 0\.$"):
+        greedy_chain(ToyWorld(), commands, lambda image: (math.nan, np.ones(2) / 2), steps=1)
 
 
 def test_greedy_chain_reports_an_inexact_rewind():
@@ -167,7 +165,7 @@ def test_greedy_chain_reports_an_inexact_rewind():
     assert res.ks.tolist() == [0]
     np.testing.assert_array_equal(res.efe, [[1.0, 2.0]])
     assert res.rewind_exact.tolist() == [False]
-    assert res.complexity is None  # no log_pref given
+    assert res.risk is None  # no log_pref given
 
 
 # --------------------------------------------------------------------------

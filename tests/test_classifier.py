@@ -67,20 +67,21 @@ def test_efe_two_letters_four_pixels_by_hand():
     # G(tempered) = 3.442512; G(raw) = 2.292830 + 5/14 * 2.772589 + 9/14 * 2.036460 = 4.592193;
     # G(none) = 2.292830.
     kl_a = 5 / 14 * math.log((5 / 14) / (96 / 97)) + 9 / 14 * math.log((9 / 14) / (1 / 97))
-    assert clf.complexity(o, "a") == pytest.approx(kl_a, rel=1e-12)
+    assert clf.risk(o, "a") == pytest.approx(kl_a, rel=1e-12)
     assert kl_a == pytest.approx(2.292830, abs=1e-6)
     for kind, expected in (("tempered", 3.442512), ("raw", 4.592193), ("none", 2.292830)):
-        g, q = clf.expected_free_energy(o, "a", ambiguity=kind)
+        g, q = clf.scorer("a", ambiguity=kind)(o)
         assert g == pytest.approx(expected, abs=1e-6), kind
         np.testing.assert_allclose(q, [5 / 14, 9 / 14], rtol=1e-13)
     # Target 'b': KL = 5/14 ln((5/14) / (1/97)) + 9/14 ln((9/14) / (96/97))
     #            = 5/14 * 3.545092 + 9/14 * (-0.431470) = 1.266104 - 0.277374 = 0.988731;
     # G(tempered) = 0.988731 + 1.149682 = 2.138412.
-    g, _ = clf.expected_free_energy(o, "b")
+    g, q = clf.scorer("b")(o)
     assert g == pytest.approx(2.138412, abs=1e-6)
-    # The scorer that the greedy loop calls gives the same numbers.
-    g2, q2 = clf.scorer("b")(o)
-    assert g2 == g and np.array_equal(q2, clf.posterior(o))
+    assert np.array_equal(q, clf.posterior(o))
+    # A batch of images gives one G per image, the same numbers.
+    G, Q = clf.scorer("b")(np.stack([o, o]))
+    assert G.shape == (2,) and G[0] == pytest.approx(g, rel=1e-15) and np.array_equal(Q[1], q)
 
 
 def test_preferences_normalised_for_any_letter_count():
@@ -229,12 +230,12 @@ def test_real_efe_prefers_the_targets_own_mean_image(real):
     candidates = clf.means
     for kind in ("tempered", "none"):
         for j, target in enumerate(clf.letters):
-            g, _ = clf.expected_free_energy(candidates, target, ambiguity=kind)
+            g, _ = clf.scorer(target, ambiguity=kind)(candidates)
             assert int(np.argmin(g)) == j, (kind, target, g)
     # The raw entropies (107 to 179 nats) swamp the preferences (at most ln 96 = 4.6 nats):
     # every target then picks the lowest-entropy letter, 'r'.
     assert int(np.argmin(clf.entropies)) == clf.index("r")
     assert np.ptp(clf.entropies) > 50
     for target in clf.letters:
-        g, _ = clf.expected_free_energy(candidates, target, ambiguity="raw")
+        g, _ = clf.scorer(target, ambiguity="raw")(candidates)
         assert clf.letters[int(np.argmin(g))] == "r"

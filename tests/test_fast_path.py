@@ -59,7 +59,7 @@ def test_fast_rollout_equals_simple_rollout_bit_for_bit():
 def plain_learning(reservoir, observe, d, search, kohonen_cfg, fe, rng):
     """Reference learner: algorithm 1 one iteration at a time, the likelihood row scored afresh."""
     from controllers import schedules
-    from controllers.free_energy import log_likelihood_row, log_ring_prior
+    from controllers.free_energy import bernoulli_terms, inaccuracy, log_ring_prior
     from controllers.kohonen import KohonenRing
 
     n, P = search.primitives, search.pairs
@@ -81,7 +81,7 @@ def plain_learning(reservoir, observe, d, search, kohonen_cfg, fe, rng):
             if search.update_order == "interleaved":
                 target = iw if fe.inaccuracy == "winner" else k
                 comp.append(-priors[k][iw])
-                inacc.append(-log_likelihood_row(o, ring.filters[target], fe.eps))
+                inacc.append(inaccuracy(o, *bernoulli_terms(ring.filters[target], fe.eps)))
             iws.append(iw)
             if lr_k > 0.0:
                 ring.update(o, iw, width * width, lr_k)
@@ -89,7 +89,7 @@ def plain_learning(reservoir, observe, d, search, kohonen_cfg, fe, rng):
             for o, iw in zip(O, iws):
                 target = iw if fe.inaccuracy == "winner" else k
                 comp.append(-priors[k][iw])
-                inacc.append(-log_likelihood_row(o, ring.filters[target], fe.eps))
+                inacc.append(inaccuracy(o, *bernoulli_terms(ring.filters[target], fe.eps)))
         f = np.array(comp) + np.array(inacc)
         mean_abs = float(np.mean(np.abs(f[:P] - f[P:])))
         scale = mean_abs if scale <= 0.0 else scale + search.scale_rate * (mean_abs - scale)

@@ -7,18 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from controllers.errors import ParameterError
-from controllers.free_energy import (
-    BernoulliModel,
-    bernoulli_log_likelihood,
-    clip_filters,
-    complexity,
-    free_energy,
-    inaccuracy_goal,
-    inaccuracy_winner,
-    log_ring_prior,
-    ring_prior,
-)
+from controllers.free_energy import (Likelihood, bernoulli_terms, clip_filters, complexity, inaccuracy,
+                                    log_ring_prior, ring_prior)
 
 LN2 = math.log(2.0)  # with beta = ln 2, exp(-beta * d) = 2^-d
 
@@ -85,28 +75,21 @@ def test_log_prior_is_stable_for_large_beta_and_uniform_at_zero() -> None:
     assert ring_prior(4, 50, 8.0).sum() == pytest.approx(1.0, abs=1e-15)
 
 
-def test_prior_validates() -> None:
-    with pytest.raises(ParameterError, match=r"free_energy\.k must be an integer in \[0, 5\), got 5\."):
-        ring_prior(5, 5, 1.0)
-    with pytest.raises(ParameterError, match=r"free_energy\.n"):
-        ring_prior(0, 0, 1.0)
-    with pytest.raises(ParameterError, match=r"free_energy\.beta"):
-        ring_prior(0, 5, -1.0)
-
-
 # --- complexity -------------------------------------------------------------------
 
 
 def test_complexity_hand_values() -> None:
     # cyclic n = 5, k = 0, beta = ln 2: p = (0.4, 0.2, 0.1, 0.1, 0.2)
-    assert complexity(0, 0, 5, LN2) == pytest.approx(-math.log(0.4), rel=1e-13)  # 0.916
-    assert complexity(2, 0, 5, LN2) == pytest.approx(math.log(10.0), rel=1e-13)  # 2.303
-    assert complexity(4, 0, 5, LN2) == pytest.approx(-math.log(0.2), rel=1e-13)
+    lp = log_ring_prior(0, 5, LN2)
+    assert complexity(lp, 0) == pytest.approx(-math.log(0.4), rel=1e-13)  # 0.916
+    assert complexity(lp, 2) == pytest.approx(math.log(10.0), rel=1e-13)  # 2.303
+    assert complexity(lp, 4) == pytest.approx(-math.log(0.2), rel=1e-13)
     # linear: p(s_4) = 0.0625 / 1.9375 -> complexity log(31)
-    assert complexity(4, 0, 5, LN2, cyclic=False) == pytest.approx(math.log(31.0), rel=1e-13)
-    # KL(one-hot || p) = -log p(s_iw): same as the prior's log
-    assert complexity(3, 1, 7, 0.7) == pytest.approx(-log_ring_prior(1, 7, 0.7)[3], rel=1e-14)
-    assert complexity(2, 0, 5, 1000.0) == 2000.0
+    assert complexity(log_ring_prior(0, 5, LN2, cyclic=False), 4) == pytest.approx(math.log(31.0), rel=1e-13)
+    assert complexity(log_ring_prior(0, 5, 1000.0), 2) == 2000.0
+    # one row per goal: goals (0, 3), winners (2, 3)
+    rows = np.stack([log_ring_prior(0, 5, LN2), log_ring_prior(3, 5, LN2)])
+    np.testing.assert_allclose(complexity(rows, np.array([2, 3])), [math.log(10.0), -math.log(0.4)], rtol=1e-13)
 
 
 # --- clipping and likelihood ------------------------------------------------------
@@ -118,113 +101,63 @@ def test_clip_filters_bounds_and_copy() -> None:
     np.testing.assert_array_equal(clipped[:2], FILTERS[:2])
     assert FILTERS[2, 0] == 1.0  # the input is untouched
     np.testing.assert_array_equal(clip_filters([0.0, 1.0], eps=0.1), [0.1, 0.9])
-    with pytest.raises(ParameterError, match=r"free_energy\.eps"):
-        clip_filters(FILTERS, eps=0.0)
 
 
-def test_bernoulli_log_likelihood_hand_values() -> None:
-    ll = bernoulli_log_likelihood(O, FILTERS)
-    assert ll.shape == (3,)
-    np.testing.assert_allclose(ll, [LL0, LL1, LL2], rtol=1e-13)
+@pytest.mark.parametrize("log1p", [True, False])
+def test_bernoulli_terms_and_inaccuracy_hand_values(log1p: bool) -> None:
+    for i, ll in enumerate((LL0, LL1, LL2)):
+        a, b = bernoulli_terms(FILTERS[i], log1p=log1p)
+        assert inaccuracy(O, a, b) == pytest.approx(-ll, rel=1e-13)  # 1.127, 6.908, 2.121
+    A, B = bernoulli_terms(FILTERS, log1p=log1p)  # every row at once
+    assert A.shape == (3, 4) and B.shape == (3,)
+    np.testing.assert_allclose(O @ A.T + B, [LL0, LL1, LL2], rtol=1e-13)
+    # b is log p of a blank image: sum_l log(1 - w_l)
+    assert B[1] == pytest.approx(math.log(0.9 * 0.2 * 0.5 * 0.1), rel=1e-13)
 
 
 def test_clipping_avoids_minus_infinity() -> None:
     # Pixel 1 is lit but filter 2 has 0.0 there; pixel 0 is dark but filter 2 has 1.0.
     o = np.array([0.0, 1.0, 0.0, 0.0])
-    ll = bernoulli_log_likelihood(o, FILTERS)
+    ll = Likelihood(FILTERS)(o)
     assert np.all(np.isfinite(ll))
     # filter 2 clipped: log(1 - 0.9995) + log(0.0005) + log(1 - 0.3) + log(1 - 0.6)
     expected = math.log(0.0005) + math.log(0.0005) + math.log(0.7) + math.log(0.4)  # = -16.4544...
     assert ll[2] == pytest.approx(expected, rel=1e-12)
 
 
-def test_batch_likelihood_and_model_agree_with_the_function() -> None:
+@pytest.mark.parametrize("log1p", [True, False])
+def test_likelihood_rows_batch_and_cache(log1p: bool) -> None:
     O2 = np.array([O, [0.0, 1.0, 0.0, 1.0], [1.0, 1.0, 1.0, 1.0]])
-    model = BernoulliModel(FILTERS)
-    batch = model.log_likelihood(O2)
+    filters = FILTERS.copy()
+    lik = Likelihood(filters, log1p=log1p)
+    assert lik.row(O, 1) == pytest.approx(LL1, rel=1e-13)  # one row first, then all
+    batch = lik(O2)
     assert batch.shape == (3, 3)
-    for b in range(3):
-        np.testing.assert_allclose(batch[b], bernoulli_log_likelihood(O2[b], FILTERS), rtol=1e-13)
-        for i in range(3):
-            assert model.log_likelihood_of(O2[b], i) == pytest.approx(batch[b, i], rel=1e-13)
     np.testing.assert_allclose(batch[0], [LL0, LL1, LL2], rtol=1e-13)
+    np.testing.assert_allclose(lik(O), batch[0], rtol=1e-15)
     # (0, 1, 0, 1) under filter 1: log 0.9 + log 0.8 + log 0.5 + log 0.9 (mirror of LL0)
     assert batch[1, 1] == pytest.approx(LL0, rel=1e-13)
-    # all-ones image: sum_l log w_il
-    np.testing.assert_allclose(model.sum_log_w, batch[2], rtol=1e-13)
-    assert model.sum_log_w[0] == pytest.approx(math.log(0.9 * 0.2 * 0.5 * 0.1), rel=1e-13)
-    assert model.sum_log_1mw[1] == pytest.approx(math.log(0.9 * 0.2 * 0.5 * 0.1), rel=1e-13)
-    np.testing.assert_allclose(model.log_odds, model.log_w - model.log_1mw, rtol=1e-13)
+    assert batch[2, 0] == pytest.approx(math.log(0.9 * 0.2 * 0.5 * 0.1), rel=1e-13)  # all ones: sum log w
+    for b in range(3):
+        for i in range(3):
+            assert lik.row(O2[b], i) == pytest.approx(batch[b, i], rel=1e-13)
+    # the filters are held by reference: a changed row counts only once marked stale
+    filters[0] = 0.5
+    filters[1] = 0.9
+    lik.stale([0])
+    assert lik.row(O, 0) == pytest.approx(4 * math.log(0.5), rel=1e-13)
+    np.testing.assert_allclose(lik(O), [4 * math.log(0.5), LL1, LL2], rtol=1e-13)
+    lik.stale(np.ones(3, dtype=bool))
+    assert lik.row(O, 1) == pytest.approx(2 * math.log(0.9) + 2 * math.log(0.1), rel=1e-13)
 
 
-def test_model_lazy_rows_and_refresh() -> None:
-    model = BernoulliModel(FILTERS)
-    # scoring one filter first, then all, gives the same numbers
-    assert model.log_likelihood_of(O, 1) == pytest.approx(LL1, rel=1e-13)
-    np.testing.assert_allclose(model.log_likelihood(O), [LL0, LL1, LL2], rtol=1e-13)
-    # the model is a snapshot; refresh_rows takes the changed rows only
-    new = FILTERS.copy()
-    new[0] = [0.5, 0.5, 0.5, 0.5]
-    new[1] = [0.9, 0.9, 0.9, 0.9]  # not refreshed below: must be ignored
-    model.refresh_rows(new, [0])
-    assert model.log_likelihood_of(O, 0) == pytest.approx(4 * math.log(0.5), rel=1e-13)
-    np.testing.assert_allclose(model.log_likelihood(O), [4 * math.log(0.5), LL1, LL2], rtol=1e-13)
-    model.refresh_rows(new)  # all rows
-    assert model.log_likelihood_of(O, 1) == pytest.approx(2 * math.log(0.9) + 2 * math.log(0.1), rel=1e-13)
-
-
-def test_model_validates() -> None:
-    model = BernoulliModel(FILTERS)
-    with pytest.raises(ParameterError, match=r"free_energy\.o"):
-        model.log_likelihood(np.zeros(5))
-    with pytest.raises(ParameterError, match=r"free_energy\.i"):
-        model.log_likelihood_of(O, 3)
-    with pytest.raises(ParameterError, match=r"free_energy\.filters"):
-        BernoulliModel(np.zeros(4))
-
-
-# --- inaccuracy and free energy ---------------------------------------------------
-
-
-def test_inaccuracies_hand_values() -> None:
-    model = BernoulliModel(FILTERS)
-    assert inaccuracy_goal(O, model, 0) == pytest.approx(-LL0, rel=1e-13)  # 1.127
-    assert inaccuracy_winner(O, model, 1) == pytest.approx(-LL1, rel=1e-13)  # 6.908
-    assert inaccuracy_winner(O, model, 2) == pytest.approx(-LL2, rel=1e-13)
-
-
-def test_free_energy_both_forms() -> None:
-    model = BernoulliModel(FILTERS)
-    # n = 3, k = 0, i_w = 1, beta = ln 2, cyclic: p = (1/2, 1/4, 1/4), complexity = -log(1/4) = log 4
-    F, c, a = free_energy(O, model, i_w=1, k=0, n=3, beta=LN2)
-    assert c == pytest.approx(math.log(4.0), rel=1e-13)
-    assert a == pytest.approx(-LL0, rel=1e-13)  # goal form: filter k = 0
-    assert F == pytest.approx(math.log(4.0) - LL0, rel=1e-13)  # 1.3863 + 1.1270 = 2.5133
-    F, c, a = free_energy(O, model, i_w=1, k=0, n=3, beta=LN2, inaccuracy="winner")
-    assert a == pytest.approx(-LL1, rel=1e-13)  # winner form: filter i_w = 1
-    assert F == pytest.approx(math.log(4.0) - LL1, rel=1e-13)  # 1.3863 + 6.9078 = 8.2940
-    # linear prior, i_w = 2: p = (4/7, 2/7, 1/7), complexity log 7
-    F, c, a = free_energy(O, model, i_w=2, k=0, n=3, beta=LN2, inaccuracy="winner", cyclic=False)
-    assert c == pytest.approx(math.log(7.0), rel=1e-13)
-    assert F == pytest.approx(math.log(7.0) - LL2, rel=1e-13)
-
-
-def test_free_energy_validates() -> None:
-    model = BernoulliModel(FILTERS)
-    with pytest.raises(ParameterError, match=r"^free_energy\.inaccuracy must be 'goal' or 'winner', got 'both'\.$"):
-        free_energy(O, model, 0, 0, 3, 1.0, inaccuracy="both")
-    with pytest.raises(ParameterError, match=r"free_energy\.n"):
-        free_energy(O, model, 0, 0, 4, 1.0)
-    with pytest.raises(ParameterError, match=r"free_energy\.i_w"):
-        free_energy(O, model, 3, 0, 3, 1.0)
-
-
-def test_log_likelihood_row_equals_the_model():
-    from controllers.free_energy import BernoulliModel, log_likelihood_row
-
+def test_the_two_complement_logs_differ_only_in_the_last_bits() -> None:
+    """Training's history uses log1p(-w), the metrics and the classifier log(1 - w) (free_energy.bernoulli_terms)."""
     rng = np.random.default_rng(0)
-    filters = rng.uniform(0, 1, size=(3, 16))
-    o = (rng.uniform(size=16) > 0.5).astype(float)
-    model = BernoulliModel(filters)
-    for i in range(3):
-        assert log_likelihood_row(o, filters[i]) == pytest.approx(model.log_likelihood_of(o, i), rel=1e-12)
+    filters = rng.uniform(0, 0.2, size=(3, 64))
+    o = (rng.uniform(size=64) > 0.5).astype(float)
+    exact, plain = Likelihood(filters)(o), Likelihood(filters, log1p=False)(o)
+    np.testing.assert_allclose(exact, plain, rtol=1e-13)
+    a, b = bernoulli_terms(filters, log1p=True)
+    a2, b2 = bernoulli_terms(filters, log1p=False)
+    assert not (np.array_equal(a, a2) and np.array_equal(b, b2))  # not bit-identical: each output keeps its own

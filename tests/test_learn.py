@@ -188,7 +188,7 @@ def test_quick_preset_sets_its_values_under_the_options():
 
 def test_paper_update_order_scores_both_rollouts_after_both_map_updates():
     """update_order = "paper": the first iteration's F uses the map after both Kohonen updates."""
-    from controllers.free_energy import log_likelihood_row, log_ring_prior
+    from controllers.free_energy import bernoulli_terms, inaccuracy, log_ring_prior
 
     def make(order):
         res = Reservoir(ReservoirConfig(n_units=30, seed=2), 2)
@@ -211,7 +211,7 @@ def test_paper_update_order_scores_both_rollouts_after_both_map_updates():
     lp = log_ring_prior(k, 4, 8.0, True)
     iws = paper.history.winners[0]
     comp = np.mean([-lp[i] for i in iws])
-    inacc = np.mean([-log_likelihood_row(o, W[k], 5e-4) for o in O])
+    inacc = np.mean([inaccuracy(o, *bernoulli_terms(W[k], 5e-4)) for o in O])
     assert paper.history.complexity[0] == comp
     assert paper.history.inaccuracy[0] == pytest.approx(inacc, rel=1e-12)
     inter.step()
