@@ -46,7 +46,6 @@ __all__ = [
     "DEFAULT_LETTERS",
     "DEFAULT_LETTER_SIZE",
     "FORMAT_VERSION",
-    "EFEScorer",
     "LetterClassifier",
     "LetterImages",
     "NONE_STATE",
@@ -86,25 +85,9 @@ _LOG_T_BOUNDS = (math.log(1e-3), math.log(1e6))
 
 
 def check_letters(letters: Iterable[str]) -> tuple[str, ...]:
-    """Validate a letter set.
+    """At least two distinct letters of ``fep_bullet.letters.LETTERS`` (or :data:`NONE_STATE`), as a tuple in order.
 
-    Parameters
-    ----------
-    letters : iterable of str
-        At least two distinct letters of :data:`fep_bullet.letters.LETTERS`
-        (or :data:`NONE_STATE`).
-
-    Returns
-    -------
-    tuple of str
-        The letters, in the order given.
-
-    Raises
-    ------
-    DataError
-        If a letter is not in the data set (the message lists the valid ones).
-    ConfigError
-        If a letter repeats or fewer than two are given.
+    An unknown letter raises ``DataError`` listing the valid ones; a repeat or fewer than two, ``ConfigError``.
     """
     if isinstance(letters, str):
         letters = [letters] if len(letters) <= 1 else list(letters)
@@ -128,16 +111,7 @@ def _check_letter_size(letter_size: float) -> float:
 
 
 def letter_extents(data: CharacterTrajectories) -> np.ndarray:
-    """``max(x extent, y extent)`` of every sample, origin included, data units.
-
-    Parameters
-    ----------
-    data : CharacterTrajectories
-
-    Returns
-    -------
-    numpy.ndarray, shape (N,), float64
-    """
+    """``max(x extent, y extent)`` of every sample, origin included, shape (N,), data units."""
     out = np.empty(len(data))
     for i, sample in enumerate(data):
         p = sample.path
@@ -148,27 +122,9 @@ def letter_extents(data: CharacterTrajectories) -> np.ndarray:
 
 
 def letter_scale(data: CharacterTrajectories, letter_size: float = DEFAULT_LETTER_SIZE) -> float:
-    """The global factor (m per data unit) that makes the median letter ``letter_size`` m across.
+    """The global factor (m per data unit) that makes the median sample of ``data`` ``letter_size`` m across.
 
-    Parameters
-    ----------
-    data : CharacterTrajectories
-        All samples used for the median (pass the whole data set, both splits,
-        so that the factor does not depend on the letter subset).
-    letter_size : float
-        Target median of ``max(x extent, y extent)``, metres (> 0).
-
-    Returns
-    -------
-    float
-        Metres per data unit.
-
-    Raises
-    ------
-    DataError
-        If ``data`` is empty or its median extent is 0.
-    ConfigError
-        If ``letter_size`` is not positive.
+    Pass the whole data set (both splits), so the factor does not depend on the letter subset.
     """
     size = _check_letter_size(letter_size)
     if len(data) == 0:
@@ -180,20 +136,7 @@ def letter_scale(data: CharacterTrajectories, letter_size: float = DEFAULT_LETTE
 
 
 def place_letter(path: np.ndarray, scale: float) -> np.ndarray:
-    """Canvas coordinates of a letter sample: origin prepended, scaled, y up.
-
-    Parameters
-    ----------
-    path : array_like, shape (T, 2)
-        Cumulative velocity steps, data units (``path[0] = v[0]``).
-    scale : float
-        Metres per data unit.
-
-    Returns
-    -------
-    numpy.ndarray, shape (T + 1, 2), float64
-        Metres; row 0 is the origin (the pen's start).
-    """
+    """Canvas coordinates (T + 1, 2), metres, of a path (T, 2) in data units: origin prepended, scaled, y up."""
     p = np.asarray(path, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 2:
         raise InputError(f"a letter path must have shape (T, 2), got {p.shape}.")
@@ -203,21 +146,7 @@ def place_letter(path: np.ndarray, scale: float) -> np.ndarray:
 
 
 def letter_images(paths: Sequence[np.ndarray], scale: float, canvas: CanvasConfig = CHAIN_CANVAS) -> np.ndarray:
-    """Rasterise letter samples on a canvas, as flattened binary images.
-
-    Parameters
-    ----------
-    paths : sequence of array_like, each (T_i, 2)
-        Letter paths in data units.
-    scale : float
-        Metres per data unit.
-    canvas : CanvasConfig
-        The canvas (default :data:`CHAIN_CANVAS`).
-
-    Returns
-    -------
-    numpy.ndarray, shape (N, size * size), float64 in {0, 1}
-    """
+    """Letter paths (each (T_i, 2), data units) rasterised on ``canvas``: shape (N, size * size), values in {0, 1}."""
     c = Canvas(canvas)
     out = np.empty((len(paths), canvas.size * canvas.size))
     for i, path in enumerate(paths):
@@ -229,25 +158,9 @@ def letter_images(paths: Sequence[np.ndarray], scale: float, canvas: CanvasConfi
 
 @dataclass(frozen=True)
 class LetterImages:
-    """Rendered letter samples, split into train and test.
+    """Rendered letter samples: label ``j`` is ``letters[j]``; images (N, d) binary, labels (N,) int64.
 
-    Attributes
-    ----------
-    letters : tuple of str
-        Label ``j`` is ``letters[j]``.
-    scale : float
-        Metres per data unit used.
-    letter_size : float
-        The median letter size it was chosen for, metres.
-    canvas : CanvasConfig
-    train_images, test_images : numpy.ndarray, shape (N, d)
-        Flattened binary images.
-    train_labels, test_labels : numpy.ndarray, shape (N,), int64
-    split : str
-        ``"train/test"`` (the data's own split) or ``"alternate"`` (see the
-        module docstring).
-    source : str
-        Where the data came from.
+    ``split`` is ``"train/test"`` (the data's own) or ``"alternate"``; ``scale`` in m per data unit.
     """
 
     letters: tuple[str, ...]
@@ -278,29 +191,9 @@ def _splits(data: CharacterTrajectories, letter: str) -> tuple[list[np.ndarray],
 def letter_observations(data: CharacterTrajectories, letters: Iterable[str] = DEFAULT_LETTERS,
                         canvas: CanvasConfig = CHAIN_CANVAS,
                         letter_size: float = DEFAULT_LETTER_SIZE) -> LetterImages:
-    """Render the train and test samples of some letters (see the module docstring for the placement).
+    """Render the train and test samples of ``letters`` from the whole data set (module docstring: placement).
 
-    Parameters
-    ----------
-    data : CharacterTrajectories
-        The whole data set (the scale is the median over all of it).
-    letters : iterable of str
-        The letter set (>= 2 distinct letters).
-    canvas : CanvasConfig
-        Default :data:`CHAIN_CANVAS`.
-    letter_size : float
-        Median letter size, metres.
-
-    Returns
-    -------
-    LetterImages
-
-    Raises
-    ------
-    DataError
-        If a letter is unknown or has no train or no test sample.
-    ConfigError
-        If the letter set or ``letter_size`` is invalid.
+    A letter with no train or no test sample raises ``DataError``.
     """
     letters = check_letters(letters)
     scale = letter_scale(data, letter_size)
@@ -327,21 +220,7 @@ def letter_observations(data: CharacterTrajectories, letters: Iterable[str] = DE
 
 
 def tempered_nll(loglik: np.ndarray, labels: np.ndarray, temperature: float) -> float:
-    """Mean ``-log q(true letter | o)`` of the tempered posterior, nats.
-
-    Parameters
-    ----------
-    loglik : array_like, shape (N, m)
-        ``log p(o_n | σ_j)``, nats.
-    labels : array_like of int, shape (N,)
-        True state of each observation.
-    temperature : float
-        > 0.
-
-    Returns
-    -------
-    float
-    """
+    """Mean ``-log q(true letter | o)`` of the tempered posterior, nats, for ``loglik`` (N, m) and ``labels`` (N,)."""
     z = np.asarray(loglik, dtype=np.float64) / float(temperature)
     labels = np.asarray(labels, dtype=np.intp)
     rows = np.arange(z.shape[0])
@@ -356,31 +235,11 @@ def tempered_nll(loglik: np.ndarray, labels: np.ndarray, temperature: float) -> 
 
 
 def fit_temperature(loglik: np.ndarray, labels: np.ndarray, grid: int = 91) -> tuple[float, float, bool]:
-    """The temperature that minimises :func:`tempered_nll` (held-out data in, no chaining).
+    """The temperature minimising :func:`tempered_nll` on held-out ``loglik`` (N, m), ``labels`` (N,).
 
-    A grid of ``grid`` points over ``log T`` in [log 1e-3, log 1e6], then a
-    bounded Brent search between the grid neighbours of the best point.  The
-    NLL is convex in ``1 / T``, hence unimodal in ``log T``.
-
-    Parameters
-    ----------
-    loglik : array_like, shape (N, m)
-        Log-likelihoods of held-out observations, nats.
-    labels : array_like of int, shape (N,)
-    grid : int
-        Number of grid points (>= 3).
-
-    Returns
-    -------
-    tuple
-        ``(temperature, nll, at_bound)``: the optimum, its NLL in nats, and
-        whether it sits at a search bound, where it is returned unrefined
-        (a perfectly separated test set drives the optimum to T -> 0).
-
-    Raises
-    ------
-    ConfigError
-        If there are no observations or the shapes do not fit.
+    A grid of ``grid`` (>= 3) points over ``log T`` in [log 1e-3, log 1e6], then a bounded Brent
+    search between the best point's neighbours.  Returns ``(temperature, nll, at_bound)``; at a
+    bound the optimum is returned unrefined (a perfectly separated test set drives T to 0).
     """
     from scipy.optimize import minimize_scalar
 
@@ -416,29 +275,11 @@ def _check_ambiguity(kind: str) -> str:
 class LetterClassifier:
     """Mean-image Bernoulli classifier over a letter set, with a tempered posterior.
 
-    Build one with :meth:`fit` (from the data set) or :meth:`from_images`;
-    the constructor takes the finished parts.
-
-    Attributes
-    ----------
-    letters : tuple of str
-        State ``j`` is letter ``letters[j]``.
-    means : numpy.ndarray, shape (m, d)
-        Mean train image of each letter, in [0, 1] (unclipped).
-    temperature : float
-        Posterior temperature (> 0, dimensionless).
-    canvas : CanvasConfig
-        The canvas the images live on (``d = size * size``).
-    eps : float
-        Clipping margin of the filters.
-    letter_size : float
-        Median letter size used to render the letters, metres (NaN if unknown).
-    scale : float
-        Metres per data unit used (NaN if unknown).
-    info : dict
-        Numbers about the fit (``test_nll``, ``test_accuracy``,
-        ``train_accuracy``, ``n_train``, ``n_test``, ``temperature_at_bound``),
-        and ``split`` and ``source``; for the record only.
+    Build one with :meth:`fit` (from the data set) or :meth:`from_images`.  State ``j`` is
+    ``letters[j]``; ``means`` (m, d) is each letter's mean train image in [0, 1] (unclipped);
+    ``temperature`` > 0; ``d = canvas.size ** 2``; ``eps`` the filters' clipping margin;
+    ``letter_size`` (m) and ``scale`` (m per data unit) as rendered (NaN if unknown); ``info``
+    holds numbers about the fit, for the record only.
     """
 
     letters: tuple[str, ...]
@@ -478,34 +319,10 @@ class LetterClassifier:
                     temperature: float | str = "auto", canvas: CanvasConfig = CHAIN_CANVAS,
                     eps: float = DEFAULT_EPS, letter_size: float = math.nan,
                     scale: float = math.nan) -> "LetterClassifier":
-        """Filters = mean train image per letter; temperature fitted on the test images (or given).
+        """Filters = mean train image (N, d) per letter (labels index ``letters``); temperature given or ``"auto"``.
 
-        Parameters
-        ----------
-        letters : iterable of str
-        train_images : array_like, shape (N, d)
-        train_labels : array_like of int, shape (N,)
-            Indices into ``letters``; every letter needs at least one image.
-        test_images, test_labels : array_like, optional
-            Held-out images and labels; needed when ``temperature="auto"``.
-        temperature : float or "auto"
-            ``"auto"`` fits it with :func:`fit_temperature` on the test images.
-        canvas, eps, letter_size, scale
-            See the class attributes.
-
-        Returns
-        -------
-        LetterClassifier
-
-        Raises
-        ------
-        DataError
-            If a letter has no train image.
-        ConfigError
-            If ``temperature`` is neither "auto" nor a positive number, or
-            "auto" is asked without test images.
-        InputError
-            If an array has the wrong shape.
+        ``"auto"`` fits it with :func:`fit_temperature` on the test images, which it then needs
+        (else ``ConfigError``).  A letter with no train image raises ``DataError``; a wrong shape, ``InputError``.
         """
         letters = check_letters(letters)
         X = np.asarray(train_images, dtype=np.float64)
@@ -549,24 +366,8 @@ class LetterClassifier:
     def fit(cls, data: CharacterTrajectories | LetterImages, letters: Iterable[str] = DEFAULT_LETTERS,
             canvas: CanvasConfig = CHAIN_CANVAS, letter_size: float = DEFAULT_LETTER_SIZE,
             temperature: float | str = "auto", eps: float = DEFAULT_EPS) -> "LetterClassifier":
-        """Render the letters of the data set and build the classifier.
-
-        Parameters
-        ----------
-        data : CharacterTrajectories or LetterImages
-            The whole data set (rendered here with :func:`letter_observations`),
-            or images already rendered (then ``letters``, ``canvas`` and
-            ``letter_size`` are taken from them).
-        letters, canvas, letter_size
-            See :func:`letter_observations`.
-        temperature : float or "auto"
-            See :meth:`from_images`.
-        eps : float
-            Clipping margin of the filters.
-
-        Returns
-        -------
-        LetterClassifier
+        """Build the classifier from the whole data set (rendered with :func:`letter_observations`) or from
+        :class:`LetterImages` already rendered (then their letters, canvas and letter size are used).
         """
         obs = data if isinstance(data, LetterImages) else letter_observations(data, letters, canvas, letter_size)
         clf = cls.from_images(obs.letters, obs.train_images, obs.train_labels, obs.test_images, obs.test_labels,
@@ -578,12 +379,10 @@ class LetterClassifier:
     # ---------------------------------------------------------------- queries
     @property
     def m(self) -> int:
-        """Number of letters."""
         return len(self.letters)
 
     @property
     def d(self) -> int:
-        """Number of pixels."""
         return self.canvas.size * self.canvas.size
 
     @property
@@ -597,13 +396,7 @@ class LetterClassifier:
         return self._entropy
 
     def index(self, letter: str) -> int:
-        """Position of a letter in :attr:`letters`.
-
-        Raises
-        ------
-        DataError
-            If the letter is not one of the classifier's letters.
-        """
+        """Position of a letter in :attr:`letters`; ``DataError`` if it is not one of them."""
         if letter not in self.letters:
             if letter not in LETTERS:
                 raise DataError(f"unknown letter {letter!r}; the data set has: {_LETTER_LIST}.")
@@ -622,29 +415,11 @@ class LetterClassifier:
         return o
 
     def log_likelihood(self, o: np.ndarray) -> np.ndarray:
-        """``log p(o | σ_j)`` under the clipped Bernoulli filters (eq 7), nats.
-
-        Parameters
-        ----------
-        o : array_like, shape (d,), (size, size) or (B, d)
-            Image(s), pixel values in [0, 1].
-
-        Returns
-        -------
-        numpy.ndarray, shape (m,) or (B, m)
-        """
+        """``log p(o | σ_j)`` (eq 7), nats, for image(s) (d,), (size, size) or (B, d) in [0, 1]: shape (m,) or (B, m)."""
         return self._likelihood(self._images(o))
 
     def posterior(self, o: np.ndarray, temperature: float | None = None) -> np.ndarray:
-        """Tempered posterior ``q(σ | o)`` under a flat prior, shape (m,) or (B, m).
-
-        Parameters
-        ----------
-        o : array_like
-            As in :meth:`log_likelihood`.
-        temperature : float, optional
-            Override :attr:`temperature`.
-        """
+        """Tempered posterior ``q(σ | o)``, shape (m,) or (B, m), at :attr:`temperature` unless one is given."""
         return tempered_posterior(self.log_likelihood(o), self.temperature if temperature is None else temperature)
 
     def predict(self, o: np.ndarray) -> np.ndarray:
@@ -708,13 +483,7 @@ class LetterClassifier:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "LetterClassifier":
-        """Read a file written by :meth:`save` (``allow_pickle=False``).
-
-        Raises
-        ------
-        DataError
-            If the file is missing, damaged or not a classifier of this format.
-        """
+        """Read a file written by :meth:`save` (``allow_pickle=False``); a missing, damaged or foreign file raises ``DataError``."""
         path = Path(path)
         try:
             data = read_npz(path, "classifier")

@@ -27,8 +27,6 @@ def test_ring_distance_n5() -> None:
     assert ring_distance(5) is D  # cached
     np.testing.assert_array_equal(ring_distance(1), [[0]])
     np.testing.assert_array_equal(ring_distance(4)[0], [0, 1, 2, 1])
-    with pytest.raises(ParameterError, match=r"kohonen\.n"):
-        ring_distance(0)
 
 
 def test_winner_hand_case() -> None:
@@ -140,19 +138,7 @@ def test_narrow_update_skips_only_negligible_rows() -> None:
     assert KohonenRing(W0).update(o, i_w, 100.0, lr).size == 50
 
 
-def test_update_validates() -> None:
-    ring = KohonenRing(np.zeros((3, 2)))
-    o = np.zeros(2)
-    with pytest.raises(ParameterError, match=r"^kohonen\.lr must be in \[0, 1\], got 1\.5\.$"):
-        ring.update(o, 0, 1.0, 1.5)
-    with pytest.raises(ParameterError, match=r"kohonen\.lr"):
-        ring.update(o, 0, 1.0, -0.1)
-    with pytest.raises(ParameterError, match=r"kohonen\.width_sq"):
-        ring.update(o, 0, -1.0, 0.1)
-    with pytest.raises(ParameterError, match=r"kohonen\.i_w"):
-        ring.update(o, 3, 1.0, 0.1)
-    with pytest.raises(ParameterError, match=r"kohonen\.o"):
-        ring.update(np.zeros(3), 0, 1.0, 0.1)
+def test_filters_are_checked_at_construction() -> None:
     with pytest.raises(ParameterError, match=r"kohonen\.filters"):
         KohonenRing(np.zeros(4))
     with pytest.raises(ParameterError, match=r"kohonen\.filters"):

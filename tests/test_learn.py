@@ -218,3 +218,32 @@ def test_paper_update_order_scores_both_rollouts_after_both_map_updates():
     assert inter.history.inaccuracy[0] != paper.history.inaccuracy[0]  # the order matters
     with pytest.raises(Exception, match="update_order"):
         SearchConfig(update_order="backwards")
+
+
+@pytest.mark.parametrize("scaling, early, along, lam", [("probe", None, 2.0, 0.05), ("unit", None, 1.0, 0.05),
+                                                       ("probe", 0.2, 2.0, 0.2)])
+def test_first_step_moves_x_k_by_lambda_delta_over_the_step_scaling(scaling, early, along, lam):
+    """search.step_scaling and search.step_size_early by hand.
+
+    The first step's scale s is |f+ - f-| itself, so x_k moves by -sign(f+ - f-) lambda delta / along, with
+    along = sigma_high = 2 ("probe") or sigma(0) = 2 (1 - (tanh 0 + 1) / 2) = 1 ("unit", sigma_switch = 0),
+    and lambda = step_size_early while e/E < kohonen.freeze_at.
+    """
+    res = Reservoir(ReservoirConfig(n_units=30, seed=2), 2)
+    search = SearchConfig(primitives=4, iterations=50, steps=20, sigma_high=2.0, sigma_switch=0.0,
+                          step_scaling=scaling, step_size_early=early)
+    learner = Learner.create(res, toy_observe, 144, search, KohonenConfig(), FreeEnergyConfig(),
+                             np.random.default_rng(5))
+    x0 = learner.x.copy()
+    learner.step()
+    k = int(learner.history.k[0])
+    rng = np.random.default_rng(5)  # replay the draws: initial x, filters, k, delta
+    rng.normal(size=(4, 30)), rng.uniform(size=(4, 144)), rng.integers(4)
+    assert learner.history.sigma[0] == 1.0
+    delta = rng.normal(0.0, 1.0, size=30)
+    moved = learner.x[k] - x0[k]
+    assert learner.scale > 0.0
+    np.testing.assert_allclose(np.abs(moved), lam * np.abs(delta) / along, rtol=1e-12)
+    assert abs(np.sign(moved * delta).sum()) == 30  # along +delta or -delta, every coordinate alike
+    others = [i for i in range(4) if i != k]
+    np.testing.assert_array_equal(learner.x[others], x0[others])

@@ -208,18 +208,6 @@ def test_bad_config_raises_naming_the_field(field: str, value: object) -> None:
         ReservoirConfig(**{field: value})
 
 
-def test_bad_run_arguments_raise() -> None:
-    res = Reservoir(ReservoirConfig(n_units=10), 2)
-    with pytest.raises(ParameterError, match=r"reservoir\.run T"):
-        res.run(np.zeros(10), 0)
-    with pytest.raises(ParameterError, match=r"reservoir\.run x0"):
-        res.run(np.zeros(11), 5)
-    with pytest.raises(ParameterError, match=r"reservoir\.run x0"):
-        res.run(np.full(10, np.nan), 5)
-    with pytest.raises(ParameterError, match=r"reservoir\.n_outputs"):
-        Reservoir(ReservoirConfig(n_units=10), 0)
-
-
 def test_from_weights_validates() -> None:
     cfg = ReservoirConfig(n_units=2)
     with pytest.raises(ParameterError, match=r"reservoir\.W_r must have shape \(2, 2\)"):

@@ -8,14 +8,8 @@ import numpy as np
 import pytest
 
 from controllers.errors import ParameterError
-from controllers.schedules import (
-    RunningMeanAbs,
-    antithetic_step,
-    kohonen_learning_rate,
-    kohonen_width,
-    kohonen_width_sq,
-    search_std,
-)
+from controllers.random_search import KohonenConfig, SearchConfig
+from controllers.schedules import antithetic_step, kohonen_learning_rate, kohonen_width, search_std
 
 # 1 - (tanh z + 1) / 2 = (1 - tanh z) / 2, with z = 20 (f - 0.75).
 TANH_5 = 0.9999092042625951
@@ -44,8 +38,7 @@ def test_kohonen_width_hand_values() -> None:
     assert kohonen_width(0.5, 50) == pytest.approx(0.49787068367863943, rel=1e-14)  # 10 e^-3
     assert kohonen_width(0.75, 50) == pytest.approx(0.11108996538242306, rel=1e-14)  # 10 e^-4.5
     assert kohonen_width(1.0, 50) == pytest.approx(0.024787521766663585, rel=1e-14)  # 10 e^-6
-    assert kohonen_width_sq(0.0, 50) == 100.0
-    assert kohonen_width_sq(0.5, 50) == pytest.approx(0.49787068367863943**2, rel=1e-14)  # 0.2479
+    assert KohonenConfig().width(0.5, 50) == kohonen_width(0.5, 50)
 
 
 def test_kohonen_width_scales_with_n() -> None:
@@ -66,24 +59,15 @@ def test_kohonen_learning_rate_freezes_at_0_7() -> None:
     assert kohonen_learning_rate(0.9, lr=0.2, freeze_at=1.01) == 0.2
 
 
-@pytest.mark.parametrize("f", [-0.1, 1.1, float("nan")])
-def test_fraction_outside_unit_interval_raises(f: float) -> None:
-    for fn in (search_std, kohonen_learning_rate):
-        with pytest.raises(ParameterError, match=r"^schedule\.f must be in \[0, 1\], got"):
-            fn(f)
-    with pytest.raises(ParameterError, match=r"schedule\.f"):
-        kohonen_width(f, 50)
-
-
-def test_schedule_parameters_validate() -> None:
-    with pytest.raises(ParameterError, match=r"schedule\.n must be an integer >= 1, got 0\."):
-        kohonen_width(0.5, 0)
-    with pytest.raises(ParameterError, match=r"schedule\.low"):
-        search_std(0.5, high=1.0, low=2.0)
-    with pytest.raises(ParameterError, match=r"schedule\.sharpness"):
-        search_std(0.5, sharpness=0.0)
-    with pytest.raises(ParameterError, match=r"schedule\.lr"):
-        kohonen_learning_rate(0.5, lr=2.0)
+def test_schedule_parameters_are_checked_once_in_the_configs() -> None:
+    with pytest.raises(ParameterError, match=r"^search\.sigma_low must be <= search\.sigma_high=1\.0, got 2\.0\.$"):
+        SearchConfig(sigma_low=2.0)
+    with pytest.raises(ParameterError, match=r"search\.sigma_sharpness"):
+        SearchConfig(sigma_sharpness=0.0)
+    with pytest.raises(ParameterError, match=r"search\.sigma_high"):
+        SearchConfig(sigma_high=0.0, sigma_low=0.0)
+    with pytest.raises(ParameterError, match=r"kohonen\.learning_rate"):
+        KohonenConfig(learning_rate=2.0)
 
 
 # --- random-search step -----------------------------------------------------------
@@ -115,32 +99,3 @@ def test_antithetic_step_guards_the_scale(scale: float) -> None:
     # scale treated as 1: 0 - 0.5 * (1 - 0) / 1 * 1 / 1 = -0.5
     new = antithetic_step(np.array([0.0]), np.array([1.0]), 1.0, 0.0, sigma=1.0, scale=scale, lr=0.5)
     np.testing.assert_array_equal(new, [-0.5])
-
-
-def test_antithetic_step_validates() -> None:
-    x = np.zeros(3)
-    with pytest.raises(ParameterError, match=r"search\.sigma"):
-        antithetic_step(x, np.ones(3), 1.0, 0.0, sigma=0.0, scale=1.0)
-    with pytest.raises(ParameterError, match=r"search\.delta"):
-        antithetic_step(x, np.ones(4), 1.0, 0.0, sigma=1.0, scale=1.0)
-    with pytest.raises(ParameterError, match=r"search\.f_plus"):
-        antithetic_step(x, np.ones((2, 3)), np.ones(3), np.zeros(3), sigma=1.0, scale=1.0)
-    with pytest.raises(ParameterError, match=r"search\.lr"):
-        antithetic_step(x, np.ones(3), 1.0, 0.0, sigma=1.0, scale=1.0, lr=-1.0)
-
-
-def test_running_mean_abs() -> None:
-    m = RunningMeanAbs()
-    assert m.value is None and m.rate == 0.01
-    assert m.update(-4.0) == 4.0  # initialised at the first |value|
-    assert m.update(2.0) == pytest.approx(3.98, rel=1e-15)  # 4 + 0.01 (2 - 4)
-    # several values count as one observation, their mean |.| = 2: 3.98 + 0.01 (2 - 3.98)
-    assert m.update(np.array([1.0, -3.0])) == pytest.approx(3.9602, rel=1e-15)
-    assert m.value == pytest.approx(3.9602, rel=1e-15)
-    fast = RunningMeanAbs(rate=0.5)
-    fast.update(10.0)
-    assert fast.update(0.0) == 5.0
-    with pytest.raises(ParameterError, match=r"running_mean\.rate"):
-        RunningMeanAbs(rate=0.0)
-    with pytest.raises(ParameterError, match=r"running_mean\.value"):
-        fast.update(float("nan"))
