@@ -68,7 +68,8 @@ def bernoulli_entropy(w: np.ndarray) -> np.ndarray:
 
 
 def ambiguity(entropy: np.ndarray, temperature: float, kind: str = "tempered") -> np.ndarray:
-    """``A(σ)``, shape (m,), nats: ``entropy / temperature`` (``"tempered"``), ``entropy`` (``"raw"``) or 0 (``"none"``).
+    """``A(σ)``, shape (m,), nats: ``entropy / temperature`` (``"tempered"``), ``entropy`` (``"raw"``)
+    or 0 (``"none"``); ``entropy`` from :func:`bernoulli_entropy`.
 
     Raw, the letters' entropies differ by tens of nats while the preferences
     are worth at most ``ln(0.96 / 0.01) = 4.56``, so the raw term alone would
@@ -87,7 +88,10 @@ def expected_free_energy(q: np.ndarray, log_pref: np.ndarray, ambiguity: np.ndar
 
 
 def preferences(target_index: int, m: int, high: float = 0.96, low: float = 0.01) -> np.ndarray:
-    """``p(σ)``, shape (m,): ``high`` on the target, ``low`` elsewhere (``high > low > 0``), normalised unless it sums to 1."""
+    """``p(σ)``, shape (m,): ``high`` on the target, ``low`` elsewhere (``high > low > 0``), normalised.
+
+    The paper's five letters give ``0.96 + 4 * 0.01 = 1``, which is kept as is.
+    """
     p = np.full(int(m), float(low))
     p[int(target_index)] = float(high)
     total = float(p.sum())

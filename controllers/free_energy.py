@@ -3,33 +3,67 @@
 Generative model for primitive ``k`` on a ring of ``n`` states:
 
 * prior ``p(s_i) ∝ exp(-beta dist(k, i))`` (eq 6), ``dist`` cyclic by default
-  (docs/FAITHFULNESS.md) or ``|k - i|``;
+  (docs/FAITHFULNESS.md row 5) or ``|k - i|``;
 * likelihood ``p(o | s_i) = prod_l w_il^o_l (1 - w_il)^(1 - o_l)`` (eq 7), the
-  filters clipped into ``[eps, 1 - eps]``;
+  filters clipped into ``[eps, 1 - eps]`` (row 6);
 * posterior ``q(s)`` one-hot at the Kohonen winner ``i_w``.
 
 ``F1 = KL(q || p) - E_q[log p(o | s)]`` (eqs 8-10) is the :func:`complexity`
 ``-log p(s_{i_w})`` plus an :func:`inaccuracy`: under the winner's filter as
 eq 10 prints it (``"winner"``), or under the goal's filter ``k`` as the
-authors' notebook scores it (``"goal"``, the default).
+authors' notebook scores it (``"goal"``, the default; row 7).
 
-Preconditions (checked once, in ``FreeEnergyConfig``): ``0 <= k, i_w < n``,
-``beta >= 0`` finite, ``0 < eps < 0.5``, images of ``d`` pixels in [0, 1].
+Preconditions (checked once, in :class:`FreeEnergyConfig`): ``0 <= k, i_w < n``,
+``beta > 0`` finite, ``0 < eps < 0.5``, images of ``d`` pixels in [0, 1].
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
+from controllers.errors import ParameterError, check_number
 from controllers.kohonen import ring_distance
 
-__all__ = ["DEFAULT_EPS", "log_ring_prior", "ring_prior", "complexity", "clip_filters", "bernoulli_terms",
-           "inaccuracy", "Likelihood"]
+__all__ = ["DEFAULT_EPS", "FreeEnergyConfig", "log_ring_prior", "ring_prior", "complexity", "clip_filters",
+           "bernoulli_terms", "inaccuracy", "Likelihood"]
 
 #: Default clipping margin of the filters (the authors' notebook value).
 DEFAULT_EPS: float = 5e-4
+
+
+@dataclass(frozen=True)
+class FreeEnergyConfig:
+    """The free energy F1 (eqs 6-10; docs/FAITHFULNESS.md rows 5-7).
+
+    Attributes
+    ----------
+    beta
+        Prior precision (paper's full protocol: 8).
+    inaccuracy
+        ``"goal"``: -log p(o | s_k) (authors' notebook, default);
+        ``"winner"``: -log p(o | s_iw) (eq 10 as printed).
+    cyclic
+        Cyclic ring distance in the prior (default) or |k - i|.
+    eps
+        Filter clipping margin.
+    """
+
+    beta: float = 8.0
+    inaccuracy: str = "goal"
+    cyclic: bool = True
+    eps: float = DEFAULT_EPS
+
+    def __post_init__(self) -> None:
+        check_number("free_energy.beta", self.beta, strict=True)
+        if self.inaccuracy not in ("goal", "winner"):
+            raise ParameterError(f"free_energy.inaccuracy must be 'goal' or 'winner', got {self.inaccuracy!r}.")
+        if not isinstance(self.cyclic, bool):
+            raise ParameterError(f"free_energy.cyclic must be true or false, got {self.cyclic!r}.")
+        if not (isinstance(self.eps, (int, float)) and 0.0 < self.eps < 0.5):
+            raise ParameterError(f"free_energy.eps must be in (0, 0.5), got {self.eps!r}.")
 
 
 def log_ring_prior(k: int, n: int, beta: float, cyclic: bool = True) -> np.ndarray:

@@ -8,7 +8,7 @@ The winner is the filter closest to the image in squared Euclidean distance
 with ``d`` the cyclic ring distance in neurons, not eq 5 as printed, which
 shrinks every filter at every step (docs/FAITHFULNESS.md row 3).
 
-Preconditions (checked once, in ``KohonenConfig`` and at the ring's
+Preconditions (checked once, in :class:`KohonenConfig` and at the ring's
 construction): images of ``d`` pixels in [0, 1], ``0 <= i_w < n``,
 ``width_sq >= 0`` in neurons^2, ``0 <= lr <= 1``.
 """
@@ -16,18 +16,66 @@ construction): images of ``d`` pixels in [0, 1], ``0 <= i_w < n``,
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
-from controllers.errors import ParameterError
+from controllers import schedules
+from controllers.errors import ParameterError, check_number
 from controllers.kernels import kohonen_move
 
-__all__ = ["UPDATE_SKIP_BELOW", "ring_distance", "KohonenRing"]
+__all__ = ["UPDATE_SKIP_BELOW", "KohonenConfig", "ring_distance", "KohonenRing"]
 
 #: Rows whose coefficient ``lr N(i, i_w)`` is below this are left untouched by
 #: :meth:`KohonenRing.update` (a change below 1e-16 per pixel for o, W in [0, 1]).
 UPDATE_SKIP_BELOW: float = 1e-16
+
+
+@dataclass(frozen=True)
+class KohonenConfig:
+    """The Kohonen ring and its schedules (docs/FAITHFULNESS.md rows 3, 4 and 9).
+
+    Attributes
+    ----------
+    learning_rate
+        lambda_k (paper: 0.01).
+    freeze_at
+        Fraction of E after which the map no longer learns (notebook: 0.7).
+    width_start
+        Initial neighbourhood width as a fraction of n (notebook: 10 of 50 = 0.2).
+    width_decay
+        The width is ``width_start * n * exp(-width_decay * e/E)`` neurons.
+    init_low, init_high
+        Filters start uniform in [init_low, init_high] (paper: "random initialisation").
+    """
+
+    learning_rate: float = 0.01
+    freeze_at: float = 0.7
+    width_start: float = 0.2
+    width_decay: float = 6.0
+    init_low: float = 0.0
+    init_high: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.learning_rate, (int, float)) and 0.0 <= self.learning_rate <= 1.0):
+            raise ParameterError(f"kohonen.learning_rate must be in [0, 1], got {self.learning_rate!r}.")
+        if not (isinstance(self.freeze_at, (int, float)) and 0.0 <= self.freeze_at <= 1.0):
+            raise ParameterError(f"kohonen.freeze_at must be in [0, 1], got {self.freeze_at!r}.")
+        check_number("kohonen.width_start", self.width_start, strict=True)
+        check_number("kohonen.width_decay", self.width_decay, strict=False)
+        if not (isinstance(self.init_low, (int, float)) and isinstance(self.init_high, (int, float))
+                and 0.0 <= self.init_low <= self.init_high <= 1.0):
+            raise ParameterError(f"kohonen.init_low/init_high must satisfy 0 <= low <= high <= 1, "
+                                 f"got {self.init_low!r}, {self.init_high!r}.")
+
+    def width(self, f: float, n: int) -> float:
+        """Neighbourhood width (neurons) at training fraction ``f``."""
+        return schedules.kohonen_width(f, n, start_fraction=self.width_start, decay=self.width_decay)
+
+    def rate(self, f: float) -> float:
+        """Kohonen learning rate at training fraction ``f``."""
+        return schedules.kohonen_learning_rate(f, lr=self.learning_rate, freeze_at=self.freeze_at)
 
 
 @lru_cache(maxsize=64)

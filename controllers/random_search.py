@@ -19,16 +19,15 @@ rows until a ``k`` repeats; and each filter row's likelihood terms are cached
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from controllers import kernels, schedules
-from controllers.errors import ParameterError, is_int
-from controllers.free_energy import Likelihood, complexity, log_ring_prior
-from controllers.kohonen import KohonenRing
+from controllers.errors import ParameterError, check_number
+from controllers.free_energy import FreeEnergyConfig, Likelihood, complexity, log_ring_prior
+from controllers.kohonen import KohonenConfig, KohonenRing
 from controllers.reservoir import Reservoir
 
 __all__ = ["SearchConfig", "KohonenConfig", "FreeEnergyConfig", "Learner", "History", "Observe"]
@@ -40,21 +39,9 @@ Observe = Callable[[np.ndarray], np.ndarray]
 LOOKAHEAD_ROWS: int = 32
 
 
-def _positive(name: str, value, integer: bool = False, minimum: float = 0.0, strict: bool = True) -> None:
-    if integer:
-        ok = is_int(value)
-    else:
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    ok = ok and (value > minimum if strict else value >= minimum)
-    if not ok:
-        rel = ">" if strict else ">="
-        kind = "an integer" if integer else "a finite number"
-        raise ParameterError(f"{name} must be {kind} {rel} {minimum:g}, got {value!r}.")
-
-
 @dataclass(frozen=True)
 class SearchConfig:
-    """Random search (algorithm 1 of the paper; docs/FAITHFULNESS.md).
+    """Random search (algorithm 1 of the paper; docs/FAITHFULNESS.md rows 8-10).
 
     Attributes
     ----------
@@ -104,20 +91,20 @@ class SearchConfig:
     scale_rate: float = 0.01
 
     def __post_init__(self) -> None:
-        _positive("search.primitives", self.primitives, integer=True, minimum=2, strict=False)
-        _positive("search.iterations", self.iterations, integer=True, minimum=1, strict=False)
-        _positive("search.steps", self.steps, integer=True, minimum=1, strict=False)
-        _positive("search.pairs", self.pairs, integer=True, minimum=1, strict=False)
-        _positive("search.step_size", self.step_size, strict=False)
+        check_number("search.primitives", self.primitives, integer=True, minimum=2, strict=False)
+        check_number("search.iterations", self.iterations, integer=True, minimum=1, strict=False)
+        check_number("search.steps", self.steps, integer=True, minimum=1, strict=False)
+        check_number("search.pairs", self.pairs, integer=True, minimum=1, strict=False)
+        check_number("search.step_size", self.step_size, strict=False)
         if self.step_size_early is not None:
-            _positive("search.step_size_early", self.step_size_early, strict=False)
-        _positive("search.sigma_high", self.sigma_high, strict=True)
-        _positive("search.sigma_low", self.sigma_low, strict=False)
+            check_number("search.step_size_early", self.step_size_early, strict=False)
+        check_number("search.sigma_high", self.sigma_high, strict=True)
+        check_number("search.sigma_low", self.sigma_low, strict=False)
         if not self.sigma_low <= self.sigma_high:
             raise ParameterError(f"search.sigma_low must be <= search.sigma_high={self.sigma_high!r}, "
                                  f"got {self.sigma_low!r}.")
-        _positive("search.sigma_sharpness", self.sigma_sharpness, strict=True)
-        _positive("search.x_init_std", self.x_init_std, strict=False)
+        check_number("search.sigma_sharpness", self.sigma_sharpness, strict=True)
+        check_number("search.x_init_std", self.x_init_std, strict=False)
         if self.step_scaling not in ("unit", "probe"):
             raise ParameterError(f"search.step_scaling must be 'unit' or 'probe', got {self.step_scaling!r}.")
         if self.update_order not in ("interleaved", "paper"):
@@ -132,84 +119,6 @@ class SearchConfig:
         """Search std at training fraction ``f = e/E``."""
         return schedules.search_std(f, high=self.sigma_high, low=self.sigma_low,
                                     switch=self.sigma_switch, sharpness=self.sigma_sharpness)
-
-
-@dataclass(frozen=True)
-class KohonenConfig:
-    """The Kohonen ring and its schedules (docs/FAITHFULNESS.md).
-
-    Attributes
-    ----------
-    learning_rate
-        lambda_k (paper: 0.01).
-    freeze_at
-        Fraction of E after which the map no longer learns (notebook: 0.7).
-    width_start
-        Initial neighbourhood width as a fraction of n (notebook: 10 of 50 = 0.2).
-    width_decay
-        The width is ``width_start * n * exp(-width_decay * e/E)`` neurons.
-    init_low, init_high
-        Filters start uniform in [init_low, init_high] (paper: "random initialisation").
-    """
-
-    learning_rate: float = 0.01
-    freeze_at: float = 0.7
-    width_start: float = 0.2
-    width_decay: float = 6.0
-    init_low: float = 0.0
-    init_high: float = 0.1
-
-    def __post_init__(self) -> None:
-        if not (isinstance(self.learning_rate, (int, float)) and 0.0 <= self.learning_rate <= 1.0):
-            raise ParameterError(f"kohonen.learning_rate must be in [0, 1], got {self.learning_rate!r}.")
-        if not (isinstance(self.freeze_at, (int, float)) and 0.0 <= self.freeze_at <= 1.0):
-            raise ParameterError(f"kohonen.freeze_at must be in [0, 1], got {self.freeze_at!r}.")
-        _positive("kohonen.width_start", self.width_start, strict=True)
-        _positive("kohonen.width_decay", self.width_decay, strict=False)
-        if not (isinstance(self.init_low, (int, float)) and isinstance(self.init_high, (int, float))
-                and 0.0 <= self.init_low <= self.init_high <= 1.0):
-            raise ParameterError(f"kohonen.init_low/init_high must satisfy 0 <= low <= high <= 1, "
-                                 f"got {self.init_low!r}, {self.init_high!r}.")
-
-    def width(self, f: float, n: int) -> float:
-        """Neighbourhood width (neurons) at training fraction ``f``."""
-        return schedules.kohonen_width(f, n, start_fraction=self.width_start, decay=self.width_decay)
-
-    def rate(self, f: float) -> float:
-        """Kohonen learning rate at training fraction ``f``."""
-        return schedules.kohonen_learning_rate(f, lr=self.learning_rate, freeze_at=self.freeze_at)
-
-
-@dataclass(frozen=True)
-class FreeEnergyConfig:
-    """The free energy F1 (eqs 6-10; docs/FAITHFULNESS.md).
-
-    Attributes
-    ----------
-    beta
-        Prior precision (paper's full protocol: 8).
-    inaccuracy
-        ``"goal"``: -log p(o | s_k) (authors' notebook, default);
-        ``"winner"``: -log p(o | s_iw) (eq 10 as printed).
-    cyclic
-        Cyclic ring distance in the prior (default) or |k - i|.
-    eps
-        Filter clipping margin.
-    """
-
-    beta: float = 8.0
-    inaccuracy: str = "goal"
-    cyclic: bool = True
-    eps: float = 5e-4
-
-    def __post_init__(self) -> None:
-        _positive("free_energy.beta", self.beta, strict=True)
-        if self.inaccuracy not in ("goal", "winner"):
-            raise ParameterError(f"free_energy.inaccuracy must be 'goal' or 'winner', got {self.inaccuracy!r}.")
-        if not isinstance(self.cyclic, bool):
-            raise ParameterError(f"free_energy.cyclic must be true or false, got {self.cyclic!r}.")
-        if not (isinstance(self.eps, (int, float)) and 0.0 < self.eps < 0.5):
-            raise ParameterError(f"free_energy.eps must be in (0, 0.5), got {self.eps!r}.")
 
 
 @dataclass

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.errors import ParameterError, is_int as _is_int
+from controllers.errors import ParameterError, is_int
 
 __all__ = ["INITS", "ReservoirConfig", "Reservoir"]
 
@@ -58,7 +58,7 @@ class ReservoirConfig:
     readout_init: str = "laje"
 
     def __post_init__(self) -> None:
-        if not _is_int(self.n_units) or self.n_units < 1:
+        if not is_int(self.n_units) or self.n_units < 1:
             raise ParameterError(f"reservoir.n_units must be an integer >= 1, got {self.n_units!r}.")
         if not _is_real(self.tau) or not math.isfinite(self.tau) or self.tau < 1:
             raise ParameterError(f"reservoir.tau must be a finite number >= 1, got {self.tau!r}.")
@@ -72,7 +72,7 @@ class ReservoirConfig:
             raise ParameterError(f"reservoir.sigma_o2 must be a finite number > 0, got {self.sigma_o2!r}.")
         if self.readout_init not in INITS:
             raise ParameterError(f"reservoir.readout_init must be 'laje' or 'literal', got {self.readout_init!r}.")
-        if not _is_int(self.seed) or self.seed < 0:
+        if not is_int(self.seed) or self.seed < 0:
             raise ParameterError(f"reservoir.seed must be an integer >= 0, got {self.seed!r}.")
 
     @property

@@ -415,7 +415,7 @@ class LetterClassifier:
         return o
 
     def log_likelihood(self, o: np.ndarray) -> np.ndarray:
-        """``log p(o | σ_j)`` (eq 7), nats, for image(s) (d,), (size, size) or (B, d) in [0, 1]: shape (m,) or (B, m)."""
+        """``log p(o | σ_j)`` (eq 7), nats, shape (m,) or (B, m), of image(s) (d,), (size, size) or (B, d) in [0, 1]."""
         return self._likelihood(self._images(o))
 
     def posterior(self, o: np.ndarray, temperature: float | None = None) -> np.ndarray:
@@ -483,7 +483,10 @@ class LetterClassifier:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "LetterClassifier":
-        """Read a file written by :meth:`save` (``allow_pickle=False``); a missing, damaged or foreign file raises ``DataError``."""
+        """Read a file written by :meth:`save` (``allow_pickle=False``).
+
+        A missing, damaged or foreign file raises ``DataError``.
+        """
         path = Path(path)
         try:
             data = read_npz(path, "classifier")

@@ -18,7 +18,9 @@ from pathlib import Path
 from typing import Any
 
 from controllers.errors import ParameterError
-from controllers.random_search import FreeEnergyConfig, KohonenConfig, SearchConfig
+from controllers.free_energy import FreeEnergyConfig
+from controllers.kohonen import KohonenConfig
+from controllers.random_search import SearchConfig
 from controllers.reservoir import ReservoirConfig
 
 from .canvas import CanvasConfig
