@@ -1,78 +1,22 @@
-"""Letter observations and the letter classifier of the chaining experiment (paper section III).
+"""The world half of the chaining experiment (paper section III): letter images and the fitted letter filters.
 
-Observations
-------------
-Letters are drawn by the same rasteriser (:mod:`fep_bullet.canvas`) as the
-primitives the arm chains, on the *chaining canvas* :data:`CHAIN_CANVAS`,
-which is the learning canvas itself: 64 x 64 pixels covering ``extent = 2.0``
-m (3.1 cm per pixel), stroke width 1, centred on the pen's start.
+Letters are drawn by the primitives' rasteriser (:mod:`fep_bullet.canvas`) on
+:data:`CHAIN_CANVAS`, the learning canvas (64 x 64 pixels over 2 m, stroke
+width 1, centred on the pen's start).  A sample (cumulative velocity steps,
+data units, :mod:`fep_bullet.letters`) is placed by prepending the origin, so
+the pen starts where the letter starts, and multiplying by ONE global factor
+(m per data unit) that makes the median over the whole data set of
+``max(x extent, y extent)`` equal ``letter_size``; y points up.  The default
+0.7 m is the median reach of 5 randomly chained primitives (docs/RESULTS.md).
 
-The letter size follows the reach of M = 5 chained primitives, measured on
-random chains (primitives drawn uniformly, not chosen by the agent), never on
-chaining outcomes.  With the default reservoir (Laje readout scaling) one
-primitive's pen path is about 0.41 m long (median; 0.46 m for random x_k), and
-the larger of the x and y extents of a 5-primitive random chain has a median
-of 0.69 m for a learned n = 50 repertoire and 0.67 m for a random one (10th-90th
-percentile 0.46-1.03 m; 300 chains each).  Hence ``letter_size = 0.7`` m.
-
-Placement of a letter sample (a path of cumulative velocity steps in data
-units, see :mod:`fep_bullet.letters`):
-
-1. the origin ``(0, 0)`` is prepended, so the stroke starts where the pen
-   starts (the canvas origin): the pen starts where the letter starts;
-2. the path is multiplied by ONE global factor ``scale`` (metres per data
-   unit), chosen so that the median, over all samples of the data set (all
-   20 letters, both splits), of ``max(x extent, y extent)`` equals
-   ``letter_size`` (default 0.7 m).  The factor does not depend on which
-   letters are classified, so a letter looks the same in every letter set.
-   The data set's median extent is 51.35 data units, so the default factor is
-   ``0.7 / 51.35 = 0.0136`` m per unit and a median letter spans 22 pixels;
-3. y points up, as in the data and on the canvas.
-
-Most letters extend left of and below their first point, inside the canvas
-and inside the default arm's reach (its shoulder is at (-0.71, -0.71) m in
-canvas coordinates and it reaches 2 m).
-
-Classifier
-----------
-Filters are the mean image of each letter over the TRAIN split, clipped into
-``[eps, 1 - eps]`` (eps = 5e-4, docs/FAITHFULNESS.md row 6); the likelihood is the
-per-pixel Bernoulli model of eq (7).  With 4096 independent pixels the exact
-posterior is almost one-hot (docs/FAITHFULNESS.md row 14), so the classifier reports the
-tempered posterior ``q(σ | o) = softmax(log p(o | σ) / temperature)`` under a
-flat prior.  The temperature is fixed by a criterion that never looks at
-chaining: it minimises the mean negative log-likelihood of the true letter on
-the TEST split (filters from TRAIN).  The NLL is convex in ``1/temperature``
-(a log-sum-exp of linear functions minus a linear one), hence unimodal in
-``log temperature``: a grid over log-temperature followed by a bounded Brent
-refinement finds it.  Measured for the default letters c h l s r on the
-default canvas: 17.45; argmax accuracy 0.905 on the test split (chance 0.2).
-
-If the data carry only the ``"all"`` split (the UCI MATLAB file), samples are
-split per letter by alternation: even positions train, odd positions test.
-
-Ambiguity
----------
-The expected free energy (docs/FAITHFULNESS.md row 13, sign corrected) is
-``G(k) = KL(q_k || p) + sum_i q_k(σ_i) A(σ_i)``.  ``A`` is derived from the
-same tempered likelihood as the classifier: the classifier's evidence for
-``σ`` is ``log p(o | σ) / temperature``, i.e. it scores an observation with
-the per-observation surprise ``-log p(o | σ) / temperature``.  The expected
-surprise under ``p(o | σ)`` is ``H(p(o | σ)) / temperature``, where ``H`` is
-the sum of the per-pixel Bernoulli entropies of the clipped filter (nats).
-So ``A(σ) = H(p(o | σ)) / temperature`` (``ambiguity="tempered"``, the
-default).  Taken raw (``"raw"``, for the record) the entropies of the default
-letters range from 106.5 ('r') to 178.9 ('h') nats, 72 nats apart, while the
-preference term is worth at most ``ln(0.96 / 0.01) = 4.56`` nats: the raw
-ambiguity alone decides, and every target selects an 'r'-like drawing.
-Tempered, they range from 6.10 to 10.25 nats (4.1 apart): about as large as
-the preference term, so the ambiguity keeps a real say.
-``"none"`` drops the term (``G`` is then the complexity).
-
-Files
------
-:meth:`LetterClassifier.save` writes an ``.npz`` of plain numeric and unicode
-arrays, read back with ``allow_pickle=False``.
+:class:`LetterClassifier` fits the model's parts on data: the filters are the
+mean TRAIN image of each letter (clipped into ``[eps, 1 - eps]``, eq 7), and the
+temperature of the posterior minimises the mean NLL of the true letter on the
+TEST split (convex in ``1 / T``: a grid over ``log T`` then a bounded Brent
+refinement).  Data with only the ``"all"`` split are split per letter by
+alternation.  The model itself (tempered posterior, preferences, ambiguity,
+risk, expected free energy) is in :mod:`controllers.chaining`.  Files are
+``.npz`` of plain arrays, read with ``allow_pickle=False``.
 """
 
 from __future__ import annotations
@@ -86,8 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from controllers.chaining import expected_free_energy, kl, preferences, softmax_posterior
-from controllers.free_energy import DEFAULT_EPS, BernoulliModel, clip_filters
+from controllers.chaining import (AMBIGUITIES, EFEScorer, ambiguity, bernoulli_entropy, preferences, risk,
+                                  tempered_posterior)
+from controllers.free_energy import DEFAULT_EPS, Likelihood, clip_filters
 from controllers.repertoire import RepertoireFileError, read_npz
 
 from .canvas import Canvas, CanvasConfig
@@ -101,7 +46,6 @@ __all__ = [
     "DEFAULT_LETTERS",
     "DEFAULT_LETTER_SIZE",
     "FORMAT_VERSION",
-    "EFEScorer",
     "LetterClassifier",
     "LetterImages",
     "NONE_STATE",
@@ -124,11 +68,8 @@ DEFAULT_LETTERS: tuple[str, ...] = ("c", "h", "l", "s", "r")
 #: Median letter size on the canvas, metres (see the module docstring).
 DEFAULT_LETTER_SIZE: float = 0.7
 
-#: The chaining canvas: 64 x 64 pixels over 4 m, stroke width 1.
+#: The chaining canvas: 64 x 64 pixels over 2 m, stroke width 1.
 CHAIN_CANVAS = CanvasConfig(size=64, extent=2.0, stroke_width=1)
-
-#: The ambiguity terms understood by :meth:`LetterClassifier.ambiguity`.
-AMBIGUITIES: tuple[str, ...] = ("tempered", "raw", "none")
 
 #: Version of the classifier file layout.
 FORMAT_VERSION = 1
@@ -144,25 +85,9 @@ _LOG_T_BOUNDS = (math.log(1e-3), math.log(1e6))
 
 
 def check_letters(letters: Iterable[str]) -> tuple[str, ...]:
-    """Validate a letter set.
+    """At least two distinct letters of ``fep_bullet.letters.LETTERS`` (or :data:`NONE_STATE`), as a tuple in order.
 
-    Parameters
-    ----------
-    letters : iterable of str
-        At least two distinct letters of :data:`fep_bullet.letters.LETTERS`
-        (or :data:`NONE_STATE`).
-
-    Returns
-    -------
-    tuple of str
-        The letters, in the order given.
-
-    Raises
-    ------
-    DataError
-        If a letter is not in the data set (the message lists the valid ones).
-    ConfigError
-        If a letter repeats or fewer than two are given.
+    An unknown letter raises ``DataError`` listing the valid ones; a repeat or fewer than two, ``ConfigError``.
     """
     if isinstance(letters, str):
         letters = [letters] if len(letters) <= 1 else list(letters)
@@ -186,16 +111,7 @@ def _check_letter_size(letter_size: float) -> float:
 
 
 def letter_extents(data: CharacterTrajectories) -> np.ndarray:
-    """``max(x extent, y extent)`` of every sample, origin included, data units.
-
-    Parameters
-    ----------
-    data : CharacterTrajectories
-
-    Returns
-    -------
-    numpy.ndarray, shape (N,), float64
-    """
+    """``max(x extent, y extent)`` of every sample, origin included, shape (N,), data units."""
     out = np.empty(len(data))
     for i, sample in enumerate(data):
         p = sample.path
@@ -206,27 +122,9 @@ def letter_extents(data: CharacterTrajectories) -> np.ndarray:
 
 
 def letter_scale(data: CharacterTrajectories, letter_size: float = DEFAULT_LETTER_SIZE) -> float:
-    """The global factor (m per data unit) that makes the median letter ``letter_size`` m across.
+    """The global factor (m per data unit) that makes the median sample of ``data`` ``letter_size`` m across.
 
-    Parameters
-    ----------
-    data : CharacterTrajectories
-        All samples used for the median (pass the whole data set, both splits,
-        so that the factor does not depend on the letter subset).
-    letter_size : float
-        Target median of ``max(x extent, y extent)``, metres (> 0).
-
-    Returns
-    -------
-    float
-        Metres per data unit.
-
-    Raises
-    ------
-    DataError
-        If ``data`` is empty or its median extent is 0.
-    ConfigError
-        If ``letter_size`` is not positive.
+    Pass the whole data set (both splits), so the factor does not depend on the letter subset.
     """
     size = _check_letter_size(letter_size)
     if len(data) == 0:
@@ -238,20 +136,7 @@ def letter_scale(data: CharacterTrajectories, letter_size: float = DEFAULT_LETTE
 
 
 def place_letter(path: np.ndarray, scale: float) -> np.ndarray:
-    """Canvas coordinates of a letter sample: origin prepended, scaled, y up.
-
-    Parameters
-    ----------
-    path : array_like, shape (T, 2)
-        Cumulative velocity steps, data units (``path[0] = v[0]``).
-    scale : float
-        Metres per data unit.
-
-    Returns
-    -------
-    numpy.ndarray, shape (T + 1, 2), float64
-        Metres; row 0 is the origin (the pen's start).
-    """
+    """Canvas coordinates (T + 1, 2), metres, of a path (T, 2) in data units: origin prepended, scaled, y up."""
     p = np.asarray(path, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 2:
         raise InputError(f"a letter path must have shape (T, 2), got {p.shape}.")
@@ -261,21 +146,7 @@ def place_letter(path: np.ndarray, scale: float) -> np.ndarray:
 
 
 def letter_images(paths: Sequence[np.ndarray], scale: float, canvas: CanvasConfig = CHAIN_CANVAS) -> np.ndarray:
-    """Rasterise letter samples on a canvas, as flattened binary images.
-
-    Parameters
-    ----------
-    paths : sequence of array_like, each (T_i, 2)
-        Letter paths in data units.
-    scale : float
-        Metres per data unit.
-    canvas : CanvasConfig
-        The canvas (default :data:`CHAIN_CANVAS`).
-
-    Returns
-    -------
-    numpy.ndarray, shape (N, size * size), float64 in {0, 1}
-    """
+    """Letter paths (each (T_i, 2), data units) rasterised on ``canvas``: shape (N, size * size), values in {0, 1}."""
     c = Canvas(canvas)
     out = np.empty((len(paths), canvas.size * canvas.size))
     for i, path in enumerate(paths):
@@ -287,25 +158,9 @@ def letter_images(paths: Sequence[np.ndarray], scale: float, canvas: CanvasConfi
 
 @dataclass(frozen=True)
 class LetterImages:
-    """Rendered letter samples, split into train and test.
+    """Rendered letter samples: label ``j`` is ``letters[j]``; images (N, d) binary, labels (N,) int64.
 
-    Attributes
-    ----------
-    letters : tuple of str
-        Label ``j`` is ``letters[j]``.
-    scale : float
-        Metres per data unit used.
-    letter_size : float
-        The median letter size it was chosen for, metres.
-    canvas : CanvasConfig
-    train_images, test_images : numpy.ndarray, shape (N, d)
-        Flattened binary images.
-    train_labels, test_labels : numpy.ndarray, shape (N,), int64
-    split : str
-        ``"train/test"`` (the data's own split) or ``"alternate"`` (see the
-        module docstring).
-    source : str
-        Where the data came from.
+    ``split`` is ``"train/test"`` (the data's own) or ``"alternate"``; ``scale`` in m per data unit.
     """
 
     letters: tuple[str, ...]
@@ -336,29 +191,9 @@ def _splits(data: CharacterTrajectories, letter: str) -> tuple[list[np.ndarray],
 def letter_observations(data: CharacterTrajectories, letters: Iterable[str] = DEFAULT_LETTERS,
                         canvas: CanvasConfig = CHAIN_CANVAS,
                         letter_size: float = DEFAULT_LETTER_SIZE) -> LetterImages:
-    """Render the train and test samples of some letters (see the module docstring for the placement).
+    """Render the train and test samples of ``letters`` from the whole data set (module docstring: placement).
 
-    Parameters
-    ----------
-    data : CharacterTrajectories
-        The whole data set (the scale is the median over all of it).
-    letters : iterable of str
-        The letter set (>= 2 distinct letters).
-    canvas : CanvasConfig
-        Default :data:`CHAIN_CANVAS`.
-    letter_size : float
-        Median letter size, metres.
-
-    Returns
-    -------
-    LetterImages
-
-    Raises
-    ------
-    DataError
-        If a letter is unknown or has no train or no test sample.
-    ConfigError
-        If the letter set or ``letter_size`` is invalid.
+    A letter with no train or no test sample raises ``DataError``.
     """
     letters = check_letters(letters)
     scale = letter_scale(data, letter_size)
@@ -385,21 +220,7 @@ def letter_observations(data: CharacterTrajectories, letters: Iterable[str] = DE
 
 
 def tempered_nll(loglik: np.ndarray, labels: np.ndarray, temperature: float) -> float:
-    """Mean ``-log q(true letter | o)`` of the tempered posterior, nats.
-
-    Parameters
-    ----------
-    loglik : array_like, shape (N, m)
-        ``log p(o_n | σ_j)``, nats.
-    labels : array_like of int, shape (N,)
-        True state of each observation.
-    temperature : float
-        > 0.
-
-    Returns
-    -------
-    float
-    """
+    """Mean ``-log q(true letter | o)`` of the tempered posterior, nats, for ``loglik`` (N, m) and ``labels`` (N,)."""
     z = np.asarray(loglik, dtype=np.float64) / float(temperature)
     labels = np.asarray(labels, dtype=np.intp)
     rows = np.arange(z.shape[0])
@@ -414,31 +235,11 @@ def tempered_nll(loglik: np.ndarray, labels: np.ndarray, temperature: float) -> 
 
 
 def fit_temperature(loglik: np.ndarray, labels: np.ndarray, grid: int = 91) -> tuple[float, float, bool]:
-    """The temperature that minimises :func:`tempered_nll` (held-out data in, no chaining).
+    """The temperature minimising :func:`tempered_nll` on held-out ``loglik`` (N, m), ``labels`` (N,).
 
-    A grid of ``grid`` points over ``log T`` in [log 1e-3, log 1e6], then a
-    bounded Brent search between the grid neighbours of the best point.  The
-    NLL is convex in ``1 / T``, hence unimodal in ``log T``.
-
-    Parameters
-    ----------
-    loglik : array_like, shape (N, m)
-        Log-likelihoods of held-out observations, nats.
-    labels : array_like of int, shape (N,)
-    grid : int
-        Number of grid points (>= 3).
-
-    Returns
-    -------
-    tuple
-        ``(temperature, nll, at_bound)``: the optimum, its NLL in nats, and
-        whether it sits at a search bound, where it is returned unrefined
-        (a perfectly separated test set drives the optimum to T -> 0).
-
-    Raises
-    ------
-    ConfigError
-        If there are no observations or the shapes do not fit.
+    A grid of ``grid`` (>= 3) points over ``log T`` in [log 1e-3, log 1e6], then a bounded Brent
+    search between the best point's neighbours.  Returns ``(temperature, nll, at_bound)``; at a
+    bound the optimum is returned unrefined (a perfectly separated test set drives T to 0).
     """
     from scipy.optimize import minimize_scalar
 
@@ -470,64 +271,15 @@ def _check_ambiguity(kind: str) -> str:
     return kind
 
 
-class EFEScorer:
-    """``score(image) -> (G, q)`` for one target letter (a :data:`controllers.chaining.Score`).
-
-    Attributes
-    ----------
-    classifier : LetterClassifier
-    target : str
-    preferences : numpy.ndarray, shape (m,)
-        ``p(σ)``.
-    log_pref : numpy.ndarray, shape (m,)
-        ``log p(σ)``.
-    ambiguity : numpy.ndarray, shape (m,)
-        ``A(σ)``, nats.
-    kind : str
-        Which ambiguity (one of :data:`AMBIGUITIES`).
-    """
-
-    def __init__(self, classifier: "LetterClassifier", target: str, ambiguity: str = "tempered",
-                 high: float = 0.96, low: float = 0.01) -> None:
-        self.classifier = classifier
-        self.target = target
-        self.kind = _check_ambiguity(ambiguity)
-        self.preferences = classifier.preferences(target, high, low)
-        self.log_pref = np.log(self.preferences)
-        self.ambiguity = classifier.ambiguity(ambiguity)
-
-    def __call__(self, image: np.ndarray) -> tuple[float, np.ndarray]:
-        q = self.classifier.posterior(image)
-        return float(expected_free_energy(q, self.log_pref, self.ambiguity)), q
-
-
 @dataclass
 class LetterClassifier:
     """Mean-image Bernoulli classifier over a letter set, with a tempered posterior.
 
-    Build one with :meth:`fit` (from the data set) or :meth:`from_images`;
-    the constructor takes the finished parts.
-
-    Attributes
-    ----------
-    letters : tuple of str
-        State ``j`` is letter ``letters[j]``.
-    means : numpy.ndarray, shape (m, d)
-        Mean train image of each letter, in [0, 1] (unclipped).
-    temperature : float
-        Posterior temperature (> 0, dimensionless).
-    canvas : CanvasConfig
-        The canvas the images live on (``d = size * size``).
-    eps : float
-        Clipping margin of the filters.
-    letter_size : float
-        Median letter size used to render the letters, metres (NaN if unknown).
-    scale : float
-        Metres per data unit used (NaN if unknown).
-    info : dict
-        Numbers about the fit (``test_nll``, ``test_accuracy``,
-        ``train_accuracy``, ``n_train``, ``n_test``, ``temperature_at_bound``),
-        and ``split`` and ``source``; for the record only.
+    Build one with :meth:`fit` (from the data set) or :meth:`from_images`.  State ``j`` is
+    ``letters[j]``; ``means`` (m, d) is each letter's mean train image in [0, 1] (unclipped);
+    ``temperature`` > 0; ``d = canvas.size ** 2``; ``eps`` the filters' clipping margin;
+    ``letter_size`` (m) and ``scale`` (m per data unit) as rendered (NaN if unknown); ``info``
+    holds numbers about the fit, for the record only.
     """
 
     letters: tuple[str, ...]
@@ -555,9 +307,9 @@ class LetterClassifier:
         if not (isinstance(self.eps, (int, float, np.floating)) and 0.0 < self.eps < 0.5):
             raise ConfigError(f"eps must be in (0, 0.5), got {self.eps!r}.")
         self.eps = float(self.eps)
-        self._model = BernoulliModel(means, self.eps)
-        w = clip_filters(means, self.eps)
-        self._entropy = -(w * np.log(w) + (1.0 - w) * np.log1p(-w)).sum(axis=1)
+        # log(1 - w) as np.log(1 - w): the chaining outputs have always been computed so.
+        self._likelihood = Likelihood(means, self.eps, log1p=False)
+        self._entropy = bernoulli_entropy(clip_filters(means, self.eps))
         self._entropy.flags.writeable = False
 
     # --------------------------------------------------------------- building
@@ -567,34 +319,10 @@ class LetterClassifier:
                     temperature: float | str = "auto", canvas: CanvasConfig = CHAIN_CANVAS,
                     eps: float = DEFAULT_EPS, letter_size: float = math.nan,
                     scale: float = math.nan) -> "LetterClassifier":
-        """Filters = mean train image per letter; temperature fitted on the test images (or given).
+        """Filters = mean train image (N, d) per letter (labels index ``letters``); temperature given or ``"auto"``.
 
-        Parameters
-        ----------
-        letters : iterable of str
-        train_images : array_like, shape (N, d)
-        train_labels : array_like of int, shape (N,)
-            Indices into ``letters``; every letter needs at least one image.
-        test_images, test_labels : array_like, optional
-            Held-out images and labels; needed when ``temperature="auto"``.
-        temperature : float or "auto"
-            ``"auto"`` fits it with :func:`fit_temperature` on the test images.
-        canvas, eps, letter_size, scale
-            See the class attributes.
-
-        Returns
-        -------
-        LetterClassifier
-
-        Raises
-        ------
-        DataError
-            If a letter has no train image.
-        ConfigError
-            If ``temperature`` is neither "auto" nor a positive number, or
-            "auto" is asked without test images.
-        InputError
-            If an array has the wrong shape.
+        ``"auto"`` fits it with :func:`fit_temperature` on the test images, which it then needs
+        (else ``ConfigError``).  A letter with no train image raises ``DataError``; a wrong shape, ``InputError``.
         """
         letters = check_letters(letters)
         X = np.asarray(train_images, dtype=np.float64)
@@ -638,24 +366,8 @@ class LetterClassifier:
     def fit(cls, data: CharacterTrajectories | LetterImages, letters: Iterable[str] = DEFAULT_LETTERS,
             canvas: CanvasConfig = CHAIN_CANVAS, letter_size: float = DEFAULT_LETTER_SIZE,
             temperature: float | str = "auto", eps: float = DEFAULT_EPS) -> "LetterClassifier":
-        """Render the letters of the data set and build the classifier.
-
-        Parameters
-        ----------
-        data : CharacterTrajectories or LetterImages
-            The whole data set (rendered here with :func:`letter_observations`),
-            or images already rendered (then ``letters``, ``canvas`` and
-            ``letter_size`` are taken from them).
-        letters, canvas, letter_size
-            See :func:`letter_observations`.
-        temperature : float or "auto"
-            See :meth:`from_images`.
-        eps : float
-            Clipping margin of the filters.
-
-        Returns
-        -------
-        LetterClassifier
+        """Build the classifier from the whole data set (rendered with :func:`letter_observations`) or from
+        :class:`LetterImages` already rendered (then their letters, canvas and letter size are used).
         """
         obs = data if isinstance(data, LetterImages) else letter_observations(data, letters, canvas, letter_size)
         clf = cls.from_images(obs.letters, obs.train_images, obs.train_labels, obs.test_images, obs.test_labels,
@@ -667,12 +379,10 @@ class LetterClassifier:
     # ---------------------------------------------------------------- queries
     @property
     def m(self) -> int:
-        """Number of letters."""
         return len(self.letters)
 
     @property
     def d(self) -> int:
-        """Number of pixels."""
         return self.canvas.size * self.canvas.size
 
     @property
@@ -686,13 +396,7 @@ class LetterClassifier:
         return self._entropy
 
     def index(self, letter: str) -> int:
-        """Position of a letter in :attr:`letters`.
-
-        Raises
-        ------
-        DataError
-            If the letter is not one of the classifier's letters.
-        """
+        """Position of a letter in :attr:`letters`; ``DataError`` if it is not one of them."""
         if letter not in self.letters:
             if letter not in LETTERS:
                 raise DataError(f"unknown letter {letter!r}; the data set has: {_LETTER_LIST}.")
@@ -711,30 +415,12 @@ class LetterClassifier:
         return o
 
     def log_likelihood(self, o: np.ndarray) -> np.ndarray:
-        """``log p(o | σ_j)`` under the clipped Bernoulli filters (eq 7), nats.
-
-        Parameters
-        ----------
-        o : array_like, shape (d,), (size, size) or (B, d)
-            Image(s), pixel values in [0, 1].
-
-        Returns
-        -------
-        numpy.ndarray, shape (m,) or (B, m)
-        """
-        return self._model.log_likelihood(self._images(o))
+        """``log p(o | σ_j)`` (eq 7), nats, shape (m,) or (B, m), of image(s) (d,), (size, size) or (B, d) in [0, 1]."""
+        return self._likelihood(self._images(o))
 
     def posterior(self, o: np.ndarray, temperature: float | None = None) -> np.ndarray:
-        """Tempered posterior ``q(σ | o)`` under a flat prior, shape (m,) or (B, m).
-
-        Parameters
-        ----------
-        o : array_like
-            As in :meth:`log_likelihood`.
-        temperature : float, optional
-            Override :attr:`temperature`.
-        """
-        return softmax_posterior(self.log_likelihood(o), self.temperature if temperature is None else temperature)
+        """Tempered posterior ``q(σ | o)``, shape (m,) or (B, m), at :attr:`temperature` unless one is given."""
+        return tempered_posterior(self.log_likelihood(o), self.temperature if temperature is None else temperature)
 
     def predict(self, o: np.ndarray) -> np.ndarray:
         """Index of the most likely letter, shape () or (B,), int64."""
@@ -750,57 +436,21 @@ class LetterClassifier:
                             self.temperature if temperature is None else temperature)
 
     def ambiguity(self, kind: str = "tempered") -> np.ndarray:
-        """``A(σ_j)``, nats, shape (m,).
-
-        Parameters
-        ----------
-        kind : str
-            ``"tempered"`` (default): ``H / temperature``, the expected
-            surprise of the tempered model (module docstring); ``"raw"``: the
-            untempered ``H``; ``"none"``: zeros.
-        """
-        kind = _check_ambiguity(kind)
-        if kind == "tempered":
-            return self._entropy / self.temperature
-        if kind == "raw":
-            return self._entropy.copy()
-        return np.zeros(self.m)
+        """``A(σ_j)``, nats, shape (m,): see :func:`controllers.chaining.ambiguity`."""
+        return ambiguity(self._entropy, self.temperature, _check_ambiguity(kind))
 
     def preferences(self, target: str, high: float = 0.96, low: float = 0.01) -> np.ndarray:
         """``p(σ)``: ``high`` on ``target``, ``low`` on the others, normalised; shape (m,)."""
         return preferences(self.index(target), self.m, high, low)
 
-    def expected_free_energy(self, o: np.ndarray, target: str, ambiguity: str = "tempered",
-                             high: float = 0.96, low: float = 0.01) -> tuple[float | np.ndarray, np.ndarray]:
-        """``G = KL(q || p) + sum_i q_i A_i`` of image(s) for a target letter.
-
-        Parameters
-        ----------
-        o : array_like
-            As in :meth:`log_likelihood`.
-        target : str
-        ambiguity : str
-            One of :data:`AMBIGUITIES`.
-        high, low : float
-            Preference weights.
-
-        Returns
-        -------
-        tuple
-            ``(G, q)``: a float or shape (B,) in nats, and the posterior.
-        """
-        q = self.posterior(o)
-        p = self.preferences(target, high, low)
-        return expected_free_energy(q, np.log(p), self.ambiguity(ambiguity)), q
-
-    def complexity(self, o: np.ndarray, target: str, high: float = 0.96, low: float = 0.01) -> float | np.ndarray:
-        """``KL(q(σ | o) || p(σ))``, nats."""
-        q = self.posterior(o)
-        return kl(q, np.broadcast_to(self.preferences(target, high, low), q.shape))
+    def risk(self, o: np.ndarray, target: str, high: float = 0.96, low: float = 0.01) -> float | np.ndarray:
+        """``KL(q(σ | o) || p(σ))`` of image(s) for a target letter, nats."""
+        return risk(self.posterior(o), np.log(self.preferences(target, high, low)))
 
     def scorer(self, target: str, ambiguity: str = "tempered", high: float = 0.96, low: float = 0.01) -> EFEScorer:
-        """A ``score(image) -> (G, q)`` callable for :func:`controllers.chaining.greedy_chain`."""
-        return EFEScorer(self, target, ambiguity, high, low)
+        """``score(image(s)) -> (G, q)`` for a target letter (:func:`controllers.chaining.greedy_chain` uses it)."""
+        return EFEScorer(self.log_likelihood, self.temperature, self.preferences(target, high, low),
+                         self.ambiguity(ambiguity))
 
     # ------------------------------------------------------------------- I/O
     def to_arrays(self) -> dict[str, np.ndarray]:
@@ -835,10 +485,7 @@ class LetterClassifier:
     def load(cls, path: str | os.PathLike) -> "LetterClassifier":
         """Read a file written by :meth:`save` (``allow_pickle=False``).
 
-        Raises
-        ------
-        DataError
-            If the file is missing, damaged or not a classifier of this format.
+        A missing, damaged or foreign file raises ``DataError``.
         """
         path = Path(path)
         try:
