@@ -29,8 +29,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from controllers.chaining import ChainResult, ChainWorld, Score, expected_free_energy, greedy_chain
-from controllers.errors import ParameterError
+from controllers.chaining import ChainResult, ChainWorld, Score, greedy_chain, risk
+from controllers.errors import ParameterError, is_int
 
 __all__ = ["PLANNERS", "Planner", "beam_chain", "beam_rollouts", "planner"]
 
@@ -39,10 +39,6 @@ PLANNERS: tuple[str, ...] = ("greedy", "beam")
 
 #: ``plan(world, commands, score, steps, log_pref=None) -> ChainResult``.
 Planner = Callable[..., ChainResult]
-
-
-def _whole(value: object) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
 
 
 def beam_rollouts(n: int, steps: int, width: int) -> int:
@@ -110,7 +106,7 @@ def beam_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: int
     width : int
         ``B``, prefixes kept per depth (>= 1).
     log_pref : array_like, shape (m,), optional
-        ``log p(σ)``; when given, the complexity ``KL(q || p)`` after each step is returned.
+        ``log p(σ)``; when given, the risk ``KL(q || p)`` after each step is returned.
 
     Returns
     -------
@@ -132,7 +128,7 @@ def beam_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: int
         raise ParameterError(f"chaining.commands must be a finite array of shape (n, T, n_joints) with all "
                              f"sizes >= 1, got shape {A.shape}.")
     for name, v in (("steps", steps), ("width", width)):
-        if not _whole(v) or v < 1:
+        if not is_int(v) or v < 1:
             raise ParameterError(f"chaining.{name} must be an integer >= 1, got {v!r}.")
     n = A.shape[0]
     t0 = time.perf_counter()
@@ -180,14 +176,9 @@ def beam_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: int
     images = np.stack([node.image for node in path])
     q_steps = np.stack([_score(score, image, m, path[m].ks[-1])[1] for m, image in enumerate(images)])
     seconds = (time.perf_counter() - t0) / steps
-    comp = comp_steps = None
-    if log_pref is not None:
-        # The complexity is G without its ambiguity term (all-zero ambiguity adds exactly 0).
-        comp_steps = np.asarray(expected_free_energy(q_steps, np.asarray(log_pref, dtype=np.float64),
-                                                     np.zeros(q_steps.shape[1])), dtype=np.float64).reshape(-1)
-        comp = float(comp_steps[-1])
+    r_steps = None if log_pref is None else risk(q_steps, np.asarray(log_pref, dtype=np.float64))
     return ChainResult(ks=np.array(path[-1].ks, dtype=np.int64), efe=np.stack([p.efe for p in parents]),
-                       q_steps=q_steps, q=q_steps[-1].copy(), complexity=comp, complexity_steps=comp_steps,
+                       q_steps=q_steps, q=q_steps[-1].copy(), risk=None if r_steps is None else float(r_steps[-1]), risk_steps=r_steps,
                        images=images, rewind_exact=np.array([np.array_equal(p.image, p.trial_image) for p in path]),
                        seconds_per_step=seconds)
 
@@ -209,7 +200,7 @@ def planner(name: str, width: int | None = None) -> Planner:
         return greedy_chain
     if name == "beam":
         width = 3 if width is None else width
-        if not _whole(width) or width < 1:
+        if not is_int(width) or width < 1:
             raise ParameterError(f"the beam width must be an integer >= 1, got {width!r}.")
         return functools.partial(beam_chain, width=int(width))
     raise ParameterError(f"unknown planner {name!r}; choose one of {', '.join(PLANNERS)}.")

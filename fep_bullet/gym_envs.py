@@ -34,7 +34,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from controllers.chaining import kl
+from controllers.chaining import risk
 from controllers.planning import Planner
 from controllers.repertoire import Repertoire
 from controllers.reservoir import Reservoir
@@ -234,7 +234,7 @@ class ChainEnv(gym.Env):
 
     def _info(self) -> dict[str, Any]:
         g, q = self.scorer(self.world.canvas.image.reshape(-1))
-        return {"efe": float(g), "q": q, "complexity": float(kl(q, self.scorer.preferences)),
+        return {"efe": float(g), "q": q, "complexity": float(risk(q, self.scorer.log_pref)),
                 "hit": bool(int(np.argmax(q)) == self.target), "step": self._m}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):

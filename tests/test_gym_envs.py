@@ -198,7 +198,7 @@ def test_planners_are_policies_of_the_chain_env():
             res = planner(name, width)(EnvWorld(env.world), env.commands, env.scorer, 3, log_pref=env.scorer.log_pref)
             assert res.ks.tolist() == ks
             np.testing.assert_array_equal(res.images[-1], (obs[..., 0] == 255).reshape(-1).astype(float))
-            assert info["efe"] == env.scorer(res.images[-1])[0] and info["complexity"] == res.complexity
+            assert info["efe"] == env.scorer(res.images[-1])[0] and info["complexity"] == res.risk
             assert total == pytest.approx(g0 - info["efe"], abs=1e-12)
         # Mid-episode, a planner plans the remaining steps only.
         env.reset(seed=0)

@@ -105,7 +105,7 @@ def test_beam_of_width_n_finds_the_brute_force_optimum_for_m_2_n_4():
     assert world.seq == best  # the world ends after the chosen sequence
     assert res.rewind_exact.all()
     q = np.array([1.0 / (1.0 + brute[best]), brute[best] / (1.0 + brute[best])])
-    assert res.complexity == pytest.approx(float(np.sum(q * np.log(q / 0.5))), rel=1e-12)
+    assert res.risk == pytest.approx(float(np.sum(q * np.log(q / 0.5))), rel=1e-12)
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -189,8 +189,8 @@ def _assert_same_result(g: ChainResult, b: ChainResult) -> None:
     np.testing.assert_array_equal(b.images, g.images)
     np.testing.assert_array_equal(b.q_steps, g.q_steps)
     np.testing.assert_array_equal(b.rewind_exact, g.rewind_exact)
-    assert b.complexity == g.complexity
-    np.testing.assert_array_equal(b.complexity_steps, g.complexity_steps)
+    assert b.risk == g.risk
+    np.testing.assert_array_equal(b.risk_steps, g.risk_steps)
 
 
 # --------------------------------------------------------------------------
@@ -242,6 +242,6 @@ def test_beam_on_the_drawing_env():
             np.testing.assert_array_equal(env.run(A4[k]).image.reshape(-1), b4.images[m])
         # The chain command's summary takes a beam result as it takes greedy's.
         s = summarise(b4, "b", clf, "tempered", A.shape[1])
-        assert s["ks"] == b4.ks.tolist() and s["complexity"] == b4.complexity and s["steps"] == 2
+        assert s["ks"] == b4.ks.tolist() and s["complexity"] == b4.risk and s["steps"] == 2
     finally:
         env.close()
