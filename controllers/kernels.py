@@ -1,9 +1,8 @@
-"""Compiled inner loops, used when numba is installed (``pip install 'fep-bullet[fast]'``).
+"""The Kohonen move, compiled when numba is installed (``pip install 'fep-bullet[fast]'``).
 
-Each kernel has a numpy twin that performs the same IEEE operations in the same
-order on every element, so both give bit-identical results
-(``tests/test_fast_path.py`` checks it); numba only removes the temporary
-arrays and the passes over memory.  Without numba, or with the environment
+The numba kernel and its numpy twin perform the same IEEE operations in the
+same order on every element, so both give bit-identical results
+(``tests/test_fast_path.py`` checks it).  Without numba, or with the environment
 variable ``FEP_BULLET_NO_NUMBA=1``, the numpy twin runs.
 """
 
@@ -13,10 +12,9 @@ import os
 
 import numpy as np
 
-__all__ = ["backend", "kohonen_move", "path_rasteriser"]
+__all__ = ["backend", "kohonen_move"]
 
 _compiled = None  # the numba Kohonen kernel once built; False when numba is not used
-_draw = None  # the numba rasteriser, set with _compiled
 
 
 def _move_numpy(W: np.ndarray, o: np.ndarray, coef: np.ndarray, a: int, b: int, buf: np.ndarray) -> None:
@@ -28,22 +26,22 @@ def _move_numpy(W: np.ndarray, o: np.ndarray, coef: np.ndarray, a: int, b: int, 
 
 
 def _build():
-    global _compiled, _draw
+    global _compiled
     if _compiled is not None:
         return _compiled
     _compiled = False
     if os.environ.get("FEP_BULLET_NO_NUMBA", "") not in ("", "0"):
         return _compiled
     try:
-        from controllers._numba_kernels import draw_path, kohonen_move
+        from controllers._numba_kernels import kohonen_move
     except ImportError:
         return _compiled
-    _compiled, _draw = kohonen_move, draw_path
+    _compiled = kohonen_move
     return _compiled
 
 
 def backend() -> str:
-    """``"numba"`` when the compiled kernels are in use, else ``"numpy"``."""
+    """``"numba"`` when the compiled kernel is in use, else ``"numpy"``."""
     return "numba" if _build() else "numpy"
 
 
@@ -59,13 +57,3 @@ def kohonen_move(W: np.ndarray, o: np.ndarray, coef: np.ndarray, a: int, b: int,
     else:
         _move_numpy(W, o, coef, a, b, buf)
 
-
-def path_rasteriser():
-    """The compiled rasteriser ``(flat, path, size, extent, dr, dc) -> None``, or None without numba.
-
-    It draws exactly the pixels of ``fep_bullet.canvas``'s numpy rasteriser (the
-    same samples along each segment, computed with the same operations).
-    """
-    if _compiled is None:
-        _build()
-    return _draw if _compiled else None

@@ -1,4 +1,4 @@
-"""The virtual canvas: a pen path in canvas coordinates becomes an image.
+"""The virtual canvas: a pen path in canvas coordinates becomes an image (paper section II-A).
 
 Canvas coordinates are metres in the canvas plane, with the pen's start
 position at the origin (see :meth:`fep_bullet.arm.Arm.project`).  The image
@@ -6,19 +6,26 @@ is ``size`` x ``size`` pixels covering ``extent`` metres on each side,
 centred on the origin: pixel (row, col) = (0, 0) is the top-left corner, the
 canvas ``u`` axis points right and ``v`` points up.  Strokes are binary
 (0 = blank, 1 = ink), so each pixel is a Bernoulli observation.
+
+The rasteriser has two twins that draw the same pixels: :func:`draw_numpy`
+and, when numba is installed (``pip install 'fep-bullet[fast]'``) and
+``FEP_BULLET_NO_NUMBA`` is unset or 0, the compiled loop of
+``fep_bullet/_raster_kernel.py``.
 """
 
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.errors import ParameterError
-from controllers.kernels import path_rasteriser
+from .errors import ParameterError
 
-__all__ = ["CanvasConfig", "Canvas", "rasterize"]
+__all__ = ["CanvasConfig", "Canvas", "draw_numpy", "raster_kernel", "rasterize"]
+
+_kernel = None  # the compiled twin once looked up; False when it is not used
 
 
 @dataclass(frozen=True)
@@ -84,6 +91,39 @@ def _pixels(path: np.ndarray, size: int, extent: float) -> tuple[np.ndarray, np.
     return xs, ys
 
 
+def draw_numpy(flat: np.ndarray, path: np.ndarray, size: int, extent: float, dr: np.ndarray,
+               dc: np.ndarray) -> bool:
+    """Ink the pixels of a pen path (canvas metres, shape (T, 2)) in ``flat`` (size * size,), in place.
+
+    ``dr``, ``dc``: the brush's pixel offsets.  Always True (the compiled twin
+    returns False for paths it leaves to this one).
+    """
+    xs, ys = _pixels(path, size, extent)
+    col = np.floor(xs).astype(np.intp)
+    row = np.floor(ys).astype(np.intp)
+    if dr.shape[0] > 1:
+        row = (row[:, None] + dr).ravel()
+        col = (col[:, None] + dc).ravel()
+    inside = (col >= 0) & (col < size) & (row >= 0) & (row < size)
+    flat[row[inside] * size + col[inside]] = 1.0
+    return True
+
+
+def raster_kernel():
+    """The compiled twin ``draw_path(flat, path, size, extent, dr, dc) -> bool``, or None without numba."""
+    global _kernel
+    if _kernel is None:
+        _kernel = False
+        if os.environ.get("FEP_BULLET_NO_NUMBA", "") in ("", "0"):
+            try:
+                from ._raster_kernel import draw_path
+            except ImportError:
+                pass
+            else:
+                _kernel = draw_path
+    return _kernel or None
+
+
 class Canvas:
     """An accumulating image; :meth:`draw` adds strokes until :meth:`clear`."""
 
@@ -109,22 +149,13 @@ class Canvas:
             Canvas coordinates (m), shape (T, 2); consecutive points are joined
             by straight segments.  Parts outside the image are clipped.
         """
-        size = self.config.size
-        dr, dc = self._brush
-        kernel = path_rasteriser()
+        size, extent = self.config.size, float(self.config.extent)
+        kernel = raster_kernel()
         if kernel is not None and path.shape[0] > 0:
-            if path.dtype != np.float64 or not path.flags.c_contiguous:
-                path = np.ascontiguousarray(path, dtype=np.float64)
-            if kernel(self._flat, path, size, float(self.config.extent), dr, dc):
+            path = np.ascontiguousarray(path, dtype=np.float64)
+            if kernel(self._flat, path, size, extent, *self._brush):
                 return
-        xs, ys = _pixels(path, size, self.config.extent)
-        col = np.floor(xs).astype(np.intp)
-        row = np.floor(ys).astype(np.intp)
-        if dr.shape[0] > 1:
-            row = (row[:, None] + dr).ravel()
-            col = (col[:, None] + dc).ravel()
-        inside = (col >= 0) & (col < size) & (row >= 0) & (row < size)
-        self._flat[row[inside] * size + col[inside]] = 1.0
+        draw_numpy(self._flat, path, size, extent, *self._brush)
 
 
 def rasterize(path: np.ndarray, config: CanvasConfig | None = None) -> np.ndarray:

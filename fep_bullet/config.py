@@ -17,12 +17,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from controllers.errors import ParameterError
 from controllers.random_search import FreeEnergyConfig, KohonenConfig, SearchConfig
 from controllers.reservoir import ReservoirConfig
 
 from .canvas import CanvasConfig
-from .errors import ConfigError
+from .errors import PARAMETER_ERRORS, ConfigError, ParameterError
 from .sim import SimConfig
 
 if sys.version_info >= (3, 11):
@@ -156,11 +155,11 @@ def from_dict(data: dict[str, Any], source: str = "config") -> RunConfig:
                 values[k] = _coerce(key, k, default, v, str(fields[k].type))
         try:
             kwargs[key] = dataclasses.replace(current, **values)
-        except ParameterError as exc:
+        except PARAMETER_ERRORS as exc:
             raise ConfigError(f"{source}: {exc}") from None
     try:
         return RunConfig(**{**{s: getattr(defaults, s) for s in _SECTIONS}, **kwargs})
-    except ParameterError as exc:
+    except PARAMETER_ERRORS as exc:
         raise ConfigError(f"{source}: {exc}") from None
 
 

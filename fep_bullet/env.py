@@ -14,11 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controllers.errors import ParameterError
 
 from .arm import Arm
 from .canvas import Canvas, CanvasConfig
-from .errors import InputError
+from .errors import InputError, ParameterError
 from .sim import SimConfig, Simulation, Snapshot
 
 __all__ = ["EnvConfig", "DrawingEnv", "Rollout", "EnvSnapshot"]

@@ -7,7 +7,7 @@ code 2, without a traceback.
 
 from __future__ import annotations
 
-from controllers.errors import ParameterError
+from controllers.errors import ParameterError as AgentParameterError
 
 __all__ = [
     "FepBulletError",
@@ -19,6 +19,7 @@ __all__ = [
     "RepertoireError",
     "ConfigError",
     "ParameterError",
+    "PARAMETER_ERRORS",
     "USER_ERRORS",
 ]
 
@@ -55,5 +56,12 @@ class ConfigError(FepBulletError, ValueError):
     """A configuration file or value is invalid."""
 
 
+class ParameterError(FepBulletError, ValueError):
+    """A setting of a world component (sim, canvas, env, run seed) has an invalid value."""
+
+
+#: A setting refused by a world component or by an agent's (``controllers.errors.ParameterError``).
+PARAMETER_ERRORS: tuple[type[BaseException], ...] = (ParameterError, AgentParameterError)
+
 #: The exception types the CLI turns into a one-line message and exit code 2.
-USER_ERRORS: tuple[type[BaseException], ...] = (FepBulletError, ParameterError)
+USER_ERRORS: tuple[type[BaseException], ...] = (FepBulletError, AgentParameterError)

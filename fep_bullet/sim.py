@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers.errors import ParameterError
+from .errors import ParameterError
 
 _first = itemgetter(0)
 
@@ -377,6 +377,25 @@ class Simulation:
         self._command = list(self._zero)
         self._send(self._command)
         self._q = [float(a) for a in q]
+
+    # ---------------------------------------------------------------- camera
+    def camera(self, target, normal, up, half: float) -> tuple:
+        """View and projection matrices of a camera on the line ``target + t * normal`` (m, shape (3,) each)
+        that sees exactly the square of side ``2 * half`` m centred on ``target``, ``up`` pointing up."""
+        p = self._p
+        dist = 10.0 * half
+        eye = np.asarray(target, dtype=float) + dist * np.asarray(normal, dtype=float)
+        fov = 2.0 * math.degrees(math.atan(half / dist))
+        view = p.computeViewMatrix(eye.tolist(), np.asarray(target, dtype=float).tolist(),
+                                   np.asarray(up, dtype=float).tolist())
+        return view, p.computeProjectionMatrixFOV(fov, 1.0, 0.1 * dist, 3.0 * dist)
+
+    def render(self, view, proj, pixels: int) -> np.ndarray:
+        """RGB image (pixels, pixels, 3), uint8, of this world by TinyRenderer (no display needed)."""
+        p = self._p
+        rgba = p.getCameraImage(pixels, pixels, viewMatrix=view, projectionMatrix=proj,
+                                renderer=p.ER_TINY_RENDERER, physicsClientId=self._cid)[2]
+        return np.asarray(rgba, dtype=np.uint8).reshape(pixels, pixels, 4)[..., :3]
 
     def link_position(self, link_name: str) -> np.ndarray:
         """World position (m) of a link's URDF frame, shape (3,), by pybullet's forward kinematics."""

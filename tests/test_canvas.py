@@ -75,3 +75,38 @@ def test_values_are_binary():
 def test_bad_canvas_config(kwargs, field):
     with pytest.raises(ParameterError, match=field):
         CanvasConfig(**kwargs)
+
+
+def test_compiled_rasteriser_equals_its_numpy_twin_bit_for_bit():
+    pytest.importorskip("numba")
+    from fep_bullet._raster_kernel import draw_path
+    from fep_bullet.canvas import _brush, draw_numpy
+
+    rng = np.random.default_rng(9)
+    size, extent = 64, 2.0
+    for width in (1, 2, 3):
+        dr, dc = _brush(width)
+        for trial in range(150):
+            T = int(rng.integers(1, 120))
+            path = np.cumsum(rng.normal(0.0, [0.01, 0.1, 0.5][trial % 3], size=(T, 2)), axis=0)
+            if trial % 10 == 0:
+                path *= [5.0, 1e2][trial % 2]  # partly off the canvas
+            fast, slow = np.zeros(size * size), np.zeros(size * size)
+            assert draw_path(fast, path, size, extent, dr, dc)
+            draw_numpy(slow, path, size, extent, dr, dc)
+            np.testing.assert_array_equal(fast, slow)
+    far = np.array([[0.0, 0.0], [0.3, 0.1], [300.0, -200.0]])  # beyond 64 image widths: left to numpy
+    assert not draw_path(np.zeros(size * size), far, size, extent, *_brush(1))
+
+
+def test_canvas_draws_with_the_compiled_twin_when_numba_is_installed(monkeypatch):
+    import importlib.util
+
+    from fep_bullet import canvas
+
+    monkeypatch.setattr(canvas, "_kernel", None)
+    monkeypatch.delenv("FEP_BULLET_NO_NUMBA", raising=False)
+    assert (canvas.raster_kernel() is not None) == (importlib.util.find_spec("numba") is not None)
+    monkeypatch.setattr(canvas, "_kernel", None)
+    monkeypatch.setenv("FEP_BULLET_NO_NUMBA", "1")
+    assert canvas.raster_kernel() is None

@@ -215,21 +215,3 @@ def test_kohonen_kernel_equals_its_numpy_twin_bit_for_bit():
         np.testing.assert_array_equal(fast.half_sq, slow.half_sq)
         assert not np.array_equal(fast.filters, W0)  # the update did something
 
-
-def test_rasteriser_kernel_equals_its_numpy_twin_bit_for_bit():
-    from fep_bullet.canvas import Canvas, CanvasConfig
-
-    rng = np.random.default_rng(9)
-    for width in (1, 2, 3):
-        config = CanvasConfig(stroke_width=width)
-        for trial in range(150):
-            T = int(rng.integers(1, 120))
-            path = np.cumsum(rng.normal(0.0, [0.01, 0.1, 0.5][trial % 3], size=(T, 2)), axis=0)
-            if trial % 10 == 0:
-                path *= [5.0, 1e2][trial % 2]  # partly off the canvas
-            if trial % 25 == 0:
-                path = np.array([[0.0, 0.0], [0.3, 0.1], [300.0, -200.0]])  # long enough for the numpy fallback
-            fast, slow = Canvas(config), Canvas(config)
-            fast.draw(path)
-            _with_numpy_kernels(lambda: slow.draw(path))
-            np.testing.assert_array_equal(fast.image, slow.image)

@@ -47,7 +47,7 @@ from ..classifier import (AMBIGUITIES, CHAIN_CANVAS, DEFAULT_LETTER_SIZE, DEFAUL
                           check_letters)
 from ..config import RunConfig, from_dict
 from ..env import DrawingEnv, EnvSnapshot
-from ..errors import ConfigError, DataError, InputError, ParameterError, RepertoireError
+from ..errors import PARAMETER_ERRORS, ConfigError, DataError, InputError, RepertoireError
 from ..letters import LETTERS, CharacterTrajectories, load
 from ..quality import DrawingQuality
 from .drawing import build_quality, none_classifier
@@ -138,7 +138,7 @@ def chain_env(cfg: RunConfig, canvas: CanvasConfig = CHAIN_CANVAS) -> DrawingEnv
     c = {"size": canvas.size, "extent": float(canvas.extent), "stroke_width": canvas.stroke_width}
     try:
         cfg = cfg.replace(canvas=c)
-    except ParameterError as exc:
+    except PARAMETER_ERRORS as exc:
         raise ConfigError(str(exc)) from None
     return make_env(cfg)
 
@@ -367,34 +367,6 @@ def plot_chain(classifier: LetterClassifier, summary: dict[str, Any], paths: lis
     save_figure(fig, out)
 
 
-def _camera(env: DrawingEnv, pixels: int) -> tuple[Any, Any, bool]:
-    """View and projection matrices that show exactly the canvas square, seen from its normal."""
-    import pybullet as p
-
-    arm = env.arm
-    half = env.canvas.config.extent / 2.0
-    dist = 10.0 * half
-    target = np.asarray(arm.pen_start, dtype=float)
-    n = np.asarray(arm.canvas_normal, dtype=float)
-    v = np.asarray(arm.canvas_v, dtype=float)
-    eye = target + dist * n
-    fov = 2.0 * math.degrees(math.atan(half / dist))
-    view = p.computeViewMatrix(eye.tolist(), target.tolist(), v.tolist())
-    proj = p.computeProjectionMatrixFOV(fov, 1.0, 0.1 * dist, 3.0 * dist)
-    right = np.cross(-n, v)
-    mirrored = float(np.dot(right, arm.canvas_u)) < 0
-    return view, proj, mirrored
-
-
-def render_arm(client_id: int, view: Any, proj: Any, pixels: int) -> np.ndarray:
-    """An RGB image (pixels, pixels, 3), uint8, of a pybullet world, by TinyRenderer (no display needed)."""
-    import pybullet as p
-
-    _, _, rgba, _, _ = p.getCameraImage(pixels, pixels, viewMatrix=view, projectionMatrix=proj,
-                                        renderer=p.ER_TINY_RENDERER, physicsClientId=client_id)
-    return np.asarray(rgba, dtype=np.uint8).reshape(pixels, pixels, 4)[..., :3]
-
-
 def render_gif(env: DrawingEnv, commands: np.ndarray, ks: np.ndarray, filt: np.ndarray, out: Path,
                every: int = 10, pixels: int = 320, ms_per_frame: int = 80) -> int:
     """Replay the chain from a reset and write an animated GIF of the arm drawing.
@@ -413,13 +385,16 @@ def render_gif(env: DrawingEnv, commands: np.ndarray, ks: np.ndarray, filt: np.n
     size = env.canvas.config.size
     up = max(1, pixels // size)
     pixels = up * size
-    view, proj, mirrored = _camera(env, pixels)
+    arm = env.arm
+    view, proj = env.sim.camera(arm.pen_start, arm.canvas_normal, arm.canvas_v, env.canvas.config.extent / 2.0)
+    # The camera looks down -normal; its right is -normal x v, against the canvas u when the image is mirrored.
+    mirrored = float(np.dot(np.cross(-np.asarray(arm.canvas_normal, dtype=float), arm.canvas_v), arm.canvas_u)) < 0
     tint = np.kron(np.asarray(filt, dtype=float).reshape(size, size) / max(float(np.max(filt)), 1e-12),
                    np.ones((up, up)))[..., None]
     frames: list[Image.Image] = []
 
     def grab() -> None:
-        rgb = render_arm(env.sim.client_id, view, proj, pixels).astype(float)
+        rgb = env.sim.render(view, proj, pixels).astype(float)
         if mirrored:
             rgb = rgb[:, ::-1]
         rgb = rgb * (1 - 0.5 * tint) + np.array([230.0, 60.0, 60.0]) * 0.5 * tint
@@ -478,7 +453,7 @@ def _cmd_chain(args: argparse.Namespace) -> int:
             raise DataError(f"letter {args.letter!r} is not one of the classifier's letters {' '.join(letters)}.")
         try:
             canvas = CanvasConfig(size=args.canvas_size, extent=args.extent, stroke_width=args.stroke_width)
-        except ParameterError as exc:
+        except PARAMETER_ERRORS as exc:
             raise ConfigError(str(exc)) from None
         data = load(args.data)
         if args.classes == "none":

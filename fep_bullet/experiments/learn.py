@@ -24,7 +24,7 @@ from controllers.repertoire import Repertoire
 
 from .. import io as fio
 from ..config import RunConfig, from_dict, read_toml, to_toml
-from ..errors import ConfigError
+from ..errors import PARAMETER_ERRORS, ConfigError
 from .metrics import mean_stroke_length, repertoire_metrics
 from .threads import one_blas_thread
 from .world import PrimitiveWorld, make_env, make_reservoir, resolve
@@ -340,11 +340,9 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
     # The reservoir's weights follow the run seed unless the config file fixes them.
     if "seed" not in raw.get("reservoir", {}):
         changes.setdefault("reservoir", {})["seed"] = seed
-    from controllers.errors import ParameterError
-
     try:
         return cfg.replace(seed=seed, **changes)
-    except ParameterError as exc:
+    except PARAMETER_ERRORS as exc:
         raise ConfigError(str(exc)) from None
 
 
