@@ -1,59 +1,21 @@
 """How much a drawing looks like its letter: a measure the planner never sees.
 
-The planner scores drawings with the letter classifier
-(:mod:`fep_bullet.classifier`), whose posterior is relative to the letters it
-knows: a drawing only has to be less unlike the target than unlike the
-others.  This module judges the drawing itself, against the handwritten
-letters of the data set, and the planner never calls it.
+The classifier's posterior (:mod:`fep_bullet.classifier`) is relative to the
+letters it knows; this module judges the drawing itself against the data
+set's handwritten letters, rendered as the classifier renders them.
 
-Distance
---------
-A drawing and a letter are binary images on the chaining canvas, the letter
-rendered exactly as the classifier renders it (:func:`fep_bullet.classifier.letter_images`:
-pen start at the canvas origin, one global scale).  Their *symmetric chamfer
-distance*, in pixels, is the mean of two directed means: over the drawing's
-ink pixels, the Euclidean distance to the nearest letter ink pixel, and over
-the letter's ink pixels, the distance to the nearest drawing ink pixel.  It is
-0 for identical images, ``k`` for a straight stroke and its copy moved ``k``
-pixels across, and it grows both when the drawing has ink far from the letter
-(a scribble) and when parts of the letter are missing (a fragment).  An empty
-image has no nearest pixel; its distances count as the canvas diagonal
-(:data:`EMPTY_PX`, 90.5 px on 64 x 64), the largest distance on the canvas.
+*Distance*: the symmetric chamfer distance in pixels, the mean of two directed
+means (drawing ink to the nearest letter ink, and back); an empty image's
+distances count as the canvas diagonal (:data:`EMPTY_PX`).  A drawing's
+distance to a letter is its smallest to any TRAIN-split sample of it.
 
-The distance of a drawing to a letter is its smallest distance to any
-TRAIN-split sample of that letter: it is near 0 when the drawing resembles the
-way some human wrote the letter.
-
-Scale
------
-Per letter, two calibration sets fix a linear scale::
-
-    quality = (d_scribble - d) / (d_scribble - d_human)
-
-``d_human`` is the median distance of the letter's TEST-split samples
-(rendered the same way, never among the references); ``d_scribble`` the
-median distance of random chains of ``M`` primitives (built by
-:func:`fep_bullet.experiments.drawing.scribble_images` from seeded
-Generators).  So a typical human letter scores 1 and a typical scribble 0;
-the scale is not clipped (the blank canvas scores far below 0, a training
-sample itself above 1).  Neither set looks at what a planner drew.
-
-A drawing *looks like its letter* when its quality is at least that of the
-5th percentile of the letter's own TEST samples (:data:`HUMAN_PERCENTILE`):
-it is then as close to some human's letter as 95% of the human letters are.
-The threshold, about 0.9 on the scale, comes from the calibration alone and
-was fixed before any planner's chain was scored.  Half-way (0.5) is not
-enough: 14-28% of the calibration scribbles reach it on the default canvas,
-and they look like nothing (blobs and arcs near the start), whereas none of
-the 200 reaches the human threshold (:meth:`DrawingQuality.calibration`
-reports both shares).
-
-Placement
----------
-The measure reads the data set and renders letters with the canvas's
-rasteriser, so it belongs with the world (``fep_bullet/``), beside the
-classifier whose rendering it reuses, and not in ``controllers/``, which holds
-the agent's numpy-only parts and never reads the data.
+*Scale*, per letter: ``quality = (d_scribble - d) / (d_scribble - d_human)``,
+with ``d_human`` the median distance of the letter's TEST-split samples and
+``d_scribble`` that of random chains
+(:func:`fep_bullet.experiments.drawing.scribble_images`), so a typical human
+letter scores 1 and a typical scribble 0 (not clipped).  A drawing *looks
+like its letter* from the :data:`HUMAN_PERCENTILE` of the TEST samples'
+qualities on; the threshold comes from the calibration alone.
 """
 
 from __future__ import annotations
@@ -109,19 +71,9 @@ def distance_map(ink: np.ndarray, size: int) -> np.ndarray:
 
 
 def chamfer(a: np.ndarray, b: np.ndarray, size: int = CHAIN_CANVAS.size) -> float:
-    """Symmetric chamfer distance between two binary images, pixels (see the module docstring).
+    """Symmetric chamfer distance (pixels) between two binary images (size * size,) or (size, size), ink > 0.5.
 
-    Parameters
-    ----------
-    a, b : array_like, shape (size * size,) or (size, size)
-        Ink where a pixel is > 0.5.
-    size : int
-        Image side, pixels.
-
-    Returns
-    -------
-    float
-        0 when both have the same ink; the canvas diagonal when exactly one is empty.
+    0 for the same ink; the canvas diagonal when exactly one image is empty.
     """
     ia, ib = _ink(a, size), _ink(b, size)
     if ia.ndim != 1 or ib.ndim != 1:
@@ -159,24 +111,11 @@ class _Reference:
 class DrawingQuality:
     """Nearest-human chamfer distance of drawings to letters, on the calibrated scale.
 
-    Build with :meth:`fit`; :meth:`save` and :meth:`load` keep it in a file.
-
-    Attributes
-    ----------
-    letters : tuple of str
-    canvas : CanvasConfig
-    scale : float
-        Metres per data unit used to render the letters.
-    reference_ink : numpy.ndarray, shape (N, d), bool
-        The TRAIN-split samples of all letters, rendered.
-    reference_labels : numpy.ndarray, shape (N,), int64
-        Index into :attr:`letters` of each reference.
-    human : numpy.ndarray, shape (m,)
-        ``d_human`` per letter: median distance of its TEST-split samples, pixels.
-    scribble : numpy.ndarray, shape (m,)
-        ``d_scribble`` per letter: median distance of the calibration scribbles, pixels.
-    human_quality, scribble_quality : dict of str to numpy.ndarray
-        The calibration sets' own qualities per letter.
+    Built by :meth:`fit`, kept by :meth:`save` / :meth:`load`.  ``scale``: metres
+    per data unit of the rendered letters; ``reference_ink`` (N, d) bool and
+    ``reference_labels`` (N,): the rendered TRAIN samples and their letter index;
+    ``human``, ``scribble`` (m,): ``d_human`` and ``d_scribble`` per letter (px);
+    ``human_quality``, ``scribble_quality``: the calibration sets' qualities.
     """
 
     letters: tuple[str, ...]
@@ -199,21 +138,9 @@ class DrawingQuality:
             canvas: CanvasConfig = CHAIN_CANVAS, letter_size: float = DEFAULT_LETTER_SIZE) -> "DrawingQuality":
         """References from the TRAIN split, the human scale from the TEST split, the scribble scale from images.
 
-        Parameters
-        ----------
-        data : CharacterTrajectories
-            The whole data set (the scale is the classifier's: the median over all of it).
-        letters : iterable of str
-        scribbles : array_like, shape (K, d)
-            Final images of random chains (see
-            :func:`fep_bullet.experiments.drawing.scribble_images`), K >= 1.
-        canvas, letter_size
-            As for the classifier.
-
-        Raises
-        ------
-        DataError
-            If a letter is unknown or lacks train or test samples.
+        ``data``: the whole data set (its median letter size fixes the scale, as for
+        the classifier); ``scribbles`` (K, d), K >= 1: final images of random chains.
+        DataError for an unknown letter or one without train or test samples.
         """
         letters = tuple(letters)
         for L in letters:
@@ -306,13 +233,7 @@ class DrawingQuality:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "DrawingQuality":
-        """Read a file written by :meth:`save`.
-
-        Raises
-        ------
-        DataError
-            If the file is missing, damaged or not of this kind.
-        """
+        """Read a file written by :meth:`save`; DataError if it is missing, damaged or of another kind."""
         path = Path(path)
         try:
             a = read_npz(path, "drawing-quality")

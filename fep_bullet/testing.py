@@ -30,6 +30,7 @@ is then checked against the arm's Pinocchio model.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass
@@ -133,10 +134,18 @@ def _full_speed(arm: Arm, speed: float | None) -> np.ndarray:
     return np.minimum(EnvConfig().max_joint_speed if speed is None else speed, arm.velocity_limits)
 
 
-def _raise_unless_passed(check: Check) -> Check:
-    if not check.passed:
-        raise AssertionError(check.message)
-    return check
+def _asserting(check):
+    """The ``assert_*`` twin of a ``check_*`` function: the same arguments, AssertionError when it fails."""
+    @functools.wraps(check)
+    def assert_(*args, **kwargs) -> Check:
+        result = check(*args, **kwargs)
+        if not result.passed:
+            raise AssertionError(result.message)
+        return result
+
+    assert_.__name__ = assert_.__qualname__ = check.__name__.replace("check_", "assert_", 1)
+    assert_.__doc__ = f"Like :func:`{check.__name__}`, but raise AssertionError with its message when it fails."
+    return assert_
 
 
 def random_configurations(arm: Arm, samples: int, seed: int | np.random.Generator = 0) -> np.ndarray:
@@ -170,13 +179,6 @@ def check_fk_matches_pybullet(urdf: UrdfArg = None, pen_frame: str | None = None
     return _worst_of("FK: Pinocchio vs pybullet", errors, qs, atol, "m")
 
 
-def assert_fk_matches_pybullet(urdf: UrdfArg = None, pen_frame: str | None = None, samples: int = 50,
-                               atol: float = 1e-5, seed: int | np.random.Generator = 0,
-                               bullet_urdf: PathArg = None) -> Check:
-    """Raise AssertionError unless Pinocchio and pybullet put the pen within ``atol`` metres of each other."""
-    return _raise_unless_passed(check_fk_matches_pybullet(urdf, pen_frame, samples, atol, seed, bullet_urdf))
-
-
 def check_fk_matches_yourdfpy(urdf: UrdfArg = None, pen_frame: str | None = None, samples: int = 50,
                               atol: float = 1e-9, seed: int | np.random.Generator = 0) -> Check:
     """Pinocchio's pen position against yourdfpy's (m), worst over ``samples`` configurations."""
@@ -194,12 +196,6 @@ def check_fk_matches_yourdfpy(urdf: UrdfArg = None, pen_frame: str | None = None
     return _worst_of("FK: Pinocchio vs yourdfpy", errors, qs, atol, "m")
 
 
-def assert_fk_matches_yourdfpy(urdf: UrdfArg = None, pen_frame: str | None = None, samples: int = 50,
-                               atol: float = 1e-9, seed: int | np.random.Generator = 0) -> Check:
-    """Raise AssertionError unless Pinocchio and yourdfpy put the pen within ``atol`` metres of each other."""
-    return _raise_unless_passed(check_fk_matches_yourdfpy(urdf, pen_frame, samples, atol, seed))
-
-
 def check_jacobian_matches_finite_differences(urdf: UrdfArg = None, pen_frame: str | None = None,
                                               samples: int = 50, atol: float = 1e-6,
                                               seed: int | np.random.Generator = 0, step: float = 1e-6) -> Check:
@@ -212,14 +208,6 @@ def check_jacobian_matches_finite_differences(urdf: UrdfArg = None, pen_frame: s
         fd = (arm.pen_positions(q + shifts) - arm.pen_positions(q - shifts)).T / (2.0 * step)
         errors[s] = np.max(np.abs(arm.jacobian(q) - fd))
     return _worst_of("Jacobian vs finite differences", errors, qs, atol, "m/rad")
-
-
-def assert_jacobian_matches_finite_differences(urdf: UrdfArg = None, pen_frame: str | None = None,
-                                               samples: int = 50, atol: float = 1e-6,
-                                               seed: int | np.random.Generator = 0, step: float = 1e-6) -> Check:
-    """Raise AssertionError unless every Jacobian entry is within ``atol`` of its central difference."""
-    return _raise_unless_passed(check_jacobian_matches_finite_differences(urdf, pen_frame, samples, atol, seed,
-                                                                          step))
 
 
 # ------------------------------------------------------------------ velocity control
@@ -255,15 +243,6 @@ def check_velocity_control_tracks(urdf: UrdfArg = None, pen_frame: str | None = 
                                                        f"configuration {i} of {samples}") + f", {_q(postures[i])}")
     worst = float(errors[i, j])
     return Check("velocity control: joint speeds", worst, atol, "rad/s", worst <= atol, where)
-
-
-def assert_velocity_control_tracks(urdf: UrdfArg = None, pen_frame: str | None = None,
-                                   samples: int = 50, atol: float = 0.01, seed: int | np.random.Generator = 0,
-                                   bullet_urdf: PathArg = None, settle: int = 10,
-                                   steps: int = 20, speed: float | None = None) -> Check:
-    """Raise AssertionError unless, after ``settle`` periods, every joint moves within ``atol`` of its command."""
-    return _raise_unless_passed(check_velocity_control_tracks(urdf, pen_frame, samples, atol, seed, bullet_urdf,
-                                                              settle, steps, speed))
 
 
 def check_velocity_control_stops_at_limits(urdf: UrdfArg = None, pen_frame: str | None = None,
@@ -303,15 +282,6 @@ def check_velocity_control_stops_at_limits(urdf: UrdfArg = None, pen_frame: str 
     return Check("velocity control: stops at limits", error, atol, "rad", error <= atol, where)
 
 
-def assert_velocity_control_stops_at_limits(urdf: UrdfArg = None, pen_frame: str | None = None,
-                                            atol: float = 1e-3, bullet_urdf: PathArg = None,
-                                            approach: float = 0.5, hold: int = 20,
-                                           speed: float | None = None) -> Check:
-    """Raise AssertionError unless every limited joint driven into a limit stops within ``atol`` rad of it."""
-    return _raise_unless_passed(check_velocity_control_stops_at_limits(urdf, pen_frame, atol, bullet_urdf,
-                                                                       approach, hold, speed))
-
-
 # ------------------------------------------------------------------ the canvas plane
 def check_pen_moves_in_canvas_plane(urdf: UrdfArg = None, pen_frame: str | None = None,
                                     tol: float = 1e-6) -> Check:
@@ -330,7 +300,9 @@ def check_pen_moves_in_canvas_plane(urdf: UrdfArg = None, pen_frame: str | None 
                  f"the start posture {_q(q0)} (rank {rank} of 2)", at_least=True)
 
 
-def assert_pen_moves_in_canvas_plane(urdf: UrdfArg = None, pen_frame: str | None = None,
-                                     tol: float = 1e-6) -> Check:
-    """Raise AssertionError unless the pen can move in every canvas direction from the start posture."""
-    return _raise_unless_passed(check_pen_moves_in_canvas_plane(urdf, pen_frame, tol))
+assert_fk_matches_pybullet = _asserting(check_fk_matches_pybullet)
+assert_fk_matches_yourdfpy = _asserting(check_fk_matches_yourdfpy)
+assert_jacobian_matches_finite_differences = _asserting(check_jacobian_matches_finite_differences)
+assert_velocity_control_tracks = _asserting(check_velocity_control_tracks)
+assert_velocity_control_stops_at_limits = _asserting(check_velocity_control_stops_at_limits)
+assert_pen_moves_in_canvas_plane = _asserting(check_pen_moves_in_canvas_plane)

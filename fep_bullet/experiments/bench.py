@@ -32,8 +32,16 @@ from typing import Any
 
 import numpy as np
 
+from controllers import kernels
+from controllers.chaining import greedy_chain
+from controllers.random_search import Learner
+
+from ..classifier import CHAIN_CANVAS, LetterClassifier
 from ..config import RunConfig
 from ..errors import ConfigError
+from .chain import EnvWorld
+from .common import chain_env, seeds_for
+from .world import PrimitiveWorld, make_env, make_reservoir
 
 
 def _median_rate(fn: Callable[[], None], per_call: int, repeats: int = 7, min_time: float = 0.3) -> float:
@@ -67,11 +75,6 @@ def _burst(fn: Callable[[], int], seconds: float) -> tuple[int, float]:
 
 def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool = True,
               iterations: int = 1400) -> dict[str, Any]:
-    from controllers.random_search import Learner
-
-    from .learn import seeds_for
-    from .world import PrimitiveWorld, make_env, make_reservoir
-
     env = make_env(cfg)
     world = PrimitiveWorld(env)
     reservoir = make_reservoir(cfg, env.n_joints)
@@ -124,8 +127,6 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
         if "learning" in rates:
             round_ratios["learning"].append(rates["learning"] / rates["floor"])
     rate = {k: u / t for k, (u, t) in totals.items()}
-
-    from controllers import kernels
 
     out: dict[str, Any] = {"urdf": str(env.arm.urdf_path), "steps_per_rollout": T,
                            "control_period_s": cfg.sim.control_period, "substeps": cfg.sim.substeps,
@@ -190,11 +191,6 @@ def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50) -> dic
     The classifier has synthetic filters (the scoring cost does not depend on
     their values), so the bench needs no data set.
     """
-    from controllers.chaining import greedy_chain
-
-    from ..classifier import CHAIN_CANVAS, LetterClassifier
-    from .chain import EnvWorld, chain_env
-
     env = chain_env(cfg, CHAIN_CANVAS)
     rng = np.random.default_rng(1)
     d = CHAIN_CANVAS.size ** 2

@@ -1,62 +1,44 @@
 """``fep-bullet chain``: draw a letter by chaining learned primitives (paper section III).
 
-The arm of the repertoire's run (same URDF, simulation and maximum joint
-speed) draws on the chaining canvas (:data:`fep_bullet.classifier.CHAIN_CANVAS`:
-64 x 64 pixels over 4 m).  At each of ``M`` steps every primitive is tried
-from the current arm and canvas state, the world is rewound (pybullet's
-``saveState``/``restoreState`` behind :meth:`DrawingEnv.snapshot`), and the
-primitive of lowest expected free energy is executed
-(:func:`controllers.chaining.greedy_chain`).  The arm state carries over
-between primitives, the reservoir restarts from ``x_k``, and the canvas
-accumulates (docs/FAITHFULNESS.md row 16).  ``T`` (steps per primitive) is the
-repertoire's ``search.steps``.
+The repertoire's arm draws on the chaining canvas
+(:data:`fep_bullet.classifier.CHAIN_CANVAS`).  At each of ``M`` steps every
+primitive is tried from the current arm and canvas state, the world is
+rewound (:meth:`DrawingEnv.snapshot`), and the primitive of lowest expected
+free energy is executed (:func:`controllers.chaining.greedy_chain`); the arm
+state and the canvas carry over, the reservoir restarts from ``x_k``
+(docs/FAITHFULNESS.md row 16).  ``T`` is the repertoire's ``search.steps``.
 
-Outputs in ``--out``: ``chain_<letter>.json`` (chosen primitives, the EFE of
-every candidate at every step, the final posterior, complexity and whether
-its argmax is the target, the temperature, and the drawing quality of
-:mod:`fep_bullet.quality`, computed after the chain and never seen by it), ``chain_<letter>.png`` (paper's
-fig. 8: the letter's filter beside the drawing, each primitive's pen path in
-its own colour, dots at the boundaries) and, with ``--gif``,
-``chain_<letter>.gif`` (the arm drawing, rendered by pybullet's TinyRenderer
-in DIRECT mode).
-
-``--classes`` chooses the hidden states of the planner's model: ``none``
-(default: the ``--letters`` and a "none of these letters" state, see
-:func:`fep_bullet.experiments.drawing.none_classifier`), ``paper`` (the
-``--letters`` only, the paper's model) or ``all`` (the 20 letters of the data
-set).  The default was chosen by drawing quality on the paper's letters, by
-the criterion written in docs/results-drawing.md before the runs.
+Writes ``chain_<letter>.json`` (:func:`summarise`, plus the drawing quality
+of :mod:`fep_bullet.quality`, computed after the chain and never seen by it),
+``chain_<letter>.png`` (paper's fig. 8) and, with ``--gif``, an animation.
+``--classes`` picks the planner's hidden states (:data:`CLASS_SETS`); the
+default was chosen by the criterion of docs/results-drawing.md.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from PIL import Image
 
 from controllers.chaining import ChainResult, greedy_chain
-from controllers.repertoire import Repertoire, RepertoireFileError
+from controllers.repertoire import Repertoire
 
 from .. import io as fio
 from ..canvas import CanvasConfig
 from ..classifier import (AMBIGUITIES, CHAIN_CANVAS, DEFAULT_LETTER_SIZE, DEFAULT_LETTERS, LetterClassifier,
                           check_letters)
-from ..config import RunConfig, from_dict
 from ..env import DrawingEnv, EnvSnapshot
-from ..errors import PARAMETER_ERRORS, ConfigError, DataError, InputError, RepertoireError
+from ..errors import PARAMETER_ERRORS, ConfigError, DataError, InputError
 from ..letters import LETTERS, CharacterTrajectories, load
 from ..quality import DrawingQuality
+from .common import chain_env, load_repertoire, out_folder, repertoire_config
 from .drawing import build_quality, none_classifier
-from .world import make_env
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from .figures import plot_chain
 
 #: Hidden-state sets of ``--classes``: the classifier's letters ('paper': ``--letters``), all 20, or the
 #: letters and a "none of these" state (:func:`fep_bullet.experiments.drawing.none_classifier`).
@@ -65,16 +47,10 @@ CLASS_SETS: tuple[str, ...] = ("paper", "all", "none")
 #: The default of ``--classes``, chosen by drawing quality with the criterion of docs/results-drawing.md.
 DEFAULT_CLASSES = "none"
 
-__all__ = ["CLASS_SETS", "DEFAULT_CLASSES", "EnvWorld", "build_classifier", "chain_env", "chain_letter", "drawing_quality", "load_repertoire", "plot_chain",
-           "register", "render_gif", "replay_chain", "repertoire_config", "run_chain"]
-
 
 class EnvWorld:
-    """A :class:`DrawingEnv` seen through the :class:`controllers.chaining.ChainWorld` protocol.
-
-    ``run`` continues from the current state (no reset) and returns the
-    flattened canvas, shape (size * size,).  Call ``env.reset()`` once before
-    a chain.
+    """A :class:`DrawingEnv` as a :class:`controllers.chaining.ChainWorld`: ``run`` continues from the
+    current state and returns the flat canvas (size * size,).
     """
 
     def __init__(self, env: DrawingEnv) -> None:
@@ -93,66 +69,12 @@ class EnvWorld:
         return self.env.run(commands).image.reshape(-1)
 
 
-# --------------------------------------------------------------------------
-# Building the pieces
-# --------------------------------------------------------------------------
-
-
-def load_repertoire(path: str | Path) -> Repertoire:
-    """Read a repertoire file (or ``DIR/repertoire.npz`` when given a folder).
-
-    Raises
-    ------
-    RepertoireError
-        If the file is missing or damaged.
-    """
-    path = Path(path)
-    if path.is_dir():
-        path = path / "repertoire.npz"
-    try:
-        return Repertoire.load(path)
-    except RepertoireFileError as exc:
-        raise RepertoireError(str(exc)) from None
-
-
-def repertoire_config(repertoire: Repertoire) -> RunConfig:
-    """The run configuration stored in a repertoire (the defaults when it stores none).
-
-    Raises
-    ------
-    ConfigError
-        If the stored TOML is invalid.
-    """
-    text = repertoire.config_toml
-    if not text.strip():
-        return RunConfig()
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"the repertoire's stored configuration is not valid TOML ({exc}).") from None
-    return from_dict(raw, "the repertoire's configuration")
-
-
-def chain_env(cfg: RunConfig, canvas: CanvasConfig = CHAIN_CANVAS) -> DrawingEnv:
-    """The world of a run (arm, simulation, maximum joint speed) with the chaining canvas."""
-    c = {"size": canvas.size, "extent": float(canvas.extent), "stroke_width": canvas.stroke_width}
-    try:
-        cfg = cfg.replace(canvas=c)
-    except PARAMETER_ERRORS as exc:
-        raise ConfigError(str(exc)) from None
-    return make_env(cfg)
-
-
 def build_classifier(letters: tuple[str, ...] | list[str] = DEFAULT_LETTERS,
                      data: str | Path | CharacterTrajectories | None = None,
                      canvas_config: CanvasConfig = CHAIN_CANVAS, letter_size: float = DEFAULT_LETTER_SIZE,
                      temperature: float | str = "auto") -> LetterClassifier:
-    """Load the letters (``data``: a folder/file for :func:`fep_bullet.letters.load`, None for the
-    default search, or loaded data) and fit the classifier.  Nothing is cached.
-
-    Returns
-    -------
-    LetterClassifier
+    """Fit the classifier on the letters of ``data`` (a folder or file for
+    :func:`fep_bullet.letters.load`, None for the default search, or loaded data).
     """
     ds = data if isinstance(data, CharacterTrajectories) else load(data)
     return LetterClassifier.fit(ds, letters, canvas_config, letter_size, temperature)
@@ -176,28 +98,14 @@ def _commands(repertoire: Repertoire, env: DrawingEnv, T: int | None) -> tuple[n
     return A, int(T)
 
 
-# --------------------------------------------------------------------------
-# Chaining
-# --------------------------------------------------------------------------
-
-
 def run_chain(repertoire: Repertoire, letter: str, classifier: LetterClassifier, env: DrawingEnv,
               steps: int = 5, ambiguity: str = "tempered", T: int | None = None, high: float = 0.96,
               low: float = 0.01) -> tuple[ChainResult, np.ndarray]:
     """Reset ``env`` and chain ``steps`` primitives towards ``letter``.
 
-    Returns
-    -------
-    tuple
-        The :class:`controllers.chaining.ChainResult` and the commands of all
-        primitives, shape (n, T, n_joints).
-
-    Raises
-    ------
-    DataError
-        If ``letter`` is not one of the classifier's letters.
-    ConfigError
-        If the env's canvas is not the classifier's, or a setting is invalid.
+    Returns the :class:`controllers.chaining.ChainResult` and the commands of
+    all primitives (n, T, n_joints).  DataError for a letter the classifier does
+    not know; ConfigError when the env's canvas is not the classifier's.
     """
     if not _same_canvas(env.canvas.config, classifier.canvas):
         e, c = env.canvas.config, classifier.canvas
@@ -250,30 +158,12 @@ def summarise(result: ChainResult, letter: str, classifier: LetterClassifier, am
 
 def chain_letter(repertoire: Repertoire, letter: str, classifier: LetterClassifier, env: DrawingEnv,
                  steps: int = 5, ambiguity: str = "tempered", T: int | None = None) -> dict[str, Any]:
-    """Chain ``steps`` primitives of ``repertoire`` to draw ``letter`` and summarise the outcome.
+    """Chain ``steps`` (M) primitives towards ``letter`` and return :func:`summarise`'s record.
 
-    Parameters
-    ----------
-    repertoire : Repertoire
-    letter : str
-        The target, one of ``classifier.letters``.
-    classifier : LetterClassifier
-        Its canvas must be ``env``'s canvas.
-    env : DrawingEnv
-        Reset here, once, before the chain (e.g. from :func:`chain_env`).
-    steps : int
-        ``M`` (>= 1).
-    ambiguity : str
-        One of :data:`fep_bullet.classifier.AMBIGUITIES`.
-    T : int, optional
-        Control steps per primitive; default the repertoire's ``search.steps``.
-
-    Returns
-    -------
-    dict
-        JSON-ready: ``ks``, ``efe`` (M x n, nats), ``q`` ({letter: prob}),
-        ``complexity`` (final ``KL(q || p)``, nats), ``hit`` (argmax q is the
-        target), ``temperature`` and more (see :func:`summarise`).
+    ``classifier``'s canvas must be ``env``'s; ``ambiguity`` is one of
+    :data:`fep_bullet.classifier.AMBIGUITIES`; ``T`` defaults to the repertoire's
+    ``search.steps``.  The record holds ``ks``, ``efe`` (M x n, nats), ``q``,
+    ``complexity`` (final KL(q || p), nats), ``hit`` and more.
     """
     result, A = run_chain(repertoire, letter, classifier, env, steps, ambiguity, T)
     return summarise(result, letter, classifier, ambiguity, A.shape[1])
@@ -288,13 +178,8 @@ def drawing_quality(quality: DrawingQuality, image: np.ndarray, letter: str) -> 
 
 
 def replay_chain(env: DrawingEnv, commands: np.ndarray, ks: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
-    """Reset and execute the chosen primitives again, for their pen paths.
-
-    Returns
-    -------
-    tuple
-        The pen path of each primitive (each (T + 1, 2), canvas metres) and
-        the final image (size, size).
+    """Reset and execute the chosen primitives again: each one's pen path ((T + 1, 2), canvas
+    metres) and the final image (size, size).
     """
     env.reset()
     paths = []
@@ -306,82 +191,14 @@ def replay_chain(env: DrawingEnv, commands: np.ndarray, ks: np.ndarray) -> tuple
     return paths, image
 
 
-# --------------------------------------------------------------------------
-# Figures
-# --------------------------------------------------------------------------
-
-
-def plot_chain(classifier: LetterClassifier, summary: dict[str, Any], paths: list[np.ndarray],
-               image: np.ndarray, out: Path) -> None:
-    """Paper's fig. 8: the target's filter, the chained drawing, and the posterior."""
-    from ..plots import _pyplot, save_figure
-
-    plt = _pyplot()
-    letter = summary["letter"]
-    c = classifier.canvas
-    half = c.extent / 2.0
-    ext = (-half, half, -half, half)
-    f = classifier.means[classifier.index(letter)].reshape(c.size, c.size)
-    fig, axes = plt.subplots(1, 3, figsize=(11.5, 4.0), gridspec_kw={"width_ratios": [1, 1, 0.9]})
-    ax = axes[0]
-    ax.imshow(f, cmap="gray_r", vmin=0, vmax=max(f.max(), 1e-12), extent=ext, interpolation="nearest")
-    ax.set_title(f"filter of '{letter}' (mean train image)", fontsize=9)
-    ax = axes[1]
-    rgb = np.ones((c.size, c.size, 3))
-    fn = f / max(f.max(), 1e-12)
-    rgb[..., 1] -= 0.35 * fn
-    rgb[..., 2] -= 0.35 * fn
-    ink = np.asarray(image).reshape(c.size, c.size) > 0.5
-    rgb[ink] = (0.72, 0.72, 0.72)
-    ax.imshow(rgb, extent=ext, interpolation="nearest")
-    colours = plt.get_cmap("tab10")
-    for m, (p, k) in enumerate(zip(paths, summary["ks"])):
-        ax.plot(p[:, 0], p[:, 1], color=colours(m % 10), lw=1.8, label=f"{m + 1}: k={k}")
-        ax.plot(p[0, 0], p[0, 1], "o", color="black", ms=3.5, zorder=5)
-    if paths:
-        ax.plot(paths[-1][-1, 0], paths[-1][-1, 1], "o", color="black", ms=3.5, zorder=5)
-        ax.plot(0.0, 0.0, "s", color="black", ms=5, zorder=6)
-    ax.set_xlim(-half, half)
-    ax.set_ylim(-half, half)
-    ax.legend(fontsize=6, loc="lower right", framealpha=0.7)
-    ax.set_title(f"{summary['steps']} primitives (pen paths; grey: drawn pixels)", fontsize=9)
-    for a in axes[:2]:
-        a.set_xlabel("u (m)", fontsize=8)
-        a.set_ylabel("v (m)", fontsize=8)
-        a.tick_params(labelsize=7)
-    ax = axes[2]
-    letters = summary["letters"]
-    x = np.arange(len(letters))
-    ax.bar(x, [summary["q"][a] for a in letters],
-           color=["tab:green" if a == letter else "tab:gray" for a in letters])
-    ax.plot(x, [summary["preferences"][a] for a in letters], "_", color="black", ms=18, mew=2, label="p(σ)")
-    ax.set_xticks(x, letters)
-    ax.set_ylim(0, 1.05)
-    ax.set_ylabel("q(σ | o)")
-    ax.legend(fontsize=7)
-    ax.set_title(f"argmax '{summary['argmax']}' ({'hit' if summary['hit'] else 'miss'}), "
-                 f"KL(q||p) = {summary['complexity']:.2f} nats", fontsize=9)
-    fig.suptitle(f"Chaining towards '{letter}': k = {summary['ks']}, temperature {summary['temperature']:.3g}, "
-                 f"ambiguity {summary['ambiguity']}", fontsize=10)
-    fig.tight_layout()
-    save_figure(fig, out)
-
-
 def render_gif(env: DrawingEnv, commands: np.ndarray, ks: np.ndarray, filt: np.ndarray, out: Path,
                every: int = 10, pixels: int = 320, ms_per_frame: int = 80) -> int:
-    """Replay the chain from a reset and write an animated GIF of the arm drawing.
+    """Replay the chain from a reset into an animated GIF; returns the number of frames.
 
-    Each frame is the TinyRenderer view of the arm, looking down the canvas
-    normal at exactly the canvas square, with the letter's filter tinted red
-    and the ink drawn so far in blue.  One frame every ``every`` control steps.
-
-    Returns
-    -------
-    int
-        Number of frames written.
+    Each frame (one every ``every`` control steps) is the TinyRenderer view
+    down the canvas normal of exactly the canvas square, the letter's filter
+    tinted red and the ink so far in blue.
     """
-    from PIL import Image
-
     size = env.canvas.config.size
     up = max(1, pixels // size)
     pixels = up * size
@@ -416,11 +233,6 @@ def render_gif(env: DrawingEnv, commands: np.ndarray, ks: np.ndarray, filt: np.n
     return len(frames)
 
 
-# --------------------------------------------------------------------------
-# CLI
-# --------------------------------------------------------------------------
-
-
 def _temperature(text: str) -> float | str:
     if text == "auto":
         return "auto"
@@ -437,9 +249,7 @@ def _cmd_chain(args: argparse.Namespace) -> int:
     temperature = _temperature(args.temperature)
     if args.steps < 1:
         raise ConfigError(f"--steps must be an integer >= 1, got {args.steps}.")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out} is a file, not a folder.")
+    out = out_folder(args.out)
     repertoire = load_repertoire(args.repertoire)
     cfg = repertoire_config(repertoire)
     if args.classifier:
@@ -512,8 +322,8 @@ def register(sub) -> None:
     p.add_argument("--letter-size", type=float, default=DEFAULT_LETTER_SIZE,
                    help="median letter size on the canvas, m (default 0.7)")
     p.add_argument("--canvas-size", type=int, default=CHAIN_CANVAS.size, help="chaining canvas, pixels (default 64)")
-    p.add_argument("--extent", type=float, default=CHAIN_CANVAS.extent, help="chaining canvas side, m (default 4.0)")
-    p.add_argument("--stroke-width", type=int, default=CHAIN_CANVAS.stroke_width, help="pixels (default 1)")
+    p.add_argument("--extent", type=float, default=CHAIN_CANVAS.extent, help=f"chaining canvas side, m (default {CHAIN_CANVAS.extent:g})")
+    p.add_argument("--stroke-width", type=int, default=CHAIN_CANVAS.stroke_width, help="stroke width, pixels (default 1)")
     p.add_argument("--classifier", default=None,
                    help="a saved classifier .npz to use instead of building one (then --letters, --classes, "
                         "--temperature and the canvas options are those of the file)")

@@ -44,8 +44,11 @@ from ..classifier import (CHAIN_CANVAS, DEFAULT_LETTER_SIZE, NONE_STATE, LetterC
 from ..config import RunConfig
 from ..env import DrawingEnv
 from ..errors import ConfigError
-from ..letters import CharacterTrajectories
+from ..letters import CharacterTrajectories, load
 from ..quality import DrawingQuality
+from .common import chain_env, load_repertoire, random_repertoire, repertoire_config
+from .sweep import parallel_map
+from .threads import one_blas_thread
 
 __all__ = ["CALIBRATION_CHAINS", "CALIBRATION_SEED", "NONE_SEED", "build_quality", "none_classifier", "execute_chains", "repertoire_chains",
            "scribble_images", "register"]
@@ -127,8 +130,6 @@ def none_classifier(cfg: RunConfig, data: CharacterTrajectories, letters, steps:
     The none state learns from the blank canvas and ``CALIBRATION_CHAINS`` random chains of each length
     1..``steps`` (alternately train and test).
     """
-    from .chain import chain_env
-
     obs = letter_observations(data, letters, canvas, letter_size)
     rng = np.random.default_rng(NONE_SEED)
     env = chain_env(cfg, canvas)
@@ -163,9 +164,6 @@ def _reach_summary(values: np.ndarray) -> dict[str, float]:
 def reachable(folder: Path, chains: int, seed: int = 0, workers: int = 1,
               data_location: str | None = None) -> dict[str, Any]:
     """Ceiling and reach of every repertoire of an ``evaluate-chaining`` folder (learned and random kinds)."""
-    from ..letters import load
-    from .sweep import parallel_map
-
     report_path = folder / "chaining.json"
     if not report_path.is_file():
         raise ConfigError(f"--eval {folder} holds no chaining.json; run `fep-bullet evaluate-chaining` there first.")
@@ -204,10 +202,6 @@ def reachable(folder: Path, chains: int, seed: int = 0, workers: int = 1,
 
 
 def _ceiling_task(task: dict[str, Any]) -> dict[str, Any]:
-    from .chain import chain_env, load_repertoire, repertoire_config
-    from .evaluate import random_repertoire
-    from .threads import one_blas_thread
-
     rep = load_repertoire(task["repertoire"])
     if task["kind"] == "random":
         rep = random_repertoire(rep, task["random_seed"])

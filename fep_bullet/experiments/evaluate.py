@@ -26,35 +26,31 @@ of :func:`paired_statistics`.
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .. import io as fio
+from ..classifier import AMBIGUITIES, DEFAULT_LETTER_SIZE, NONE_STATE, LetterClassifier, _check_letter_size
 from ..config import RunConfig
 from ..errors import ConfigError
-from .chain import CLASS_SETS, DEFAULT_CLASSES
+from ..letters import LETTERS, load
+from ..quality import DrawingQuality
+from .chain import CLASS_SETS, DEFAULT_CLASSES, build_classifier, drawing_quality, run_chain, summarise
+from .common import (add_pool_options, add_run_options, chain_env, config_from_args, load_repertoire, prepare_out,
+                     random_repertoire, repertoire_config)
+from .drawing import build_quality, none_classifier
+from .stats import EXACT_UNITS, bootstrap_interval, paired_summary
+from .sweep import map_runs, parallel_map, prepare_run
+from .threads import one_blas_thread
+from .figures import plot_chaining, plot_drawings
 
 DEFAULT_SIZES = (10, 20, 30, 40, 50)
 
 
-def random_repertoire(rep, seed: int):
-    """The random twin of a repertoire: same reservoir, ``x_k ~ N(0, 1)`` from ``default_rng(seed)``."""
-    from controllers.repertoire import Repertoire
-
-    rng = np.random.default_rng(seed)
-    return Repertoire(rng.normal(0.0, 1.0, size=rep.x.shape), rep.reservoir, rep.filters, rep.config_toml)
-
-
 def _chain_task(task: dict[str, Any]) -> dict[str, Any]:
     """Worker: chain every letter with one repertoire (learned or random)."""
-    from ..classifier import LetterClassifier
-    from ..quality import DrawingQuality
-    from .chain import chain_env, drawing_quality, load_repertoire, repertoire_config, run_chain, summarise
-    from .threads import one_blas_thread
-
     rep = load_repertoire(task["repertoire"])
     if task["kind"] == "random":
         rep = random_repertoire(rep, task["random_seed"])
@@ -124,8 +120,6 @@ def paired_statistics(records: list[dict[str, Any]], metric: str, sizes: list[in
     unit; the sizes have independent reservoirs (:func:`size_seeds`), so
     these units are independent.
     """
-    from .stats import bootstrap_interval, paired_summary
-
     per_size, pooled = {}, []
     for n in sizes:
         lm = repertoire_means(records, metric, n, "learned", repertoires)
@@ -156,12 +150,6 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
     (:func:`sweep.prepare_run`); so is a saved classifier of other hidden
     states or letter size.
     """
-    from ..classifier import DEFAULT_LETTER_SIZE, NONE_STATE, LetterClassifier
-    from ..letters import LETTERS, load
-    from .chain import build_classifier
-    from .stats import EXACT_UNITS
-    from .sweep import map_runs, parallel_map, prepare_run
-
     letter_size = DEFAULT_LETTER_SIZE if letter_size is None else float(letter_size)
     out.mkdir(parents=True, exist_ok=True)
     learned_dir = out / "learned" if learned_dir is None else Path(learned_dir)
@@ -177,8 +165,6 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
         (out / "quality.npz").unlink(missing_ok=True)
     if clf is None:
         if classes == "none":
-            from .drawing import none_classifier
-
             clf = none_classifier(base, load(data), letters, steps, letter_size=letter_size)
         else:
             clf = build_classifier(states, data, letter_size=letter_size)
@@ -232,10 +218,6 @@ def _quality_file(path: Path, base: RunConfig, clf, letters: list[str], steps: i
     """Calibrate the drawing quality of the letters once (``OUT/quality.npz``); it never sees a chain."""
     if path.is_file():
         return path
-    from ..letters import load
-    from .chain import chain_env
-    from .drawing import build_quality
-
     env = chain_env(base, clf.canvas)
     try:
         build_quality(base, env, load(data), letters, steps, clf.canvas, clf.letter_size).save(path)
@@ -261,94 +243,7 @@ def drawing_summary(records: list[dict[str, Any]], sizes: list[int], letters: li
     return out
 
 
-def plot_chaining(report: dict[str, Any], path: Path, metric: str = "complexity") -> None:
-    """Left: learned and random means per size; right: their paired difference.  Bars: bootstrap 95%
-    intervals over repertoires."""
-    from ..plots import _pyplot, save_figure
-
-    plt = _pyplot()
-    st = report["statistics"][metric]
-    sizes = report["sizes"]
-    x = np.arange(len(sizes))
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.6))
-    for off, kind, colour in ((-0.2, "learned", "tab:blue"), (0.2, "random", "tab:gray")):
-        e = [st["per_size"][str(n)][kind] for n in sizes]
-        m = np.array([v["mean"] for v in e])
-        err = np.array([[v["mean"] - v["bootstrap95_low"] for v in e], [v["bootstrap95_high"] - v["mean"] for v in e]])
-        ax.bar(x + off, m, width=0.38, yerr=err, capsize=3, color=colour, label=kind)
-    ax.set_xticks(x, [str(n) for n in sizes])
-    ax.set_xlabel("repertoire size n")
-    ax.set_ylabel("final complexity KL(q ∥ p) (nats)" if metric == "complexity" else metric)
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3, axis="y")
-    entries = [st["per_size"][str(n)] for n in sizes] + [st["pooled"]]
-    d = np.array([v["mean_difference"] for v in entries])
-    err = np.array([d - [v["bootstrap95_low"] for v in entries], [v["bootstrap95_high"] for v in entries] - d])
-    xs = np.arange(len(entries))
-    bx.errorbar(xs, d, yerr=err, fmt="o", capsize=3, color="tab:blue")
-    bx.axhline(0.0, color="black", lw=0.8)
-    bx.set_xticks(xs, [str(n) for n in sizes] + ["pooled"])
-    bx.set_xlabel("repertoire size n")
-    bx.set_ylabel("learned − random (paired)")
-    bx.grid(alpha=0.3, axis="y")
-    fig.suptitle(f"{report['repertoires']} repertoires per size × letters {' '.join(report['letters'])}, "
-                 f"E = {report['iterations']}, ambiguity {report['ambiguity']}, letters {report['letter_size']:g} m; "
-                 f"bars: bootstrap 95% intervals over repertoires", fontsize=8)
-    save_figure(fig, path)
-
-
-def plot_drawings(report: dict[str, Any], clf, path: Path, crop: int = 8) -> None:
-    """The drawings themselves: letters (rows) x sizes x kinds x repertoires, over the letter's filter.
-
-    Each panel shows the final canvas of one chain (black) over the faint mean
-    train image of its letter, with its drawing quality; a green frame marks a
-    chain that looks like its letter.  ``crop`` pixels are cut from every side.
-    """
-    from ..plots import _pyplot, save_figure
-
-    plt = _pyplot()
-    letters, sizes, R = report["letters"], report["sizes"], report["repertoires"]
-    s = clf.canvas.size
-    by = {(c["size"], c["repertoire"], c["kind"], c["letter"]): c for c in report["chains"]}
-    cols = [(n, kind, r) for n in sizes for kind in ("learned", "random") for r in range(R)]
-    fig, axes = plt.subplots(len(letters), len(cols) + 1, figsize=(0.95 * (len(cols) + 1), 1.05 * len(letters)),
-                             squeeze=False)
-    view = slice(crop, s - crop)
-    for i, L in enumerate(letters):
-        f = clf.means[clf.index(L)].reshape(s, s)
-        f = f / max(f.max(), 1e-12)
-        axes[i, 0].imshow(f[view, view], cmap="gray_r", vmin=0, vmax=1, interpolation="nearest")
-        axes[i, 0].set_ylabel(f"'{L}'", rotation=0, labelpad=12, fontsize=10)
-        for j, (n, kind, r) in enumerate(cols, start=1):
-            rec = by[(n, r, kind, L)]
-            img = np.zeros(s * s)
-            img[rec["ink"]] = 1.0
-            rgb = np.ones((s, s, 3)) - 0.25 * f[..., None]
-            rgb[img.reshape(s, s) > 0.5] = 0.0
-            ax = axes[i, j]
-            ax.imshow(rgb[view, view], interpolation="nearest")
-            ax.set_title(f"{rec['quality']:.2f}", fontsize=7, pad=2)
-            if rec["looks_like"]:
-                for sp in ax.spines.values():
-                    sp.set_edgecolor("tab:green")
-                    sp.set_linewidth(2.5)
-            if i == 0:
-                ax.text(0.5, 1.35, f"n={n} {kind[:5]} r{r}", transform=ax.transAxes, ha="center", fontsize=6)
-    axes[0, 0].set_title("filter", fontsize=7, pad=2)
-    for ax in axes.flat:
-        ax.set_xticks([])
-        ax.set_yticks([])
-    fig.suptitle(f"Chained drawings (M = {report['steps']}, classes {report.get('classes', 'paper')}); number: "
-                 f"drawing quality (scribble 0, human 1); green frame: looks like its letter", fontsize=8)
-    fig.tight_layout(rect=(0, 0, 1, 0.96))
-    save_figure(fig, path)
-
-
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from ..classifier import _check_letter_size
-    from ..letters import LETTERS
-    from .learn import config_from_args, prepare_out
-
     cfg = config_from_args(args)
     if any(n < 2 for n in args.sizes):
         raise ConfigError(f"--sizes must all be >= 2, got {args.sizes}.")
@@ -394,9 +289,6 @@ def print_chaining(rep: dict[str, Any]) -> None:
 
 
 def register(sub) -> None:
-    from ..classifier import AMBIGUITIES, DEFAULT_LETTER_SIZE
-    from .learn import add_run_options
-
     p = sub.add_parser("evaluate-chaining", help="learned vs random repertoires for chaining (paper fig. 10)")
     add_run_options(p)
     p.add_argument("--sizes", type=int, nargs="+", default=list(DEFAULT_SIZES))
@@ -410,11 +302,6 @@ def register(sub) -> None:
                    help="median letter extent on the canvas, m (default 0.7)")
     p.add_argument("--eval-seed", type=int, default=0)
     p.add_argument("--data", default=None, help="Character Trajectories location (else $FEP_BULLET_DATA or the cache)")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    p.add_argument("--backend", choices=("process", "ray"), default="process")
-    p.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
     p.add_argument("--out", required=True)
-    p.add_argument("--overwrite", action="store_true")
-    p.add_argument("--rerun", action="store_true",
-                   help="rerun finished runs whose config differs from the one asked for (default: refuse)")
+    add_pool_options(p)
     p.set_defaults(func=_cmd_evaluate)

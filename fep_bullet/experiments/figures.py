@@ -1,53 +1,63 @@
-"""The paper's figures, rebuilt from a run's data."""
+"""Every figure, drawn from saved run data (history.csv, config.toml, json summaries, repertoires)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..config import load_config
 from ..plots import _pyplot, save_figure
+from .metrics import chance_index_error
 
 
-def plot_training_curves(learner, path: Path, bins: int = 100) -> None:
-    """Paper's fig. 5: inaccuracy and complexity against the iteration, with 95% bands.
+def binned(values: np.ndarray, bins: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centres, means and 95% half-widths of ``bins`` consecutive bins of a series of shape (E,)."""
+    E = values.shape[0]
+    bins = max(1, min(bins, E))
+    edges = np.linspace(0, E, bins + 1).astype(int)
+    centres, means, half = [], [], []
+    for a, b in zip(edges[:-1], edges[1:]):
+        if b <= a:
+            continue
+        v = values[a:b]
+        centres.append((a + b - 1) / 2)
+        means.append(v.mean())
+        half.append(1.96 * v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else 0.0)
+    return np.array(centres), np.array(means), np.array(half)
 
-    Each point is the mean over a bin of consecutive iterations (each iteration
-    trains one primitive, so a bin of E/100 iterations averages over primitives).
-    The search std and Kohonen width are drawn on twin axes.
-    """
-    from .learn import binned
 
+def plot_training_curves(run: Path, path: Path, bins: int = 100) -> None:
+    """Paper's fig. 5 from a run folder's history.csv and config.toml: inaccuracy and complexity (nats)
+    against the iteration, binned with 95% bands, the search std and Kohonen width on twin axes."""
     plt = _pyplot()
-    h = learner.history
-    E = learner.e
+    cfg = load_config(Path(run) / "config.toml")
+    h = np.genfromtxt(Path(run) / "history.csv", delimiter=",", names=True, ndmin=1)
+    E, n = h.shape[0], cfg.search.primitives
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
-    for ax, series, label, colour in ((axes[0], h.inaccuracy[:E], "inaccuracy (nats)", "tab:blue"),
-                                      (axes[1], h.complexity[:E], "complexity (nats)", "tab:red")):
-        c, m, w = binned(series, bins)
+    for ax, key, colour in ((axes[0], "inaccuracy", "tab:blue"), (axes[1], "complexity", "tab:red")):
+        c, m, w = binned(h[key], bins)
         ax.plot(c, m, color=colour, lw=1.5)
         ax.fill_between(c, m - w, m + w, color=colour, alpha=0.25, lw=0)
         ax.set_xlabel("iteration e")
-        ax.set_ylabel(label)
+        ax.set_ylabel(f"{key} (nats)")
         ax.grid(alpha=0.3)
         tw = ax.twinx()
-        tw.plot(np.arange(E), h.sigma[:E], color="0.4", lw=0.8, ls="--", label="search std σ")
-        tw.plot(np.arange(E), h.sigma_k[:E] / learner.search.primitives, color="0.6", lw=0.8, ls=":",
-                label="Kohonen width / n")
+        tw.plot(np.arange(E), h["sigma"], color="0.4", lw=0.8, ls="--", label="search std σ")
+        tw.plot(np.arange(E), h["sigma_k"] / n, color="0.6", lw=0.8, ls=":", label="Kohonen width / n")
         tw.set_ylabel("schedules")
         tw.legend(loc="upper right", fontsize=7)
-    fe = learner.fe
-    fig.suptitle(f"Training curves: n = {learner.search.primitives}, E = {learner.search.iterations}, "
-                 f"β = {fe.beta:g}, inaccuracy = {fe.inaccuracy}, {learner.search.pairs} pair(s)", fontsize=10)
+    fe = cfg.free_energy
+    fig.suptitle(f"Training curves: n = {n}, E = {cfg.search.iterations}, β = {fe.beta:g}, inaccuracy = "
+                 f"{fe.inaccuracy}, {cfg.search.pairs} pair(s)", fontsize=10)
     save_figure(fig, path)
 
 
 def plot_primitives(detail: dict[str, np.ndarray], filters: np.ndarray, size: int, final: dict[str, Any],
                     path: Path) -> None:
     """Paper's fig. 7: each primitive's drawing (blue) over its Kohonen filter k (red)."""
-    from .learn import chance_index_error
-
     plt = _pyplot()
     images = detail["images"]
     winners = detail["winners"]
@@ -94,4 +104,177 @@ def plot_primitives(detail: dict[str, np.ndarray], filters: np.ndarray, size: in
                  f"Stroke direction against ring position: R = {final['topology_alignment']:.2f} "
                  f"(s = {final['topology_direction']:+d}, permutation p = {final['topology_p_value']:.3g})",
                  fontsize=7)
+    save_figure(fig, path)
+
+
+def plot_chain(classifier, summary: dict[str, Any], paths: list[np.ndarray],
+               image: np.ndarray, out: Path) -> None:
+    """Paper's fig. 8: the target's filter, the chained drawing, and the posterior."""
+    plt = _pyplot()
+    letter = summary["letter"]
+    c = classifier.canvas
+    half = c.extent / 2.0
+    ext = (-half, half, -half, half)
+    f = classifier.means[classifier.index(letter)].reshape(c.size, c.size)
+    fig, axes = plt.subplots(1, 3, figsize=(11.5, 4.0), gridspec_kw={"width_ratios": [1, 1, 0.9]})
+    ax = axes[0]
+    ax.imshow(f, cmap="gray_r", vmin=0, vmax=max(f.max(), 1e-12), extent=ext, interpolation="nearest")
+    ax.set_title(f"filter of '{letter}' (mean train image)", fontsize=9)
+    ax = axes[1]
+    rgb = np.ones((c.size, c.size, 3))
+    fn = f / max(f.max(), 1e-12)
+    rgb[..., 1] -= 0.35 * fn
+    rgb[..., 2] -= 0.35 * fn
+    ink = np.asarray(image).reshape(c.size, c.size) > 0.5
+    rgb[ink] = (0.72, 0.72, 0.72)
+    ax.imshow(rgb, extent=ext, interpolation="nearest")
+    colours = plt.get_cmap("tab10")
+    for m, (p, k) in enumerate(zip(paths, summary["ks"])):
+        ax.plot(p[:, 0], p[:, 1], color=colours(m % 10), lw=1.8, label=f"{m + 1}: k={k}")
+        ax.plot(p[0, 0], p[0, 1], "o", color="black", ms=3.5, zorder=5)
+    if paths:
+        ax.plot(paths[-1][-1, 0], paths[-1][-1, 1], "o", color="black", ms=3.5, zorder=5)
+        ax.plot(0.0, 0.0, "s", color="black", ms=5, zorder=6)
+    ax.set_xlim(-half, half)
+    ax.set_ylim(-half, half)
+    ax.legend(fontsize=6, loc="lower right", framealpha=0.7)
+    ax.set_title(f"{summary['steps']} primitives (pen paths; grey: drawn pixels)", fontsize=9)
+    for a in axes[:2]:
+        a.set_xlabel("u (m)", fontsize=8)
+        a.set_ylabel("v (m)", fontsize=8)
+        a.tick_params(labelsize=7)
+    ax = axes[2]
+    letters = summary["letters"]
+    x = np.arange(len(letters))
+    ax.bar(x, [summary["q"][a] for a in letters],
+           color=["tab:green" if a == letter else "tab:gray" for a in letters])
+    ax.plot(x, [summary["preferences"][a] for a in letters], "_", color="black", ms=18, mew=2, label="p(σ)")
+    ax.set_xticks(x, letters)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("q(σ | o)")
+    ax.legend(fontsize=7)
+    ax.set_title(f"argmax '{summary['argmax']}' ({'hit' if summary['hit'] else 'miss'}), "
+                 f"KL(q||p) = {summary['complexity']:.2f} nats", fontsize=9)
+    fig.suptitle(f"Chaining towards '{letter}': k = {summary['ks']}, temperature {summary['temperature']:.3g}, "
+                 f"ambiguity {summary['ambiguity']}", fontsize=10)
+    fig.tight_layout()
+    save_figure(fig, out)
+
+
+def plot_sweep(summary: dict[str, Any], path: Path, others: Sequence[dict[str, Any]] = ()) -> None:
+    """Mean index error against beta (log x), error bars = standard error over seeds."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    for s in (summary, *others):
+        entries = sorted(s["betas"].values(), key=lambda e: e["beta"])
+        b = [e["beta"] for e in entries]
+        m = [e["mean"]["mean_index_error"] for e in entries]
+        err = [e["sem"]["mean_index_error"] for e in entries]
+        ax.errorbar(b, m, yerr=err, marker="o", capsize=3,
+                    label=f"{s['inaccuracy']} (ρ = {s['spearman_rho_beta_le_1']:+.2f} for β ≤ 1)")
+    ax.set_xscale("log", base=2)
+    ax.set_xlabel("β")
+    ax.set_ylabel("final mean |i_w − k| (cyclic)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"n = {summary['primitives']}, E = {summary['iterations']}, {len(summary['seeds'])} seeds",
+                 fontsize=9)
+    save_figure(fig, path)
+
+
+def plot_chaining(report: dict[str, Any], path: Path, metric: str = "complexity") -> None:
+    """Left: learned and random means per size; right: their paired difference.  Bars: bootstrap 95%
+    intervals over repertoires."""
+    plt = _pyplot()
+    st = report["statistics"][metric]
+    sizes = report["sizes"]
+    x = np.arange(len(sizes))
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.6))
+    for off, kind, colour in ((-0.2, "learned", "tab:blue"), (0.2, "random", "tab:gray")):
+        e = [st["per_size"][str(n)][kind] for n in sizes]
+        m = np.array([v["mean"] for v in e])
+        err = np.array([[v["mean"] - v["bootstrap95_low"] for v in e], [v["bootstrap95_high"] - v["mean"] for v in e]])
+        ax.bar(x + off, m, width=0.38, yerr=err, capsize=3, color=colour, label=kind)
+    ax.set_xticks(x, [str(n) for n in sizes])
+    ax.set_xlabel("repertoire size n")
+    ax.set_ylabel("final complexity KL(q ∥ p) (nats)" if metric == "complexity" else metric)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, axis="y")
+    entries = [st["per_size"][str(n)] for n in sizes] + [st["pooled"]]
+    d = np.array([v["mean_difference"] for v in entries])
+    err = np.array([d - [v["bootstrap95_low"] for v in entries], [v["bootstrap95_high"] for v in entries] - d])
+    xs = np.arange(len(entries))
+    bx.errorbar(xs, d, yerr=err, fmt="o", capsize=3, color="tab:blue")
+    bx.axhline(0.0, color="black", lw=0.8)
+    bx.set_xticks(xs, [str(n) for n in sizes] + ["pooled"])
+    bx.set_xlabel("repertoire size n")
+    bx.set_ylabel("learned − random (paired)")
+    bx.grid(alpha=0.3, axis="y")
+    fig.suptitle(f"{report['repertoires']} repertoires per size × letters {' '.join(report['letters'])}, "
+                 f"E = {report['iterations']}, ambiguity {report['ambiguity']}, letters {report['letter_size']:g} m; "
+                 f"bars: bootstrap 95% intervals over repertoires", fontsize=8)
+    save_figure(fig, path)
+
+
+def plot_drawings(report: dict[str, Any], clf, path: Path, crop: int = 8) -> None:
+    """The drawings themselves: letters (rows) x sizes x kinds x repertoires, over the letter's filter.
+
+    Each panel shows the final canvas of one chain (black) over the faint mean
+    train image of its letter, with its drawing quality; a green frame marks a
+    chain that looks like its letter.  ``crop`` pixels are cut from every side.
+    """
+    plt = _pyplot()
+    letters, sizes, R = report["letters"], report["sizes"], report["repertoires"]
+    s = clf.canvas.size
+    by = {(c["size"], c["repertoire"], c["kind"], c["letter"]): c for c in report["chains"]}
+    cols = [(n, kind, r) for n in sizes for kind in ("learned", "random") for r in range(R)]
+    fig, axes = plt.subplots(len(letters), len(cols) + 1, figsize=(0.95 * (len(cols) + 1), 1.05 * len(letters)),
+                             squeeze=False)
+    view = slice(crop, s - crop)
+    for i, L in enumerate(letters):
+        f = clf.means[clf.index(L)].reshape(s, s)
+        f = f / max(f.max(), 1e-12)
+        axes[i, 0].imshow(f[view, view], cmap="gray_r", vmin=0, vmax=1, interpolation="nearest")
+        axes[i, 0].set_ylabel(f"'{L}'", rotation=0, labelpad=12, fontsize=10)
+        for j, (n, kind, r) in enumerate(cols, start=1):
+            rec = by[(n, r, kind, L)]
+            img = np.zeros(s * s)
+            img[rec["ink"]] = 1.0
+            rgb = np.ones((s, s, 3)) - 0.25 * f[..., None]
+            rgb[img.reshape(s, s) > 0.5] = 0.0
+            ax = axes[i, j]
+            ax.imshow(rgb[view, view], interpolation="nearest")
+            ax.set_title(f"{rec['quality']:.2f}", fontsize=7, pad=2)
+            if rec["looks_like"]:
+                for sp in ax.spines.values():
+                    sp.set_edgecolor("tab:green")
+                    sp.set_linewidth(2.5)
+            if i == 0:
+                ax.text(0.5, 1.35, f"n={n} {kind[:5]} r{r}", transform=ax.transAxes, ha="center", fontsize=6)
+    axes[0, 0].set_title("filter", fontsize=7, pad=2)
+    for ax in axes.flat:
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.suptitle(f"Chained drawings (M = {report['steps']}, classes {report.get('classes', 'paper')}); number: "
+                 f"drawing quality (scribble 0, human 1); green frame: looks like its letter", fontsize=8)
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
+    save_figure(fig, path)
+
+
+def plot_late_climb(r: dict[str, Any], path: Path) -> None:
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for variant, colour in (("unit_step", "tab:blue"), ("paper_order", "tab:green"), ("probe_step", "tab:red")):
+        runs = r["learning"][variant]
+        x = np.array(runs[0]["history"]["bin_starts"])
+        y = np.array([run["history"]["binned_inaccuracy"] for run in runs])
+        ax.plot(x, y.mean(axis=0), color=colour, label=f"{variant} (mean of {len(runs)} seeds)")
+        ax.fill_between(x, y.min(axis=0), y.max(axis=0), color=colour, alpha=0.15, lw=0)
+    floor = r["learning"]["unit_step"][0]["history"]["sigma_floor_from"]
+    ax.axvline(floor, color="0.4", ls="--", lw=0.8, label="search std at its floor")
+    ax.set_xlabel("iteration e")
+    ax.set_ylabel("inaccuracy (nats, binned)")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
     save_figure(fig, path)

@@ -20,44 +20,19 @@ from typing import Any
 import numpy as np
 
 from controllers.random_search import Learner
-from controllers.repertoire import Repertoire
+from controllers.repertoire import Repertoire, RepertoireFileError, read_npz, save_npz
 
 from .. import io as fio
 from ..config import RunConfig, from_dict, read_toml, to_toml
-from ..errors import PARAMETER_ERRORS, ConfigError
-from .metrics import mean_stroke_length, repertoire_metrics
+from ..errors import ConfigError
+from .common import PRESETS, add_run_options, config_from_args, permutation_rng, prepare_out, seeds_for
+from .figures import plot_primitives, plot_training_curves
+from .metrics import chance_index_error, mean_stroke_length, repertoire_metrics
 from .threads import one_blas_thread
 from .world import PrimitiveWorld, make_env, make_reservoir, resolve
 
 OUTPUTS = ("config.toml", "repertoire.npz", "history.csv", "metrics.json", "training_curves.png",
            "primitives.png")
-
-
-def prepare_out(out: str | Path, overwrite: bool) -> Path:
-    """Check the output folder (before anything is written) and create it."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out} is a file, not a folder.")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise ConfigError(f"--out {out} is a non-empty folder; pass --overwrite to write into it.")
-    out.mkdir(parents=True, exist_ok=True)
-    return out
-
-
-def seeds_for(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
-    """Independent generators for the search and for the evaluation's random repertoire."""
-    ss = np.random.SeedSequence(seed)
-    a, b = ss.spawn(2)
-    return np.random.default_rng(a), np.random.default_rng(b)
-
-
-def permutation_rng(seed: int, which: int) -> np.random.Generator:
-    """The permutation test's generator for evaluation ``which`` (0 initial, 1 final, 2 random) of a run.
-
-    A stream of its own (independent of :func:`seeds_for`'s), made afresh for
-    each evaluation, so a resumed run draws the same permutations.
-    """
-    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2, which)))
 
 
 def evaluate(learner: Learner, world: PrimitiveWorld, x: np.ndarray,
@@ -84,22 +59,6 @@ def history_csv(learner: Learner) -> str:
     return "\n".join(lines) + "\n"
 
 
-def binned(values: np.ndarray, bins: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Centres, means and 95% half-widths of consecutive bins of a series."""
-    E = values.shape[0]
-    bins = max(1, min(bins, E))
-    edges = np.linspace(0, E, bins + 1).astype(int)
-    centres, means, half = [], [], []
-    for a, b in zip(edges[:-1], edges[1:]):
-        if b <= a:
-            continue
-        v = values[a:b]
-        centres.append((a + b - 1) / 2)
-        means.append(v.mean())
-        half.append(1.96 * v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else 0.0)
-    return np.array(centres), np.array(means), np.array(half)
-
-
 CHECKPOINT = "checkpoint.npz"
 
 
@@ -121,8 +80,6 @@ class StopFlag:
 
 def save_checkpoint(path: Path, learner: Learner, initial: dict[str, Any], wall: float) -> None:
     """Everything that decides the rest of the run, written atomically."""
-    from controllers.repertoire import save_npz
-
     arrays = learner.state_arrays()
     arrays["initial_json"] = np.array(json.dumps(initial))
     arrays["wall_seconds"] = np.array(wall)
@@ -133,8 +90,6 @@ def save_checkpoint(path: Path, learner: Learner, initial: dict[str, Any], wall:
 
 
 def load_checkpoint(path: Path) -> dict[str, np.ndarray]:
-    from controllers.repertoire import RepertoireFileError, read_npz
-
     try:
         return read_npz(path, "checkpoint")
     except RepertoireFileError as exc:
@@ -213,9 +168,7 @@ def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoi
     }
     Repertoire(learner.x, reservoir, learner.kohonen.filters.copy(), to_toml(cfg)).save(out / "repertoire.npz")
     fio.write_text(out / "history.csv", history_csv(learner))
-    from .figures import plot_primitives, plot_training_curves
-
-    plot_training_curves(learner, out / "training_curves.png")
+    plot_training_curves(out, out / "training_curves.png")
     plot_primitives(detail, learner.kohonen.filters, cfg.canvas.size, final, out / "primitives.png")
     fio.write_json(out / "metrics.json", metrics)  # last: its presence marks a finished run
     if ckpt.exists():
@@ -273,79 +226,6 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
-# ---------------------------------------------------------------------- CLI
-def add_run_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", default=None, help="TOML file with any component setting")
-    p.add_argument("--urdf", default=None, help="arm URDF (default: the 2-DoF planar arm)")
-    p.add_argument("--pen-frame", default=None, help="link carrying the pen")
-    p.add_argument("--posture", default=None, metavar="Q1,Q2,...",
-                   help="start posture, rad (default: the arm's, away from singularities)")
-    p.add_argument("--canvas-normal", default=None, metavar="X,Y,Z",
-                   help="normal of the canvas plane (default: the first joint's axis)")
-    p.add_argument("--extent", type=float, default=None, help="canvas side, m (default: the pen's reach)")
-    p.add_argument("--max-joint-speed", type=float, default=None,
-                   help="rad/s for a command of 1 (default: derived from the arm; 1.2 for the default arm)")
-    p.add_argument("--primitives", type=int, default=None, help="n (default 50)")
-    p.add_argument("--iterations", type=int, default=None, help="E (default 20000)")
-    p.add_argument("--beta", type=float, default=None, help="prior precision (default 8)")
-    p.add_argument("--inaccuracy", choices=("goal", "winner"), default=None,
-                   help="likelihood under the goal filter k (default) or the winner's (eq 10)")
-    p.add_argument("--pairs", type=int, default=None, help="antithetic pairs per iteration (default 1)")
-    p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
-
-
-#: Named settings for ``learn --preset``, applied over the config file and under the other options.
-#: ``quick``: the README's first run, chosen by measurement over seeds (README, "Why these settings"):
-#: n = 10 primitives, E = 3000 iterations of two antithetic pairs (12 000 rollouts), and a Kohonen
-#: learning rate of 0.05 instead of 0.01, so that the map settles within the shorter run.
-PRESETS: dict[str, dict[str, dict[str, Any]]] = {
-    "quick": {"search": {"primitives": 10, "iterations": 3000, "pairs": 2}, "kohonen": {"learning_rate": 0.05}},
-}
-
-
-def numbers(text: str, opt: str) -> tuple[float, ...]:
-    """The numbers of a comma-separated option such as ``--posture 0,-1.2,1.5``."""
-    try:
-        return tuple(float(v) for v in text.replace(",", " ").split())
-    except ValueError:
-        raise ConfigError(f"--{opt.replace('_', '-')} must be numbers separated by commas, got {text!r}.") from None
-
-
-def config_from_args(args: argparse.Namespace) -> RunConfig:
-    """The config file (if any), then the preset (if any), with the command-line options on top."""
-    raw = read_toml(args.config) if args.config else {}
-    cfg = from_dict(raw, args.config) if args.config else RunConfig()
-    preset = getattr(args, "preset", None)
-    changes: dict[str, dict[str, Any]] = {section: dict(values) for section, values in
-                                          PRESETS.get(preset, {}).items()}
-    if args.urdf is not None:
-        changes.setdefault("arm", {})["urdf"] = str(Path(args.urdf).resolve())
-    if args.pen_frame is not None:
-        changes.setdefault("arm", {})["pen_frame"] = args.pen_frame
-    for opt, key in (("posture", "initial_posture"), ("canvas_normal", "canvas_normal")):
-        text = getattr(args, opt, None)
-        if text is not None:
-            changes.setdefault("arm", {})[key] = numbers(text, opt)
-    if getattr(args, "max_joint_speed", None) is not None:
-        changes.setdefault("arm", {})["max_joint_speed"] = args.max_joint_speed
-    if getattr(args, "extent", None) is not None:
-        changes.setdefault("canvas", {})["extent"] = args.extent
-    for opt, section, key in (("primitives", "search", "primitives"), ("iterations", "search", "iterations"),
-                              ("pairs", "search", "pairs"), ("beta", "free_energy", "beta"),
-                              ("inaccuracy", "free_energy", "inaccuracy")):
-        value = getattr(args, opt, None)
-        if value is not None:
-            changes.setdefault(section, {})[key] = value
-    seed = cfg.seed if args.seed is None else args.seed
-    # The reservoir's weights follow the run seed unless the config file fixes them.
-    if "seed" not in raw.get("reservoir", {}):
-        changes.setdefault("reservoir", {})["seed"] = seed
-    try:
-        return cfg.replace(seed=seed, **changes)
-    except PARAMETER_ERRORS as exc:
-        raise ConfigError(str(exc)) from None
-
-
 def _signal_stop() -> tuple[StopFlag, dict]:
     """SIGINT/SIGTERM set a flag instead of killing the run; returns the flag and the old handlers."""
     stop = StopFlag()
@@ -389,13 +269,6 @@ def _cmd_learn(args: argparse.Namespace) -> int:
             signal.signal(sig, h)
     print(summary_line(m, cfg.search.primitives, out))
     return 0
-
-
-def chance_index_error(n: int) -> float:
-    """Mean index error of winners drawn at random: the mean ring distance from a neuron (2.5 for n = 10)."""
-    from controllers.kohonen import ring_distance
-
-    return float(ring_distance(n)[0].mean())
 
 
 def summary_line(m: dict[str, Any], n: int, out: Path) -> str:

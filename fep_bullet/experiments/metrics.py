@@ -7,6 +7,11 @@ import numpy as np
 from controllers.kohonen import ring_distance
 
 
+def chance_index_error(n: int) -> float:
+    """Mean index error of winners drawn at random: the mean ring distance from a neuron (2.5 for n = 10)."""
+    return float(ring_distance(n)[0].mean())
+
+
 def mean_pairwise_iou(images: np.ndarray) -> float:
     """Mean intersection over union of the binary images (n, d) over all pairs i < j."""
     B = (np.asarray(images) > 0.5).astype(np.float64)

@@ -28,7 +28,6 @@ import argparse
 import dataclasses
 import json
 import math
-import os
 import shutil
 import subprocess
 import sys
@@ -37,20 +36,27 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.stats import spearmanr
 
 from .. import io as fio
+from ..classifier import DEFAULT_LETTER_SIZE
 from ..config import RunConfig
 from ..errors import ConfigError
-from .evaluate import DEFAULT_SIZES
-from .sweep import PAPER_BETAS
+from ..letters import LETTERS
+from .common import add_pool_options, load_repertoire, out_folder, repertoire_config
+from .evaluate import DEFAULT_SIZES, evaluate_chaining
+from .figures import plot_late_climb, plot_sweep
+from .metrics import direction_spread, mean_pairwise_iou, mean_stroke_length, ring_alignment_test, stroke_angles
+from .stats import sign_flip_test
+from .sweep import PAPER_BETAS, map_runs, parallel_map, prepare_run, sweep_beta
+from .threads import one_blas_thread
+from .world import PrimitiveWorld, make_env
 
 PAPER_LETTERS = ("c", "h", "l", "s", "r")
 
 
 def _other_letters() -> tuple[str, ...]:
     """Five letters drawn (not chosen) from those the paper's set leaves out: e g n o q."""
-    from ..letters import LETTERS
-
     rest = [L for L in LETTERS if L not in PAPER_LETTERS]
     return tuple(sorted(str(L) for L in np.random.default_rng(0).choice(rest, 5, replace=False)))
 
@@ -146,8 +152,6 @@ class Progress:
 
 
 def _measure(world, reservoir, x: np.ndarray, T: int, rng: np.random.Generator, permutations: int) -> dict[str, float]:
-    from .metrics import direction_spread, mean_pairwise_iou, mean_stroke_length, ring_alignment_test, stroke_angles
-
     images, paths = world.observe_paths(reservoir.run(x, T))
     angles = stroke_angles(paths)
     return {"mean_pairwise_iou": mean_pairwise_iou(images), "direction_spread": direction_spread(angles),
@@ -160,10 +164,6 @@ def measure_run(task: tuple[str, int, int]) -> dict[str, Any]:
 
     Written to ``measures.json`` in the run folder and read back when the settings match.
     """
-    from .chain import load_repertoire, repertoire_config
-    from .threads import one_blas_thread
-    from .world import PrimitiveWorld, make_env
-
     folder, draws, permutations = Path(task[0]), int(task[1]), int(task[2])
     cache = folder / "measures.json"
     settings = {"random_draws": draws, "permutations": permutations}
@@ -221,8 +221,6 @@ def history_summary(folder: Path, bins: int = 50) -> dict[str, Any]:
 
 
 def _seed_runs(out: Path, scale: Scale, rerun: bool) -> tuple[list, list]:
-    from .sweep import prepare_run
-
     tasks, keys = [], []
     base = RunConfig().replace(search={"primitives": scale.primitives, "iterations": scale.iterations})
     for variant, change in VARIANTS.items():
@@ -237,9 +235,6 @@ def _evaluation(out: Path, name: str, scale: Scale, letters: tuple[str, ...], wo
                 address: str | None, data: str | None, rerun: bool, ambiguity: str = "tempered",
                 letter_size: float | None = None) -> dict[str, Any]:
     """One chaining evaluation in ``out/chaining/<name>``; its ``chaining.json`` is reused when its settings match."""
-    from ..classifier import DEFAULT_LETTER_SIZE
-    from .evaluate import evaluate_chaining
-
     folder = out / "chaining" / name
     size = DEFAULT_LETTER_SIZE if letter_size is None else letter_size
     want = {"sizes": list(scale.sizes), "repertoires": scale.repertoires, "letters": list(letters),
@@ -258,8 +253,6 @@ def _evaluation(out: Path, name: str, scale: Scale, letters: tuple[str, ...], wo
 def run_study(out: Path, scale: Scale, workers: int, backend: str = "process", address: str | None = None,
               data: str | None = None, rerun: bool = False, command: str = "") -> dict[str, Any]:
     """Every stage, then the report; returns ``report.json``'s content."""
-    from .sweep import map_runs, parallel_map, sweep_beta
-
     plan = [("paper_letters", PAPER_LETTERS, "tempered", None), ("other_letters", _other_letters(), "tempered", None),
             ("ambiguity_none", PAPER_LETTERS, "none", None)]
     plan += [(f"letter_size_{s:g}", PAPER_LETTERS, "tempered", s) for s in LETTER_SIZES]
@@ -353,8 +346,6 @@ def r1_verdict(runs: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _rho(betas: list[float], values: list[float]) -> float:
-    from scipy.stats import spearmanr
-
     if len(betas) < 3 or np.ptp(values) == 0:  # undefined: too few points, or a flat curve
         return math.nan
     return float(spearmanr(betas, values).statistic)
@@ -415,8 +406,6 @@ def r4_verdict(evaluation: dict[str, Any]) -> dict[str, Any]:
 
 
 def _paired_control(base: list[dict[str, Any]], other: list[dict[str, Any]], key: str) -> dict[str, Any]:
-    from .stats import sign_flip_test
-
     a = np.array([r["final"][key] for r in base])
     b = np.array([r["final"][key] for r in other])
     d = b - a
@@ -611,30 +600,7 @@ def report_markdown(r: dict[str, Any]) -> str:
     return "\n".join(L) + "\n"
 
 
-def _late_climb_figure(r: dict[str, Any], path: Path) -> None:
-    from ..plots import _pyplot, save_figure
-
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7, 3.6))
-    for variant, colour in (("unit_step", "tab:blue"), ("paper_order", "tab:green"), ("probe_step", "tab:red")):
-        runs = r["learning"][variant]
-        x = np.array(runs[0]["history"]["bin_starts"])
-        y = np.array([run["history"]["binned_inaccuracy"] for run in runs])
-        ax.plot(x, y.mean(axis=0), color=colour, label=f"{variant} (mean of {len(runs)} seeds)")
-        ax.fill_between(x, y.min(axis=0), y.max(axis=0), color=colour, alpha=0.15, lw=0)
-    floor = r["learning"]["unit_step"][0]["history"]["sigma_floor_from"]
-    ax.axvline(floor, color="0.4", ls="--", lw=0.8, label="search std at its floor")
-    ax.set_xlabel("iteration e")
-    ax.set_ylabel("inaccuracy (nats, binned)")
-    ax.set_yscale("log")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    save_figure(fig, path)
-
-
 def write_report(out: Path, report: dict[str, Any], sweeps: dict[str, dict]) -> None:
-    from .sweep import plot_sweep
-
     figs = out / "figures"
     figs.mkdir(exist_ok=True)
     for run in report["learning"][report["default_variant"]]:
@@ -644,7 +610,7 @@ def write_report(out: Path, report: dict[str, Any], sweeps: dict[str, dict]) -> 
     plot_sweep(sweeps["winner"], figs / "beta_sweep.png", others=(sweeps["goal"],))
     for name in report["chaining"]:
         shutil.copyfile(out / "chaining" / name / "chaining.png", figs / f"chaining_{name}.png")
-    _late_climb_figure(report, figs / "late_climb.png")
+    plot_late_climb(report, figs / "late_climb.png")
     fio.write_json(out / "report.json", report)
     fio.write_text(out / "report.md", report_markdown(report))
 
@@ -672,9 +638,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}.")
     if changes:
         scale = dataclasses.replace(scale, name=f"{scale.name}, changed: {', '.join(sorted(changes))}", **changes)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out} is a file, not a folder.")
+    out = out_folder(args.out)
     out.mkdir(parents=True, exist_ok=True)
     flags = [f"--out {out}", "--quick" if args.quick else f"--scale {args.scale}"]
     flags += [f"--{k.replace('_', '-')} {' '.join(map(str, v)) if isinstance(v, tuple) else v}"
@@ -702,9 +666,5 @@ def register(sub) -> None:
     p.add_argument("--chain-iterations", type=int, default=None, help="E of the chaining repertoires (full: 20000)")
     p.add_argument("--sizes", type=int, nargs="+", default=None, help="chaining repertoire sizes (full: 10 .. 50)")
     p.add_argument("--data", default=None, help="Character Trajectories location (else $FEP_BULLET_DATA or the cache)")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    p.add_argument("--backend", choices=("process", "ray"), default="process")
-    p.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
-    p.add_argument("--rerun", action="store_true",
-                   help="rerun finished runs whose config differs from the one asked for (default: refuse)")
+    add_pool_options(p, overwrite=False)
     p.set_defaults(func=_cmd_reproduce)

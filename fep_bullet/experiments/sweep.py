@@ -17,7 +17,7 @@ import argparse
 import dataclasses
 import json
 import math
-import os
+import multiprocessing as mp
 import sys
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -27,8 +27,12 @@ from typing import Any
 import numpy as np
 
 from .. import io as fio
-from ..config import RunConfig, from_dict, load_config, to_toml
+from ..config import RunConfig, from_dict, load_config, read_toml, to_toml
 from ..errors import ConfigError
+from .common import add_pool_options, add_run_options, config_from_args, prepare_out
+from .figures import plot_sweep
+from .learn import CHECKPOINT, run_learning
+from .world import resolve
 
 PAPER_BETAS = (2 ** -5, 2 ** -4, 2 ** -3, 2 ** -2, 2 ** -1, 1.0, 2.0, 4.0, 8.0, 16.0)
 NUMERIC = ("mean_index_error", "complexity", "inaccuracy", "free_energy", "distinct_winners",
@@ -42,9 +46,6 @@ def run_seeds(sweep_seed: int, count: int) -> list[int]:
 
 def _run_one(task: tuple[str, str]) -> dict[str, Any]:
     """Worker: one learning run from its TOML config into its folder (idempotent)."""
-    from ..config import read_toml
-    from .learn import run_learning
-
     toml_path, folder = task
     folder_p = Path(folder)
     done = folder_p / "metrics.json"
@@ -78,9 +79,6 @@ def prepare_run(folder: Path, cfg: RunConfig, rerun: bool = False) -> tuple[str,
     is compared as the run stores it, with the settings the arm derives
     filled in (:func:`world.resolve`).
     """
-    from .learn import CHECKPOINT
-    from .world import resolve
-
     cfg = resolve(cfg)
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -122,8 +120,6 @@ def parallel_map(fn: Callable[[Any], Any], tasks: list, workers: int, backend: s
             out.append(fn(t))
             tick(len(out))
         return out
-    import multiprocessing as mp
-
     results: list = [None] * len(tasks)
     with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
         futures = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
@@ -182,33 +178,8 @@ def sweep_beta(base: RunConfig, betas: Sequence[float], seeds: int, out: Path, w
     return summary
 
 
-def plot_sweep(summary: dict[str, Any], path: Path, others: Sequence[dict[str, Any]] = ()) -> None:
-    """Mean index error against beta (log x), error bars = standard error over seeds."""
-    from ..plots import _pyplot, save_figure
-
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(5.5, 3.6))
-    for s in (summary, *others):
-        entries = sorted(s["betas"].values(), key=lambda e: e["beta"])
-        b = [e["beta"] for e in entries]
-        m = [e["mean"]["mean_index_error"] for e in entries]
-        err = [e["sem"]["mean_index_error"] for e in entries]
-        ax.errorbar(b, m, yerr=err, marker="o", capsize=3,
-                    label=f"{s['inaccuracy']} (ρ = {s['spearman_rho_beta_le_1']:+.2f} for β ≤ 1)")
-    ax.set_xscale("log", base=2)
-    ax.set_xlabel("β")
-    ax.set_ylabel("final mean |i_w − k| (cyclic)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(f"n = {summary['primitives']}, E = {summary['iterations']}, {len(summary['seeds'])} seeds",
-                 fontsize=9)
-    save_figure(fig, path)
-
-
 # ---------------------------------------------------------------------- CLI
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from .learn import config_from_args, prepare_out
-
     cfg = config_from_args(args)
     if any(not (b > 0 and math.isfinite(b)) for b in args.betas):
         raise ConfigError(f"--betas must all be positive, got {args.betas}.")
@@ -230,19 +201,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def register(sub) -> None:
-    from .learn import add_run_options
-
     p = sub.add_parser("sweep-beta", help="final mean index error against beta (paper fig. 6)")
     add_run_options(p)
     p.add_argument("--betas", type=float, nargs="+", default=list(PAPER_BETAS))
     p.add_argument("--seeds", type=int, default=3, help="runs per beta (default 3)")
     p.add_argument("--sweep-seed", type=int, default=0, help="seed the run seeds are drawn from")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel runs (default: all cores)")
-    p.add_argument("--backend", choices=("process", "ray"), default="process")
-    p.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
     p.add_argument("--out", required=True)
-    p.add_argument("--overwrite", action="store_true")
-    p.add_argument("--rerun", action="store_true",
-                   help="rerun finished runs whose config differs from the one asked for (default: refuse)")
+    add_pool_options(p)
     p.set_defaults(func=_cmd_sweep)
 

@@ -15,7 +15,7 @@ from collections.abc import Iterator
 from .. import testing
 from ..arm import Arm
 from ..errors import ConfigError
-from .learn import numbers
+from .common import numbers
 
 
 def run_checks(arm: Arm, samples: int = 50, seed: int = 0, bullet_urdf=None) -> list[testing.Check]:

@@ -1,0 +1,171 @@
+"""What the commands share: run options, output folders, seeds and the repertoire a folder holds."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controllers.repertoire import Repertoire, RepertoireFileError
+
+from ..canvas import CanvasConfig
+from ..classifier import CHAIN_CANVAS
+from ..config import RunConfig, from_dict, read_toml
+from ..env import DrawingEnv
+from ..errors import PARAMETER_ERRORS, ConfigError, RepertoireError
+from .world import make_env
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+#: Named settings for ``learn --preset``, applied over the config file and under the other options.
+#: ``quick``: the README's first run (README, "Why these settings").
+PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    "quick": {"search": {"primitives": 10, "iterations": 3000, "pairs": 2}, "kohonen": {"learning_rate": 0.05}},
+}
+
+
+def out_folder(out: str | Path) -> Path:
+    """``--out`` as a path, refused when it names a file."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file, not a folder.")
+    return out
+
+
+def prepare_out(out: str | Path, overwrite: bool) -> Path:
+    """Check the output folder (before anything is written) and create it."""
+    out = out_folder(out)
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        raise ConfigError(f"--out {out} is a non-empty folder; pass --overwrite to write into it.")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def seeds_for(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
+    """Independent generators for the search and for the evaluation's random repertoire."""
+    a, b = np.random.SeedSequence(seed).spawn(2)
+    return np.random.default_rng(a), np.random.default_rng(b)
+
+
+def permutation_rng(seed: int, which: int) -> np.random.Generator:
+    """The R3 permutation test's generator for evaluation ``which`` (0 initial, 1 final, 2 random) of a run.
+
+    A stream of its own, made afresh for each evaluation, so a resumed run draws the same permutations.
+    """
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2, which)))
+
+
+def add_run_options(p: argparse.ArgumentParser) -> None:
+    """The options that set a learning run's config (:func:`config_from_args`)."""
+    p.add_argument("--config", default=None, help="TOML file with any component setting")
+    p.add_argument("--urdf", default=None, help="arm URDF (default: the 2-DoF planar arm)")
+    p.add_argument("--pen-frame", default=None, help="link carrying the pen")
+    p.add_argument("--posture", default=None, metavar="Q1,Q2,...",
+                   help="start posture, rad (default: the arm's, away from singularities)")
+    p.add_argument("--canvas-normal", default=None, metavar="X,Y,Z",
+                   help="normal of the canvas plane (default: the first joint's axis)")
+    p.add_argument("--extent", type=float, default=None, help="canvas side, m (default: the pen's reach)")
+    p.add_argument("--max-joint-speed", type=float, default=None,
+                   help="rad/s for a command of 1 (default: derived from the arm; 1.2 for the default arm)")
+    p.add_argument("--primitives", type=int, default=None, help="n (default 50)")
+    p.add_argument("--iterations", type=int, default=None, help="E (default 20000)")
+    p.add_argument("--beta", type=float, default=None, help="prior precision (default 8)")
+    p.add_argument("--inaccuracy", choices=("goal", "winner"), default=None,
+                   help="likelihood under the goal filter k (default) or the winner's (eq 10)")
+    p.add_argument("--pairs", type=int, default=None, help="antithetic pairs per iteration (default 1)")
+    p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
+
+
+def add_pool_options(p: argparse.ArgumentParser, overwrite: bool = True) -> None:
+    """``--workers``, ``--backend``, ``--address`` and ``--rerun`` (and ``--overwrite``) of the commands that
+    run many learning runs."""
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel runs (default: all cores)")
+    p.add_argument("--backend", choices=("process", "ray"), default="process")
+    p.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
+    if overwrite:
+        p.add_argument("--overwrite", action="store_true")
+    p.add_argument("--rerun", action="store_true",
+                   help="rerun finished runs whose config differs from the one asked for (default: refuse)")
+
+
+def numbers(text: str, opt: str) -> tuple[float, ...]:
+    """The numbers of a comma-separated option such as ``--posture 0,-1.2,1.5``."""
+    try:
+        return tuple(float(v) for v in text.replace(",", " ").split())
+    except ValueError:
+        raise ConfigError(f"--{opt.replace('_', '-')} must be numbers separated by commas, got {text!r}.") from None
+
+
+def config_from_args(args: argparse.Namespace) -> RunConfig:
+    """The config file (if any), then the preset (if any), with the command-line options on top."""
+    raw = read_toml(args.config) if args.config else {}
+    cfg = from_dict(raw, args.config) if args.config else RunConfig()
+    changes: dict[str, dict[str, Any]] = {section: dict(values) for section, values in
+                                          PRESETS.get(getattr(args, "preset", None), {}).items()}
+    if args.urdf is not None:
+        changes.setdefault("arm", {})["urdf"] = str(Path(args.urdf).resolve())
+    if args.pen_frame is not None:
+        changes.setdefault("arm", {})["pen_frame"] = args.pen_frame
+    for opt, key in (("posture", "initial_posture"), ("canvas_normal", "canvas_normal")):
+        if getattr(args, opt, None) is not None:
+            changes.setdefault("arm", {})[key] = numbers(getattr(args, opt), opt)
+    for opt, section, key in (("max_joint_speed", "arm", "max_joint_speed"), ("extent", "canvas", "extent"),
+                              ("primitives", "search", "primitives"), ("iterations", "search", "iterations"),
+                              ("pairs", "search", "pairs"), ("beta", "free_energy", "beta"),
+                              ("inaccuracy", "free_energy", "inaccuracy")):
+        if getattr(args, opt, None) is not None:
+            changes.setdefault(section, {})[key] = getattr(args, opt)
+    seed = cfg.seed if args.seed is None else args.seed
+    # The reservoir's weights follow the run seed unless the config file fixes them.
+    if "seed" not in raw.get("reservoir", {}):
+        changes.setdefault("reservoir", {})["seed"] = seed
+    try:
+        return cfg.replace(seed=seed, **changes)
+    except PARAMETER_ERRORS as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def load_repertoire(path: str | Path) -> Repertoire:
+    """Read a repertoire file (or ``DIR/repertoire.npz`` when given a folder); RepertoireError if damaged."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "repertoire.npz"
+    try:
+        return Repertoire.load(path)
+    except RepertoireFileError as exc:
+        raise RepertoireError(str(exc)) from None
+
+
+def repertoire_config(repertoire: Repertoire) -> RunConfig:
+    """The run configuration stored in a repertoire (the defaults when it stores none)."""
+    text = repertoire.config_toml
+    if not text.strip():
+        return RunConfig()
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"the repertoire's stored configuration is not valid TOML ({exc}).") from None
+    return from_dict(raw, "the repertoire's configuration")
+
+
+def random_repertoire(rep: Repertoire, seed: int) -> Repertoire:
+    """The random twin of a repertoire: same reservoir, ``x_k ~ N(0, 1)`` from ``default_rng(seed)``."""
+    rng = np.random.default_rng(seed)
+    return Repertoire(rng.normal(0.0, 1.0, size=rep.x.shape), rep.reservoir, rep.filters, rep.config_toml)
+
+
+def chain_env(cfg: RunConfig, canvas: CanvasConfig = CHAIN_CANVAS) -> DrawingEnv:
+    """The world of a run (arm, simulation, maximum joint speed) with the chaining canvas."""
+    c = {"size": canvas.size, "extent": float(canvas.extent), "stroke_width": canvas.stroke_width}
+    try:
+        cfg = cfg.replace(canvas=c)
+    except PARAMETER_ERRORS as exc:
+        raise ConfigError(str(exc)) from None
+    return make_env(cfg)
