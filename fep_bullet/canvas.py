@@ -30,19 +30,9 @@ _kernel = None  # the compiled twin once looked up; False when it is not used
 
 @dataclass(frozen=True)
 class CanvasConfig:
-    """Image settings.
-
-    Attributes
-    ----------
-    size
-        Image side in pixels (the paper: 64).
-    extent
-        Canvas side in metres covered by the image (default 2.0 m: one default
-        link length either side of the pen's start).  ``None`` (the default of
-        a run's config) means the arm's reach, filled in by
-        :class:`fep_bullet.env.DrawingEnv`; a :class:`Canvas` needs a number.
-    stroke_width
-        Stroke width in pixels (odd numbers keep the stroke centred).
+    """Image settings: ``size`` (side in pixels, the paper's 64), ``extent`` (side in metres, default 2.0 m;
+    None in a run's config: the arm's reach, filled in by :class:`fep_bullet.env.DrawingEnv`) and
+    ``stroke_width`` (pixels; odd widths keep the stroke centred).
     """
 
     size: int = 64
@@ -141,13 +131,8 @@ class Canvas:
         self.image.fill(0.0)
 
     def draw(self, path: np.ndarray) -> None:
-        """Draw a pen path.
-
-        Parameters
-        ----------
-        path
-            Canvas coordinates (m), shape (T, 2); consecutive points are joined
-            by straight segments.  Parts outside the image are clipped.
+        """Ink a pen path in canvas coordinates (m), shape (T, 2), consecutive points joined by straight
+        segments; what falls outside the image is clipped.
         """
         size, extent = self.config.size, float(self.config.extent)
         kernel = raster_kernel()

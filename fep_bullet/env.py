@@ -1,4 +1,4 @@
-"""DrawingEnv: the arm, its simulation and its canvas, behind one narrow interface.
+"""DrawingEnv: the arm, its simulation and its canvas behind one narrow interface.
 
 The agent sees the world only through :meth:`DrawingEnv.reset`,
 :meth:`DrawingEnv.run` (velocity commands in, image out) and
@@ -27,15 +27,10 @@ __all__ = ["EnvConfig", "DrawingEnv", "Rollout", "EnvSnapshot"]
 class EnvConfig:
     """Settings of the drawing world.
 
-    Attributes
-    ----------
-    max_joint_speed
-        Joint speed (rad/s) that a command of 1 means.  A joint's URDF velocity
-        limit caps it.  Default 1.2 rad/s, i.e. 0.012 rad per 0.01 s step;
-        ``None``: the arm's :attr:`~fep_bullet.arm.Arm.default_joint_speed`.
-    sim, canvas
-        :class:`~fep_bullet.sim.SimConfig` and :class:`~fep_bullet.canvas.CanvasConfig`
-        (an unset ``extent`` becomes the arm's :attr:`~fep_bullet.arm.Arm.default_extent`).
+    ``max_joint_speed``: the joint speed (rad/s) a command of 1 means, capped by
+    each joint's URDF velocity limit; None: the arm's
+    :attr:`~fep_bullet.arm.Arm.default_joint_speed`.  An unset ``canvas.extent``
+    becomes the arm's :attr:`~fep_bullet.arm.Arm.default_extent`.
     """
 
     max_joint_speed: float | None = 1.2
@@ -50,17 +45,9 @@ class EnvConfig:
 
 @dataclass(frozen=True)
 class Rollout:
-    """What one :meth:`DrawingEnv.run` returns.
-
-    Attributes
-    ----------
-    image
-        The canvas after the run, shape (size, size), values in {0, 1}.
-    joint_angles
-        Joint angles (rad) after each control step, shape (T, n_joints).
-    pen_path
-        Pen positions in canvas coordinates (m), shape (T + 1, 2), starting
-        with the position before the run.
+    """What one :meth:`DrawingEnv.run` returns: ``image`` (size, size) in {0, 1}, ``joint_angles`` (rad)
+    after each control step (T, n_joints), and ``pen_path`` in canvas metres (T + 1, 2), from the
+    position before the run.
     """
 
     image: np.ndarray
@@ -78,15 +65,7 @@ class EnvSnapshot:
 
 
 class DrawingEnv:
-    """An arm drawing on a canvas in a headless pybullet world.
-
-    Parameters
-    ----------
-    arm
-        The :class:`~fep_bullet.arm.Arm` (kinematics, pen frame, canvas plane).
-    config
-        :class:`EnvConfig`.
-    """
+    """An :class:`~fep_bullet.arm.Arm` drawing on a canvas in a headless pybullet world."""
 
     def __init__(self, arm: Arm, config: EnvConfig | None = None) -> None:
         self.arm = arm
@@ -128,18 +107,11 @@ class DrawingEnv:
         return v
 
     def run(self, velocities: np.ndarray) -> Rollout:
-        """Drive the arm with commands in [-1, 1], one per control period, and draw.
+        """Drive the arm with commands in [-1, 1], shape (T, n_joints), one per control period, and draw.
 
-        Parameters
-        ----------
-        velocities
-            Shape (T, n_joints); a command of 1 means ``max_joint_speed`` rad/s.
-
-        Returns
-        -------
-        Rollout
-            The canvas image (it keeps accumulating until :meth:`reset`), the
-            joint angles read from pybullet, and the pen path from Pinocchio FK.
+        A command of 1 means ``max_joint_speed`` rad/s.  The image keeps
+        accumulating until :meth:`reset`; the joint angles are pybullet's and the
+        pen path comes from Pinocchio FK (:meth:`~fep_bullet.arm.Arm.project`).
         """
         v = self.check_commands(velocities)
         return self._run(v)

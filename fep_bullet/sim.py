@@ -1,14 +1,10 @@
-"""Headless pybullet simulation of an arm under joint-velocity control.
+"""Headless pybullet simulation of an arm under joint-velocity control, the camera included.
 
-Only this module calls pybullet.  Each :class:`Simulation` owns one DIRECT
-client (or GUI, where a display exists) and passes its id to every call, so
-several simulations can live in one process without sharing state.
-
-Timing: the agent sends one velocity command per *control period*
-(default 0.01 s); pybullet advances ``substeps`` physics steps of
-``control_period / substeps`` seconds each (default 1, so the physics
-timestep is also 0.01 s).  With the default arm's 1000 N m motors the joints
-track the command within a step (see ``tests/test_sim.py``).
+Only this module imports pybullet.  Each :class:`Simulation` owns one
+``BulletClient`` (DIRECT, or GUI where a display exists), so several
+simulations live in one process without sharing state.  One velocity command
+is sent per *control period* (default 0.01 s), over ``substeps`` physics steps
+of ``control_period / substeps`` seconds each.
 """
 
 from __future__ import annotations
@@ -31,8 +27,9 @@ _first = itemgetter(0)
 __all__ = ["SimConfig", "Simulation", "Snapshot"]
 
 
-def _pybullet():
-    """pybullet, imported with its "pybullet build time" banner (printed by its C code) kept off the terminal."""
+def _bullet_client(mode_name: str):
+    """A ``BulletClient`` in pybullet's mode ``mode_name``, pybullet imported with its "pybullet build time"
+    banner (printed by its C code) kept off the terminal."""
     import ctypes
     import sys
 
@@ -51,25 +48,17 @@ def _pybullet():
                 os.dup2(old, fd)
                 os.close(old)
             os.close(quiet)
-    return sys.modules["pybullet"]
+    from pybullet_utils.bullet_client import BulletClient
+
+    p = sys.modules["pybullet"]
+    return BulletClient(getattr(p, mode_name))
 
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Settings of the physics simulation.
-
-    Attributes
-    ----------
-    control_period
-        Seconds between two velocity commands.
-    substeps
-        Physics steps per control period (timestep = control_period / substeps).
-    motor_force
-        Maximum motor torque (N m) of every actuated joint; ``None`` uses each
-        joint's URDF effort limit (or 1000 N m where the URDF gives none).
-    gui
-        Open pybullet's GUI instead of DIRECT mode (needs a display).
-    """
+    """Physics settings: ``control_period`` (s between commands), ``substeps`` (physics steps per period),
+    ``motor_force`` (N m for every actuated joint; None: each joint's URDF effort, 1000 N m where it gives
+    none) and ``gui`` (pybullet's GUI instead of DIRECT, needs a display)."""
 
     control_period: float = 0.01
     substeps: int = 1
@@ -107,61 +96,44 @@ class Snapshot:
 class Simulation:
     """One pybullet world holding one fixed-base arm.
 
-    Parameters
-    ----------
-    urdf
-        The arm: URDF text (a ``str``: :attr:`fep_bullet.arm.Arm.sim_urdf`, the
-        text generated from the user's file), or the path of a URDF file.
-    joint_names
-        The actuated joints in chain order; their indices are looked up by name.
-    initial_posture
-        Start angles (rad) of those joints.
-    config
-        :class:`SimConfig`.
+    ``urdf``: URDF text (:attr:`fep_bullet.arm.Arm.sim_urdf`) or a file path;
+    ``joint_names``: the actuated joints in chain order; ``initial_posture``:
+    their start angles (rad).
     """
 
     def __init__(self, urdf: str | Path, joint_names: tuple[str, ...],
                  initial_posture: np.ndarray, config: SimConfig | None = None) -> None:
-        p = _pybullet()
-        self._p = p
         self.config = config or SimConfig()
-        self._cid = p.connect(p.GUI if self.config.gui else p.DIRECT)
+        self._p = p = _bullet_client("GUI" if self.config.gui else "DIRECT")
+        self._cid = p._client
         if self._cid < 0:
             raise RuntimeError("pybullet could not open a physics client.")
-        cid = self._cid
-        p.resetSimulation(physicsClientId=cid)
-        p.setGravity(0.0, 0.0, -9.81, physicsClientId=cid)
-        p.setPhysicsEngineParameter(fixedTimeStep=self.config.timestep, numSubSteps=0,
-                                    deterministicOverlappingPairs=1, physicsClientId=cid)
+        p.resetSimulation()
+        p.setGravity(0.0, 0.0, -9.81)
+        p.setPhysicsEngineParameter(fixedTimeStep=self.config.timestep, numSubSteps=0, deterministicOverlappingPairs=1)
         self._body = self._load(urdf)
         by_name: dict[str, int] = {}
         self._link_index: dict[str, int] = {}
         limits: dict[str, tuple[float, float, float]] = {}
         movable: list[int] = []
-        for j in range(p.getNumJoints(self._body, physicsClientId=cid)):
-            info = p.getJointInfo(self._body, j, physicsClientId=cid)
+        for j in range(p.getNumJoints(self._body)):
+            info = p.getJointInfo(self._body, j)
             name = info[1].decode()
             by_name[name] = j
             self._link_index[info[12].decode()] = j
             limits[name] = (info[8], info[9], info[10])
             if info[2] != p.JOINT_FIXED:
                 movable.append(j)
-            p.changeDynamics(self._body, j, linearDamping=0.0, angularDamping=0.0,
-                             jointDamping=0.0, physicsClientId=cid)
+            p.changeDynamics(self._body, j, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0)
         missing = [n for n in joint_names if n not in by_name]
         if missing:
             raise RuntimeError(f"pybullet did not load joints {missing}.")
         self.joint_names = tuple(joint_names)
         self._idx = [by_name[n] for n in joint_names]
         self._held = [j for j in movable if j not in self._idx]
-        force = []
-        for n in joint_names:
-            effort = limits[n][2]
-            if self.config.motor_force is not None:
-                force.append(float(self.config.motor_force))
-            else:
-                force.append(float(effort) if effort > 0 else 1000.0)
-        self._forces = force
+        force = self.config.motor_force
+        self._forces = [float(force) if force is not None else float(limits[n][2]) if limits[n][2] > 0 else 1000.0
+                        for n in joint_names]
         self.initial_posture = np.asarray(initial_posture, dtype=float).copy()
         self._n = len(self._idx)
         self._zero = [0.0] * self._n
@@ -175,9 +147,9 @@ class Simulation:
 
     def _load(self, urdf: str | Path) -> int:
         """Load the arm, fixed at the origin, with the inertias of the URDF."""
-        p, cid = self._p, self._cid
+        p = self._p
         load = lambda f: p.loadURDF(str(f), basePosition=(0.0, 0.0, 0.0), useFixedBase=True,  # noqa: E731
-                                    flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid)
+                                    flags=p.URDF_USE_INERTIA_FROM_FILE)
         if not isinstance(urdf, str):
             return load(urdf)
         fd, name = tempfile.mkstemp(suffix=".urdf", prefix="fep-bullet-")  # pybullet reads only files
@@ -205,52 +177,39 @@ class Simulation:
 
     def _send(self, velocities) -> None:
         self._p.setJointMotorControlArray(self._body, self._idx, self._p.VELOCITY_CONTROL,
-                                          targetVelocities=velocities, forces=self._forces,
-                                          physicsClientId=self._cid)
+                                          targetVelocities=velocities, forces=self._forces)
 
     def reset(self) -> None:
         """Put the arm back in its initial posture, at rest, with a zero command."""
-        p, cid = self._p, self._cid
+        p = self._p
         for j, a in zip(self._idx, self.initial_posture):
-            p.resetJointState(self._body, j, float(a), 0.0, physicsClientId=cid)
+            p.resetJointState(self._body, j, float(a), 0.0)
         for j in self._held:
-            p.resetJointState(self._body, j, 0.0, 0.0, physicsClientId=cid)
+            p.resetJointState(self._body, j, 0.0, 0.0)
         if self._held:
             p.setJointMotorControlArray(self._body, self._held, p.POSITION_CONTROL,
-                                        targetPositions=[0.0] * len(self._held),
-                                        forces=[1e4] * len(self._held), physicsClientId=cid)
+                                        targetPositions=[0.0] * len(self._held), forces=[1e4] * len(self._held))
         self._command = list(self._zero)
         self._send(self._command)
         self._q = self.initial_posture.tolist()
 
     def joint_positions(self) -> np.ndarray:
         """Current joint angles (rad), shape (n_joints,), read from pybullet."""
-        states = self._p.getJointStates(self._body, self._idx, physicsClientId=self._cid)
-        return np.array([s[0] for s in states])
+        return np.array([s[0] for s in self._p.getJointStates(self._body, self._idx)])
 
     def joint_velocities(self) -> np.ndarray:
         """Current joint speeds (rad/s), shape (n_joints,), read from pybullet."""
-        states = self._p.getJointStates(self._body, self._idx, physicsClientId=self._cid)
-        return np.array([s[1] for s in states])
+        return np.array([s[1] for s in self._p.getJointStates(self._body, self._idx)])
 
     def run(self, velocities: np.ndarray) -> np.ndarray:
-        """Apply one velocity command (rad/s) per control period.
+        """Apply one velocity command (rad/s) per control period; joint angles (rad) after each, (T, n_joints).
 
-        A command that would carry a joint past its limit within the coming
-        control period is reduced so that the joint stops at the limit
-        (pybullet's own limit constraint alone lets it overshoot by ~0.01 rad).
-
-        Parameters
-        ----------
-        velocities
-            Shape (T, n_joints), rad/s, already validated and scaled.
-
-        Returns
-        -------
-        numpy.ndarray
-            Joint angles (rad) after each control period, shape (T, n_joints).
+        ``velocities`` (T, n_joints) is already validated and scaled.  A command
+        that would carry a joint past its limit within the coming period is
+        reduced so that the joint stops at the limit (pybullet's own limit
+        constraint lets it overshoot).
         """
-        p, cid, body, idx, forces = self._p, self._cid, self._body, self._idx, self._forces
+        p, body, idx, forces = self._p, self._body, self._idx, self._forces
         setm, step, gets = p.setJointMotorControlArray, p.stepSimulation, p.getJointStates
         mode = p.VELOCITY_CONTROL
         substeps = self.config.substeps
@@ -267,17 +226,11 @@ class Simulation:
                    if q0[i] + travel[i] >= hi or q0[i] - travel[i] <= lo]
         states: list = [None] * T
         if not guarded:
-            if substeps == 1:
-                for t in range(T):
-                    setm(body, idx, mode, targetVelocities=cmds[t], forces=forces, physicsClientId=cid)
-                    step(physicsClientId=cid)
-                    states[t] = gets(body, idx, physicsClientId=cid)
-            else:
-                for t in range(T):
-                    setm(body, idx, mode, targetVelocities=cmds[t], forces=forces, physicsClientId=cid)
-                    for _ in range(substeps):
-                        step(physicsClientId=cid)
-                    states[t] = gets(body, idx, physicsClientId=cid)
+            for t in range(T):
+                setm(body, idx, mode, targetVelocities=cmds[t], forces=forces)
+                for _ in range(substeps):
+                    step()
+                states[t] = gets(body, idx)
         else:
             inv_dt = 1.0 / dt
             q = q0
@@ -291,10 +244,10 @@ class Simulation:
                         cmd[i] = vmax if vmax > 0.0 else 0.0
                     elif c < vmin:
                         cmd[i] = vmin if vmin < 0.0 else 0.0
-                setm(body, idx, mode, targetVelocities=cmd, forces=forces, physicsClientId=cid)
+                setm(body, idx, mode, targetVelocities=cmd, forces=forces)
                 for _ in range(substeps):
-                    step(physicsClientId=cid)
-                st = gets(body, idx, physicsClientId=cid)
+                    step()
+                st = gets(body, idx)
                 states[t] = st
                 q = [s[0] for s in st]
         # Positions are item 0 of each joint's state tuple; one pass over all of them.
@@ -304,35 +257,26 @@ class Simulation:
         return out
 
     def step_only(self, velocities: np.ndarray) -> None:
-        """The physics floor: send each command and step, reading nothing back.
-
-        Used by ``fep-bullet bench`` as the baseline every other figure is
-        divided by; same client, timestep, substeps and motor forces as :meth:`run`.
-        """
-        p, cid, body, idx, forces = self._p, self._cid, self._body, self._idx, self._forces
+        """The physics floor of ``fep-bullet bench``: send each command and step, reading nothing back."""
+        p, body, idx, forces = self._p, self._body, self._idx, self._forces
         setm, step, mode = p.setJointMotorControlArray, p.stepSimulation, p.VELOCITY_CONTROL
-        substeps = self.config.substeps
         for cmd in velocities.tolist():
-            setm(body, idx, mode, targetVelocities=cmd, forces=forces, physicsClientId=cid)
-            for _ in range(substeps):
-                step(physicsClientId=cid)
+            setm(body, idx, mode, targetVelocities=cmd, forces=forces)
+            for _ in range(self.config.substeps):
+                step()
 
     # ------------------------------------------------------- snapshot/restore
     def snapshot(self) -> Snapshot:
         """Save the whole simulator state (pybullet ``saveState``) and the motor command."""
-        sid = self._p.saveState(physicsClientId=self._cid)
+        sid = self._p.saveState()
         self._states.append(sid)
         return Snapshot(sid, tuple(self._command), tuple(self._q), self._cid)
 
     def restore(self, snap: Snapshot) -> None:
-        """Bring back a :class:`Snapshot` exactly, then re-issue its motor command.
-
-        pybullet's ``restoreState`` does not restore motor targets, so the
-        command in force at snapshot time is sent again.
-        """
+        """Bring back a :class:`Snapshot` exactly, re-issuing its motor command (``restoreState`` does not)."""
         if snap.owner != self._cid:
             raise ValueError("this snapshot belongs to another simulation.")
-        self._p.restoreState(stateId=snap.state_id, physicsClientId=self._cid)
+        self._p.restoreState(stateId=snap.state_id)
         self._command = list(snap.command)
         self._send(self._command)
         self._q = list(snap.q)
@@ -340,14 +284,14 @@ class Simulation:
     def release(self, snap: Snapshot) -> None:
         """Free the memory pybullet holds for a snapshot."""
         if snap.state_id in self._states:
-            self._p.removeState(snap.state_id, physicsClientId=self._cid)
+            self._p.removeState(snap.state_id)
             self._states.remove(snap.state_id)
 
     def close(self) -> None:
         """Disconnect the pybullet client."""
         if self._cid is not None and self._cid >= 0:
             try:
-                self._p.disconnect(physicsClientId=self._cid)
+                self._p.disconnect()
             except Exception:  # already disconnected
                 pass
             self._cid = -1
@@ -366,17 +310,18 @@ class Simulation:
 
     # ------------------------------------------------------ kinematics checks
     def set_joint_positions(self, q) -> None:
-        """Put the actuated joints at angles ``q`` (rad), at rest, with a zero command.
-
-        Joints off the chain stay where :meth:`reset` put them.  Used by
-        :mod:`fep_bullet.testing` to compare pybullet's kinematics with Pinocchio's.
-        """
-        p, cid = self._p, self._cid
+        """Put the actuated joints at angles ``q`` (rad), at rest, with a zero command (for
+        :mod:`fep_bullet.testing`); joints off the chain stay where :meth:`reset` put them."""
         for j, a in zip(self._idx, q):
-            p.resetJointState(self._body, j, float(a), 0.0, physicsClientId=cid)
+            self._p.resetJointState(self._body, j, float(a), 0.0)
         self._command = list(self._zero)
         self._send(self._command)
         self._q = [float(a) for a in q]
+
+    def link_position(self, link_name: str) -> np.ndarray:
+        """World position (m) of a link's URDF frame, shape (3,), by pybullet's forward kinematics."""
+        state = self._p.getLinkState(self._body, self._link_index[link_name], computeForwardKinematics=True)
+        return np.array(state[4])
 
     # ---------------------------------------------------------------- camera
     def camera(self, target, normal, up, half: float) -> tuple:
@@ -392,13 +337,6 @@ class Simulation:
 
     def render(self, view, proj, pixels: int) -> np.ndarray:
         """RGB image (pixels, pixels, 3), uint8, of this world by TinyRenderer (no display needed)."""
-        p = self._p
-        rgba = p.getCameraImage(pixels, pixels, viewMatrix=view, projectionMatrix=proj,
-                                renderer=p.ER_TINY_RENDERER, physicsClientId=self._cid)[2]
+        rgba = self._p.getCameraImage(pixels, pixels, viewMatrix=view, projectionMatrix=proj,
+                                      renderer=self._p.ER_TINY_RENDERER)[2]
         return np.asarray(rgba, dtype=np.uint8).reshape(pixels, pixels, 4)[..., :3]
-
-    def link_position(self, link_name: str) -> np.ndarray:
-        """World position (m) of a link's URDF frame, shape (3,), by pybullet's forward kinematics."""
-        state = self._p.getLinkState(self._body, self._link_index[link_name], computeForwardKinematics=True,
-                                     physicsClientId=self._cid)
-        return np.array(state[4])

@@ -1,31 +1,14 @@
 """Kinematics checks of a URDF arm, for a user's own pytest suite and for ``fep-bullet verify``.
 
-Each check computes one quantity two independent ways, over configurations
-drawn uniformly within the joint limits (a joint without limits within
-[-pi, pi]), and reports the worst case:
-
-- :func:`assert_fk_matches_pybullet`: Pinocchio's pen position against the
-  pen link's frame in pybullet;
-- :func:`assert_fk_matches_yourdfpy`: Pinocchio's pen position against
-  yourdfpy's;
-- :func:`assert_jacobian_matches_finite_differences`: :meth:`Arm.jacobian`
-  against central differences of the pen position;
-- :func:`assert_velocity_control_tracks`: the joints in pybullet move at the
-  commanded speeds;
-- :func:`assert_velocity_control_stops_at_limits`: a joint driven into a limit
-  stops there and stays;
-- :func:`assert_pen_moves_in_canvas_plane`: at the start posture the Jacobian
-  projected on the canvas plane has rank 2.
-
-An ``assert_*`` function raises :class:`AssertionError` naming the worst case
-when its check fails, and returns the :class:`Check` otherwise; the
-``check_*`` function of the same name does the work without raising.  Every
-function takes ``urdf`` (a path, ``None`` for the default arm, or an
-:class:`Arm`) and ``pen_frame``; the sampled ones take ``samples`` and
-``seed`` (the same seed gives the same configurations in every check).  The
-pybullet checks also take ``bullet_urdf``: the file pybullet loads, by
-default the one the package itself gives pybullet for this arm; another file
-is then checked against the arm's Pinocchio model.
+Each ``check_*`` computes one quantity two independent ways, over
+configurations drawn uniformly within the joint limits (unlimited joints:
+[-pi, pi]), and returns a :class:`Check` with the worst case; its
+``assert_*`` twin raises AssertionError with that message when it fails.
+Every function takes ``urdf`` (a path, None for the default arm, or an
+:class:`Arm`) and ``pen_frame``; the sampled ones ``samples`` and ``seed``
+(the same seed gives the same configurations in every check); the pybullet
+ones ``bullet_urdf``, another file for pybullet to load, checked against the
+arm's Pinocchio model.
 """
 
 from __future__ import annotations
@@ -58,22 +41,9 @@ PathArg = Union[str, os.PathLike, None]
 
 @dataclass(frozen=True)
 class Check:
-    """The outcome of one check.
-
-    Attributes
-    ----------
-    name
-        What was compared.
-    value
-        The worst error found (for the canvas-plane check: the second singular value).
-    tolerance
-        The bound ``value`` had to respect: at most, or with ``at_least`` at least.
-    unit
-        Unit of ``value`` and ``tolerance``.
-    passed
-        Whether the check passed.
-    worst
-        Where the worst case happened (configuration, joint angles, joint).
+    """The outcome of one check: ``value``, the worst error found (the canvas-plane check: the second
+    singular value), against ``tolerance`` (at most, or ``at_least``), both in ``unit``; ``worst`` says
+    where it happened.
     """
 
     name: str
@@ -103,10 +73,8 @@ def _arm(urdf, pen_frame: str | None) -> Arm:
 
 
 def _simulation(arm: Arm, bullet_urdf) -> Simulation:
-    """The arm in pybullet, loaded from the URDF the package generates for it, or from ``bullet_urdf``'s.
-
-    Another file is read like any URDF, and pybullet gets the URDF generated
-    from it; it must hold the arm's joints and pen link.
+    """The arm in pybullet, from the URDF the package generates for it or for ``bullet_urdf``, which
+    must hold the arm's joints and pen link.
     """
     if bullet_urdf is None:
         text = arm.sim_urdf
@@ -217,13 +185,11 @@ def check_velocity_control_tracks(urdf: UrdfArg = None, pen_frame: str | None = 
                                   steps: int = 20, speed: float | None = None) -> Check:
     """Joint speeds in pybullet against constant commands (rad/s), from the start posture and ``samples`` others.
 
-    From each posture, at rest, every joint at once is commanded at ``speed``
-    (default: what a command of 1 means in :class:`fep_bullet.DrawingEnv`) away
-    from its nearer limit, slower where the room left would not last ``steps``
-    control periods.  After the first ``settle`` periods (default 10, a tenth
-    of a primitive's 100, for motors whose effort limit makes them accelerate
-    over several periods), the speed over each period must be within ``atol``
-    of the command.
+    Every joint at once is commanded at ``speed`` (default: what a command of 1
+    means in :class:`fep_bullet.DrawingEnv`) away from its nearer limit, slower
+    where the room left would not last ``steps`` periods.  After ``settle``
+    periods (for motors that accelerate over several), the speed over each
+    period must be within ``atol`` of the command.
     """
     arm = _arm(urdf, pen_frame)
     speed = _full_speed(arm, speed)
@@ -252,11 +218,9 @@ def check_velocity_control_stops_at_limits(urdf: UrdfArg = None, pen_frame: str 
     """How far each limited joint, driven at ``speed`` into each of its limits, ends from it (rad).
 
     The joint starts ``approach`` rad from the limit (less for a short range),
-    the others at the start posture, and is commanded into the limit until
-    ``hold`` control periods after it should have arrived.  The error is the
-    larger of the overshoot and the distance from the limit over those last
-    ``hold`` periods.  Joints without limits (continuous) are skipped.
-    ``speed`` defaults to what a command of 1 means in :class:`fep_bullet.DrawingEnv`.
+    the others at the start posture, and is driven until ``hold`` periods after
+    it should have arrived; the error is the larger of the overshoot and the
+    distance from the limit over those periods.  Continuous joints are skipped.
     """
     arm = _arm(urdf, pen_frame)
     speed = _full_speed(arm, speed)
@@ -285,10 +249,8 @@ def check_velocity_control_stops_at_limits(urdf: UrdfArg = None, pen_frame: str 
 # ------------------------------------------------------------------ the canvas plane
 def check_pen_moves_in_canvas_plane(urdf: UrdfArg = None, pen_frame: str | None = None,
                                     tol: float = 1e-6) -> Check:
-    """Second singular value (m/rad) of the Jacobian projected on the canvas plane, at the start posture.
-
-    Above ``tol`` the projected Jacobian has rank 2: joint speeds can move the
-    pen in any direction of the canvas from where it starts.
+    """Second singular value (m/rad) of the Jacobian projected on the canvas plane at the start posture:
+    above ``tol`` (rank 2) the pen can move in every canvas direction.
     """
     arm = _arm(urdf, pen_frame)
     q0 = arm.initial_posture

@@ -1,26 +1,13 @@
 """Random chains on the arm: the scribbles that calibrate the drawing quality, and what a repertoire can reach.
 
 A *random chain* is ``M`` primitives executed one after another from the
-start posture on a blank canvas, as the planner executes them, but chosen
-without looking at anything.  Two kinds are used:
-
-* :func:`scribble_images`: the primitives' activation signals are drawn
-  ``x ~ N(0, 1)`` on reservoirs whose seeds are drawn too, all from one
-  seeded Generator.  They calibrate :class:`fep_bullet.quality.DrawingQuality`
-  (quality 0 = the median scribble) and depend on no repertoire, so every
-  repertoire is judged on the same scale.
-* :func:`none_classifier`: the planner's model with a "none of these
-  letters" state (``--classes none``), whose filter is the mean image of the
-  blank canvas and of random chains of 1 to ``M`` primitives, from another
-  seeded Generator (:data:`NONE_SEED`) than the calibration's.  Its
-  temperature is fitted, as always, on held-out images: the letters' TEST
-  split and held-out scribbles.
-* :func:`repertoire_chains`: the indices ``k`` of a given repertoire are
-  drawn uniformly.  The best quality over many of them is the ceiling any
-  planner reaches with that repertoire (``fep-bullet reachable``).
-
-The *reach* of a chain is ``max(x extent, y extent)`` of its pen path, the
-start included, in metres: the size of the letter it could span, measured as
+start posture on a blank canvas, chosen without looking at anything:
+:func:`scribble_images` (activations ``x ~ N(0, 1)`` on reservoirs of drawn
+seeds; they calibrate :class:`fep_bullet.quality.DrawingQuality` and train
+the "none of these letters" state of :func:`none_classifier`, from other
+seeds) and :func:`repertoire_chains` (a repertoire's ``k`` drawn uniformly:
+the ceiling any planner reaches with it, ``fep-bullet reachable``).  A
+chain's *reach* is ``max(x extent, y extent)`` of its pen path (m), as
 :func:`fep_bullet.classifier.letter_extents` measures letters.
 """
 
@@ -50,9 +37,6 @@ from .common import chain_env, load_repertoire, random_repertoire, repertoire_co
 from .sweep import parallel_map
 from .threads import one_blas_thread
 
-__all__ = ["CALIBRATION_CHAINS", "CALIBRATION_SEED", "NONE_SEED", "build_quality", "none_classifier", "execute_chains", "repertoire_chains",
-           "scribble_images", "register"]
-
 #: Number of scribbles that calibrate the quality scale, and the seed of their Generator.
 CALIBRATION_CHAINS = 200
 CALIBRATION_SEED = 0
@@ -63,12 +47,8 @@ _RESERVOIRS = 8  # the scribbles are spread over this many random reservoirs
 
 
 def execute_chains(env: DrawingEnv, chains: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Run chains from a reset each; return final images (K, d) and reaches (K,) in metres.
-
-    Parameters
-    ----------
-    chains : array_like, shape (K, M, T, n_joints)
-        Commands of the M primitives of every chain, in (-1, 1).
+    """Run chains (K, M, T, n_joints) of commands in (-1, 1), each from a reset: final images (K, d) and
+    reaches (K,) in metres.
     """
     chains = np.asarray(chains, dtype=np.float64)
     d = env.canvas.config.size ** 2
@@ -88,11 +68,10 @@ def execute_chains(env: DrawingEnv, chains: np.ndarray) -> tuple[np.ndarray, np.
 
 def scribble_images(cfg: RunConfig, env: DrawingEnv, steps: int = 5, count: int = CALIBRATION_CHAINS,
                     rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Final images and reaches of ``count`` random chains of ``steps`` random primitives (module docstring).
+    """Final images and reaches of ``count`` random chains of ``steps`` random primitives.
 
     The reservoirs have ``cfg.reservoir``'s settings with seeds drawn from
-    ``rng`` (default ``numpy.random.default_rng(CALIBRATION_SEED)``); T is
-    ``cfg.search.steps``.
+    ``rng`` (default ``default_rng(CALIBRATION_SEED)``); T is ``cfg.search.steps``.
     """
     rng = np.random.default_rng(CALIBRATION_SEED) if rng is None else rng
     T, J, n_units = cfg.search.steps, env.n_joints, cfg.reservoir.n_units
@@ -125,10 +104,9 @@ def build_quality(cfg: RunConfig, env: DrawingEnv, data: CharacterTrajectories, 
 def none_classifier(cfg: RunConfig, data: CharacterTrajectories, letters, steps: int = 5,
                     canvas: CanvasConfig = CHAIN_CANVAS, letter_size: float = DEFAULT_LETTER_SIZE,
                     temperature: float | str = "auto") -> LetterClassifier:
-    """The letters plus :data:`fep_bullet.classifier.NONE_STATE` (module docstring), on ``cfg``'s arm.
-
-    The none state learns from the blank canvas and ``CALIBRATION_CHAINS`` random chains of each length
-    1..``steps`` (alternately train and test).
+    """The letters plus :data:`fep_bullet.classifier.NONE_STATE`, on ``cfg``'s arm; the none state learns
+    from the blank canvas and ``CALIBRATION_CHAINS`` random chains of each length 1..``steps``
+    (alternately train and test).
     """
     obs = letter_observations(data, letters, canvas, letter_size)
     rng = np.random.default_rng(NONE_SEED)
@@ -151,9 +129,7 @@ def none_classifier(cfg: RunConfig, data: CharacterTrajectories, letters, steps:
     return clf
 
 
-# --------------------------------------------------------------------------
-# fep-bullet reachable
-# --------------------------------------------------------------------------
+# -------------------------------------------------- fep-bullet reachable
 
 
 def _reach_summary(values: np.ndarray) -> dict[str, float]:
@@ -223,9 +199,7 @@ def _ceiling_task(task: dict[str, Any]) -> dict[str, Any]:
             "letters": letters}
 
 
-# --------------------------------------------------------------------------
-# fep-bullet drawing-report
-# --------------------------------------------------------------------------
+# --------------------------------------------- fep-bullet drawing-report
 
 
 def _records(folder: Path) -> dict[str, Any]:
@@ -255,11 +229,9 @@ def looks_like_table(ev: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def compare_classes(paper: dict[str, Any], other: dict[str, Any]) -> dict[str, Any]:
-    """The ``--classes`` default criterion of docs/results-drawing.md, on learned repertoires pooled over sizes.
-
-    ``other`` becomes the default only if (1) more of its chains look like their letter and (2) the 95%
-    interval (mean +- 1.96 SE over repertoires) of the per-repertoire mean paired quality difference
-    (other - paper, same repertoire and letter) lies above 0.
+    """The ``--classes`` default criterion of docs/results-drawing.md, on learned repertoires pooled over sizes:
+    ``other`` wins only if more of its chains look like their letter and the 95% interval (mean +- 1.96
+    SE over repertoires) of the paired quality difference (other - paper) lies above 0.
     """
     if (paper["sizes"], paper["repertoires"], paper["letters"], paper["run_seeds"]) != \
             (other["sizes"], other["repertoires"], other["letters"], other["run_seeds"]):

@@ -1,26 +1,16 @@
 """``fep-bullet evaluate-chaining``: learned against random repertoires (the paper's fig. 10).
 
-For each repertoire size n and each of R repertoires it learns a repertoire
-(seed drawn from the evaluation's seed and n, so every size has reservoirs of
-its own; the reservoir from the same seed) and makes a random one on the same
-reservoir with x_k ~ N(0, 1).  Every letter is
-then chained with both.  The classifier (filters from the train split,
-temperature fixed on the test split) is built once, before any chaining, and
-saved in ``OUT/classifier.npz``; no setting is ever chosen from chaining
-results.  ``--classes`` chooses the planner's hidden states, as for
-``fep-bullet chain``.
-
-Every chain's record (``chains`` in ``OUT/chaining.json``) holds its drawing
-(ink pixel indices) and its drawing quality (:mod:`fep_bullet.quality`,
-calibrated once in ``OUT/quality.npz`` before any chaining);
-``OUT/drawings.png`` shows the drawings.
-
-Learning runs and chaining runs go to a process pool (``--workers``); each
-worker has its own pybullet client.  Finished learning runs of the same
-config are kept, so an interrupted evaluation resumes; one of another config
-is refused (or, with ``--rerun``, run again).  ``chaining.json`` holds every
-chain and, for each measure of :data:`CHAIN_METRICS`, the paired statistics
-of :func:`paired_statistics`.
+For each size n and each of R repertoires it learns one (seed drawn from the
+evaluation's seed and n, :func:`size_seeds`) and makes a random one on the
+same reservoir (x_k ~ N(0, 1)); every letter is chained with both.  The
+classifier (``OUT/classifier.npz``) and the drawing quality
+(``OUT/quality.npz``) are built once, before any chaining, so no setting is
+ever chosen from chaining results.  Learning and chaining go to a process
+pool, one pybullet client per worker; finished runs of the same config are
+kept, so an interrupted evaluation resumes.  ``OUT/chaining.json`` holds
+every chain and, for each measure of :data:`CHAIN_METRICS`, the paired
+statistics of :func:`paired_statistics`; ``OUT/drawings.png`` shows the
+drawings.
 """
 
 from __future__ import annotations
@@ -78,11 +68,8 @@ CHAIN_METRICS: dict[str, int] = {"complexity": -1, "hit": +1, "quality": +1}
 
 
 def size_seeds(seed: int, n: int, count: int) -> list[int]:
-    """The run (and reservoir) seeds of the ``count`` repertoires of size ``n``: a stream per size.
-
-    Every size gets reservoirs of its own, so the repertoires of different
-    sizes are independent units and the pooled test needs no clustering
-    across sizes.
+    """The run (and reservoir) seeds of the ``count`` repertoires of size ``n``: a stream per size, so
+    the repertoires of different sizes are independent units.
     """
     return [int(s) for s in np.random.SeedSequence([seed, n]).generate_state(count, dtype=np.uint32)]
 
@@ -109,16 +96,12 @@ def repertoire_means(records: list[dict[str, Any]], metric: str, size: int, kind
 
 def paired_statistics(records: list[dict[str, Any]], metric: str, sizes: list[int], repertoires: int,
                       rng: np.random.Generator) -> dict[str, Any]:
-    """Learned minus random for ``metric``, the repertoire being the unit.
+    """Learned minus random for ``metric``, the repertoire (its letters' mean) being the unit.
 
-    Per size: each repertoire's difference is its learned chains' mean minus
-    the mean of the random repertoire built on the same reservoir (over the
-    letters), and :func:`stats.paired_summary` of those differences gives the
-    mean, a bootstrap interval that resamples repertoires, the exact
-    sign-flip p-value, the effect size and the repertoires that effect would
-    need for power 0.8.  Pooled: the same over every (size, repertoire)
-    unit; the sizes have independent reservoirs (:func:`size_seeds`), so
-    these units are independent.
+    Per size and pooled over every (size, repertoire) unit:
+    :func:`stats.paired_summary` of the differences between each learned
+    repertoire and the random one on its reservoir (mean, bootstrap interval
+    over repertoires, exact sign-flip p, effect size, units for power 0.8).
     """
     per_size, pooled = {}, []
     for n in sizes:
@@ -144,11 +127,10 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
                       classes: str = DEFAULT_CLASSES) -> dict[str, Any]:
     """Learn the repertoires (or reuse finished ones of the same config), chain every letter, write the report.
 
-    ``learned_dir`` (default ``out/learned``) holds the learning runs, so
-    several evaluations (other letters, controls) can share them.  Finished
-    runs whose config differs are refused unless ``rerun``
-    (:func:`sweep.prepare_run`); so is a saved classifier of other hidden
-    states or letter size.
+    ``learned_dir`` (default ``out/learned``) holds the learning runs, so several
+    evaluations can share them.  Finished runs of another config, and a saved
+    classifier of other hidden states or letter size, are refused unless
+    ``rerun``.
     """
     letter_size = DEFAULT_LETTER_SIZE if letter_size is None else float(letter_size)
     out.mkdir(parents=True, exist_ok=True)

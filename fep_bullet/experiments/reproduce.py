@@ -1,25 +1,14 @@
 """``fep-bullet reproduce --out DIR``: the whole study, the verdicts on R1-R4, and one report.
 
-Stages (each resumes: a finished run of the same config is read back, one of
-another config is refused, see :func:`sweep.prepare_run`):
-
-1. learning over seeds, full protocol, for three variants (:data:`VARIANTS`):
-   the unit step (``search.step_scaling = "unit"``), the probe-scaled step
-   (``"probe"``) and the paper's update order (``search.update_order =
-   "paper"``, with the unit step); one of the first two is the default;
-2. measures of every seed's repertoire: diversity, stroke length and the R3
-   ring test, and the same for ``random_draws`` random repertoires
-   (x_k ~ N(0, 1)) on the same reservoir;
-3. both beta sweeps (``goal`` and ``winner``);
-4. chaining, learned against random, on the paper's letters and on five
-   other letters, sharing one set of learned repertoires;
-5. the chaining controls: ``--ambiguity none`` and letter sizes 0.5 and 1.0 m
-   (0.7 m, the default, is the main evaluation);
-6. ``report.json``, ``report.md`` and ``figures/``.
-
-Every verdict is computed by :func:`verdicts` from :data:`TARGETS` and every
-default decision by :data:`DECISIONS`; both were written before this module
-was first run.
+Stages, each resuming (a finished run of the same config is read back, one
+of another config refused, :func:`sweep.prepare_run`): learning over seeds
+for the :data:`VARIANTS`; measures of every repertoire and of
+``random_draws`` random ones on its reservoir (diversity, stroke length, the
+R3 ring test); both beta sweeps; chaining, learned against random, on the
+paper's letters and five others; the chaining controls (no ambiguity,
+letter sizes 0.5 and 1.0 m); then ``report.json``, ``report.md`` and
+``figures/``.  Verdicts follow :data:`TARGETS` and decisions
+:data:`DECISIONS`, both written before this module first ran.
 """
 
 from __future__ import annotations
@@ -130,9 +119,7 @@ SCALES: dict[str, Scale] = {
 }
 
 
-# --------------------------------------------------------------------------
-# Progress
-# --------------------------------------------------------------------------
+# -------------------------------------------------------------- Progress
 
 
 class Progress:
@@ -146,9 +133,7 @@ class Progress:
         print(f"[{self.i}/{self.stages}] {time.perf_counter() - self.t0:7.0f} s  {text}", file=sys.stderr, flush=True)
 
 
-# --------------------------------------------------------------------------
-# Measures of one run
-# --------------------------------------------------------------------------
+# --------------------------------------------------- Measures of one run
 
 
 def _measure(world, reservoir, x: np.ndarray, T: int, rng: np.random.Generator, permutations: int) -> dict[str, float]:
@@ -215,9 +200,7 @@ def history_summary(folder: Path, bins: int = 50) -> dict[str, Any]:
             "binned_complexity": binned_comp.tolist()}
 
 
-# --------------------------------------------------------------------------
-# The stages
-# --------------------------------------------------------------------------
+# ------------------------------------------------------------ The stages
 
 
 def _seed_runs(out: Path, scale: Scale, rerun: bool) -> tuple[list, list]:
@@ -290,9 +273,7 @@ def run_study(out: Path, scale: Scale, workers: int, backend: str = "process", a
     return report
 
 
-# --------------------------------------------------------------------------
-# Verdicts
-# --------------------------------------------------------------------------
+# -------------------------------------------------------------- Verdicts
 
 
 def _check(name: str, values: list[float], threshold: float, below: bool) -> dict[str, Any]:
@@ -472,9 +453,7 @@ def _commit() -> str:
     return f"{sha} (with uncommitted changes)" if dirty and sha != "unknown" else sha
 
 
-# --------------------------------------------------------------------------
-# Report files
-# --------------------------------------------------------------------------
+# ---------------------------------------------------------- Report files
 
 
 def _f(x: Any, digits: int = 3) -> str:
@@ -615,9 +594,7 @@ def write_report(out: Path, report: dict[str, Any], sweeps: dict[str, dict]) -> 
     fio.write_text(out / "report.md", report_markdown(report))
 
 
-# --------------------------------------------------------------------------
-# CLI
-# --------------------------------------------------------------------------
+# ------------------------------------------------------------------- CLI
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
