@@ -21,10 +21,9 @@ import argparse
 
 import numpy as np
 
-from controllers.repertoire import Repertoire
 from fep_bullet.classifier import DEFAULT_LETTERS
-from fep_bullet.experiments.chain import (build_classifier, chain_env, chain_letter, load_repertoire,
-                                          repertoire_config)
+from fep_bullet.experiments.chain import build_classifier, chain_letter
+from fep_bullet.experiments.common import chain_env, load_repertoire, random_repertoire, repertoire_config
 
 
 def main() -> None:
@@ -43,9 +42,7 @@ def main() -> None:
           f"test accuracy {classifier.info['test_accuracy']:.3f}")
     repertoires = {"learned": learned}
     if args.random_seed is not None:
-        rng = np.random.default_rng(args.random_seed)
-        repertoires["random"] = Repertoire(rng.normal(0.0, 1.0, size=learned.x.shape), learned.reservoir,
-                                           learned.filters, learned.config_toml)
+        repertoires["random"] = random_repertoire(learned, args.random_seed)
     env = chain_env(repertoire_config(learned), classifier.canvas)
     try:
         for name, rep in repertoires.items():

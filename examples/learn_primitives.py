@@ -12,7 +12,8 @@ import argparse
 from pathlib import Path
 
 from fep_bullet.config import RunConfig
-from fep_bullet.experiments.learn import prepare_out, run_learning
+from fep_bullet.experiments.common import prepare_out
+from fep_bullet.experiments.learn import run_learning
 
 
 def main() -> None:

@@ -22,8 +22,8 @@ from fep_bullet.canvas import CanvasConfig
 from fep_bullet.classifier import CHAIN_CANVAS, DEFAULT_LETTER_SIZE
 from fep_bullet.config import RunConfig
 from fep_bullet.errors import USER_ERRORS
-from fep_bullet.experiments.chain import (build_classifier, chain_env, load_repertoire, render_gif, replay_chain,
-                                          run_chain, summarise)
+from fep_bullet.experiments.chain import build_classifier, render_gif, replay_chain, run_chain, summarise
+from fep_bullet.experiments.common import chain_env, load_repertoire
 from fep_bullet.experiments.learn import run_learning
 from fep_bullet.experiments.world import resolve
 

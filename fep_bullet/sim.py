@@ -1,7 +1,7 @@
 """Headless pybullet simulation of an arm under joint-velocity control, the camera included.
 
 Only this module imports pybullet.  Each :class:`Simulation` owns one
-``BulletClient`` (DIRECT, or GUI where a display exists), so several
+client (DIRECT, or GUI where a display exists), so several
 simulations live in one process without sharing state.  One velocity command
 is sent per *control period* (default 0.01 s), over ``substeps`` physics steps
 of ``control_period / substeps`` seconds each.
@@ -9,6 +9,7 @@ of ``control_period / substeps`` seconds each.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import tempfile
@@ -16,6 +17,7 @@ from dataclasses import dataclass
 from itertools import chain
 from operator import itemgetter
 from pathlib import Path
+from types import BuiltinFunctionType
 
 import numpy as np
 
@@ -27,9 +29,22 @@ _first = itemgetter(0)
 __all__ = ["SimConfig", "Simulation", "Snapshot"]
 
 
-def _bullet_client(mode_name: str):
-    """A ``BulletClient`` in pybullet's mode ``mode_name``, pybullet imported with its "pybullet build time"
-    banner (printed by its C code) kept off the terminal."""
+class _BulletClient:
+    """pybullet's functions with one physics client's id filled in, as ``pybullet_utils``' BulletClient
+    (whose ``connect(options='')`` prints "argv[0]=" on stdout)."""
+
+    def __init__(self, p, mode: int) -> None:
+        self._p = p
+        self._client = p.connect(mode)
+
+    def __getattr__(self, name: str):
+        attr = getattr(self._p, name)
+        return functools.partial(attr, physicsClientId=self._client) if isinstance(attr, BuiltinFunctionType) else attr
+
+
+def _bullet_client(mode_name: str) -> _BulletClient:
+    """A client in pybullet's mode ``mode_name``, pybullet imported with its "pybullet build time" banner
+    (printed by its C code) kept off the terminal."""
     import ctypes
     import sys
 
@@ -48,10 +63,8 @@ def _bullet_client(mode_name: str):
                 os.dup2(old, fd)
                 os.close(old)
             os.close(quiet)
-    from pybullet_utils.bullet_client import BulletClient
-
     p = sys.modules["pybullet"]
-    return BulletClient(getattr(p, mode_name))
+    return _BulletClient(p, getattr(p, mode_name))
 
 
 @dataclass(frozen=True)
@@ -170,10 +183,6 @@ class Simulation:
     def body_id(self) -> int:
         """The pybullet body id of the arm."""
         return self._body
-
-    def link_index(self, link_name: str) -> int:
-        """pybullet's index of a link (the index of its parent joint)."""
-        return self._link_index[link_name]
 
     def _send(self, velocities) -> None:
         self._p.setJointMotorControlArray(self._body, self._idx, self._p.VELOCITY_CONTROL,

@@ -1,14 +1,10 @@
 """``fep-bullet sweep-beta``: the paper's fig. 6, final mean index error against beta.
 
-Every (beta, seed) run is an independent learning run in its own process, with
-its own pybullet client, written to ``OUT/runs/beta_<b>_seed_<s>/``.  The run
-seeds are drawn from the sweep's seed, and the same run seeds are used for
-every beta (paired comparisons).  A run whose ``metrics.json`` already exists
-is kept if its ``config.toml`` is the config asked for, so an interrupted
-sweep resumes where it stopped; a finished or interrupted run of another
-config is refused with a sentence naming the first key that differs, or run
-again under ``--rerun`` (:func:`prepare_run`).  Results do not depend on the
-number of workers.
+Every (beta, seed) run is an independent learning run in its own process,
+written to ``OUT/runs/beta_<b>_seed_<s>/``; the run seeds, drawn from the
+sweep's seed, are the same for every beta (paired comparisons).  Finished
+runs of the config asked for are kept, so an interrupted sweep resumes
+(:func:`prepare_run`); results do not depend on the number of workers.
 """
 
 from __future__ import annotations
@@ -72,12 +68,9 @@ def config_difference(old: RunConfig, new: RunConfig) -> str | None:
 def prepare_run(folder: Path, cfg: RunConfig, rerun: bool = False) -> tuple[str, str]:
     """The ``(config.toml, folder)`` task of one learning run, after checking what ``folder`` holds.
 
-    A folder with a finished run (``metrics.json``) or an interrupted one (a
-    checkpoint) is reused only if its ``config.toml`` is ``cfg``.  Otherwise
-    a :class:`ConfigError` names the first differing key, or, with
-    ``rerun``, the old run is discarded and the run starts afresh.  ``cfg``
-    is compared as the run stores it, with the settings the arm derives
-    filled in (:func:`world.resolve`).
+    A finished or interrupted run there is reused only if its config is ``cfg``
+    (as the run stores it, :func:`world.resolve`); otherwise ConfigError names the
+    first differing key, or, with ``rerun``, the old run is discarded.
     """
     cfg = resolve(cfg)
 
@@ -100,9 +93,8 @@ def prepare_run(folder: Path, cfg: RunConfig, rerun: bool = False) -> tuple[str,
 
 def parallel_map(fn: Callable[[Any], Any], tasks: list, workers: int, backend: str = "process",
                  address: str | None = None, progress: str | None = None) -> list:
-    """``[fn(t) for t in tasks]`` on a process pool (spawned workers) or as Ray tasks, in task order.
-
-    With ``progress`` (a label), a line ``label: done/total`` goes to stderr as each task finishes.
+    """``[fn(t) for t in tasks]`` in task order, on a spawned process pool or as Ray tasks; with
+    ``progress`` (a label) a line ``label: done/total`` goes to stderr as each task finishes.
     """
     def tick(done: int) -> None:
         if progress:
