@@ -1,4 +1,4 @@
-"""The virtual canvas: a pen path in canvas coordinates becomes an image (paper section II-A).
+"""The virtual canvas: a pen path in canvas coordinates becomes an image (docs/FAITHFULNESS.md row 10).
 
 Canvas coordinates are metres in the canvas plane, with the pen's start
 position at the origin (see :meth:`fep_bullet.arm.Arm.project`).  The image
@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ParameterError
+from .errors import ParameterError, is_count, is_positive
 
 __all__ = ["CanvasConfig", "Canvas", "draw_numpy", "raster_kernel", "rasterize"]
 
@@ -40,15 +40,12 @@ class CanvasConfig:
     stroke_width: int = 1
 
     def __post_init__(self) -> None:
-        if not isinstance(self.size, int) or isinstance(self.size, bool) or self.size < 2:
+        if not is_count(self.size, 2):
             raise ParameterError(f"canvas.size must be an integer >= 2, got {self.size!r}.")
-        if self.extent is not None and not (isinstance(self.extent, (int, float)) and math.isfinite(self.extent)
-                                            and self.extent > 0):
+        if self.extent is not None and not is_positive(self.extent):
             raise ParameterError(f"canvas.extent must be a positive length in metres, got {self.extent!r}.")
-        if (not isinstance(self.stroke_width, int) or isinstance(self.stroke_width, bool)
-                or not 1 <= self.stroke_width <= self.size):
+        if not is_count(self.stroke_width) or self.stroke_width > self.size:
             raise ParameterError(f"canvas.stroke_width must be an integer in [1, size], got {self.stroke_width!r}.")
-
 
 def _brush(width: int) -> tuple[np.ndarray, np.ndarray]:
     """Pixel offsets of a round brush of the given width."""

@@ -12,6 +12,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from .errors import USER_ERRORS
+from .experiments.threads import one_blas_thread
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
@@ -33,24 +34,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pen-frame", default=None, help="link carrying the pen (default: 'pen' or the chain's tip)")
     p.set_defaults(func=_cmd_inspect)
 
-    _register_experiments(sub)
+    # Each experiment module adds its own subcommand; imported here, so that `inspect` stays light.
+    from .experiments import bench, chain, data, drawing, evaluate, learn, reproduce, sweep, verify
+
+    for module in (learn, sweep, chain, evaluate, bench, data, drawing, verify, reproduce):
+        module.register(sub)
     return parser
-
-
-def _register_experiments(sub) -> None:
-    """Add the experiment subcommands (each module registers its own)."""
-    from .experiments import registry
-
-    for register in registry.COMMANDS:
-        register(sub)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     func: Callable[[argparse.Namespace], int] = args.func
-    from .experiments.threads import one_blas_thread
-
     try:
         with one_blas_thread():
             return int(func(args) or 0)

@@ -1,9 +1,8 @@
 """The full configuration of a run: one frozen dataclass per component, read from and written to TOML.
 
-``config.toml`` in every run folder repeats the run:
-``fep-bullet learn --config run/config.toml --out run2`` gives the same result.
-Unknown sections or keys, and values of the wrong type, are refused with a
-sentence naming the key.
+``config.toml`` in every run folder repeats the run.  This is the edge where
+settings are checked: unknown sections or keys and values of the wrong type
+or range are refused with a sentence naming the key (:class:`ConfigError`).
 """
 
 from __future__ import annotations
@@ -34,13 +33,10 @@ __all__ = ["ArmConfig", "RunConfig", "from_dict", "load_config", "read_toml", "t
 
 @dataclass(frozen=True)
 class ArmConfig:
-    """Which arm, and how it draws.
-
-    ``urdf`` empty means the default arm; ``pen_frame`` empty, the link the arm
-    picks (:meth:`fep_bullet.arm.Arm.from_urdf`); ``initial_posture`` empty, the
-    arm's default start posture; ``max_joint_speed`` unset (rad/s for a command
-    of 1), :attr:`fep_bullet.arm.Arm.default_joint_speed` (1.2 for the default
-    arm); ``canvas_normal`` empty, the first joint's axis.
+    """Which arm, and how it draws; an empty or unset field means the arm's own choice
+    (:meth:`fep_bullet.arm.Arm.from_urdf`): the default arm, the pen link, the start posture,
+    :attr:`~fep_bullet.arm.Arm.default_joint_speed` (rad/s for a command of 1) and the first joint's
+    axis as the canvas normal.
     """
 
     urdf: str = ""

@@ -8,7 +8,6 @@ The agent sees the world only through :meth:`DrawingEnv.reset`,
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 from dataclasses import dataclass, field
 
@@ -17,7 +16,7 @@ import numpy as np
 
 from .arm import Arm
 from .canvas import Canvas, CanvasConfig
-from .errors import InputError, ParameterError
+from .errors import InputError, ParameterError, is_positive
 from .sim import SimConfig, Simulation, Snapshot
 
 __all__ = ["EnvConfig", "DrawingEnv", "Rollout", "EnvSnapshot"]
@@ -39,7 +38,7 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         v = self.max_joint_speed
-        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+        if v is not None and not is_positive(v):
             raise ParameterError(f"env.max_joint_speed must be a positive speed in rad/s, got {v!r}.")
 
 

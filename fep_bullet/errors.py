@@ -7,21 +7,13 @@ code 2, without a traceback.
 
 from __future__ import annotations
 
+import math
+
 from controllers.errors import ParameterError as AgentParameterError
 
-__all__ = [
-    "FepBulletError",
-    "URDFError",
-    "PenFrameError",
-    "InputError",
-    "DataError",
-    "ChecksumError",
-    "RepertoireError",
-    "ConfigError",
-    "ParameterError",
-    "PARAMETER_ERRORS",
-    "USER_ERRORS",
-]
+__all__ = ["FepBulletError", "URDFError", "PenFrameError", "InputError", "DataError", "ChecksumError",
+           "RepertoireError", "ConfigError", "ParameterError", "PARAMETER_ERRORS", "USER_ERRORS",
+           "is_count", "is_positive"]
 
 
 class FepBulletError(Exception):
@@ -65,3 +57,13 @@ PARAMETER_ERRORS: tuple[type[BaseException], ...] = (ParameterError, AgentParame
 
 #: The exception types the CLI turns into a one-line message and exit code 2.
 USER_ERRORS: tuple[type[BaseException], ...] = (FepBulletError, AgentParameterError)
+
+
+def is_positive(value) -> bool:
+    """Whether a setting is a finite number > 0 (the world's configs check theirs with it)."""
+    return isinstance(value, (int, float)) and math.isfinite(value) and value > 0
+
+
+def is_count(value, least: int = 1) -> bool:
+    """Whether a setting is an integer (not a bool) >= ``least``."""
+    return isinstance(value, int) and not isinstance(value, bool) and value >= least

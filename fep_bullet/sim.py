@@ -21,7 +21,7 @@ from types import BuiltinFunctionType
 
 import numpy as np
 
-from .errors import ParameterError
+from .errors import ParameterError, is_count, is_positive
 
 _first = itemgetter(0)
 
@@ -79,15 +79,11 @@ class SimConfig:
     gui: bool = False
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.control_period, (int, float)) and math.isfinite(self.control_period)
-                and self.control_period > 0):
-            raise ParameterError(f"sim.control_period must be a positive number of seconds, "
-                                 f"got {self.control_period!r}.")
-        if not isinstance(self.substeps, int) or isinstance(self.substeps, bool) or self.substeps < 1:
+        if not is_positive(self.control_period):
+            raise ParameterError(f"sim.control_period must be a positive number of seconds, got {self.control_period!r}.")
+        if not is_count(self.substeps):
             raise ParameterError(f"sim.substeps must be an integer >= 1, got {self.substeps!r}.")
-        if self.motor_force is not None and not (
-                isinstance(self.motor_force, (int, float)) and math.isfinite(self.motor_force)
-                and self.motor_force > 0):
+        if self.motor_force is not None and not is_positive(self.motor_force):
             raise ParameterError(f"sim.motor_force must be a positive number of N m, got {self.motor_force!r}.")
 
     @property

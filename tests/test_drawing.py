@@ -22,7 +22,6 @@ from fep_bullet.quality import DrawingQuality
 DATA = Path(os.environ["FEP_BULLET_DATA"])
 
 
-@pytest.mark.slow
 def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_path, capsys):
     base = RunConfig().replace(search={"iterations": 20, "steps": 30})
     out = tmp_path / "eval"

@@ -417,7 +417,8 @@ def test_damaged_urdf_bytes_load_or_raise_urdf_error(workdir, seed, byte_ops):
 def test_random_bytes_as_urdf_raise_urdf_error(workdir, raw):
     path = fresh(workdir, ".urdf")
     path.write_bytes(raw)
-    check_urdf(path, "urdf random bytes")
+    # No arm fits in these bytes (a revolute joint between two links alone takes about 110), so each is refused.
+    assert check_urdf(path, "urdf random bytes") == "refused"
     discard(path)
 
 
@@ -642,7 +643,7 @@ def _deep(levels: int) -> dict:
 
 
 def check_config(data: dict, kind: str) -> None:
-    cfg = guarded(kind, lambda: run_config.from_dict(data, "fuzz.toml"), (ConfigError, ParameterError))
+    cfg = guarded(kind, lambda: run_config.from_dict(data, "fuzz.toml"), (ConfigError,))
     if cfg is None:
         return
     # An accepted configuration is written to each run's config.toml, which must give it back.
@@ -674,9 +675,9 @@ def test_config_errors_name_the_key(choice):
     else:
         key = choice.draw(st.sampled_from(sorted(FIELDS[section])))
         data = {section: {key: choice.draw(st.one_of(_near(FIELDS[section][key]), _toml_values))}}
-    cfg = guarded("config single key", lambda: run_config.from_dict(data, "fuzz.toml"), (ConfigError, ParameterError))
+    cfg = guarded("config single key", lambda: run_config.from_dict(data, "fuzz.toml"), (ConfigError,))
     if cfg is None:
-        with pytest.raises((ConfigError, ParameterError), match=key):
+        with pytest.raises(ConfigError, match=key):
             run_config.from_dict(data, "fuzz.toml")
 
 
@@ -685,7 +686,7 @@ def test_config_errors_name_the_key(choice):
 def test_config_toml_files_build_or_raise_config_error(workdir, data):
     path = fresh(workdir, ".toml")
     path.write_text(to_toml_text(data), encoding="utf-8")
-    guarded("config TOML file", lambda: run_config.load_config(path), (ConfigError, ParameterError))
+    guarded("config TOML file", lambda: run_config.load_config(path), (ConfigError,))
     discard(path)
 
 
@@ -707,7 +708,7 @@ def test_random_toml_text_reads_or_raises_config_error(workdir, raw):
     table = guarded("TOML text", lambda: run_config.read_toml(path), (ConfigError,))
     if table is not None:
         assert isinstance(table, dict)
-        guarded("TOML text (config)", lambda: run_config.from_dict(table, str(path)), (ConfigError, ParameterError))
+        guarded("TOML text (config)", lambda: run_config.from_dict(table, str(path)), (ConfigError,))
     discard(path)
 
 

@@ -101,7 +101,6 @@ def _reproduce(out, *extra):
                            "--out", str(out), *extra], capture_output=True, text=True, timeout=1200)
 
 
-@pytest.mark.slow
 def test_reproduce_smoke_writes_the_report_and_resumes(tmp_path):
     out = tmp_path / "study"
     proc = _reproduce(out)

@@ -101,11 +101,10 @@ def run_learning(cfg: RunConfig, out: Path, quiet: bool = True, resume: bool = F
                  stop: StopFlag | None = None) -> dict[str, Any]:
     """Run the whole protocol and write the run folder; returns ``metrics.json``'s content.
 
-    A checkpoint (``checkpoint.npz``) is written every ``checkpoint_every``
-    iterations, or, when that is None, about every ``checkpoint_seconds`` of
-    work, and whenever ``stop`` is set (then :class:`Interrupted` is raised).
-    With ``resume`` the run continues from the checkpoint in ``out``; the
-    result is bit-for-bit that of an uninterrupted run.
+    A checkpoint is written every ``checkpoint_every`` iterations (None: about
+    every ``checkpoint_seconds`` of work) and when ``stop`` is set (then
+    :class:`Interrupted` is raised); ``resume`` continues from it, bit for bit
+    as an uninterrupted run.
     """
     with one_blas_thread():
         return _run_learning(cfg, out, quiet, resume, checkpoint_every, checkpoint_seconds, stop)
@@ -284,7 +283,7 @@ def register(sub) -> None:
     p = sub.add_parser("learn", help="learn a repertoire of motor primitives (paper section II)")
     add_run_options(p)
     p.add_argument("--preset", choices=sorted(PRESETS), default=None,
-                   help="named settings: 'quick' learns 10 primitives in about 15 s (README, Quick start); the "
+                   help="named settings: 'quick' learns 10 primitives (README, Quick start); the "
                         "other options override it")
     p.add_argument("--out", default=None, help="run folder to write")
     p.add_argument("--resume", default=None, metavar="DIR", help="continue the interrupted run in DIR")

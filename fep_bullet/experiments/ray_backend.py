@@ -1,14 +1,10 @@
-"""Run independent tasks as Ray tasks, on a local Ray instance or an existing cluster.
+"""Run independent tasks as Ray tasks (``pip install 'fep-bullet[ray]'``), locally or on a cluster.
 
-Install the extra: ``pip install 'fep-bullet[ray]'``.  Every node of a
-cluster needs fep-bullet installed in the same Python environment (Ray ships
-the task, not the package).  Point a sweep at a cluster with
-``fep-bullet sweep-beta --backend ray --address ray://HEAD:10001 ...`` (Ray
-client) or ``--address auto`` on a cluster node.  Without ``--address`` a
-local Ray instance with ``--workers`` CPUs is started and stopped again.
-
-Each task builds its own pybullet client and takes its seed from its own
-config, so the results equal those of the process backend.
+``--address ray://HEAD:10001`` (Ray client) or ``--address auto`` on a
+cluster node, whose every node needs fep-bullet in the same environment;
+without ``--address`` a local instance with ``--workers`` CPUs is started and
+stopped.  Each task builds its own pybullet client and takes its seed from
+its config, so the results equal the process backend's.
 """
 
 from __future__ import annotations

@@ -20,10 +20,8 @@ def make_arm(cfg: RunConfig) -> Arm:
 
 
 def resolve(cfg: RunConfig) -> RunConfig:
-    """The config with the canvas extent and the joint speed that the arm derives filled in.
-
-    Run folders store this one, so that their config.toml says which numbers
-    were used (for the default arm: extent 2.0 m and 1.2 rad/s, as always).
+    """The config with the canvas extent and joint speed the arm derives filled in, as run folders
+    store it (for the default arm: 2.0 m and 1.2 rad/s).
     """
     if cfg.canvas.extent is not None and cfg.arm.max_joint_speed is not None:
         return cfg
@@ -45,10 +43,8 @@ def make_reservoir(cfg: RunConfig, n_outputs: int) -> Reservoir:
 
 
 class PrimitiveWorld:
-    """Runs primitives from the start posture on a blank canvas, one after another.
-
-    ``observe(A)`` is what the learner calls: commands (B, T, n_joints) in
-    (-1, 1) -> flattened images (B, d).
+    """Runs primitives from the start posture on a blank canvas, one after another: ``observe(A)``
+    maps commands (B, T, n_joints) in (-1, 1) to flat images (B, d), as the learner calls it.
     """
 
     def __init__(self, env: DrawingEnv) -> None:
@@ -56,12 +52,7 @@ class PrimitiveWorld:
         self.d = env.canvas.config.size ** 2
 
     def observe(self, A: np.ndarray) -> np.ndarray:
-        env = self.env
-        out = np.empty((A.shape[0], self.d))
-        for b in range(A.shape[0]):
-            env.reset()
-            out[b] = env._run(A[b]).image.reshape(-1)
-        return out
+        return self.observe_paths(A)[0]
 
     def observe_paths(self, A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Images (B, d) and pen paths (B, T + 1, 2) in canvas metres."""
