@@ -5,10 +5,13 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import socket
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
+
+from .errors import ConfigError
 
 
 @contextlib.contextmanager
@@ -77,10 +80,6 @@ class RunLock:
         return True
 
     def acquire(self) -> None:
-        import socket
-
-        from .errors import ConfigError
-
         me = f"{socket.gethostname()} {os.getpid()}\n"
         for _ in range(3):
             try:

@@ -1,19 +1,12 @@
-"""``fep-bullet bench``: speed against the physics floor, measured in one process and one run.
+"""``fep-bullet bench``: speed as ratios against the physics floor, measured in one process and one run.
 
-Every figure is a median over repeats after a warm-up.  Because the machines
-are shared and noisy, the headline is a *ratio* against the floor measured
-in the same run: (b) rollout throughput / (a) bare physics throughput.
-
-(a) floor      rollouts/s of bare pybullet stepping (reset + T x [set command, step])
-(b) rollout    rollouts/s of reservoir -> sim -> FK -> canvas (batches of 2, as in learning)
-(c) learning   rollouts/s of the real learner over one whole short protocol (n = 50,
-               E = ``--iterations``; the schedules are fractions of E, so every phase
-               of the full protocol is in it)
-(d) chaining   seconds per greedy chaining step over n candidates, rewinds included
-
-(a), (b) and (c) are measured in interleaved rounds, each round a short burst
-of each, so that a slow spell of a shared machine hits all three alike; the
-ratios are totals over the rounds.
+(a) floor: rollouts/s of bare pybullet stepping; (b) rollout: rollouts/s of
+reservoir -> sim -> FK -> canvas, in batches of 2 as in learning; (c)
+learning: rollouts/s of the real learner over one whole short protocol (n =
+50, E = ``--iterations``); (d) chaining: seconds per greedy step over n
+candidates, rewinds included.  (a)-(c) run in interleaved rounds, so that a
+slow spell of a shared machine hits all three alike; every figure is a
+median or total over rounds after a warm-up.
 """
 
 from __future__ import annotations

@@ -12,6 +12,7 @@ import itertools
 import math
 
 import numpy as np
+from scipy import stats
 
 #: Sign-flip tests enumerate all 2^m sign patterns up to this many units, and draw patterns beyond.
 EXACT_UNITS = 16
@@ -53,8 +54,6 @@ def sign_flip_test(values: np.ndarray, rng: np.random.Generator, draws: int = 99
 
 def paired_t_power(effect: float, units: int, alpha: float = 0.05) -> float:
     """Power of the two-sided one-sample (paired) t-test at standardised effect ``effect`` with ``units`` units."""
-    from scipy import stats
-
     if units < 2:
         return math.nan
     df = units - 1

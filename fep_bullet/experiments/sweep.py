@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.stats import spearmanr
 
 from .. import io as fio
 from ..config import RunConfig, from_dict, load_config, read_toml, to_toml
@@ -159,8 +160,6 @@ def sweep_beta(base: RunConfig, betas: Sequence[float], seeds: int, out: Path, w
     curve = [table[beta_key(b)]["mean"]["mean_index_error"] for b in low]
     rho = float("nan")  # undefined for fewer than 3 points or a flat curve
     if len(low) >= 3 and np.ptp(curve) > 0:
-        from scipy.stats import spearmanr
-
         rho = float(spearmanr(low, curve).statistic)
     summary = {"inaccuracy": base.free_energy.inaccuracy, "iterations": base.search.iterations,
                "primitives": base.search.primitives, "pairs": base.search.pairs, "seeds": seed_list,
