@@ -1,4 +1,6 @@
-"""Every figure, drawn from saved run data (history.csv, config.toml, json summaries, repertoires)."""
+"""Every figure the commands draw: from a run's saved files (history.csv, config.toml, the json
+summaries) or, for a chain's and a repertoire's drawings, from the arrays passed in.
+"""
 
 from __future__ import annotations
 
@@ -217,11 +219,9 @@ def plot_chaining(report: dict[str, Any], path: Path, metric: str = "complexity"
 
 
 def plot_drawings(report: dict[str, Any], clf, path: Path, crop: int = 8) -> None:
-    """The drawings themselves: letters (rows) x sizes x kinds x repertoires, over the letter's filter.
-
-    Each panel shows the final canvas of one chain (black) over the faint mean
-    train image of its letter, with its drawing quality; a green frame marks a
-    chain that looks like its letter.  ``crop`` pixels are cut from every side.
+    """The chains' final canvases (black) over the faint filter of their letter: letters (rows) x sizes x
+    kinds x repertoires, titled with the drawing quality, green-framed where the drawing looks like its
+    letter; ``crop`` pixels are cut from every side.
     """
     plt = _pyplot()
     letters, sizes, R = report["letters"], report["sizes"], report["repertoires"]
