@@ -1,4 +1,4 @@
-"""The virtual canvas: a pen path in canvas coordinates becomes an image.
+"""The virtual canvas: a pen path in canvas coordinates becomes an image (docs/FAITHFULNESS.md row 10).
 
 Canvas coordinates are metres in the canvas plane, with the pen's start
 position at the origin (see :meth:`fep_bullet.arm.Arm.project`).  The image
@@ -6,36 +6,33 @@ is ``size`` x ``size`` pixels covering ``extent`` metres on each side,
 centred on the origin: pixel (row, col) = (0, 0) is the top-left corner, the
 canvas ``u`` axis points right and ``v`` points up.  Strokes are binary
 (0 = blank, 1 = ink), so each pixel is a Bernoulli observation.
+
+The rasteriser has two twins that draw the same pixels: :func:`draw_numpy`
+and, when numba is installed (``pip install 'fep-bullet[fast]'``) and
+``FEP_BULLET_NO_NUMBA`` is unset or 0, the compiled loop of
+``fep_bullet/_raster_kernel.py``.
 """
 
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.errors import ParameterError
-from controllers.kernels import path_rasteriser
+from .errors import ParameterError, is_count, is_positive
 
-__all__ = ["CanvasConfig", "Canvas", "rasterize"]
+__all__ = ["CanvasConfig", "Canvas", "draw_numpy", "raster_kernel", "rasterize"]
+
+_kernel = None  # the compiled twin once looked up; False when it is not used
 
 
 @dataclass(frozen=True)
 class CanvasConfig:
-    """Image settings.
-
-    Attributes
-    ----------
-    size
-        Image side in pixels (the paper: 64).
-    extent
-        Canvas side in metres covered by the image (default 2.0 m: one default
-        link length either side of the pen's start).  ``None`` (the default of
-        a run's config) means the arm's reach, filled in by
-        :class:`fep_bullet.env.DrawingEnv`; a :class:`Canvas` needs a number.
-    stroke_width
-        Stroke width in pixels (odd numbers keep the stroke centred).
+    """Image settings: ``size`` (side in pixels, the paper's 64), ``extent`` (side in metres, default 2.0 m;
+    None in a run's config: the arm's reach, filled in by :class:`fep_bullet.env.DrawingEnv`) and
+    ``stroke_width`` (pixels; odd widths keep the stroke centred).
     """
 
     size: int = 64
@@ -43,15 +40,12 @@ class CanvasConfig:
     stroke_width: int = 1
 
     def __post_init__(self) -> None:
-        if not isinstance(self.size, int) or isinstance(self.size, bool) or self.size < 2:
+        if not is_count(self.size, 2):
             raise ParameterError(f"canvas.size must be an integer >= 2, got {self.size!r}.")
-        if self.extent is not None and not (isinstance(self.extent, (int, float)) and math.isfinite(self.extent)
-                                            and self.extent > 0):
+        if self.extent is not None and not is_positive(self.extent):
             raise ParameterError(f"canvas.extent must be a positive length in metres, got {self.extent!r}.")
-        if (not isinstance(self.stroke_width, int) or isinstance(self.stroke_width, bool)
-                or not 1 <= self.stroke_width <= self.size):
+        if not is_count(self.stroke_width) or self.stroke_width > self.size:
             raise ParameterError(f"canvas.stroke_width must be an integer in [1, size], got {self.stroke_width!r}.")
-
 
 def _brush(width: int) -> tuple[np.ndarray, np.ndarray]:
     """Pixel offsets of a round brush of the given width."""
@@ -84,6 +78,39 @@ def _pixels(path: np.ndarray, size: int, extent: float) -> tuple[np.ndarray, np.
     return xs, ys
 
 
+def draw_numpy(flat: np.ndarray, path: np.ndarray, size: int, extent: float, dr: np.ndarray,
+               dc: np.ndarray) -> bool:
+    """Ink the pixels of a pen path (canvas metres, shape (T, 2)) in ``flat`` (size * size,), in place.
+
+    ``dr``, ``dc``: the brush's pixel offsets.  Always True (the compiled twin
+    returns False for paths it leaves to this one).
+    """
+    xs, ys = _pixels(path, size, extent)
+    col = np.floor(xs).astype(np.intp)
+    row = np.floor(ys).astype(np.intp)
+    if dr.shape[0] > 1:
+        row = (row[:, None] + dr).ravel()
+        col = (col[:, None] + dc).ravel()
+    inside = (col >= 0) & (col < size) & (row >= 0) & (row < size)
+    flat[row[inside] * size + col[inside]] = 1.0
+    return True
+
+
+def raster_kernel():
+    """The compiled twin ``draw_path(flat, path, size, extent, dr, dc) -> bool``, or None without numba."""
+    global _kernel
+    if _kernel is None:
+        _kernel = False
+        if os.environ.get("FEP_BULLET_NO_NUMBA", "") in ("", "0"):
+            try:
+                from ._raster_kernel import draw_path
+            except ImportError:
+                pass
+            else:
+                _kernel = draw_path
+    return _kernel or None
+
+
 class Canvas:
     """An accumulating image; :meth:`draw` adds strokes until :meth:`clear`."""
 
@@ -101,30 +128,16 @@ class Canvas:
         self.image.fill(0.0)
 
     def draw(self, path: np.ndarray) -> None:
-        """Draw a pen path.
-
-        Parameters
-        ----------
-        path
-            Canvas coordinates (m), shape (T, 2); consecutive points are joined
-            by straight segments.  Parts outside the image are clipped.
+        """Ink a pen path in canvas coordinates (m), shape (T, 2), consecutive points joined by straight
+        segments; what falls outside the image is clipped.
         """
-        size = self.config.size
-        dr, dc = self._brush
-        kernel = path_rasteriser()
+        size, extent = self.config.size, float(self.config.extent)
+        kernel = raster_kernel()
         if kernel is not None and path.shape[0] > 0:
-            if path.dtype != np.float64 or not path.flags.c_contiguous:
-                path = np.ascontiguousarray(path, dtype=np.float64)
-            if kernel(self._flat, path, size, float(self.config.extent), dr, dc):
+            path = np.ascontiguousarray(path, dtype=np.float64)
+            if kernel(self._flat, path, size, extent, *self._brush):
                 return
-        xs, ys = _pixels(path, size, self.config.extent)
-        col = np.floor(xs).astype(np.intp)
-        row = np.floor(ys).astype(np.intp)
-        if dr.shape[0] > 1:
-            row = (row[:, None] + dr).ravel()
-            col = (col[:, None] + dc).ravel()
-        inside = (col >= 0) & (col < size) & (row >= 0) & (row < size)
-        self._flat[row[inside] * size + col[inside]] = 1.0
+        draw_numpy(self._flat, path, size, extent, *self._brush)
 
 
 def rasterize(path: np.ndarray, config: CanvasConfig | None = None) -> np.ndarray:

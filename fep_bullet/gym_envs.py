@@ -43,7 +43,8 @@ from .classifier import DEFAULT_LETTERS, LetterClassifier
 from .config import RunConfig, to_toml
 from .env import DrawingEnv, EnvConfig
 from .errors import ConfigError, InputError
-from .experiments.chain import EnvWorld, build_classifier, chain_env, load_repertoire, repertoire_config
+from .experiments.chain import EnvWorld, build_classifier
+from .experiments.common import chain_env, load_repertoire, repertoire_config
 from .experiments.world import make_arm
 
 __all__ = ["ChainEnv", "DrawEnv", "ENV_IDS", "random_repertoire", "register_envs"]

@@ -1,19 +1,12 @@
-"""``fep-bullet bench``: speed against the physics floor, measured in one process and one run.
+"""``fep-bullet bench``: speed as ratios against the physics floor, measured in one process and one run.
 
-Every figure is a median over repeats after a warm-up.  Because the machines
-are shared and noisy, the headline is a *ratio* against the floor measured
-in the same run: (b) rollout throughput / (a) bare physics throughput.
-
-(a) floor      rollouts/s of bare pybullet stepping (reset + T x [set command, step])
-(b) rollout    rollouts/s of reservoir -> sim -> FK -> canvas (batches of 2, as in learning)
-(c) learning   rollouts/s of the real learner over one whole short protocol (n = 50,
-               E = ``--iterations``; the schedules are fractions of E, so every phase
-               of the full protocol is in it)
-(d) chaining   seconds per greedy chaining step over n candidates, rewinds included
-
-(a), (b) and (c) are measured in interleaved rounds, each round a short burst
-of each, so that a slow spell of a shared machine hits all three alike; the
-ratios are totals over the rounds.
+(a) floor: rollouts/s of bare pybullet stepping; (b) rollout: rollouts/s of
+reservoir -> sim -> FK -> canvas, in batches of 2 as in learning; (c)
+learning: rollouts/s of the real learner over one whole short protocol (n =
+50, E = ``--iterations``); (d) chaining: seconds per greedy step over n
+candidates, rewinds included.  (a)-(c) run in interleaved rounds, so that a
+slow spell of a shared machine hits all three alike; every figure is a
+median or total over rounds after a warm-up.
 """
 
 from __future__ import annotations
@@ -32,8 +25,16 @@ from typing import Any
 
 import numpy as np
 
+from controllers import kernels
+from controllers.chaining import greedy_chain
+from controllers.random_search import Learner
+
+from ..classifier import CHAIN_CANVAS, LetterClassifier
 from ..config import RunConfig
 from ..errors import ConfigError
+from .chain import EnvWorld
+from .common import chain_env, seeds_for
+from .world import PrimitiveWorld, make_env, make_reservoir
 
 
 def _median_rate(fn: Callable[[], None], per_call: int, repeats: int = 7, min_time: float = 0.3) -> float:
@@ -67,11 +68,6 @@ def _burst(fn: Callable[[], int], seconds: float) -> tuple[int, float]:
 
 def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool = True,
               iterations: int = 1400) -> dict[str, Any]:
-    from controllers.random_search import Learner
-
-    from .learn import seeds_for
-    from .world import PrimitiveWorld, make_env, make_reservoir
-
     env = make_env(cfg)
     world = PrimitiveWorld(env)
     reservoir = make_reservoir(cfg, env.n_joints)
@@ -124,8 +120,6 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
         if "learning" in rates:
             round_ratios["learning"].append(rates["learning"] / rates["floor"])
     rate = {k: u / t for k, (u, t) in totals.items()}
-
-    from controllers import kernels
 
     out: dict[str, Any] = {"urdf": str(env.arm.urdf_path), "steps_per_rollout": T,
                            "control_period_s": cfg.sim.control_period, "substeps": cfg.sim.substeps,
@@ -190,11 +184,6 @@ def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50) -> dic
     The classifier has synthetic filters (the scoring cost does not depend on
     their values), so the bench needs no data set.
     """
-    from controllers.chaining import greedy_chain
-
-    from ..classifier import CHAIN_CANVAS, LetterClassifier
-    from .chain import EnvWorld, chain_env
-
     env = chain_env(cfg, CHAIN_CANVAS)
     rng = np.random.default_rng(1)
     d = CHAIN_CANVAS.size ** 2
