@@ -13,11 +13,15 @@ Two things make it faster without changing a bit (``tests/test_fast_path.py``
 checks it against a plain loop): the coming iterations' draws are made early,
 in order, and their reservoirs run as one batch of up to :data:`LOOKAHEAD_ROWS`
 rows until a ``k`` repeats; and each filter row's likelihood terms are cached
-(``free_energy.Likelihood``) until the map changes that row.
+(``free_energy.Likelihood``) until the map changes that row.  An ``observe``
+with a ``submit(blocks)`` method (``fep_bullet.experiments.pool.PhysicsPool``)
+gets a batch's blocks at once, to run them elsewhere while the learner scores
+them in order; it returns, per block, a function that waits for its images.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -180,9 +184,9 @@ class Learner:
     def _reset_caches(self) -> None:
         """Forget the look-ahead draws and the cached likelihood rows."""
         # Draws (k, delta, sigma, generator state before the draw) of the coming
-        # iterations, in order, and the commands of a prefix of them.
+        # iterations, in order, and for a prefix of them functions giving their images.
         self._queue: list[tuple[int, np.ndarray, float, dict]] = []
-        self._ready: list[np.ndarray] = []
+        self._ready: list[Callable[[], np.ndarray]] = []
         self.likelihood = Likelihood(self.kohonen.filters, self.fe.eps)
 
     @property
@@ -224,7 +228,9 @@ class Learner:
         m = len(q) - 1 if repeat else len(q)
         U = np.concatenate([np.concatenate([self.x[k] + d, self.x[k] - d]) for k, d, _, _ in q[:m]])
         A = self.reservoir.run(U, s.steps)
-        self._ready = [A[j * rows:(j + 1) * rows] for j in range(m)]
+        blocks = [A[j * rows:(j + 1) * rows] for j in range(m)]
+        submit = getattr(self.observe, "submit", None)
+        self._ready = submit(blocks) if submit is not None else [functools.partial(self.observe, b) for b in blocks]
 
     def step(self) -> None:
         """One iteration of algorithm 1."""
@@ -237,7 +243,7 @@ class Learner:
         if not self._ready:
             self._fill()
         k, delta, sigma, _ = self._queue.pop(0)
-        O = self.observe(self._ready.pop(0))  # images of x_k + delta, then x_k - delta
+        O = self._ready.pop(0)()  # images of x_k + delta, then x_k - delta
         B = O.shape[0]
         f, comp, inacc = np.empty(B), np.empty(B), np.empty(B)
         iws = np.empty(B, dtype=np.int64)

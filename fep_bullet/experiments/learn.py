@@ -28,6 +28,7 @@ from ..errors import ConfigError
 from .common import PRESETS, add_run_options, config_from_args, permutation_rng, prepare_out, seeds_for
 from .figures import plot_primitives, plot_training_curves
 from .metrics import chance_index_error, mean_stroke_length, repertoire_metrics
+from .pool import PhysicsPool, available_cores
 from .threads import one_blas_thread
 from .world import PrimitiveWorld, make_env, make_reservoir, resolve
 
@@ -98,31 +99,34 @@ def load_checkpoint(path: Path) -> dict[str, np.ndarray]:
 
 def run_learning(cfg: RunConfig, out: Path, quiet: bool = True, resume: bool = False,
                  checkpoint_every: int | None = None, checkpoint_seconds: float = 30.0,
-                 stop: StopFlag | None = None) -> dict[str, Any]:
+                 stop: StopFlag | None = None, workers: int = 1) -> dict[str, Any]:
     """Run the whole protocol and write the run folder; returns ``metrics.json``'s content.
 
-    A checkpoint is written every ``checkpoint_every`` iterations (None: about
+    ``workers`` > 1 runs the training rollouts' physics in that many processes
+    (:class:`~fep_bullet.experiments.pool.PhysicsPool`), with the same bits.  A checkpoint is written every ``checkpoint_every`` iterations (None: about
     every ``checkpoint_seconds`` of work) and when ``stop`` is set (then
     :class:`Interrupted` is raised); ``resume`` continues from it, bit for bit
     as an uninterrupted run.
     """
     with one_blas_thread():
-        return _run_learning(cfg, out, quiet, resume, checkpoint_every, checkpoint_seconds, stop)
+        return _run_learning(cfg, out, quiet, resume, checkpoint_every, checkpoint_seconds, stop, workers)
 
 
 def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoint_every: int | None,
-                  checkpoint_seconds: float, stop: StopFlag | None) -> dict[str, Any]:
+                  checkpoint_seconds: float, stop: StopFlag | None, workers: int) -> dict[str, Any]:
     cfg = resolve(cfg)  # the numbers the arm derives, so that config.toml states them
     ckpt = out / CHECKPOINT
     fresh = not (resume and ckpt.is_file())
     if fresh:  # first, so that a folder being written always shows which run it holds
         fio.write_text(out / "config.toml", to_toml(cfg))
-    env = make_env(cfg)
+    pool = PhysicsPool(cfg, workers) if workers > 1 else None  # starts while this process works
+    env = None
     try:
+        env = make_env(cfg)
         world = PrimitiveWorld(env)
         reservoir = make_reservoir(cfg, env.n_joints)
         rng, eval_rng = seeds_for(cfg.seed)
-        learner = Learner.create(reservoir, world.observe, world.d, cfg.search, cfg.kohonen,
+        learner = Learner.create(reservoir, pool or world.observe, world.d, cfg.search, cfg.kohonen,
                                  cfg.free_energy, rng)
         if not fresh:
             arrays = load_checkpoint(ckpt)
@@ -142,7 +146,10 @@ def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoi
         final, detail = evaluate(learner, world, learner.x, permutation_rng(cfg.seed, 1))
         random_m, _ = evaluate(learner, world, x_random, permutation_rng(cfg.seed, 2))
     finally:
-        env.close()
+        if pool is not None:
+            pool.close()
+        if env is not None:
+            env.close()
     E = cfg.search.iterations
     rollouts = 2 * cfg.search.pairs * E
     at = int(0.6 * E)
@@ -254,11 +261,13 @@ def _cmd_learn(args: argparse.Namespace) -> int:
         out = prepare_out(args.out, args.overwrite)
     if args.checkpoint_every is not None and args.checkpoint_every < 1:
         raise ConfigError(f"--checkpoint-every must be >= 1, got {args.checkpoint_every}.")
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}.")
     stop, old = _signal_stop()
     try:
         with fio.RunLock(out):
             m = run_learning(cfg, out, quiet=args.quiet, resume=bool(args.resume),
-                             checkpoint_every=args.checkpoint_every, stop=stop)
+                             checkpoint_every=args.checkpoint_every, stop=stop, workers=args.workers)
     except Interrupted as exc:
         print(f"fep-bullet: interrupted at iteration {exc.e}; checkpoint written. Resume with:\n"
               f"  fep-bullet learn --resume {out}", file=sys.stderr)
@@ -289,6 +298,9 @@ def register(sub) -> None:
     p.add_argument("--resume", default=None, metavar="DIR", help="continue the interrupted run in DIR")
     p.add_argument("--checkpoint-every", type=int, default=None, metavar="N",
                    help="checkpoint every N iterations (default: about every 30 s of work)")
+    p.add_argument("--workers", type=int, default=available_cores(), metavar="N",
+                   help="processes running the rollouts' physics, same results for any N (default: the "
+                        "cores available)")
     p.add_argument("--overwrite", action="store_true", help="allow writing into a non-empty folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_learn)
