@@ -13,7 +13,7 @@ def _bench(*args: str) -> subprocess.CompletedProcess:
 
 
 def test_bench_json_reports_the_floor_ratios_and_stage_shares():
-    proc = _bench("--json", "--no-rss", "--repeats", "2", "--iterations", "40")
+    proc = _bench("--json", "--no-rss", "--repeats", "2", "--iterations", "40", "--workers", "2")
     assert proc.returncode == 0, proc.stderr
     r = json.loads(proc.stdout)
     assert r["kernels"] in ("numba", "numpy")
@@ -26,9 +26,25 @@ def test_bench_json_reports_the_floor_ratios_and_stage_shares():
     assert abs(sum(r["rollout_stage_share"].values()) - 1.0) < 0.5
     assert r["chaining_candidates"] == 50 and r["chaining_seconds_per_step"] > 0
     assert r["chaining_floor_multiple"] > 0.5  # 50 rollouts cost at least about 50 bare ones
+    # (c2): the same protocol with 2 physics workers, against the same floor.
+    assert r["workers"] == 2 and r["learning_workers_rollouts_per_s"] > 0
+    assert r["learning_workers_ratio"] == r["learning_workers_rollouts_per_s"] / r["floor_rollouts_per_s"]
+    assert len(r["learning_workers_ratio_by_round"]) == 2
+
+
+def test_bench_scaling_writes_json_and_png_with_every_point(tmp_path):
+    proc = _bench("--scaling", "--out", str(tmp_path), "--ns", "3", "5", "--scaling-iterations", "3")
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads((tmp_path / "scaling.json").read_text())
+    assert [p["n"] for p in r["by_n"]] == [3, 5] and [p["dof"] for p in r["by_dof"]] == [2, 6, 7]
+    for p in r["by_n"] + r["by_dof"]:
+        assert p["seconds_per_iteration"] > 0 and p["floor_seconds_per_rollout"] > 0
+        assert p["ratio_to_floor"] == 2 * p["floor_seconds_per_rollout"] / p["seconds_per_iteration"]
+    assert (tmp_path / "scaling.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_bench_refuses_bad_values_with_exit_2():
-    for args, fragment in ((("--repeats", "0"), "--repeats"), (("--iterations", "3", "--repeats", "5"), "--iterations")):
+    for args, fragment in ((("--repeats", "0"), "--repeats"), (("--iterations", "3", "--repeats", "5"), "--iterations"),
+                           (("--workers", "0"), "--workers")):
         proc = _bench("--no-rss", *args)
         assert proc.returncode == 2 and fragment in proc.stderr and "Traceback" not in proc.stderr

@@ -1,12 +1,15 @@
 """``fep-bullet bench``: speed as ratios against the physics floor, measured in one process and one run.
 
-(a) floor: rollouts/s of bare pybullet stepping; (b) rollout: rollouts/s of
-reservoir -> sim -> FK -> canvas, in batches of 2 as in learning; (c)
-learning: rollouts/s of the real learner over one whole short protocol (n =
-50, E = ``--iterations``); (d) chaining: seconds per greedy step over n
-candidates, rewinds included.  (a)-(c) run in interleaved rounds, so that a
-slow spell of a shared machine hits all three alike; every figure is a
-median or total over rounds after a warm-up.
+(a) floor: rollouts/s of bare pybullet stepping on one core; (b) rollout:
+rollouts/s of reservoir -> sim -> FK -> canvas, in batches of 2 as in
+learning; (c) learning: rollouts/s of the real learner over one whole short
+protocol (n = 50, E = ``--iterations``), in one process and (c2) with
+``--workers`` physics processes; (d) chaining: seconds per greedy step over n
+candidates, rewinds included.  (a)-(c2) run in interleaved rounds, so that a
+slow spell of a shared machine hits all alike; every figure is a median or
+total over rounds after a warm-up.  Peak RSS comes from ``learn`` runs in
+child processes (default arm and pybullet_data's kuka_iiwa).  ``--scaling``
+instead measures seconds per iteration against n and against DoF.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ from ..config import RunConfig
 from ..errors import ConfigError
 from .chain import EnvWorld
 from .common import chain_env, seeds_for
+from .pool import PhysicsPool, available_cores
 from .world import PrimitiveWorld, make_env, make_reservoir
 
 
@@ -67,7 +71,7 @@ def _burst(fn: Callable[[], int], seconds: float) -> tuple[int, float]:
 
 
 def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool = True,
-              iterations: int = 1400) -> dict[str, Any]:
+              iterations: int = 1400, workers: int = 2) -> dict[str, Any]:
     env = make_env(cfg)
     world = PrimitiveWorld(env)
     reservoir = make_reservoir(cfg, env.n_joints)
@@ -88,37 +92,49 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
 
     search = replace(cfg.search, iterations=iterations)
 
-    def new_learner() -> Learner:
-        return Learner.create(reservoir, world.observe, world.d, search, cfg.kohonen, cfg.free_energy,
+    def new_learner(observe) -> Learner:
+        return Learner.create(reservoir, observe, world.d, search, cfg.kohonen, cfg.free_energy,
                               seeds_for(0)[0])
 
     rounds = max(1, repeats)
     chunk = -(-iterations // rounds)  # the rounds together run the protocol once
-    learner = new_learner()
-    warm = new_learner()
-    warm.run(until=20)
-    floor(), rollout()  # warm-up
+    pool = PhysicsPool(cfg, workers) if workers > 1 else None
+    try:
+        learners = {"learning": new_learner(world.observe)}
+        if pool is not None:
+            learners["learning_workers"] = new_learner(pool)
+        for observe in (world.observe, pool):
+            if observe is not None:
+                new_learner(observe).run(until=20)  # warm-up (and the workers' start)
+        floor(), rollout()
 
-    def learning() -> int:
-        stop = min(learner.e + chunk, iterations)
-        done = stop - learner.e
-        learner.run(until=stop)
-        return 2 * search.pairs * done
+        def learning(name: str) -> Callable[[], int]:
+            def fn() -> int:
+                learner = learners[name]
+                stop = min(learner.e + chunk, iterations)
+                done = stop - learner.e
+                learner.run(until=stop)
+                return 2 * search.pairs * done
+            return fn
 
-    totals = {"floor": [0, 0.0], "rollout": [0, 0.0], "learning": [0, 0.0]}
-    round_ratios: dict[str, list[float]] = {"rollout": [], "learning": []}
-    for _ in range(rounds):
-        rates = {}
-        for name, fn, secs in (("floor", floor, 0.25), ("rollout", rollout, 0.25), ("learning", learning, 0.0)):
-            if name == "learning" and learner.done:
-                continue
-            units, dt = _burst(fn, secs)
-            totals[name][0] += units
-            totals[name][1] += dt
-            rates[name] = units / dt
-        round_ratios["rollout"].append(rates["rollout"] / rates["floor"])
-        if "learning" in rates:
-            round_ratios["learning"].append(rates["learning"] / rates["floor"])
+        stages = [("floor", floor, 0.25), ("rollout", rollout, 0.25)] + [(k, learning(k), 0.0) for k in learners]
+        totals = {name: [0, 0.0] for name, _, _ in stages}
+        round_ratios: dict[str, list[float]] = {name: [] for name, _, _ in stages[1:]}
+        for _ in range(rounds):
+            rates = {}
+            for name, fn, secs in stages:
+                if name in learners and learners[name].done:
+                    continue
+                units, dt = _burst(fn, secs)
+                totals[name][0] += units
+                totals[name][1] += dt
+                rates[name] = units / dt
+            for name in round_ratios:
+                if name in rates:
+                    round_ratios[name].append(rates[name] / rates["floor"])
+    finally:
+        if pool is not None:
+            pool.close()
     rate = {k: u / t for k, (u, t) in totals.items()}
 
     out: dict[str, Any] = {"urdf": str(env.arm.urdf_path), "steps_per_rollout": T,
@@ -165,12 +181,18 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
     out["learning_iterations_per_s"] = rate["learning"] / (2 * search.pairs)
     out["learning_ratio"] = rate["learning"] / rate["floor"]
     out["learning_ratio_by_round"] = round_ratios["learning"]
+    if "learning_workers" in rate:
+        out["workers"] = workers
+        out["learning_workers_rollouts_per_s"] = rate["learning_workers"]
+        out["learning_workers_ratio"] = rate["learning_workers"] / rate["floor"]
+        out["learning_workers_ratio_by_round"] = round_ratios["learning_workers"]
+        out["learning_workers_speedup"] = rate["learning_workers"] / rate["learning"]
 
     if chaining:
         out.update(_bench_chaining(cfg, reservoir, repeats))
     env.close()
     if rss:
-        out.update(_bench_rss())
+        out["rss"] = [_bench_rss(None, 4000, workers), _bench_rss(_kuka(), 1000, workers)]
     out["floor_seconds_per_rollout"] = 1.0 / out["floor_rollouts_per_s"]
     if "chaining_seconds_per_step" in out:
         out["chaining_floor_multiple"] = out["chaining_seconds_per_step"] / (
@@ -203,15 +225,22 @@ def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50) -> dic
     return {"chaining_seconds_per_step": 1.0 / per_s, "chaining_candidates": n}
 
 
-def _bench_rss(iterations: int = 4000) -> dict[str, Any]:
-    """Peak RSS of a real ``learn`` run (n = 50) in a child process, and its growth over the run."""
+def _kuka() -> str:
+    import pybullet_data
+
+    return str(Path(pybullet_data.getDataPath()) / "kuka_iiwa" / "model.urdf")
+
+
+def _bench_rss(urdf: str | None, iterations: int, workers: int) -> dict[str, Any]:
+    """Peak RSS (MiB) of a real ``learn`` run (n = 50) in a child process, at 25% and 100% of the run, and
+    its physics workers' largest peak."""
     with tempfile.TemporaryDirectory() as tmp:
         code = (
             "import resource, sys, json\n"
             "from fep_bullet.config import RunConfig\n"
             "from fep_bullet.experiments.learn import run_learning\n"
             "from pathlib import Path\n"
-            f"cfg = RunConfig().replace(search={{'iterations': {iterations}}})\n"
+            f"cfg = RunConfig().replace(search={{'iterations': {iterations}}}, arm={{'urdf': {urdf or ''!r}}})\n"
             "import controllers.random_search as rs\n"
             "marks = []\n"
             "orig = rs.Learner.step\n"
@@ -220,15 +249,16 @@ def _bench_rss(iterations: int = 4000) -> dict[str, Any]:
             f"    if self.e in ({iterations // 4}, {iterations}):\n"
             "        marks.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
             "rs.Learner.step = step\n"
-            "run_learning(cfg, Path(sys.argv[1]), quiet=True)\n"
-            "print(json.dumps(marks))\n")
+            f"run_learning(cfg, Path(sys.argv[1]), quiet=True, workers={workers})\n"
+            "usage = [resource.getrusage(r).ru_maxrss for r in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)]\n"
+            "print(json.dumps(marks + usage))\n")
         proc = subprocess.run([sys.executable, "-c", code, tmp], capture_output=True, text=True, timeout=900)
         if proc.returncode != 0:
-            return {"rss_error": proc.stderr.strip().splitlines()[-1] if proc.stderr else "failed"}
-        marks = json.loads(proc.stdout.strip().splitlines()[-1])
-        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    return {"learn_peak_rss_mib": peak / 1024, "learn_rss_mib_at_25pct": marks[0] / 1024,
-            "learn_rss_mib_at_100pct": marks[1] / 1024, "rss_iterations": iterations}
+            return {"urdf": urdf or "default", "rss_error": proc.stderr.strip().splitlines()[-1] if proc.stderr else "failed"}
+        at25, at100, peak, child = json.loads(proc.stdout.strip().splitlines()[-1])
+    return {"urdf": urdf or "default", "peak_mib": peak / 1024, "at_25pct_mib": at25 / 1024,
+            "at_100pct_mib": at100 / 1024, "worker_peak_mib": child / 1024 if workers > 1 else None,
+            "iterations": iterations, "workers": workers}
 
 
 def _span(values: list[float]) -> str:
@@ -246,15 +276,24 @@ def format_table(r: dict[str, Any]) -> str:
              f"E = {r['learning_protocol_iterations']})",
              f"    ratios by round: (b)/(a) {_span(r['ratio_by_round'])}, (c)/(a) "
              f"{_span(r['learning_ratio_by_round'])}  over {r['rounds']} interleaved rounds"]
+    if "learning_workers_rollouts_per_s" in r:
+        lines.append(f"(c2) learning {r['learning_workers_rollouts_per_s']:9.0f} rollouts/s  ratio to floor = "
+                     f"{r['learning_workers_ratio']:.3f}  with {r['workers']} physics workers, "
+                     f"{r['learning_workers_speedup']:.2f} x (c); by round "
+                     f"{_span(r['learning_workers_ratio_by_round'])}")
     if "chaining_seconds_per_step" in r:
         lines.append(f"(d) chaining  {r['chaining_seconds_per_step']:9.4f} s per greedy step over "
                      f"{r['chaining_candidates']} candidates  = {r['chaining_floor_multiple']:.2f} x "
                      f"(candidates x floor rollout)")
     lines.append("share of (b): " + ", ".join(f"{k} {100 * v:.0f}% ({r['rollout_stage_us'][k]:.0f} us)"
                                              for k, v in r["rollout_stage_share"].items()))
-    if "learn_peak_rss_mib" in r:
-        lines.append(f"learn peak RSS {r['learn_peak_rss_mib']:.0f} MiB (at 25%: {r['learn_rss_mib_at_25pct']:.0f} MiB,"
-                     f" at 100%: {r['learn_rss_mib_at_100pct']:.0f} MiB, over {r['rss_iterations']} iterations)")
+    for m in r.get("rss", []):
+        if "rss_error" in m:
+            lines.append(f"learn peak RSS ({m['urdf']}): failed: {m['rss_error']}")
+            continue
+        workers = f", each of {m['workers']} workers {m['worker_peak_mib']:.0f} MiB" if m["worker_peak_mib"] else ""
+        lines.append(f"learn peak RSS {m['peak_mib']:.0f} MiB, {Path(m['urdf']).name} (at 25%: {m['at_25pct_mib']:.0f}"
+                     f" MiB, at 100%: {m['at_100pct_mib']:.0f} MiB, over {m['iterations']} iterations{workers})")
     return "\n".join(lines)
 
 
@@ -266,7 +305,15 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         raise ConfigError(f"--repeats must be >= 1, got {args.repeats}.")
     if args.iterations < args.repeats:
         raise ConfigError(f"--iterations must be at least --repeats ({args.repeats}), got {args.iterations}.")
-    r = run_bench(cfg, repeats=args.repeats, rss=not args.no_rss, iterations=args.iterations)
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}.")
+    if args.scaling:
+        from .scaling import run_scaling
+
+        print(run_scaling(Path(args.out), ns=args.ns, iterations=args.scaling_iterations))
+        return 0
+    r = run_bench(cfg, repeats=args.repeats, rss=not args.no_rss, iterations=args.iterations,
+                  workers=args.workers)
     if args.json:
         print(json.dumps(r, indent=2))
     else:
@@ -281,5 +328,13 @@ def register(sub) -> None:
     p.add_argument("--repeats", type=int, default=7, help="interleaved rounds and stage repeats (default 7)")
     p.add_argument("--iterations", type=int, default=1400,
                    help="E of the protocol that (c) runs once, over the rounds (default 1400)")
-    p.add_argument("--no-rss", action="store_true", help="skip the peak-memory learn run")
+    p.add_argument("--no-rss", action="store_true", help="skip the peak-memory learn runs")
+    p.add_argument("--workers", type=int, default=max(2, available_cores()),
+                   help="physics workers of (c2) (default: the cores available, at least 2; 1 skips it)")
+    p.add_argument("--scaling", action="store_true",
+                   help="seconds per iteration against n and against DoF; writes scaling.json and scaling.png")
+    p.add_argument("--out", default=".", help="folder for --scaling's files (default: here)")
+    p.add_argument("--ns", type=int, nargs="+", default=[10, 50, 200, 500], help="n values of --scaling")
+    p.add_argument("--scaling-iterations", type=int, default=200,
+                   help="iterations timed per point of --scaling (default 200)")
     p.set_defaults(func=_cmd_bench)
