@@ -227,10 +227,19 @@ class Learner:
             taken.add(k)
         m = len(q) - 1 if repeat else len(q)
         U = np.concatenate([np.concatenate([self.x[k] + d, self.x[k] - d]) for k, d, _, _ in q[:m]])
-        A = self.reservoir.run(U, s.steps)
-        blocks = [A[j * rows:(j + 1) * rows] for j in range(m)]
         submit = getattr(self.observe, "submit", None)
-        self._ready = submit(blocks) if submit is not None else [functools.partial(self.observe, b) for b in blocks]
+        if submit is None:
+            A = self.reservoir.run(U, s.steps)
+            self._ready = [functools.partial(self.observe, A[j * rows:(j + 1) * rows]) for j in range(m)]
+            return
+        # One iteration per worker first, so that the workers start while the rest of the batch runs
+        # (any even batch gives the same bits).
+        first = min(m, getattr(self.observe, "workers", 1))
+        self._ready = []
+        for a, b in ((0, first), (first, m)):
+            if b > a:
+                A = self.reservoir.run(U[a * rows:b * rows], s.steps)
+                self._ready += submit([A[j * rows:(j + 1) * rows] for j in range(b - a)])
 
     def step(self) -> None:
         """One iteration of algorithm 1."""
