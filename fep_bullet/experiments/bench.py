@@ -233,25 +233,36 @@ def _kuka() -> str:
 
 def _bench_rss(urdf: str | None, iterations: int, workers: int) -> dict[str, Any]:
     """Peak RSS (MiB) of a real ``learn`` run (n = 50) in a child process, at 25% and 100% of the run, and
-    its physics workers' largest peak."""
+    its physics workers' largest peak.
+
+    Linux's VmHWM where it exists: ``ru_maxrss`` of a child also counts the pages it shared with this
+    (larger) process between fork and exec.
+    """
     with tempfile.TemporaryDirectory() as tmp:
         code = (
-            "import resource, sys, json\n"
+            "import resource, sys, json, multiprocessing\n"
             "from fep_bullet.config import RunConfig\n"
             "from fep_bullet.experiments.learn import run_learning\n"
             "from pathlib import Path\n"
-            f"cfg = RunConfig().replace(search={{'iterations': {iterations}}}, arm={{'urdf': {urdf or ''!r}}})\n"
-            "import controllers.random_search as rs\n"
-            "marks = []\n"
-            "orig = rs.Learner.step\n"
-            "def step(self):\n"
-            "    orig(self)\n"
-            f"    if self.e in ({iterations // 4}, {iterations}):\n"
-            "        marks.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
-            "rs.Learner.step = step\n"
-            f"run_learning(cfg, Path(sys.argv[1]), quiet=True, workers={workers})\n"
-            "usage = [resource.getrusage(r).ru_maxrss for r in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)]\n"
-            "print(json.dumps(marks + usage))\n")
+            "def peak(pid='self'):\n"
+            "    try:\n"
+            "        with open(f'/proc/{pid}/status') as fh:\n"
+            "            return next(int(l.split()[1]) for l in fh if l.startswith('VmHWM:'))\n"
+            "    except OSError:\n"
+            "        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss if pid == 'self' else 0\n"
+            "if __name__ == '__main__':\n"
+            f"    cfg = RunConfig().replace(search={{'iterations': {iterations}}}, arm={{'urdf': {urdf or ''!r}}})\n"
+            "    import controllers.random_search as rs\n"
+            "    marks, workers = [], [0]\n"
+            "    orig = rs.Learner.step\n"
+            "    def step(self):\n"
+            "        orig(self)\n"
+            f"        if self.e in ({iterations // 4}, {iterations}):\n"
+            "            marks.append(peak())\n"
+            "            workers[0] = max([peak(p.pid) for p in multiprocessing.active_children()] + workers)\n"
+            "    rs.Learner.step = step\n"
+            f"    run_learning(cfg, Path(sys.argv[1]), quiet=True, workers={workers})\n"
+            "    print(json.dumps(marks + [peak()] + workers))\n")
         proc = subprocess.run([sys.executable, "-c", code, tmp], capture_output=True, text=True, timeout=900)
         if proc.returncode != 0:
             return {"urdf": urdf or "default", "rss_error": proc.stderr.strip().splitlines()[-1] if proc.stderr else "failed"}

@@ -96,7 +96,10 @@ class PhysicsPool:
         self._turn = (w + 1) % len(self._conns)
         tid = self._next
         self._next += 1
-        self._conns[w].send((tid, np.ascontiguousarray(A)))
+        try:
+            self._conns[w].send((tid, np.ascontiguousarray(A)))
+        except OSError:
+            raise RuntimeError(f"physics worker {w} stopped unexpectedly.") from None
         return w, tid
 
     def _wait(self, w: int, tid: int) -> np.ndarray:
