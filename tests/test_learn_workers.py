@@ -88,6 +88,10 @@ def test_the_pool_splits_rows_in_order_and_matches_one_process():
             np.testing.assert_array_equal(pool(A), here)
             waits = pool.submit([A[:2], A[2:3], A[3:7]])
             np.testing.assert_array_equal(np.concatenate([w() for w in waits]), here)
+            a, b, c = pool.submit([A[:2], A[2:4], A[4:]])  # a and c go to one worker; asked for out of order
+            np.testing.assert_array_equal(c(), here[4:])
+            np.testing.assert_array_equal(a(), here[:2])
+            np.testing.assert_array_equal(b(), here[2:4])
     finally:
         env.close()
 

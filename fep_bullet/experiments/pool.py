@@ -68,6 +68,7 @@ class PhysicsPool:
         self.d = cfg.canvas.size ** 2
         self._conns, self._procs = [], []
         self._next = 0  # task ids, increasing
+        self._early: dict[int, np.ndarray] = {}  # results received before they were asked for
         self._turn = 0  # the worker the next block goes to
         ctx = mp.get_context("spawn")
         # Children inherit ignored signals across exec, so that Ctrl-C reaches only the main process.
@@ -104,16 +105,15 @@ class PhysicsPool:
 
     def _wait(self, w: int, tid: int) -> np.ndarray:
         conn = self._conns[w]
-        while True:
+        while tid not in self._early:
             try:
                 got, images = conn.recv()
             except EOFError:
                 raise RuntimeError(f"physics worker {w} stopped unexpectedly.") from None
             if got is None:
                 raise RuntimeError(f"physics worker {w} failed:\n{images}")
-            if got == tid:
-                return images.astype(np.float64)
-            # an older task whose result nobody waits for any more (look-ahead dropped on resume)
+            self._early[got] = images  # results come in task order per worker; keep those asked for later
+        return self._early.pop(tid).astype(np.float64)
 
     def submit(self, blocks: list[np.ndarray]) -> list[Callable[[], np.ndarray]]:
         """Send each block (B_j, T, n_joints) to the next worker in turn; returns, per block, a function
