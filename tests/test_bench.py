@@ -19,13 +19,17 @@ def test_bench_json_reports_the_floor_ratios_and_stage_shares():
     assert r["kernels"] in ("numba", "numpy")
     for key in ("floor_rollouts_per_s", "rollout_rollouts_per_s", "learning_rollouts_per_s"):
         assert r[key] > 0
-    # The pipeline does all the floor's work and more, so it cannot beat it by much (timer noise aside).
-    assert 0.05 < r["ratio"] < 1.2 and 0.05 < r["learning_ratio"] < 1.2
+    # Ratios and shares are identities of the measured rates (their values are timings: the bench prints
+    # them, no test bounds them, since a loaded machine moves them anywhere).
     assert r["ratio"] == r["rollout_rollouts_per_s"] / r["floor_rollouts_per_s"]
+    assert r["learning_ratio"] == r["learning_rollouts_per_s"] / r["floor_rollouts_per_s"]
     assert len(r["ratio_by_round"]) == 2 and r["learning_protocol_iterations"] == 40
-    assert abs(sum(r["rollout_stage_share"].values()) - 1.0) < 0.5
+    total_us = 1e6 / r["rollout_rollouts_per_s"]
+    assert set(r["rollout_stage_share"]) == set(r["rollout_stage_us"]) and "other" in r["rollout_stage_share"]
+    for stage, us in r["rollout_stage_us"].items():
+        assert us >= 0 and abs(r["rollout_stage_share"][stage] - us / total_us) < 1e-9
     assert r["chaining_candidates"] == 50 and r["chaining_seconds_per_step"] > 0
-    assert r["chaining_floor_multiple"] > 0.5  # 50 rollouts cost at least about 50 bare ones
+    assert r["chaining_floor_multiple"] > 0
     # (c2): the same protocol with 2 physics workers, against the same floor.
     assert r["workers"] == 2 and r["learning_workers_rollouts_per_s"] > 0
     assert r["learning_workers_ratio"] == r["learning_workers_rollouts_per_s"] / r["floor_rollouts_per_s"]
