@@ -160,6 +160,8 @@ class Learner:
     history: History
     e: int = 0
     scale: float = 0.0
+    #: ``objective(O, k) -> f`` (2P,) replaces the free energies the search minimises (controllers/baselines.py).
+    objective: Callable[[np.ndarray, int], np.ndarray] | None = None
 
     @classmethod
     def create(cls, reservoir: Reservoir, observe: Observe, d: int, search: SearchConfig,
@@ -262,6 +264,8 @@ class Learner:
         if s.update_order == "paper":  # simulate_kohonen for every rollout, then every free_energy
             for b in range(B):
                 score(b)
+        if self.objective is not None:
+            f = self.objective(O, k)
         P = s.pairs
         mean_abs = float(np.mean(np.abs(f[:P] - f[P:])))
         self.scale = mean_abs if self.scale <= 0.0 else self.scale + s.scale_rate * (mean_abs - self.scale)

@@ -26,6 +26,7 @@ import numpy as np
 from PIL import Image
 
 from controllers.chaining import ChainResult, greedy_chain
+from controllers.planning import Planner
 from controllers.repertoire import Repertoire
 
 from .. import io as fio
@@ -100,8 +101,8 @@ def _commands(repertoire: Repertoire, env: DrawingEnv, T: int | None) -> tuple[n
 
 def run_chain(repertoire: Repertoire, letter: str, classifier: LetterClassifier, env: DrawingEnv,
               steps: int = 5, ambiguity: str = "tempered", T: int | None = None, high: float = 0.96,
-              low: float = 0.01) -> tuple[ChainResult, np.ndarray]:
-    """Reset ``env`` and chain ``steps`` primitives towards ``letter``.
+              low: float = 0.01, plan: Planner = greedy_chain) -> tuple[ChainResult, np.ndarray]:
+    """Reset ``env`` and chain ``steps`` primitives towards ``letter`` with ``plan`` (controllers.planning).
 
     Returns the :class:`controllers.chaining.ChainResult` and the commands of
     all primitives (n, T, n_joints).  DataError for a letter the classifier does
@@ -116,7 +117,7 @@ def run_chain(repertoire: Repertoire, letter: str, classifier: LetterClassifier,
     scorer = classifier.scorer(letter, ambiguity, high, low)
     A, _ = _commands(repertoire, env, T)
     env.reset()
-    result = greedy_chain(EnvWorld(env), A, scorer, int(steps), log_pref=scorer.log_pref)
+    result = plan(EnvWorld(env), A, scorer, int(steps), log_pref=scorer.log_pref)
     return result, A
 
 

@@ -11,6 +11,12 @@ kept, so an interrupted evaluation resumes.  ``OUT/chaining.json`` holds
 every chain and, for each measure of :data:`CHAIN_METRICS`, the paired
 statistics of :func:`paired_statistics`; ``OUT/drawings.png`` shows the
 drawings.
+
+With ``--methods`` (controllers/baselines.py: ``fep``, ``random``,
+``map-elites``, ``diayn-objective``) every listed kind is made on the same
+reservoir seeds (the learned ones in ``learned/`` for ``fep`` and
+``learned/METHOD/`` for the others), and :func:`method_statistics` pairs each
+with ``fep`` on its reservoir; ``OUT/comparison.png`` shows the table.
 """
 
 from __future__ import annotations
@@ -26,6 +32,9 @@ from ..classifier import AMBIGUITIES, DEFAULT_LETTER_SIZE, NONE_STATE, LetterCla
 from ..config import RunConfig
 from ..errors import ConfigError
 from ..letters import LETTERS, load
+from controllers.baselines import METHODS
+from controllers.planning import planner as make_planner
+
 from ..quality import DrawingQuality
 from .chain import CLASS_SETS, DEFAULT_CLASSES, build_classifier, drawing_quality, run_chain, summarise
 from .common import (add_pool_options, add_run_options, chain_env, config_from_args, load_repertoire, prepare_out,
@@ -34,14 +43,15 @@ from .drawing import build_quality, none_classifier
 from .stats import EXACT_UNITS, bootstrap_interval, paired_summary
 from .sweep import map_runs, parallel_map, prepare_run
 from .threads import one_blas_thread
-from .figures import plot_chaining, plot_drawings
+from .figures import plot_chaining, plot_comparison, plot_drawings
 
 DEFAULT_SIZES = (10, 20, 30, 40, 50)
 
 
 def _chain_task(task: dict[str, Any]) -> dict[str, Any]:
-    """Worker: chain every letter with one repertoire (learned or random)."""
+    """Worker: chain every letter with one repertoire (learned or random, or of another method)."""
     rep = load_repertoire(task["repertoire"])
+    plan = make_planner(task.get("planner", "greedy"), task.get("beam_width"))
     if task["kind"] == "random":
         rep = random_repertoire(rep, task["random_seed"])
     clf = LetterClassifier.load(task["classifier"])
@@ -51,7 +61,7 @@ def _chain_task(task: dict[str, Any]) -> dict[str, Any]:
         out = {}
         with one_blas_thread():
             for letter in task["letters"]:
-                result, A = run_chain(rep, letter, clf, env, task["steps"], task["ambiguity"])
+                result, A = run_chain(rep, letter, clf, env, task["steps"], task["ambiguity"], plan=plan)
                 s = summarise(result, letter, clf, task["ambiguity"], A.shape[1])
                 image = result.images[-1]
                 out[letter] = {"complexity": s["complexity"], "hit": s["hit"], "ks": s["ks"],
@@ -119,19 +129,65 @@ def paired_statistics(records: list[dict[str, Any]], metric: str, sizes: list[in
             "pooled": paired_summary(np.array(pooled), rng)}
 
 
+def method_statistics(records: list[dict[str, Any]], metric: str, sizes: list[int], repertoires: int,
+                      methods: list[str], rng: np.random.Generator) -> dict[str, Any]:
+    """Each method's mean of ``metric`` per size, and its paired difference with ``fep`` (method - fep).
+
+    The unit is the repertoire (its letters' mean); every method's repertoire
+    ``r`` of size ``n`` is on the reservoir of ``fep``'s, so the differences
+    are paired.  Per size and pooled over every (size, repertoire) unit:
+    :func:`stats.paired_summary` (mean, bootstrap interval over repertoires,
+    exact sign-flip p, effect size, units for power 0.8).
+    """
+    per_size, pooled = {}, {m: [] for m in methods[1:]}
+    for n in sizes:
+        means = {m: repertoire_means(records, metric, n, m, repertoires) for m in methods}
+        entry: dict[str, Any] = {}
+        for m, v in means.items():
+            lo, hi = bootstrap_interval(v, rng)
+            entry[m] = {"mean": float(v.mean()), "bootstrap95_low": lo, "bootstrap95_high": hi,
+                        "per_repertoire": v.tolist()}
+        entry["minus_fep"] = {m: paired_summary(means[m] - means["fep"], rng) for m in methods[1:]}
+        for m in methods[1:]:
+            pooled[m].extend(means[m] - means["fep"])
+        per_size[str(n)] = entry
+    return {"metric": metric, "better": "lower" if CHAIN_METRICS.get(metric, -1) < 0 else "higher",
+            "unit": "repertoire (mean over letters)", "per_size": per_size,
+            "pooled_minus_fep": {m: paired_summary(np.array(v), rng) for m, v in pooled.items()}}
+
+
+def check_methods(text: str | None) -> list[str] | None:
+    """``--methods a,b,...`` as a list with ``fep`` first (None when absent); ConfigError for an unknown or
+    repeated name, or a list without ``fep``, against which the others are paired."""
+    if text is None:
+        return None
+    names = [m.strip() for m in text.split(",") if m.strip()]
+    bad = [m for m in names if m not in METHODS]
+    if bad:
+        raise ConfigError(f"unknown method {bad[0]!r} in --methods; choose among {','.join(METHODS)}.")
+    if len(set(names)) != len(names) or "fep" not in names:
+        raise ConfigError(f"--methods must name each method once, fep among them (the others are paired "
+                          f"with it), got {text!r}.")
+    return ["fep"] + [m for m in names if m != "fep"]
+
+
 def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, letters: list[str], out: Path,
                       workers: int, seed: int = 0, data: str | None = None, steps: int = 5,
                       backend: str = "process", address: str | None = None, ambiguity: str = "tempered",
                       letter_size: float | None = None, learned_dir: Path | None = None,
                       rerun: bool = False, progress: bool = False,
-                      classes: str = DEFAULT_CLASSES) -> dict[str, Any]:
+                      classes: str = DEFAULT_CLASSES, methods: list[str] | None = None,
+                      planner: str = "greedy", beam_width: int | None = None) -> dict[str, Any]:
     """Learn the repertoires (or reuse finished ones of the same config), chain every letter, write the report.
 
     ``learned_dir`` (default ``out/learned``) holds the learning runs, so several
     evaluations can share them.  Finished runs of another config, and a saved
     classifier of other hidden states or letter size, are refused unless
-    ``rerun``.
+    ``rerun``.  ``methods`` (``fep`` first) compares those kinds instead of
+    learned against random; ``planner`` and ``beam_width`` choose the chaining
+    planner (controllers.planning).
     """
+    make_planner(planner, beam_width)  # refuse a bad planner before any work
     letter_size = DEFAULT_LETTER_SIZE if letter_size is None else float(letter_size)
     out.mkdir(parents=True, exist_ok=True)
     learned_dir = out / "learned" if learned_dir is None else Path(learned_dir)
@@ -152,21 +208,30 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
             clf = build_classifier(states, data, letter_size=letter_size)
         clf.save(clf_path)
     quality_path = _quality_file(out / "quality.npz", base, clf, letters, steps, data)
+    kinds = ["learned", "random"] if methods is None else list(methods)
+    made = ["fep"] + [m for m in kinds if m not in ("fep", "random", "learned")]  # methods that learn
     learn_tasks, keys = [], []
-    for n in sizes:
-        for r, s in enumerate(size_seeds(seed, n, repertoires)):
-            cfg = base.replace(seed=s, search={"primitives": n}, reservoir={"seed": s})
-            learn_tasks.append(prepare_run(learned_dir / f"n{n}_r{r}", cfg, rerun))
-            keys.append((n, r, s))
+    for method in made:
+        for n in sizes:
+            for r, s in enumerate(size_seeds(seed, n, repertoires)):
+                cfg = base.replace(seed=s, search={"primitives": n}, reservoir={"seed": s})
+                folder = learned_dir / f"n{n}_r{r}" if method == "fep" else learned_dir / method / f"n{n}_r{r}"
+                task = prepare_run(folder, cfg, rerun)
+                learn_tasks.append(task if method == "fep" else task + (method,))
+                keys.append((n, r, s, method))
     learn_metrics = map_runs(learn_tasks, workers, backend, address, "learning runs" if progress else None)
+    folders = {(n, r, method): task[1] for (n, r, _, method), task in zip(keys, learn_tasks)}
     chain_tasks = []
-    for (n, r, s), (toml_path, folder) in zip(keys, learn_tasks):
-        for kind in ("learned", "random"):
+    for n, r, s, method in keys:
+        if method != "fep":
+            continue
+        for kind in kinds:
+            folder = folders[(n, r, kind if kind in made else "fep")]
             chain_tasks.append({"repertoire": str(Path(folder) / "repertoire.npz"), "kind": kind,
                                 "random_seed": int(np.random.SeedSequence([seed, n, r, 1]).generate_state(1)[0]),
                                 "classifier": str(clf_path), "quality": str(quality_path),
                                 "letters": list(letters), "steps": steps, "ambiguity": ambiguity,
-                                "size": n, "index": r})
+                                "size": n, "index": r, "planner": planner, "beam_width": beam_width})
     records = chain_records(parallel_map(_chain_task, chain_tasks, workers, backend, address,
                                          "repertoires chained" if progress else None))
     rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
@@ -179,19 +244,34 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
                    "paired with a random one (x_k ~ N(0, 1)) on the same reservoir; the unit of every interval "
                    "and test is the repertoire, its letters' mean; bootstrap intervals resample repertoires; "
                    f"sign-flip tests are exact up to {EXACT_UNITS} units"),
-        "temperature": float(clf.temperature),
-        "statistics": {m: paired_statistics(records, m, sizes, repertoires, rng) for m in CHAIN_METRICS},
+        "temperature": float(clf.temperature)}
+    if methods is None:
+        report["statistics"] = {m: paired_statistics(records, m, sizes, repertoires, rng) for m in CHAIN_METRICS}
+    else:
+        report.update(methods=kinds, planner=planner, beam_width=beam_width,
+                      design=report["design"].replace("a random one (x_k ~ N(0, 1))", "each other method's"),
+                      statistics={m: method_statistics(records, m, sizes, repertoires, kinds, rng)
+                                  for m in CHAIN_METRICS})
+    report.update({
         "per_letter": {str(n): {L: {kind: [rec["complexity"] for rec in records if rec["size"] == n
                                            and rec["letter"] == L and rec["kind"] == kind]
-                                    for kind in ("learned", "random")} for L in letters} for n in sizes},
-        "diversity": {}, "drawing": drawing_summary(records, sizes, letters), "chains": records}
-    for n in sizes:
-        ms = [m["final"] for (nn, _, _), m in zip(keys, learn_metrics) if nn == n]
-        report["diversity"][str(n)] = {k: float(np.mean([m[k] for m in ms])) for k in
-                                       ("mean_index_error", "distinct_winners", "mean_pairwise_iou",
-                                        "direction_spread")}
+                                    for kind in kinds} for L in letters} for n in sizes},
+        "diversity": {}, "drawing": drawing_summary(records, sizes, letters, kinds), "chains": records})
+    for method in made:
+        div = {}
+        for n in sizes:
+            ms = [m["final"] for (nn, _, _, mm), m in zip(keys, learn_metrics) if nn == n and mm == method]
+            div[str(n)] = {k: float(np.mean([m[k] for m in ms])) for k in
+                           ("mean_index_error", "distinct_winners", "mean_pairwise_iou", "direction_spread")}
+        if methods is None:
+            report["diversity"] = div
+        else:
+            report["diversity"][method] = div
     fio.write_json(out / "chaining.json", report)
-    plot_chaining(report, out / "chaining.png")
+    if methods is None:
+        plot_chaining(report, out / "chaining.png")
+    else:
+        plot_comparison(report, out / "comparison.png")
     plot_drawings(report, clf, out / "drawings.png")
     return report
 
@@ -208,12 +288,13 @@ def _quality_file(path: Path, base: RunConfig, clf, letters: list[str], steps: i
     return path
 
 
-def drawing_summary(records: list[dict[str, Any]], sizes: list[int], letters: list[str]) -> dict[str, Any]:
+def drawing_summary(records: list[dict[str, Any]], sizes: list[int], letters: list[str],
+                    kinds: tuple[str, ...] | list[str] = ("learned", "random")) -> dict[str, Any]:
     """Per size and kind: mean drawing quality, and how many chains look like their letter, per letter."""
     out: dict[str, Any] = {}
     for n in sizes:
         out[str(n)] = {}
-        for kind in ("learned", "random"):
+        for kind in kinds:
             rec = {L: [c for c in records if c["size"] == n and c["kind"] == kind and c["letter"] == L]
                    for L in letters}
             every = [c for L in letters for c in rec[L]]
@@ -238,10 +319,15 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if not (out / "learned").is_dir():
         out = prepare_out(out, args.overwrite)
+    methods = check_methods(args.methods)
     rep = evaluate_chaining(cfg, list(args.sizes), args.repertoires, list(args.letters), out, args.workers,
                             args.eval_seed, args.data, args.steps, args.backend, args.address, args.ambiguity,
-                            args.letter_size, rerun=args.rerun, classes=args.classes)
-    print_chaining(rep)
+                            args.letter_size, rerun=args.rerun, classes=args.classes, methods=methods,
+                            planner=args.planner, beam_width=args.beam_width)
+    if methods is None:
+        print_chaining(rep)
+    else:
+        print(comparison_table(rep))
     print(f"wrote {out}/chaining.json")
     return 0
 
@@ -270,6 +356,37 @@ def print_chaining(rep: dict[str, Any]) -> None:
           f"power 0.8 needs {p['units_for_power_0.8']} repertoires")
 
 
+def comparison_table(rep: dict[str, Any]) -> str:
+    """The table of a ``--methods`` report: per size and method, final complexity (nats) and hit rate, and
+    each method minus fep on its reservoirs with the bootstrap 95% interval and the sign-flip p."""
+    st, lines = rep["statistics"], []
+    lines.append(f"planner {rep['planner']}" + (f" (width {rep['beam_width']})" if rep["beam_width"] else "")
+                 + f"; {rep['repertoires']} repertoires per size; letters {' '.join(rep['letters'])}; "
+                   f"E = {rep['iterations']}")
+    lines.append(f"{'n':>4} {'method':<16} {'complexity':>10} {'- fep [95% CI], p':<34} {'hit':>5} "
+                 f"{'- fep [95% CI], p':<30}")
+    for n in rep["sizes"]:
+        for m in rep["methods"]:
+            row = f"{n:>4} {m:<16}"
+            for metric, width in (("complexity", 34), ("hit", 30)):
+                e = st[metric]["per_size"][str(n)]
+                row += f" {e[m]['mean']:>10.3f}" if metric == "complexity" else f" {e[m]['mean']:>5.2f}"
+                if m == "fep":
+                    row += " " + "".ljust(width)
+                else:
+                    d = e["minus_fep"][m]
+                    row += " " + (f"{d['mean_difference']:+.3f} [{d['bootstrap95_low']:+.3f}, "
+                                  f"{d['bootstrap95_high']:+.3f}], p={d['sign_flip_p']:.2g}").ljust(width)
+            lines.append(row.rstrip())
+    for m in rep["methods"][1:]:
+        c, h = st["complexity"]["pooled_minus_fep"][m], st["hit"]["pooled_minus_fep"][m]
+        lines.append(f"pooled over {c['units']} repertoires, {m} - fep: complexity {c['mean_difference']:+.3f} "
+                     f"[{c['bootstrap95_low']:+.3f}, {c['bootstrap95_high']:+.3f}] nats (p={c['sign_flip_p']:.2g}), "
+                     f"hit {h['mean_difference']:+.2f} [{h['bootstrap95_low']:+.2f}, {h['bootstrap95_high']:+.2f}] "
+                     f"(p={h['sign_flip_p']:.2g})")
+    return "\n".join(lines)
+
+
 def register(sub) -> None:
     p = sub.add_parser("evaluate-chaining", help="learned vs random repertoires for chaining (paper fig. 10)")
     add_run_options(p)
@@ -285,5 +402,11 @@ def register(sub) -> None:
     p.add_argument("--eval-seed", type=int, default=0)
     p.add_argument("--data", default=None, help="Character Trajectories location (else $FEP_BULLET_DATA or the cache)")
     p.add_argument("--out", required=True)
+    p.add_argument("--methods", default=None, metavar="fep,random,map-elites,diayn-objective",
+                   help="compare these kinds of repertoire, each paired with fep on the same reservoirs "
+                        "(default: learned against random, as in the paper)")
+    p.add_argument("--planner", choices=("greedy", "beam"), default="greedy",
+                   help="chaining planner: greedy EFE (default, the paper's) or beam search")
+    p.add_argument("--beam-width", type=int, default=None, metavar="B", help="beam width (default 3)")
     add_pool_options(p)
     p.set_defaults(func=_cmd_evaluate)

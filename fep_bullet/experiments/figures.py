@@ -218,6 +218,41 @@ def plot_chaining(report: dict[str, Any], path: Path, metric: str = "complexity"
     save_figure(fig, path)
 
 
+def plot_comparison(report: dict[str, Any], path: Path) -> None:
+    """One panel per measure (final complexity, hit rate): each method's mean per size, and its paired
+    difference with fep pooled over sizes (right of the dashed line).  Bars: bootstrap 95% intervals over
+    repertoires."""
+    plt = _pyplot()
+    methods, sizes = report["methods"], report["sizes"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    w = 0.8 / len(methods)
+    for ax, metric, label in zip(axes, ("complexity", "hit"), ("final complexity KL(q ∥ p) (nats)", "hit rate")):
+        st = report["statistics"][metric]
+        for j, m in enumerate(methods):
+            e = [st["per_size"][str(n)][m] for n in sizes]
+            mean = np.array([v["mean"] for v in e])
+            err = [mean - [v["bootstrap95_low"] for v in e], [v["bootstrap95_high"] for v in e] - mean]
+            ax.bar(np.arange(len(sizes)) + (j - (len(methods) - 1) / 2) * w, mean, width=w, yerr=err, capsize=2,
+                   label=m)
+        for j, m in enumerate(methods[1:]):
+            d = st["pooled_minus_fep"][m]
+            x = len(sizes) + 0.5 + j * w
+            ax.errorbar([x], [d["mean_difference"]], yerr=[[d["mean_difference"] - d["bootstrap95_low"]],
+                                                          [d["bootstrap95_high"] - d["mean_difference"]]],
+                        fmt="o", capsize=3, color=f"C{j + 1}")
+        ax.axvline(len(sizes) - 0.1, color="gray", ls="--", lw=0.8)
+        ax.axhline(0.0, color="black", lw=0.8)
+        ax.set_xticks(list(range(len(sizes))) + [len(sizes) + 0.5], [str(n) for n in sizes] + ["− fep, pooled"])
+        ax.set_xlabel("repertoire size n")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"{report['repertoires']} repertoires per method and size (the same reservoirs) × letters "
+                 f"{' '.join(report['letters'])}, E = {report['iterations']}, planner {report['planner']}; "
+                 f"bars: bootstrap 95% intervals over repertoires", fontsize=8)
+    save_figure(fig, path)
+
+
 def plot_drawings(report: dict[str, Any], clf, path: Path, crop: int = 8) -> None:
     """The chains' final canvases (black) over the faint filter of their letter: letters (rows) x sizes x
     kinds x repertoires, titled with the drawing quality, green-framed where the drawing looks like its
@@ -227,7 +262,7 @@ def plot_drawings(report: dict[str, Any], clf, path: Path, crop: int = 8) -> Non
     letters, sizes, R = report["letters"], report["sizes"], report["repertoires"]
     s = clf.canvas.size
     by = {(c["size"], c["repertoire"], c["kind"], c["letter"]): c for c in report["chains"]}
-    cols = [(n, kind, r) for n in sizes for kind in ("learned", "random") for r in range(R)]
+    cols = [(n, kind, r) for n in sizes for kind in report.get("methods", ("learned", "random")) for r in range(R)]
     fig, axes = plt.subplots(len(letters), len(cols) + 1, figsize=(0.95 * (len(cols) + 1), 1.05 * len(letters)),
                              squeeze=False)
     view = slice(crop, s - crop)

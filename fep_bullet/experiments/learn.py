@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from controllers.baselines import Discriminator, map_elites
+from controllers.kohonen import KohonenRing
 from controllers.random_search import Learner
 from controllers.repertoire import Repertoire, RepertoireFileError, read_npz, save_npz
 
@@ -96,24 +98,33 @@ def load_checkpoint(path: Path) -> dict[str, np.ndarray]:
         raise ConfigError(str(exc)) from None
 
 
+#: ``learn --method``: what makes the repertoire (controllers/baselines.py); ``fep`` is algorithm 1.
+METHODS = ("fep", "map-elites", "diayn-objective")
+
+
 def run_learning(cfg: RunConfig, out: Path, quiet: bool = True, resume: bool = False,
                  checkpoint_every: int | None = None, checkpoint_seconds: float = 30.0,
-                 stop: StopFlag | None = None) -> dict[str, Any]:
+                 stop: StopFlag | None = None, method: str = "fep") -> dict[str, Any]:
     """Run the whole protocol and write the run folder; returns ``metrics.json``'s content.
 
     A checkpoint is written every ``checkpoint_every`` iterations (None: about
     every ``checkpoint_seconds`` of work) and when ``stop`` is set (then
     :class:`Interrupted` is raised); ``resume`` continues from it, bit for bit
-    as an uninterrupted run.
+    as an uninterrupted run.  ``method`` (:data:`METHODS`) other than ``fep``
+    makes the repertoire with the same budget of rollouts; those runs are not
+    checkpointed and restart from the beginning.
     """
     with one_blas_thread():
-        return _run_learning(cfg, out, quiet, resume, checkpoint_every, checkpoint_seconds, stop)
+        return _run_learning(cfg, out, quiet, resume, checkpoint_every, checkpoint_seconds, stop, method)
 
 
 def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoint_every: int | None,
-                  checkpoint_seconds: float, stop: StopFlag | None) -> dict[str, Any]:
+                  checkpoint_seconds: float, stop: StopFlag | None, method: str = "fep") -> dict[str, Any]:
     cfg = resolve(cfg)  # the numbers the arm derives, so that config.toml states them
     ckpt = out / CHECKPOINT
+    if method != "fep":
+        ckpt.unlink(missing_ok=True)
+        checkpoint_every, checkpoint_seconds = None, float("inf")
     fresh = not (resume and ckpt.is_file())
     if fresh:  # first, so that a folder being written always shows which run it holds
         fio.write_text(out / "config.toml", to_toml(cfg))
@@ -136,8 +147,14 @@ def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoi
             initial, _ = evaluate(learner, world, learner.x, permutation_rng(cfg.seed, 0))
             wall = 0.0
         x_random = eval_rng.normal(0.0, 1.0, size=learner.x.shape)
-
-        wall = _train(learner, quiet, ckpt, initial, wall, checkpoint_every, checkpoint_seconds, stop)
+        extra: dict[str, Any] = {}
+        baseline_rng = np.random.default_rng(np.random.SeedSequence(cfg.seed, spawn_key=(3,)))
+        if method == "diayn-objective":
+            learner.objective = Discriminator(cfg.search.primitives, world.d, baseline_rng).objective
+        if method == "map-elites":
+            wall, extra = _map_elites(learner, world, cfg, baseline_rng)
+        else:
+            wall = _train(learner, quiet, ckpt, initial, wall, checkpoint_every, checkpoint_seconds, stop)
 
         final, detail = evaluate(learner, world, learner.x, permutation_rng(cfg.seed, 1))
         random_m, _ = evaluate(learner, world, x_random, permutation_rng(cfg.seed, 2))
@@ -149,6 +166,8 @@ def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoi
     win = max(1, E // 50)
     inacc_06 = float(np.mean(learner.history.inaccuracy[max(0, at - win):at + win]))
     inacc_end = float(np.mean(learner.history.inaccuracy[max(0, E - 2 * win):]))
+    if method == "map-elites":  # no iterations of algorithm 1
+        inacc_06 = inacc_end = None
     metrics = {
         "config": _jsonable(asdict(cfg)),
         "seed": cfg.seed,
@@ -165,9 +184,12 @@ def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoi
         "history_inaccuracy_last_4pct": inacc_end,
         "final_winners": detail["winners"].tolist(),
     }
+    if method != "fep":
+        metrics.update(method=method, **extra)
     Repertoire(learner.x, reservoir, learner.kohonen.filters.copy(), to_toml(cfg)).save(out / "repertoire.npz")
     fio.write_text(out / "history.csv", history_csv(learner))
-    plot_training_curves(out, out / "training_curves.png")
+    if method != "map-elites":
+        plot_training_curves(out, out / "training_curves.png")
     plot_primitives(detail, learner.kohonen.filters, cfg.canvas.size, final, out / "primitives.png")
     fio.write_json(out / "metrics.json", metrics)  # last: its presence marks a finished run
     if ckpt.exists():
@@ -217,6 +239,25 @@ def _train(learner: Learner, quiet: bool, ckpt: Path, initial: dict[str, Any], w
     return wall + time.perf_counter() - t0
 
 
+def _map_elites(learner: Learner, world: PrimitiveWorld, cfg: RunConfig,
+                rng: np.random.Generator) -> tuple[float, dict[str, Any]]:
+    """MAP-Elites with the learner's budget (E x 2 x pairs rollouts); its elites become ``learner.x``, and
+    their images the Kohonen filters (so that each primitive's filter is what it draws)."""
+    s, T = cfg.search, cfg.search.steps
+    rollouts = 2 * s.pairs * s.iterations
+    # Descriptor range: a quarter of the canvas side each way (random strokes of the default arm move the
+    # pen 0.2 m at the median and under 0.56 m, on a 2 m canvas).
+    batch = max(b for b in range(1, 33) if rollouts % b == 0)
+    t0 = time.perf_counter()
+    x, info = map_elites(lambda X: world.observe_paths(learner.reservoir.run(X, T))[1], s.primitives,
+                         learner.reservoir.n_units, rollouts, batch, float(cfg.canvas.extent) / 4, rng,
+                         x_init_std=s.x_init_std)
+    wall = time.perf_counter() - t0
+    learner.x = x
+    learner.kohonen = KohonenRing(np.clip(world.observe(learner.reservoir.run(x, T)), 0.0, 1.0))
+    return wall, {"archive_filled": info["filled"], "rollouts": info["rollouts"]}
+
+
 def _jsonable(obj: Any) -> Any:
     if isinstance(obj, dict):
         return {k: _jsonable(v) for k, v in obj.items()}
@@ -258,7 +299,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     try:
         with fio.RunLock(out):
             m = run_learning(cfg, out, quiet=args.quiet, resume=bool(args.resume),
-                             checkpoint_every=args.checkpoint_every, stop=stop)
+                             checkpoint_every=args.checkpoint_every, stop=stop, method=args.method)
     except Interrupted as exc:
         print(f"fep-bullet: interrupted at iteration {exc.e}; checkpoint written. Resume with:\n"
               f"  fep-bullet learn --resume {out}", file=sys.stderr)
@@ -291,4 +332,7 @@ def register(sub) -> None:
                    help="checkpoint every N iterations (default: about every 30 s of work)")
     p.add_argument("--overwrite", action="store_true", help="allow writing into a non-empty folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--method", choices=METHODS, default="fep",
+                   help="what makes the repertoire, with the same budget of rollouts: 'fep' (default, the "
+                        "paper's random search on the free energy), 'map-elites' or 'diayn-objective'")
     p.set_defaults(func=_cmd_learn)

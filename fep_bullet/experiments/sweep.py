@@ -41,15 +41,15 @@ def run_seeds(sweep_seed: int, count: int) -> list[int]:
     return [int(s) for s in np.random.SeedSequence(sweep_seed).generate_state(count, dtype=np.uint32)]
 
 
-def _run_one(task: tuple[str, str]) -> dict[str, Any]:
-    """Worker: one learning run from its TOML config into its folder (idempotent)."""
-    toml_path, folder = task
+def _run_one(task: tuple[str, ...]) -> dict[str, Any]:
+    """Worker: one learning run ``(config.toml, folder[, method])`` into its folder (idempotent)."""
+    toml_path, folder, *method = task
     folder_p = Path(folder)
     done = folder_p / "metrics.json"
     if done.is_file():
         return json.loads(done.read_text())
     cfg = from_dict(read_toml(toml_path), toml_path)
-    return run_learning(cfg, folder_p, quiet=True, resume=True)
+    return run_learning(cfg, folder_p, quiet=True, resume=True, method=method[0] if method else "fep")
 
 
 def config_difference(old: RunConfig, new: RunConfig) -> str | None:
