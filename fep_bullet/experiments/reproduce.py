@@ -33,7 +33,7 @@ from ..config import RunConfig
 from ..errors import ConfigError
 from ..letters import LETTERS
 from .common import add_pool_options, load_repertoire, out_folder, repertoire_config
-from .evaluate import DEFAULT_SIZES, evaluate_chaining
+from .evaluate import DEFAULT_SIZES, check_methods, comparison_table, evaluate_chaining
 from .figures import plot_late_climb, plot_sweep
 from .metrics import direction_spread, mean_pairwise_iou, mean_stroke_length, ring_alignment_test, stroke_angles
 from .stats import sign_flip_test
@@ -216,12 +216,17 @@ def _seed_runs(out: Path, scale: Scale, rerun: bool) -> tuple[list, list]:
 
 def _evaluation(out: Path, name: str, scale: Scale, letters: tuple[str, ...], workers: int, backend: str,
                 address: str | None, data: str | None, rerun: bool, ambiguity: str = "tempered",
-                letter_size: float | None = None) -> dict[str, Any]:
-    """One chaining evaluation in ``out/chaining/<name>``; its ``chaining.json`` is reused when its settings match."""
+                letter_size: float | None = None, methods: list[str] | None = None) -> dict[str, Any]:
+    """One chaining evaluation in ``out/chaining/<name>``; its ``chaining.json`` is reused when its settings match.
+
+    ``methods`` makes it the comparison of those kinds of repertoire (``evaluate-chaining --methods``).
+    """
     folder = out / "chaining" / name
     size = DEFAULT_LETTER_SIZE if letter_size is None else letter_size
     want = {"sizes": list(scale.sizes), "repertoires": scale.repertoires, "letters": list(letters),
             "iterations": scale.chain_iterations, "ambiguity": ambiguity, "letter_size": size, "classes": "paper"}
+    if methods is not None:
+        want["methods"] = list(methods)
     done = folder / "chaining.json"
     if done.is_file():
         old = json.loads(done.read_text())
@@ -230,16 +235,18 @@ def _evaluation(out: Path, name: str, scale: Scale, letters: tuple[str, ...], wo
     base = RunConfig().replace(search={"iterations": scale.chain_iterations})
     return evaluate_chaining(base, list(scale.sizes), scale.repertoires, list(letters), folder, workers, 0, data,
                              5, backend, address, ambiguity, size, learned_dir=out / "chaining" / "learned",
-                             rerun=rerun, progress=True, classes="paper")
+                             rerun=rerun, progress=True, classes="paper", methods=methods)
 
 
 def run_study(out: Path, scale: Scale, workers: int, backend: str = "process", address: str | None = None,
-              data: str | None = None, rerun: bool = False, command: str = "") -> dict[str, Any]:
-    """Every stage, then the report; returns ``report.json``'s content."""
+              data: str | None = None, rerun: bool = False, command: str = "",
+              methods: list[str] | None = None) -> dict[str, Any]:
+    """Every stage, then the report; returns ``report.json``'s content.  ``methods`` adds a stage: the
+    comparison of those kinds of repertoire on the paper's letters (``chaining/comparison``)."""
     plan = [("paper_letters", PAPER_LETTERS, "tempered", None), ("other_letters", _other_letters(), "tempered", None),
             ("ambiguity_none", PAPER_LETTERS, "none", None)]
     plan += [(f"letter_size_{s:g}", PAPER_LETTERS, "tempered", s) for s in LETTER_SIZES]
-    progress = Progress(5 + len(plan))
+    progress = Progress(5 + len(plan) + (methods is not None))
     tasks, keys = _seed_runs(out, scale, rerun)
     progress.stage(f"learning: {len(tasks)} runs ({len(VARIANTS)} variants x {scale.seeds} seeds, "
                    f"n = {scale.primitives}, E = {scale.iterations})")
@@ -267,8 +274,17 @@ def run_study(out: Path, scale: Scale, workers: int, backend: str = "process", a
                        f"repertoires, letters {' '.join(letters)}")
         chaining[name] = _evaluation(out, name, scale, letters, workers, backend, address, data, rerun, ambiguity,
                                      size)
+    comparison = None
+    if methods is not None:
+        progress.stage(f"comparison of {','.join(methods)}: sizes {' '.join(map(str, scale.sizes))} x "
+                       f"{scale.repertoires} repertoires, letters {' '.join(PAPER_LETTERS)}")
+        comparison = _evaluation(out, "comparison", scale, PAPER_LETTERS, workers, backend, address, data, rerun,
+                                 methods=methods)
     progress.stage("report")
     report = build_report(scale, learning, sweeps, chaining, command)
+    if comparison is not None:
+        report["comparison"] = {"methods": comparison["methods"], "table": comparison_table(comparison),
+                                "folder": str(out / "chaining" / "comparison")}
     write_report(out, report, sweeps)
     return report
 
@@ -590,8 +606,13 @@ def write_report(out: Path, report: dict[str, Any], sweeps: dict[str, dict]) -> 
     for name in report["chaining"]:
         shutil.copyfile(out / "chaining" / name / "chaining.png", figs / f"chaining_{name}.png")
     plot_late_climb(report, figs / "late_climb.png")
+    text = report_markdown(report)
+    if "comparison" in report:
+        shutil.copyfile(Path(report["comparison"]["folder"]) / "comparison.png", figs / "comparison.png")
+        text += (f"\n## Comparison of repertoire kinds (`--methods`)\n\nEach method minus fep, paired on the same "
+                 f"reservoirs (figures/comparison.png):\n\n```\n{report['comparison']['table']}\n```\n")
     fio.write_json(out / "report.json", report)
-    fio.write_text(out / "report.md", report_markdown(report))
+    fio.write_text(out / "report.md", text)
 
 
 # ------------------------------------------------------------------- CLI
@@ -621,8 +642,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     flags += [f"--{k.replace('_', '-')} {' '.join(map(str, v)) if isinstance(v, tuple) else v}"
               for k, v in changes.items()]
     flags += [f"--workers {args.workers}"] + ([f"--backend {args.backend}"] if args.backend != "process" else [])
+    methods = check_methods(args.methods)
+    if methods is not None:
+        flags.append(f"--methods {','.join(methods)}")
     r = run_study(out, scale, args.workers, args.backend, args.address, args.data, args.rerun,
-                  "fep-bullet reproduce " + " ".join(flags))
+                  "fep-bullet reproduce " + " ".join(flags), methods)
     for claim, entry in r["verdicts"].items():
         print(f"{claim}: {entry['verdict']}")
     print(f"step scaling decision: {r['controls']['step_scaling_decision']}; wrote {out}/report.md, report.json "
@@ -643,5 +667,7 @@ def register(sub) -> None:
     p.add_argument("--chain-iterations", type=int, default=None, help="E of the chaining repertoires (full: 20000)")
     p.add_argument("--sizes", type=int, nargs="+", default=None, help="chaining repertoire sizes (full: 10 .. 50)")
     p.add_argument("--data", default=None, help="Character Trajectories location (else $FEP_BULLET_DATA or the cache)")
+    p.add_argument("--methods", default=None, metavar="fep,random,map-elites,diayn-objective",
+                   help="add a stage comparing these kinds of repertoire, paired with fep (default: none)")
     add_pool_options(p, overwrite=False)
     p.set_defaults(func=_cmd_reproduce)
