@@ -151,3 +151,20 @@ def test_bad_methods_are_one_sentence_and_exit_2(tmp_path, capsys, methods, frag
     code = main(["evaluate-chaining", "--methods", methods, "--sizes", "4", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert code == 2 and fragment in err and "Traceback" not in err
+
+
+def test_method_statistics_pair_each_method_with_fep_on_its_reservoir():
+    from fep_bullet.experiments.evaluate import method_statistics
+
+    # Two repertoires, two letters: fep (1, 3) and (2, 4) by letter, map-elites 1 more on r0, 3 more on r1.
+    values = {("fep", 0): (1.0, 3.0), ("fep", 1): (2.0, 4.0), ("map-elites", 0): (2.0, 4.0),
+              ("map-elites", 1): (5.0, 7.0)}
+    records = [{"size": 4, "repertoire": r, "kind": k, "letter": L, "complexity": v[i]}
+               for (k, r), v in values.items() for i, L in enumerate("ab")]
+    st = method_statistics(records, "complexity", [4], 2, ["fep", "map-elites"], np.random.default_rng(0))
+    e = st["per_size"]["4"]
+    assert e["fep"]["per_repertoire"] == [2.0, 3.0] and e["map-elites"]["per_repertoire"] == [3.0, 6.0]
+    d = e["minus_fep"]["map-elites"]
+    assert d["mean_difference"] == 2.0 and d["units"] == 2 and d["sd"] == pytest.approx(math.sqrt(2.0))
+    assert d["sign_flip_p"] == 0.5  # both differences positive: 2 of the 4 sign patterns reach |mean| 2
+    assert st["pooled_minus_fep"]["map-elites"]["mean_difference"] == 2.0 and st["better"] == "lower"
