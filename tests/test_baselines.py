@@ -151,6 +151,14 @@ def test_bad_methods_are_one_sentence_and_exit_2(tmp_path, capsys, methods, frag
     code = main(["evaluate-chaining", "--methods", methods, "--sizes", "4", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert code == 2 and fragment in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()  # refused before anything is written
+
+
+def test_a_beam_width_for_greedy_is_refused_before_anything_is_written(tmp_path, capsys):
+    code = main(["evaluate-chaining", "--methods", "fep,random", "--beam-width", "3", "--sizes", "4",
+                 "--out", str(tmp_path / "o")])
+    assert code == 2 and "greedy planner keeps one prefix" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
 
 
 def test_method_statistics_pair_each_method_with_fep_on_its_reservoir():

@@ -316,10 +316,11 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if bad:
         raise ConfigError(f"unknown letter {bad[0]!r} in --letters; the data set has: {' '.join(LETTERS)}.")
     _check_letter_size(args.letter_size)
+    methods = check_methods(args.methods)
+    make_planner(args.planner, args.beam_width)
     out = Path(args.out)
     if not (out / "learned").is_dir():
         out = prepare_out(out, args.overwrite)
-    methods = check_methods(args.methods)
     rep = evaluate_chaining(cfg, list(args.sizes), args.repertoires, list(args.letters), out, args.workers,
                             args.eval_seed, args.data, args.steps, args.backend, args.address, args.ambiguity,
                             args.letter_size, rerun=args.rerun, classes=args.classes, methods=methods,
