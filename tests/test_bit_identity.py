@@ -28,13 +28,15 @@ RECORDED_ON = "Haswell"
 
 #: Run-dependent fields: wall times and the folders a run was written to.
 VOLATILE = {"wall_seconds", "rollouts_per_second", "ms_per_step", "learned_dir", "repertoire"}
+#: npz members that are not results: the config's text and the data set's location on this machine.
+NOT_RESULTS = {"config_toml.npy", "info_source.npy"}
 
 DIGESTS = {
     "learn_default": "3852b136ac2b8d59688d2c5c80ffa1ba728a4226d2b21d78b3af734b938a163f",
     "learn_variant": "c8ae93d02cf20038bb1ef96b12da4e75db17804830c486d917fc292570851533",
     "chain_paper": "f125eaced94a97d187d3da5b2b07864352017755a5ee0acb9f2c805673cf8553",
     "chain_none": "7cda0f88ba9845509e0eb627148c817bed76ca8efe1464c251622780708dbf31",
-    "evaluate": "be071bef24996a8337c5a2a33223342b4390c22083c862817a9f443243924847",
+    "evaluate": "91ce73e98729c1d541465a2634dbd7aa6506a9602edbccf898dd6b3533cf3195",
 }
 
 VARIANT_TOML = """[search]
@@ -68,7 +70,7 @@ def _json_digest(h, path: Path) -> None:
 def _npz_digest(h, path: Path) -> None:
     with zipfile.ZipFile(path) as z:
         for name in sorted(z.namelist()):
-            if name == "config_toml.npy":  # the config's text, not a result
+            if name in NOT_RESULTS:
                 continue
             a = np.load(io.BytesIO(z.read(name)), allow_pickle=False)
             h.update(f"{name}{a.dtype.str}{a.shape}".encode())
