@@ -297,6 +297,28 @@ def test_chain_command_writes_its_files(tmp_path):
         assert gif.size == (320, 320)
 
 
+def test_chain_command_beam_planner_ends_no_worse_than_greedy(tmp_path):
+    cfg = RunConfig().replace(search={"steps": 30, "primitives": 5})
+    res = Reservoir(ReservoirConfig(n_units=30, seed=7), 2)
+    rep = Repertoire(np.random.default_rng(7).normal(size=(5, 30)), res, np.zeros((5, 4)), to_toml(cfg))
+    rep.save(tmp_path / "repertoire.npz")
+    final = {}
+    for name, extra in (("greedy", []), ("beam", ["--beam-width", "2"])):
+        args = _parser().parse_args(["chain", "--repertoire", str(tmp_path / "repertoire.npz"), "--letter", "c",
+                                     "--steps", "2", "--classes", "paper", "--data", str(DATA), "--planner", name,
+                                     *extra, "--out", str(tmp_path / name)])
+        assert args.func(args) == 0
+        summary = json.loads((tmp_path / name / "chain_c.json").read_text())
+        assert len(summary["ks"]) == 2 and summary["replay_exact"]
+        assert summary.get("planner") == (None if name == "greedy" else {"name": "beam", "beam_width": 2})
+        final[name] = min(summary["efe"][-1])  # G of the drawing that was executed
+    assert final["beam"] <= final["greedy"] + 1e-12
+    bad = _parser().parse_args(["chain", "--repertoire", "r.npz", "--letter", "c", "--planner", "greedy",
+                                "--beam-width", "3", "--out", str(tmp_path / "x")])
+    with pytest.raises(ParameterError, match="width 3"):  # refused before any file is read
+        bad.func(bad)
+
+
 def test_chain_command_user_errors(tmp_path):
     cfg = RunConfig().replace(search={"steps": 10, "primitives": 2})
     rep = Repertoire(np.zeros((2, 20)), Reservoir(ReservoirConfig(n_units=20), 2), np.zeros((2, 4)), to_toml(cfg))

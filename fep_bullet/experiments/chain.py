@@ -26,7 +26,7 @@ import numpy as np
 from PIL import Image
 
 from controllers.chaining import ChainResult, greedy_chain
-from controllers.planning import Planner
+from controllers.planning import PLANNERS, Planner, planner as make_planner
 from controllers.repertoire import Repertoire
 
 from .. import io as fio
@@ -250,6 +250,7 @@ def _cmd_chain(args: argparse.Namespace) -> int:
     temperature = _temperature(args.temperature)
     if args.steps < 1:
         raise ConfigError(f"--steps must be an integer >= 1, got {args.steps}.")
+    plan = make_planner(args.planner, args.beam_width)
     out = out_folder(args.out)
     repertoire = load_repertoire(args.repertoire)
     cfg = repertoire_config(repertoire)
@@ -274,8 +275,10 @@ def _cmd_chain(args: argparse.Namespace) -> int:
     classifier.index(args.letter)  # an unknown target fails before the arm is built
     env = chain_env(cfg, classifier.canvas)
     try:
-        result, A = run_chain(repertoire, args.letter, classifier, env, args.steps, args.ambiguity)
+        result, A = run_chain(repertoire, args.letter, classifier, env, args.steps, args.ambiguity, plan=plan)
         summary = summarise(result, args.letter, classifier, args.ambiguity, A.shape[1])
+        if args.planner != "greedy":
+            summary["planner"] = {"name": args.planner, "beam_width": plan.keywords["width"]}
         summary["repertoire"] = str(Path(args.repertoire).resolve())
         paths, image = replay_chain(env, A, result.ks)
         summary["replay_exact"] = bool(np.array_equal(image.reshape(-1), result.images[-1]))
@@ -328,6 +331,9 @@ def register(sub) -> None:
     p.add_argument("--classifier", default=None,
                    help="a saved classifier .npz to use instead of building one (then --letters, --classes, "
                         "--temperature and the canvas options are those of the file)")
+    p.add_argument("--planner", choices=PLANNERS, default="greedy",
+                   help="greedy EFE (default, the paper's) or beam search over the remaining steps")
+    p.add_argument("--beam-width", type=int, default=None, metavar="B", help="beam width (default 3)")
     p.add_argument("--gif", action="store_true", help="also write an animation of the arm drawing")
     p.add_argument("--out", required=True, help="folder to write chain_<letter>.json/.png (created if needed)")
     p.set_defaults(func=_cmd_chain)
