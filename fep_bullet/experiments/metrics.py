@@ -48,27 +48,20 @@ def _turning(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def ring_alignment(angles: np.ndarray) -> tuple[float, int]:
     """How well stroke direction follows ring position: ``(R, s)``.
 
-    ``R`` is the mean resultant length of ``theta_k - s * 2 pi k / n`` over
-    the ``n`` primitives, for the better of the two turning directions
-    ``s = +1`` (direction turns with k) and ``s = -1`` (against it).  A
-    constant offset between direction and ring position does not change it:
-    a perfect ring scores 1 at any offset, in either direction; directions
-    unrelated to k score about ``1.29 sqrt(pi / (4 n))`` (0.16 at n = 50, the
-    larger of two near-Rayleigh lengths).  Ties go to ``s = +1``.
+    ``R`` is the mean resultant length of ``theta_k - s * 2 pi k / n`` over the ``n`` primitives, for the
+    better turning direction ``s = +1`` (with k; ties) or ``-1``.  A perfect ring scores 1 at any offset;
+    directions unrelated to k score about ``1.29 sqrt(pi / (4 n))``, the larger of two Rayleigh lengths.
     """
     plus, minus = _turning(np.asarray(angles, dtype=float).reshape(-1))
     return (float(plus), 1) if plus >= minus else (float(minus), -1)
 
 
 def ring_alignment_test(angles: np.ndarray, rng: np.random.Generator, permutations: int = 999) -> dict[str, float]:
-    """:func:`ring_alignment` with a permutation p-value (the R3 test).
+    """:func:`ring_alignment` with a permutation p-value (the R3 test): ``alignment`` (R), ``direction`` (s),
+    ``p_value`` and ``null_mean`` (the chance level).
 
-    The null distribution shuffles which primitive sits at which ring
-    position (``permutations`` draws of ``rng.permutation``); each shuffle is
-    scored like the data, taking the better direction, so the choice of
-    ``s`` is part of the null.  ``p = (1 + #{R_perm >= R}) / (1 + permutations)``.
-    Returns ``alignment`` (R), ``direction`` (s), ``p_value`` and
-    ``null_mean`` (the mean R of the shuffles: the chance level).
+    Each of ``permutations`` shuffles of the ring positions is scored like the data, the better direction
+    included; ``p = (1 + #{R_perm >= R}) / (1 + permutations)``.
     """
     theta = np.asarray(angles, dtype=float).reshape(-1)
     R, s = ring_alignment(theta)
@@ -85,10 +78,7 @@ def mean_stroke_length(paths: np.ndarray, size: int, extent: float) -> float:
 
 def repertoire_metrics(winners: np.ndarray, complexity: np.ndarray, inaccuracy: np.ndarray,
                        images: np.ndarray, paths: np.ndarray, rng: np.random.Generator) -> dict[str, float]:
-    """The ``initial``/``final`` block of ``metrics.json`` (means over k).
-
-    ``rng`` draws the permutations of the topology test (R3).
-    """
+    """The ``initial``/``final`` block of ``metrics.json`` (means over k; ``rng``: the R3 permutations)."""
     n = winners.shape[0]
     k = np.arange(n)
     angles = stroke_angles(paths)

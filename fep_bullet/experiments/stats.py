@@ -1,9 +1,7 @@
 """Statistics of the claims: intervals and tests whose unit of replication is a repertoire.
 
-Each function takes one value per independent unit (a repertoire's mean over
-letters, say), never one per chain: chains drawn with the same repertoire
-are repeated measures of it.  Every random draw comes from the Generator
-passed in.
+Each function takes one value per independent unit (a repertoire's mean over letters, say), never one per
+chain: chains of the same repertoire are repeated measures of it.
 """
 
 from __future__ import annotations
@@ -33,10 +31,8 @@ def bootstrap_interval(values: np.ndarray, rng: np.random.Generator, draws: int 
 def sign_flip_test(values: np.ndarray, rng: np.random.Generator, draws: int = 99_999) -> float:
     """Two-sided p-value of "the mean of ``values`` is 0", by flipping the sign of each unit.
 
-    Under the null each unit's difference is as likely to have either sign.
-    Up to :data:`EXACT_UNITS` units every sign pattern is enumerated (the
-    exact p-value, whose smallest possible value is ``2 / 2^m``); beyond,
-    ``draws`` patterns are drawn and ``p = (1 + #{>=}) / (1 + draws)``.
+    Up to :data:`EXACT_UNITS` units every sign pattern is enumerated (the exact p, at least ``2 / 2^m``);
+    beyond, ``draws`` patterns are drawn and ``p = (1 + #{>=}) / (1 + draws)``.
     """
     v = np.asarray(values, dtype=float).reshape(-1)
     m = v.size
@@ -63,10 +59,8 @@ def paired_t_power(effect: float, units: int, alpha: float = 0.05) -> float:
 
 
 def units_for_power(effect: float, power: float = 0.8, alpha: float = 0.05, limit: int = 100_000) -> int | None:
-    """Smallest number of units at which the paired t-test reaches ``power`` for a standardised effect.
-
-    ``None`` when the effect is 0 (or not finite) or more than ``limit`` units would be needed.
-    """
+    """Smallest number of units at which the paired t-test reaches ``power`` for a standardised effect;
+    ``None`` when the effect is 0 (or not finite) or more than ``limit`` units would be needed."""
     if not math.isfinite(effect) or effect == 0.0:
         return None
     lo, hi = 2, 2
@@ -83,13 +77,16 @@ def units_for_power(effect: float, power: float = 0.8, alpha: float = 0.05, limi
     return hi
 
 
-def paired_summary(differences: np.ndarray, rng: np.random.Generator) -> dict[str, float | int | None]:
-    """Mean paired difference over units, its bootstrap interval, sign-flip p-value, effect size and power.
+def spearman_rho(x, y) -> float:
+    """Spearman's rho of ``y`` against ``x``; NaN where it is undefined (fewer than 3 points, or a flat ``y``)."""
+    if len(x) < 3 or np.ptp(y) == 0:
+        return math.nan
+    return float(stats.spearmanr(x, y).statistic)
 
-    ``effect_size`` is the mean over the sd of the unit differences (d_z);
-    ``units_for_power_0.8`` is how many units the paired t-test would need
-    to detect that effect with power 0.8 at a two-sided 5% level.
-    """
+
+def paired_summary(differences: np.ndarray, rng: np.random.Generator) -> dict[str, float | int | None]:
+    """Mean paired difference over units, its bootstrap interval, sign-flip p-value, effect size ``d_z`` (mean
+    over sd) and ``units_for_power_0.8`` (units the paired t-test needs for power 0.8 at a two-sided 5%)."""
     d = np.asarray(differences, dtype=float).reshape(-1)
     lo, hi = bootstrap_interval(d, rng)
     sd = float(d.std(ddof=1)) if d.size > 1 else math.nan
