@@ -55,10 +55,8 @@ def seeds_for(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
 
 
 def permutation_rng(seed: int, which: int) -> np.random.Generator:
-    """The R3 permutation test's generator for evaluation ``which`` (0 initial, 1 final, 2 random) of a run.
-
-    A stream of its own, made afresh for each evaluation, so a resumed run draws the same permutations.
-    """
+    """The R3 permutation test's generator for evaluation ``which`` (0 initial, 1 final, 2 random) of a run:
+    a stream of its own, made afresh, so that a resumed run draws the same permutations."""
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2, which)))
 
 
@@ -84,8 +82,7 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
 
 
 def add_pool_options(p: argparse.ArgumentParser, overwrite: bool = True) -> None:
-    """``--workers``, ``--backend``, ``--address`` and ``--rerun`` (and ``--overwrite``) of the commands that
-    run many learning runs."""
+    """``--workers``, ``--backend``, ``--address``, ``--rerun`` (and ``--overwrite``): commands of many runs."""
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel runs (default: all cores)")
     p.add_argument("--backend", choices=("process", "ray"), default="process")
     p.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
@@ -93,6 +90,13 @@ def add_pool_options(p: argparse.ArgumentParser, overwrite: bool = True) -> None
         p.add_argument("--overwrite", action="store_true")
     p.add_argument("--rerun", action="store_true",
                    help="rerun finished runs whose config differs from the one asked for (default: refuse)")
+
+
+def at_least(**options: tuple[int | None, int]) -> None:
+    """ConfigError for the first option given below its least value: ``at_least(workers=(args.workers, 1))``."""
+    for opt, (value, least) in options.items():
+        if value is not None and value < least:
+            raise ConfigError(f"--{opt.replace('_', '-')} must be >= {least}, got {value}.")
 
 
 def numbers(text: str, opt: str) -> tuple[float, ...]:
@@ -111,15 +115,13 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
                                           PRESETS.get(getattr(args, "preset", None), {}).items()}
     if args.urdf is not None:
         changes.setdefault("arm", {})["urdf"] = str(Path(args.urdf).resolve())
-    if args.pen_frame is not None:
-        changes.setdefault("arm", {})["pen_frame"] = args.pen_frame
     for opt, key in (("posture", "initial_posture"), ("canvas_normal", "canvas_normal")):
         if getattr(args, opt, None) is not None:
             changes.setdefault("arm", {})[key] = numbers(getattr(args, opt), opt)
-    for opt, section, key in (("max_joint_speed", "arm", "max_joint_speed"), ("extent", "canvas", "extent"),
-                              ("primitives", "search", "primitives"), ("iterations", "search", "iterations"),
-                              ("pairs", "search", "pairs"), ("beta", "free_energy", "beta"),
-                              ("inaccuracy", "free_energy", "inaccuracy")):
+    for opt, section, key in (("pen_frame", "arm", "pen_frame"), ("max_joint_speed", "arm", "max_joint_speed"),
+                              ("extent", "canvas", "extent"), ("primitives", "search", "primitives"),
+                              ("iterations", "search", "iterations"), ("pairs", "search", "pairs"),
+                              ("beta", "free_energy", "beta"), ("inaccuracy", "free_energy", "inaccuracy")):
         if getattr(args, opt, None) is not None:
             changes.setdefault(section, {})[key] = getattr(args, opt)
     seed = cfg.seed if args.seed is None else args.seed
