@@ -1,10 +1,7 @@
 """``fep-bullet sweep-beta``: the paper's fig. 6, final mean index error against beta.
 
-Every (beta, seed) run is an independent learning run in its own process,
-written to ``OUT/runs/beta_<b>_seed_<s>/``; the run seeds, drawn from the
-sweep's seed, are the same for every beta (paired comparisons).  Finished
-runs of the config asked for are kept, so an interrupted sweep resumes
-(:func:`prepare_run`); results do not depend on the number of workers.
+Each (beta, seed) is a learning run of its own in ``OUT/runs/beta_<b>_seed_<s>/``, with the same run seeds
+for every beta (paired comparisons); an interrupted sweep resumes (:func:`prepare_run`).
 """
 
 from __future__ import annotations
@@ -21,14 +18,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.stats import spearmanr
 
 from .. import io as fio
 from ..config import RunConfig, from_dict, load_config, read_toml, to_toml
 from ..errors import ConfigError
-from .common import add_pool_options, add_run_options, config_from_args, prepare_out
+from .common import add_pool_options, add_run_options, at_least, config_from_args, prepare_out
 from .figures import plot_sweep
 from .learn import CHECKPOINT, run_learning
+from .stats import spearman_rho
 from .world import resolve
 
 PAPER_BETAS = (2 ** -5, 2 ** -4, 2 ** -3, 2 ** -2, 2 ** -1, 1.0, 2.0, 4.0, 8.0, 16.0)
@@ -44,12 +41,11 @@ def run_seeds(sweep_seed: int, count: int) -> list[int]:
 def _run_one(task: tuple[str, ...]) -> dict[str, Any]:
     """Worker: one learning run ``(config.toml, folder[, method])`` into its folder (idempotent)."""
     toml_path, folder, *method = task
-    folder_p = Path(folder)
-    done = folder_p / "metrics.json"
+    done = Path(folder) / "metrics.json"
     if done.is_file():
         return json.loads(done.read_text())
     cfg = from_dict(read_toml(toml_path), toml_path)
-    return run_learning(cfg, folder_p, quiet=True, resume=True, method=method[0] if method else "fep")
+    return run_learning(cfg, Path(folder), quiet=True, resume=True, method=method[0] if method else "fep")
 
 
 def config_difference(old: RunConfig, new: RunConfig) -> str | None:
@@ -67,14 +63,10 @@ def config_difference(old: RunConfig, new: RunConfig) -> str | None:
 
 
 def prepare_run(folder: Path, cfg: RunConfig, rerun: bool = False) -> tuple[str, str]:
-    """The ``(config.toml, folder)`` task of one learning run, after checking what ``folder`` holds.
-
-    A finished or interrupted run there is reused only if its config is ``cfg``
-    (as the run stores it, :func:`world.resolve`); otherwise ConfigError names the
-    first differing key, or, with ``rerun``, the old run is discarded.
-    """
+    """The ``(config.toml, folder)`` task of one learning run.  A run already in ``folder`` is reused if its
+    config is ``cfg`` (:func:`world.resolve`d); else ConfigError names the first differing key, or, with
+    ``rerun``, the old run is discarded."""
     cfg = resolve(cfg)
-
     folder.mkdir(parents=True, exist_ok=True)
     toml_path = folder / "config.toml"
     started = [folder / name for name in ("metrics.json", CHECKPOINT) if (folder / name).is_file()]
@@ -95,16 +87,13 @@ def prepare_run(folder: Path, cfg: RunConfig, rerun: bool = False) -> tuple[str,
 def parallel_map(fn: Callable[[Any], Any], tasks: list, workers: int, backend: str = "process",
                  address: str | None = None, progress: str | None = None) -> list:
     """``[fn(t) for t in tasks]`` in task order, on a spawned process pool or as Ray tasks; with
-    ``progress`` (a label) a line ``label: done/total`` goes to stderr as each task finishes.
-    """
+    ``progress`` (a label) a line ``label: done/total`` goes to stderr as each task finishes."""
     def tick(done: int) -> None:
         if progress:
             print(f"  {progress}: {done}/{len(tasks)}", file=sys.stderr, flush=True)
 
     if backend == "ray":
-        from .ray_backend import map_ray
-
-        out = map_ray(fn, tasks, address=address, workers=workers)
+        out = _map_ray(fn, tasks, address, workers)
         tick(len(tasks))
         return out
     if workers <= 1 or len(tasks) <= 1:
@@ -120,6 +109,29 @@ def parallel_map(fn: Callable[[Any], Any], tasks: list, workers: int, backend: s
             results[futures[fut]] = fut.result()
             tick(done)
     return results
+
+
+def _map_ray(fn: Callable[[Any], Any], tasks: list, address: str | None, workers: int) -> list:
+    """``[fn(t) for t in tasks]`` as Ray tasks of one CPU each (``pip install 'fep-bullet[ray]'``).
+
+    On the cluster at ``address`` (``ray://HEAD:10001``, or ``auto`` on a node; every node needs fep-bullet),
+    else on a local instance of ``workers`` CPUs started and stopped here.  Each task builds its own pybullet
+    client and seeds itself from its config, so the results equal the process backend's.
+    """
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("--backend ray needs Ray: pip install 'fep-bullet[ray]'.") from None
+    started = not ray.is_initialized()
+    if started:
+        where = {"address": address} if address else {"num_cpus": workers}
+        ray.init(**where, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    try:
+        remote = ray.remote(num_cpus=1)(fn)
+        return ray.get([remote.remote(t) for t in tasks])
+    finally:
+        if started:
+            ray.shutdown()
 
 
 def map_runs(tasks: list[tuple[str, str]], workers: int, backend: str = "process",
@@ -157,10 +169,7 @@ def sweep_beta(base: RunConfig, betas: Sequence[float], seeds: int, out: Path, w
         entry["sem"] = {k: float(np.std([r[k] for r in entry["runs"]], ddof=1) / math.sqrt(len(entry["runs"])))
                         if len(entry["runs"]) > 1 else 0.0 for k in NUMERIC}
     low = [b for b in betas if b <= 1.0]
-    curve = [table[beta_key(b)]["mean"]["mean_index_error"] for b in low]
-    rho = float("nan")  # undefined for fewer than 3 points or a flat curve
-    if len(low) >= 3 and np.ptp(curve) > 0:
-        rho = float(spearmanr(low, curve).statistic)
+    rho = spearman_rho(low, [table[beta_key(b)]["mean"]["mean_index_error"] for b in low])
     summary = {"inaccuracy": base.free_energy.inaccuracy, "iterations": base.search.iterations,
                "primitives": base.search.primitives, "pairs": base.search.pairs, "seeds": seed_list,
                "sweep_seed": sweep_seed, "spearman_rho_beta_le_1": rho, "betas": table}
@@ -169,15 +178,11 @@ def sweep_beta(base: RunConfig, betas: Sequence[float], seeds: int, out: Path, w
     return summary
 
 
-# ---------------------------------------------------------------------- CLI
 def _cmd_sweep(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
     if any(not (b > 0 and math.isfinite(b)) for b in args.betas):
         raise ConfigError(f"--betas must all be positive, got {args.betas}.")
-    if args.seeds < 1:
-        raise ConfigError(f"--seeds must be >= 1, got {args.seeds}.")
-    if args.workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {args.workers}.")
+    at_least(seeds=(args.seeds, 1), workers=(args.workers, 1))
     out = Path(args.out)
     resuming = (out / "runs").is_dir()
     if not resuming:
