@@ -1,14 +1,9 @@
 """``fep-bullet reproduce --out DIR``: the whole study, the verdicts on R1-R4, and one report.
 
-Stages, each resuming (a finished run of the same config is read back, one
-of another config refused, :func:`sweep.prepare_run`): learning over seeds
-for the :data:`VARIANTS`; measures of every repertoire and of
-``random_draws`` random ones on its reservoir (diversity, stroke length, the
-R3 ring test); both beta sweeps; chaining, learned against random, on the
-paper's letters and five others; the chaining controls (no ambiguity,
-letter sizes 0.5 and 1.0 m); then ``report.json``, ``report.md`` and
-``figures/``.  Verdicts follow :data:`TARGETS` and decisions
-:data:`DECISIONS`, both written before this module first ran.
+Stages (each resumes, :func:`sweep.prepare_run`): learning over seeds for the :data:`VARIANTS`, the
+measures of each repertoire against random ones, both beta sweeps, chaining on the paper's letters and
+five others, the chaining controls; then ``report.json``, ``report.md`` and ``figures/``.  Verdicts
+follow :data:`TARGETS` and :data:`DECISIONS`, both written before this module first ran.
 """
 
 from __future__ import annotations
@@ -25,18 +20,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.stats import spearmanr
 
 from .. import io as fio
 from ..classifier import DEFAULT_LETTER_SIZE
 from ..config import RunConfig
 from ..errors import ConfigError
 from ..letters import LETTERS
-from .common import add_pool_options, load_repertoire, out_folder, repertoire_config
+from .common import add_pool_options, at_least, load_repertoire, out_folder, repertoire_config
 from .evaluate import DEFAULT_SIZES, check_methods, comparison_table, evaluate_chaining
 from .figures import plot_late_climb, plot_sweep
 from .metrics import direction_spread, mean_pairwise_iou, mean_stroke_length, ring_alignment_test, stroke_angles
-from .stats import sign_flip_test
+from .stats import sign_flip_test, spearman_rho
 from .sweep import PAPER_BETAS, map_runs, parallel_map, prepare_run, sweep_beta
 from .threads import one_blas_thread
 from .world import PrimitiveWorld, make_env
@@ -86,11 +80,15 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
 #: Paired controls: (variant, reference, what is compared).
 CONTROLS = (("paper_order", "unit_step", "the paper's update order against the interleaved one (unit step)"),
             ("probe_step", "unit_step", "the probe-scaled step against the unit step"))
+#: The final measures each control compares.
+CONTROL_MEASURES = ("free_energy", "complexity", "inaccuracy", "mean_index_error")
 
 
 def default_variant() -> str:
     """The variant whose settings are the default protocol's."""
     return next(v for v, change in VARIANTS.items() if RunConfig().replace(**change) == RunConfig())
+
+
 LETTER_SIZES = (0.5, 1.0)
 
 
@@ -145,10 +143,8 @@ def _measure(world, reservoir, x: np.ndarray, T: int, rng: np.random.Generator, 
 
 
 def measure_run(task: tuple[str, int, int]) -> dict[str, Any]:
-    """Worker: diversity, stroke length and R3 of a run's repertoire and of ``draws`` random ones on its reservoir.
-
-    Written to ``measures.json`` in the run folder and read back when the settings match.
-    """
+    """Worker: diversity, stroke length and R3 of a run's repertoire and of ``draws`` random ones on its
+    reservoir, cached in the run folder's ``measures.json``."""
     folder, draws, permutations = Path(task[0]), int(task[1]), int(task[2])
     cache = folder / "measures.json"
     settings = {"random_draws": draws, "permutations": permutations}
@@ -170,10 +166,9 @@ def measure_run(task: tuple[str, int, int]) -> dict[str, Any]:
                                permutations) for _ in range(draws)]
     finally:
         env.close()
-    keys = list(learned)
     out = {"settings": settings, "learned": learned, "random_draws": random,
-           "random_mean": {k: float(np.mean([r[k] for r in random])) for k in keys},
-           "random_sd": {k: float(np.std([r[k] for r in random], ddof=1)) if draws > 1 else math.nan for k in keys}}
+           "random_mean": {k: float(np.mean([r[k] for r in random])) for k in learned},
+           "random_sd": {k: float(np.std([r[k] for r in random], ddof=1)) if draws > 1 else math.nan for k in learned}}
     fio.write_json(cache, out)
     return out
 
@@ -185,18 +180,18 @@ def history_summary(folder: Path, bins: int = 50) -> dict[str, Any]:
     E = inacc.size
     w = max(1, E // 25)  # 4% of E
     edges = np.linspace(0, E, bins + 1).astype(int)
-    binned_inacc = np.array([inacc[a:b].mean() for a, b in zip(edges[:-1], edges[1:])])
-    binned_comp = np.array([comp[a:b].mean() for a, b in zip(edges[:-1], edges[1:])])
-    after = edges[:-1] >= int(0.6 * E)
+    starts = edges[:-1]
+    binned_inacc, binned_comp = (np.array([v[a:b].mean() for a, b in zip(starts, edges[1:])]) for v in (inacc, comp))
+    after = starts >= int(0.6 * E)
     lowest = float(binned_inacc[after].min())
     at_floor = np.flatnonzero(sigma <= 1.05 * float(sigma.min()))
     last_inacc = float(inacc[-w:].mean())
     return {"inaccuracy_at_0.6E": float(inacc[max(0, int(0.6 * E) - w // 2):int(0.6 * E) + w // 2].mean()),
             "inaccuracy_last_4pct": last_inacc, "complexity_first_4pct": float(comp[:w].mean()),
             "complexity_last_4pct": float(comp[-w:].mean()), "inaccuracy_lowest_bin_after_0.6E": lowest,
-            "lowest_bin_start": int(edges[:-1][after][int(np.argmin(binned_inacc[after]))]),
+            "lowest_bin_start": int(starts[after][int(np.argmin(binned_inacc[after]))]),
             "late_climb_nats": last_inacc - lowest, "sigma_floor_from": int(at_floor[0]) if at_floor.size else E,
-            "bin_starts": edges[:-1].tolist(), "binned_inaccuracy": binned_inacc.tolist(),
+            "bin_starts": starts.tolist(), "binned_inaccuracy": binned_inacc.tolist(),
             "binned_complexity": binned_comp.tolist()}
 
 
@@ -314,21 +309,22 @@ def _grade(checks: list[dict[str, Any]], core: int) -> str:
 
 def learning_targets(runs: list[dict[str, Any]], n: int) -> list[dict[str, Any]]:
     """Section II's targets for the default variant, each on the mean over seeds and on the worst seed."""
-    rnd = lambda r, k: r["measures"]["random_mean"][k]  # noqa: E731
+    def vs_random(key: str) -> list[float]:
+        return [r["measures"]["learned"][key] / r["measures"]["random_mean"][key] for r in runs]
+
     return [
         _check("mean index error", [r["final"]["mean_index_error"] for r in runs], TARGETS["index_error"], True),
         _check("complexity, final / initial", [r["final"]["complexity"] / r["initial"]["complexity"] for r in runs],
                TARGETS["complexity_fraction"], True),
         _check("distinct winners / n", [r["final"]["distinct_winners"] / n for r in runs],
                TARGETS["distinct_fraction"], False),
-        _check("mean pairwise IoU / random", [r["measures"]["learned"]["mean_pairwise_iou"] / rnd(r, "mean_pairwise_iou")
-                                              for r in runs], TARGETS["iou_vs_random"], True),
-        _check("direction spread / random", [r["measures"]["learned"]["direction_spread"] / rnd(r, "direction_spread")
-                                             for r in runs], TARGETS["spread_vs_random"], True),
+        _check("mean pairwise IoU / random", vs_random("mean_pairwise_iou"), TARGETS["iou_vs_random"], True),
+        _check("direction spread / random", vs_random("direction_spread"), TARGETS["spread_vs_random"], True),
     ]
 
 
 def r1_verdict(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """R1: inaccuracy and complexity fall, and inaccuracy then stays near its floor (no late climb)."""
     h = [r["history"] for r in runs]
     checks = [
         _check("inaccuracy, last 4% minus around 0.6E (nats)",
@@ -342,19 +338,14 @@ def r1_verdict(runs: list[dict[str, Any]]) -> dict[str, Any]:
     return {"verdict": _grade(checks, 2), "checks": checks}
 
 
-def _rho(betas: list[float], values: list[float]) -> float:
-    if len(betas) < 3 or np.ptp(values) == 0:  # undefined: too few points, or a flat curve
-        return math.nan
-    return float(spearmanr(betas, values).statistic)
-
-
 def r2_verdict(sweep: dict[str, Any]) -> dict[str, Any]:
+    """R2: the index error falls with beta over beta <= 1 (Spearman rho), on the mean curve and every seed."""
     entries = sorted((e for e in sweep["betas"].values() if e["beta"] <= 1.0), key=lambda e: e["beta"])
     betas = [e["beta"] for e in entries]
     seeds = sweep["seeds"]
-    per_seed = [_rho(betas, [next(r["mean_index_error"] for r in e["runs"] if r["seed"] == s) for e in entries])
+    per_seed = [spearman_rho(betas, [next(r["mean_index_error"] for r in e["runs"] if r["seed"] == s) for e in entries])
                 for s in seeds]
-    mean_rho = _rho(betas, [e["mean"]["mean_index_error"] for e in entries])
+    mean_rho = spearman_rho(betas, [e["mean"]["mean_index_error"] for e in entries])
     check = _check("Spearman rho over beta <= 1", per_seed, TARGETS["r2_rho"], True)
     check["mean"] = mean_rho  # the rho of the mean curve, as the paper's figure shows it
     check["pass_mean"] = bool(mean_rho <= TARGETS["r2_rho"])
@@ -394,7 +385,7 @@ def r4_verdict(evaluation: dict[str, Any]) -> dict[str, Any]:
     else:
         verdict = "not reproduced: no pooled difference at the 5% level"
     learned = [st["per_size"][str(n)]["learned"]["mean"] for n in sizes]
-    trend = _rho(sizes, learned)
+    trend = spearman_rho(sizes, learned)
     return {"verdict": verdict, "mean_difference_by_size": diffs, "learned_lower_at_every_size": lower_everywhere,
             "pooled": pooled, "size_trend_rho": trend,
             "size_trend": ("not measured (rho undefined: fewer than 3 sizes)" if not math.isfinite(trend)
@@ -406,18 +397,17 @@ def _paired_control(base: list[dict[str, Any]], other: list[dict[str, Any]], key
     a = np.array([r["final"][key] for r in base])
     b = np.array([r["final"][key] for r in other])
     d = b - a
-    return {"reference": a.tolist(), "variant": b.tolist(), "difference": d.tolist(), "mean_difference": float(d.mean()),
-            "variant_lower_on": int(np.sum(d < 0)), "seeds": int(d.size),
+    return {"reference": a.tolist(), "variant": b.tolist(), "difference": d.tolist(),
+            "mean_difference": float(d.mean()), "variant_lower_on": int(np.sum(d < 0)), "seeds": int(d.size),
             "sign_flip_p": sign_flip_test(d, np.random.default_rng(0))}
 
 
 def controls(learning: dict[str, list], chaining: dict[str, dict]) -> dict[str, Any]:
+    """The paired :data:`CONTROLS`, the late climb, and the :data:`DECISIONS` on step scaling and ambiguity."""
     out: dict[str, Any] = {}
     for variant, ref, what in CONTROLS:
-        out[variant] = {key: _paired_control(learning[ref], learning[variant], key)
-                        for key in ("free_energy", "complexity", "inaccuracy", "mean_index_error")}
-        out[variant]["reference"] = ref
-        out[variant]["what"] = what
+        out[variant] = {key: _paired_control(learning[ref], learning[variant], key) for key in CONTROL_MEASURES}
+        out[variant].update(reference=ref, what=what)
     out["late_climb_nats"] = {v: [r["history"]["late_climb_nats"] for r in runs] for v, runs in learning.items()}
     out["topology_alignment"] = {v: [r["measures"]["learned"]["topology_alignment"] for r in runs]
                                  for v, runs in learning.items()}
@@ -432,13 +422,13 @@ def controls(learning: dict[str, list], chaining: dict[str, dict]) -> dict[str, 
     g_t, m_t = h_gap(chaining["paper_letters"])
     g_n, m_n = h_gap(chaining["ambiguity_none"])
     out["ambiguity"] = {"h_minus_r_tempered": g_t, "h_minus_r_none": g_n, "letter_means_tempered": m_t,
-                        "letter_means_none": m_n,
-                        "explains_h": bool(abs(g_n) < 0.5 * abs(g_t))}
+                        "letter_means_none": m_n, "explains_h": bool(abs(g_n) < 0.5 * abs(g_t))}
     return out
 
 
 def build_report(scale: Scale, learning: dict[str, list], sweeps: dict[str, dict], chaining: dict[str, dict],
                  command: str = "") -> dict[str, Any]:
+    """``report.json``: the scale, targets, verdicts, controls and every stage's numbers."""
     name = default_variant()
     default = learning[name]
     return {
@@ -458,6 +448,7 @@ def build_report(scale: Scale, learning: dict[str, list], sweeps: dict[str, dict
 
 
 def _commit() -> str:
+    """The git commit of this source tree, marked when it has uncommitted changes, or ``unknown``."""
     here = Path(__file__).resolve().parents[2]
     try:
         proc = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
@@ -484,34 +475,41 @@ def _f(x: Any, digits: int = 3) -> str:
     return f"{x:.{digits}g}" if abs(x) >= 1e-3 or x == 0 else f"{x:.2e}"
 
 
+def _row(*cells: str) -> str:
+    return "| " + " | ".join(cells) + " |"
+
+
+def _table(header: tuple[str, ...], rows: list) -> list[str]:
+    """The lines of a markdown table."""
+    return [_row(*header), "|" + "---|" * len(header)] + [_row(*r) for r in rows]
+
+
 def _check_rows(checks: list[dict[str, Any]]) -> list[str]:
-    rows = ["| target | mean (sd) | worst seed | each seed | threshold | mean passes | worst passes |",
-            "|---|---|---|---|---|---|---|"]
-    for c in checks:
-        rows.append(f"| {c['target']} | {_f(c['mean'])} ({_f(c['sd'], 2)}) | {_f(c['worst'])} | "
-                    f"{', '.join(_f(v) for v in c['per_seed'])} | {c['direction']} {_f(c['threshold'])} | "
-                    f"{_f(c['pass_mean'])} | {_f(c['pass_worst'])} |")
-    return rows
+    return _table(("target", "mean (sd)", "worst seed", "each seed", "threshold", "mean passes", "worst passes"),
+                  [(c["target"], f"{_f(c['mean'])} ({_f(c['sd'], 2)})", _f(c["worst"]),
+                    ", ".join(_f(v) for v in c["per_seed"]), f"{c['direction']} {_f(c['threshold'])}",
+                    _f(c["pass_mean"]), _f(c["pass_worst"])) for c in checks])
 
 
 def _chain_rows(ev: dict[str, Any]) -> list[str]:
     st, hits = ev["statistics"]["complexity"], ev["statistics"]["hit"]
-    rows = ["| n | learned | random | learned − random [bootstrap 95%] | sign-flip p | d | repertoires for power 0.8 "
-            "| hits learned : random |", "|---|---|---|---|---|---|---|---|"]
-    entries = [(str(n), st["per_size"][str(n)], hits["per_size"][str(n)]) for n in ev["sizes"]]
-    for n, e, h in entries:
-        rows.append(f"| {n} | {_f(e['learned']['mean'])} | {_f(e['random']['mean'])} | {e['mean_difference']:+.3f} "
-                    f"[{e['bootstrap95_low']:+.3f}, {e['bootstrap95_high']:+.3f}] | {_f(e['sign_flip_p'])} | "
-                    f"{_f(e['effect_size'], 2)} | {_f(e['units_for_power_0.8'])} | {h['learned']['mean']:.2f} : "
-                    f"{h['random']['mean']:.2f} |")
+    rows = []
+    for n in map(str, ev["sizes"]):
+        e, h = st["per_size"][n], hits["per_size"][n]
+        rows.append((n, _f(e["learned"]["mean"]), _f(e["random"]["mean"]), f"{e['mean_difference']:+.3f} "
+                     f"[{e['bootstrap95_low']:+.3f}, {e['bootstrap95_high']:+.3f}]", _f(e["sign_flip_p"]),
+                     _f(e["effect_size"], 2), _f(e["units_for_power_0.8"]),
+                     f"{h['learned']['mean']:.2f} : {h['random']['mean']:.2f}"))
     p = st["pooled"]
-    rows.append(f"| pooled ({p['units']} repertoires) | | | {p['mean_difference']:+.3f} [{p['bootstrap95_low']:+.3f}, "
-                f"{p['bootstrap95_high']:+.3f}] | {_f(p['sign_flip_p'])} | {_f(p['effect_size'], 2)} | "
-                f"{_f(p['units_for_power_0.8'])} | |")
-    return rows
+    return _table(("n", "learned", "random", "learned − random [bootstrap 95%]", "sign-flip p", "d",
+                   "repertoires for power 0.8", "hits learned : random"), rows) + [
+        f"| pooled ({p['units']} repertoires) | | | {p['mean_difference']:+.3f} [{p['bootstrap95_low']:+.3f}, "
+        f"{p['bootstrap95_high']:+.3f}] | {_f(p['sign_flip_p'])} | {_f(p['effect_size'], 2)} | "
+        f"{_f(p['units_for_power_0.8'])} | |"]
 
 
 def report_markdown(r: dict[str, Any]) -> str:
+    """``report.md``: the verdicts, then each claim's numbers and figures, then the controls."""
     sc, v, ctl = r["scale"], r["verdicts"], r["controls"]
     L: list[str] = ["# fep-bullet: the study, as `fep-bullet reproduce` measured it", "",
                     "```bash", r["command"] or "fep-bullet reproduce", "```", "",
@@ -522,26 +520,24 @@ def report_markdown(r: dict[str, Any]) -> str:
                     f"{sc['chain_iterations']}; {sc['random_draws']} random repertoires per seed; "
                     f"{sc['permutations']} permutations per R3 test.", "",
                     "Thresholds and decision rules (`fep_bullet/experiments/reproduce.py`, `TARGETS` and "
-                    "`DECISIONS`) were written before the first run.", "", "## Verdicts", "",
-                    "| claim | verdict |", "|---|---|"]
-    L += [f"| R1, training curves fall then plateau | {v['R1']['verdict']} |",
-          f"| R2, index error falls with beta, `winner` (printed) form | {v['R2_winner']['verdict']} |",
-          f"| R2, same with the default `goal` form | {v['R2_goal']['verdict']} |",
-          f"| R3, stroke direction follows the ring | {v['R3']['verdict']} |",
-          f"| R4, learned beats random for chaining (paper letters) | {v['R4']['verdict']} |",
-          f"| R4 on other letters ({' '.join(r['chaining']['other_letters']['letters'])}) | "
-          f"{v['R4_other_letters']['verdict']} |", ""]
+                    "`DECISIONS`) were written before the first run.", "", "## Verdicts", ""]
+    L += _table(("claim", "verdict"), [
+        ("R1, training curves fall then plateau", v["R1"]["verdict"]),
+        ("R2, index error falls with beta, `winner` (printed) form", v["R2_winner"]["verdict"]),
+        ("R2, same with the default `goal` form", v["R2_goal"]["verdict"]),
+        ("R3, stroke direction follows the ring", v["R3"]["verdict"]),
+        ("R4, learned beats random for chaining (paper letters)", v["R4"]["verdict"]),
+        (f"R4 on other letters ({' '.join(r['chaining']['other_letters']['letters'])})",
+         v["R4_other_letters"]["verdict"])]) + [""]
     L += [f"## Section II: learning over seeds (the default protocol: variant `{r['default_variant']}`)", ""]
     L += _check_rows(r["learning_targets"]) + [""]
     rb = r["learning"][r["default_variant"]]
-    keys = ("mean_pairwise_iou", "direction_spread", "stroke_length", "topology_alignment")
     L += [f"Random baselines: mean (sd over {sc['random_draws']} draws) of each seed's random repertoires, "
-          "then the mean over seeds.", "", "| measure | learned (mean over seeds) | random | sd of the draws |",
-          "|---|---|---|---|"]
-    for k in keys:
-        L.append(f"| {k} | {_f(float(np.mean([x['measures']['learned'][k] for x in rb])))} | "
-                 f"{_f(float(np.mean([x['measures']['random_mean'][k] for x in rb])))} | "
-                 f"{_f(float(np.mean([x['measures']['random_sd'][k] for x in rb])))} |")
+          "then the mean over seeds.", ""]
+    L += _table(("measure", "learned (mean over seeds)", "random", "sd of the draws"),
+                [(k, *(_f(float(np.mean([x["measures"][part][k] for x in rb])))
+                       for part in ("learned", "random_mean", "random_sd")))
+                 for k in ("mean_pairwise_iou", "direction_spread", "stroke_length", "topology_alignment")])
     L += ["", "### R1: training curves", ""] + _check_rows(v["R1"]["checks"])
     L += ["", "![training curves, seed 0](figures/training_curves_seed0.png)", "",
           "![late climb of inaccuracy, by variant](figures/late_climb.png)", ""]
@@ -552,11 +548,10 @@ def report_markdown(r: dict[str, Any]) -> str:
     for form in ("winner", "goal"):
         s = r["sweeps"][form]
         entries = sorted(s["betas"].values(), key=lambda e: e["beta"])
-        L += [f"`{form}`: mean index error (s.e. over {len(s['seeds'])} seeds) by beta", "",
-              "| beta | " + " | ".join(f"{e['beta']:g}" for e in entries) + " |",
-              "|---|" + "---|" * len(entries),
-              "| mean | " + " | ".join(f"{e['mean']['mean_index_error']:.2f}" for e in entries) + " |",
-              "| s.e. | " + " | ".join(f"{e['sem']['mean_index_error']:.2f}" for e in entries) + " |", ""]
+        L += [f"`{form}`: mean index error (s.e. over {len(s['seeds'])} seeds) by beta", ""]
+        L += _table(("beta", *(f"{e['beta']:g}" for e in entries)),
+                    [(name, *(f"{e[key]['mean_index_error']:.2f}" for e in entries))
+                     for name, key in (("mean", "mean"), ("s.e.", "sem"))]) + [""]
         L += _check_rows(v[f"R2_{form}"]["checks"]) + [""]
     L += ["![beta sweeps](figures/beta_sweep.png)", ""]
     L += ["## R4: chaining, learned against random", "",
@@ -571,31 +566,33 @@ def report_markdown(r: dict[str, Any]) -> str:
     L += ["## Controls", ""]
     for variant, ref, what in CONTROLS:
         c = ctl[variant]
-        L += [f"### `{variant}` against `{ref}`: {what}, paired by seed", "", f"| final measure (noise-free) | {ref} "
-              f"| {variant} | {variant} − {ref} | {variant} lower on | sign-flip p |", "|---|---|---|---|---|---|"]
-        for key in ("free_energy", "complexity", "inaccuracy", "mean_index_error"):
-            e = c[key]
-            L.append(f"| {key} | {_f(float(np.mean(e['reference'])))} | {_f(float(np.mean(e['variant'])))} | "
-                     f"{e['mean_difference']:+.3f} | {e['variant_lower_on']}/{e['seeds']} | {_f(e['sign_flip_p'])} |")
+        L += [f"### `{variant}` against `{ref}`: {what}, paired by seed", ""]
+        L += _table(("final measure (noise-free)", ref, variant, f"{variant} − {ref}", f"{variant} lower on",
+                     "sign-flip p"),
+                    [(key, _f(float(np.mean(e["reference"]))), _f(float(np.mean(e["variant"]))),
+                      f"{e['mean_difference']:+.3f}", f"{e['variant_lower_on']}/{e['seeds']}", _f(e["sign_flip_p"]))
+                     for key, e in c.items() if key in CONTROL_MEASURES])
         L.append("")
     L += ["Late climb (inaccuracy of the last 4% of training minus its lowest bin after 0.6E, nats, per seed) and R3 "
-          "alignment per seed:", "", "| variant | late climb | R3 alignment |", "|---|---|---|"]
-    for v in ctl["late_climb_nats"]:
-        L.append(f"| {v} | {', '.join(_f(x) for x in ctl['late_climb_nats'][v])} | "
-                 f"{', '.join(_f(x) for x in ctl['topology_alignment'][v])} |")
-    L.append("")
-    L += [f"Step-scaling decision ({DECISIONS['step_scaling']}): **{ctl['step_scaling_decision']}**.", "",
-          f"Ambiguity control: h − r learned complexity {ctl['ambiguity']['h_minus_r_tempered']:+.3f} nats "
-          f"(tempered), {ctl['ambiguity']['h_minus_r_none']:+.3f} (none). Rule: {DECISIONS['h_ambiguity']}. "
-          f"Result: the ambiguity term {'explains' if ctl['ambiguity']['explains_h'] else 'does not explain'} "
-          "the 'h' gap.", "", "| letter | learned, tempered ambiguity | learned, no ambiguity |", "|---|---|---|"]
-    for letter, value in ctl["ambiguity"]["letter_means_tempered"].items():
-        L.append(f"| {letter} | {_f(value)} | {_f(ctl['ambiguity']['letter_means_none'][letter])} |")
+          "alignment per seed:", ""]
+    L += _table(("variant", "late climb", "R3 alignment"),
+                [(name, ", ".join(map(_f, ctl["late_climb_nats"][name])),
+                  ", ".join(map(_f, ctl["topology_alignment"][name]))) for name in ctl["late_climb_nats"]])
+    amb = ctl["ambiguity"]
+    L += ["", f"Step-scaling decision ({DECISIONS['step_scaling']}): **{ctl['step_scaling_decision']}**.", "",
+          f"Ambiguity control: h − r learned complexity {amb['h_minus_r_tempered']:+.3f} nats "
+          f"(tempered), {amb['h_minus_r_none']:+.3f} (none). Rule: {DECISIONS['h_ambiguity']}. "
+          f"Result: the ambiguity term {'explains' if amb['explains_h'] else 'does not explain'} "
+          "the 'h' gap.", ""]
+    L += _table(("letter", "learned, tempered ambiguity", "learned, no ambiguity"),
+                [(letter, _f(value), _f(amb["letter_means_none"][letter]))
+                 for letter, value in amb["letter_means_tempered"].items()])
     L.append("")
     return "\n".join(L) + "\n"
 
 
 def write_report(out: Path, report: dict[str, Any], sweeps: dict[str, dict]) -> None:
+    """``report.json``, ``report.md`` and ``figures/``."""
     figs = out / "figures"
     figs.mkdir(exist_ok=True)
     for run in report["learning"][report["default_variant"]]:
@@ -620,20 +617,14 @@ def write_report(out: Path, report: dict[str, Any], sweeps: dict[str, dict]) -> 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     scale = SCALES["quick" if args.quick else args.scale]
-    changes: dict[str, Any] = {}
-    for key, least in (("seeds", 2), ("sweep_seeds", 1), ("sweep_iterations", 1), ("repertoires", 2),
-                       ("chain_iterations", 1)):
-        value = getattr(args, key)
-        if value is not None:
-            if value < least:
-                raise ConfigError(f"--{key.replace('_', '-')} must be >= {least}, got {value}.")
-            changes[key] = value
+    least = {"seeds": 2, "sweep_seeds": 1, "sweep_iterations": 1, "repertoires": 2, "chain_iterations": 1}
+    at_least(**{key: (getattr(args, key), n) for key, n in least.items()})
+    changes: dict[str, Any] = {key: getattr(args, key) for key in least if getattr(args, key) is not None}
     if args.sizes is not None:
         if min(args.sizes) < 2:
             raise ConfigError(f"--sizes must all be >= 2, got {args.sizes}.")
         changes["sizes"] = tuple(args.sizes)
-    if args.workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {args.workers}.")
+    at_least(workers=(args.workers, 1))
     if changes:
         scale = dataclasses.replace(scale, name=f"{scale.name}, changed: {', '.join(sorted(changes))}", **changes)
     out = out_folder(args.out)
