@@ -27,15 +27,14 @@ from controllers.repertoire import Repertoire, RepertoireFileError, read_npz, sa
 from .. import io as fio
 from ..config import RunConfig, from_dict, read_toml, to_toml
 from ..errors import ConfigError
-from .common import PRESETS, add_run_options, config_from_args, permutation_rng, prepare_out, seeds_for
+from .common import PRESETS, add_run_options, at_least, config_from_args, permutation_rng, prepare_out, seeds_for
 from .figures import plot_primitives, plot_training_curves
 from .metrics import chance_index_error, mean_stroke_length, repertoire_metrics
 from .pool import PhysicsPool, available_cores
 from .threads import one_blas_thread
 from .world import PrimitiveWorld, make_env, make_reservoir, resolve
 
-OUTPUTS = ("config.toml", "repertoire.npz", "history.csv", "metrics.json", "training_curves.png",
-           "primitives.png")
+OUTPUTS = ("config.toml", "repertoire.npz", "history.csv", "metrics.json", "training_curves.png", "primitives.png")
 
 
 def evaluate(learner: Learner, world: PrimitiveWorld, x: np.ndarray,
@@ -51,13 +50,13 @@ def evaluate(learner: Learner, world: PrimitiveWorld, x: np.ndarray,
 
 
 def history_csv(learner: Learner) -> str:
+    """``history.csv``: per iteration e, the primitive k, the 2 x pairs winners and the four series (exact)."""
     h, P2 = learner.history, learner.history.winners.shape[1]
     cols = ["e", "k"] + [f"iw_{i}" for i in range(P2)] + ["complexity", "inaccuracy", "sigma", "sigma_k"]
     lines = [",".join(cols)]
     for e in range(learner.e):
         row = [str(e), str(int(h.k[e]))] + [str(int(v)) for v in h.winners[e]]
-        row += [repr(float(h.complexity[e])), repr(float(h.inaccuracy[e])), repr(float(h.sigma[e])),
-                repr(float(h.sigma_k[e]))]
+        row += [repr(float(v[e])) for v in (h.complexity, h.inaccuracy, h.sigma, h.sigma_k)]
         lines.append(",".join(row))
     return "\n".join(lines) + "\n"
 
@@ -70,15 +69,23 @@ class Interrupted(Exception):
 
     def __init__(self, signum: int, e: int) -> None:
         super().__init__(f"interrupted by signal {signum} at iteration {e}")
-        self.signum = signum
-        self.e = e
+        self.signum, self.e = signum, e
 
 
 class StopFlag:
-    """Set by a signal handler; the training loop checks it after each iteration."""
+    """Set by a signal handler (:meth:`catch`); the training loop checks it after each iteration."""
 
-    def __init__(self) -> None:
-        self.signum = 0
+    signum = 0
+
+    @classmethod
+    def catch(cls) -> tuple["StopFlag", dict]:
+        """SIGINT/SIGTERM set a new flag instead of killing the run; returns it and the old handlers."""
+        stop = cls()
+
+        def handler(signum, frame):  # noqa: ARG001
+            stop.signum = signum
+
+        return stop, {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
 
 
 def save_checkpoint(path: Path, learner: Learner, initial: dict[str, Any], wall: float) -> None:
@@ -92,13 +99,6 @@ def save_checkpoint(path: Path, learner: Learner, initial: dict[str, Any], wall:
         time.sleep(float(delay))
 
 
-def load_checkpoint(path: Path) -> dict[str, np.ndarray]:
-    try:
-        return read_npz(path, "checkpoint")
-    except RepertoireFileError as exc:
-        raise ConfigError(str(exc)) from None
-
-
 #: ``learn --method``: what makes the repertoire (controllers/baselines.py); ``fep`` is algorithm 1.
 METHODS = ("fep", "map-elites", "diayn-objective")
 
@@ -108,13 +108,10 @@ def run_learning(cfg: RunConfig, out: Path, quiet: bool = True, resume: bool = F
                  stop: StopFlag | None = None, workers: int = 1, method: str = "fep") -> dict[str, Any]:
     """Run the whole protocol and write the run folder; returns ``metrics.json``'s content.
 
-    ``workers`` > 1 runs the training rollouts' physics in that many processes
-    (:class:`~fep_bullet.experiments.pool.PhysicsPool`), with the same bits.  A checkpoint is written every ``checkpoint_every`` iterations (None: about
-    every ``checkpoint_seconds`` of work) and when ``stop`` is set (then
-    :class:`Interrupted` is raised); ``resume`` continues from it, bit for bit
-    as an uninterrupted run.  ``method`` (:data:`METHODS`) other than ``fep``
-    makes the repertoire with the same budget of rollouts; those runs are not
-    checkpointed and restart from the beginning.
+    ``workers`` > 1 runs the rollouts' physics in a :class:`~fep_bullet.experiments.pool.PhysicsPool`, with
+    the same bits.  A checkpoint is written every ``checkpoint_every`` iterations (None: about every
+    ``checkpoint_seconds``) and when ``stop`` is set (then :class:`Interrupted` is raised); ``resume``
+    continues from it, bit for bit.  Other :data:`METHODS` than ``fep`` are not checkpointed.
     """
     with one_blas_thread():
         return _run_learning(cfg, out, quiet, resume, checkpoint_every, checkpoint_seconds, stop, workers, method)
@@ -141,7 +138,10 @@ def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoi
         learner = Learner.create(reservoir, pool or world.observe, world.d, cfg.search, cfg.kohonen,
                                  cfg.free_energy, rng)
         if not fresh:
-            arrays = load_checkpoint(ckpt)
+            try:
+                arrays = read_npz(ckpt, "checkpoint")
+            except RepertoireFileError as exc:
+                raise ConfigError(str(exc)) from None
             try:
                 learner.load_state(arrays)
                 initial = json.loads(str(arrays["initial_json"]))
@@ -176,20 +176,12 @@ def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoi
     inacc_end = float(np.mean(learner.history.inaccuracy[max(0, E - 2 * win):]))
     if method == "map-elites":  # no iterations of algorithm 1
         inacc_06 = inacc_end = None
-    metrics = {
-        "config": _jsonable(asdict(cfg)),
-        "seed": cfg.seed,
-        "iterations": E,
-        "rollouts": rollouts,
-        "wall_seconds": wall,
-        "rollouts_per_second": rollouts / wall if wall > 0 else float("inf"),
-        "initial": initial,
-        "final": final,
-        "random_mean_pairwise_iou": random_m["mean_pairwise_iou"],
-        "random_direction_spread": random_m["direction_spread"],
-        "random": random_m,
-        "history_inaccuracy_at_0.6E": inacc_06,
-        "history_inaccuracy_last_4pct": inacc_end,
+    metrics = {  # "config" with tuples as lists, as metrics.json reads back
+        "config": json.loads(json.dumps(asdict(cfg))), "seed": cfg.seed, "iterations": E, "rollouts": rollouts,
+        "wall_seconds": wall, "rollouts_per_second": rollouts / wall if wall > 0 else float("inf"),
+        "initial": initial, "final": final, "random_mean_pairwise_iou": random_m["mean_pairwise_iou"],
+        "random_direction_spread": random_m["direction_spread"], "random": random_m,
+        "history_inaccuracy_at_0.6E": inacc_06, "history_inaccuracy_last_4pct": inacc_end,
         "final_winners": detail["winners"].tolist(),
     }
     if method != "fep":
@@ -216,25 +208,18 @@ def _train(learner: Learner, quiet: bool, ckpt: Path, initial: dict[str, Any], w
 
         bar = tqdm(total=E, initial=learner.e, unit="it", mininterval=0.5, dynamic_ncols=True)
     refresh = max(1, E // 200)
-    t0 = time.perf_counter()
-    last = t0
+    t0 = last = time.perf_counter()
     try:
         while not learner.done:
             learner.step()
-            e = learner.e
+            e, now = learner.e, time.perf_counter()
             if stop is not None and stop.signum:
-                now = time.perf_counter()
                 save_checkpoint(ckpt, learner, initial, wall + now - t0)
                 raise Interrupted(stop.signum, e)
-            if every is not None:
-                if e % every == 0 and e < E:
-                    now = time.perf_counter()
-                    save_checkpoint(ckpt, learner, initial, wall + now - t0)
-            elif e % 64 == 0:
-                now = time.perf_counter()
-                if now - last >= seconds and e < E:
-                    save_checkpoint(ckpt, learner, initial, wall + now - t0)
-                    last = now
+            due = e % every == 0 if every is not None else e % 64 == 0 and now - last >= seconds
+            if due and e < E:
+                save_checkpoint(ckpt, learner, initial, wall + now - t0)
+                last = now
             if bar is not None and (e % refresh == 0 or e == E):
                 h = learner.history
                 lo = max(0, e - 200)
@@ -250,11 +235,10 @@ def _train(learner: Learner, quiet: bool, ckpt: Path, initial: dict[str, Any], w
 def _map_elites(learner: Learner, world: PrimitiveWorld, cfg: RunConfig,
                 rng: np.random.Generator) -> tuple[float, dict[str, Any]]:
     """MAP-Elites with the learner's budget (E x 2 x pairs rollouts); its elites become ``learner.x``, and
-    their images the Kohonen filters (so that each primitive's filter is what it draws)."""
+    their images the Kohonen filters (so that each primitive's filter is what it draws).  The descriptor
+    range is a quarter of the canvas side each way."""
     s, T = cfg.search, cfg.search.steps
     rollouts = 2 * s.pairs * s.iterations
-    # Descriptor range: a quarter of the canvas side each way (random strokes of the default arm move the
-    # pen 0.2 m at the median and under 0.56 m, on a 2 m canvas).
     batch = max(b for b in range(1, 33) if rollouts % b == 0)
     t0 = time.perf_counter()
     x, info = map_elites(lambda X: world.observe_paths(learner.reservoir.run(X, T))[1], s.primitives,
@@ -264,25 +248,6 @@ def _map_elites(learner: Learner, world: PrimitiveWorld, cfg: RunConfig,
     learner.x = x
     learner.kohonen = KohonenRing(np.clip(world.observe(learner.reservoir.run(x, T)), 0.0, 1.0))
     return wall, {"archive_filled": info["filled"], "rollouts": info["rollouts"]}
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    return obj
-
-
-def _signal_stop() -> tuple[StopFlag, dict]:
-    """SIGINT/SIGTERM set a flag instead of killing the run; returns the flag and the old handlers."""
-    stop = StopFlag()
-
-    def handler(signum, frame):  # noqa: ARG001
-        stop.signum = signum
-
-    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-    return stop, old
 
 
 def _cmd_learn(args: argparse.Namespace) -> int:
@@ -301,11 +266,8 @@ def _cmd_learn(args: argparse.Namespace) -> int:
         cfg = config_from_args(args)
         make_env(cfg).close()  # check the arm before anything is written
         out = prepare_out(args.out, args.overwrite)
-    if args.checkpoint_every is not None and args.checkpoint_every < 1:
-        raise ConfigError(f"--checkpoint-every must be >= 1, got {args.checkpoint_every}.")
-    if args.workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {args.workers}.")
-    stop, old = _signal_stop()
+    at_least(checkpoint_every=(args.checkpoint_every, 1), workers=(args.workers, 1))
+    stop, old = StopFlag.catch()
     try:
         with fio.RunLock(out):
             m = run_learning(cfg, out, quiet=args.quiet, resume=bool(args.resume),
@@ -335,18 +297,15 @@ def register(sub) -> None:
     p = sub.add_parser("learn", help="learn a repertoire of motor primitives (paper section II)")
     add_run_options(p)
     p.add_argument("--preset", choices=sorted(PRESETS), default=None,
-                   help="named settings: 'quick' learns 10 primitives (README, Quick start); the "
-                        "other options override it")
+                   help="named settings under the other options ('quick': README, Quick start)")
     p.add_argument("--out", default=None, help="run folder to write")
     p.add_argument("--resume", default=None, metavar="DIR", help="continue the interrupted run in DIR")
     p.add_argument("--checkpoint-every", type=int, default=None, metavar="N",
                    help="checkpoint every N iterations (default: about every 30 s of work)")
     p.add_argument("--workers", type=int, default=available_cores(), metavar="N",
-                   help="processes running the rollouts' physics, same results for any N (default: the "
-                        "cores available)")
+                   help="processes for the rollouts' physics, same results for any N (default: the cores)")
     p.add_argument("--overwrite", action="store_true", help="allow writing into a non-empty folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--method", choices=METHODS, default="fep",
-                   help="what makes the repertoire, with the same budget of rollouts: 'fep' (default, the "
-                        "paper's random search on the free energy), 'map-elites' or 'diayn-objective'")
+                   help="what makes the repertoire, with the same rollouts (default: fep, the paper's search)")
     p.set_defaults(func=_cmd_learn)
