@@ -1,20 +1,17 @@
 """Random chains on the arm: the scribbles that calibrate the drawing quality, and what a repertoire can reach.
 
-A *random chain* is ``M`` primitives executed one after another from the
-start posture on a blank canvas, chosen without looking at anything:
-:func:`scribble_images` (activations ``x ~ N(0, 1)`` on reservoirs of drawn
-seeds; they calibrate :class:`fep_bullet.quality.DrawingQuality` and train
-the "none of these letters" state of :func:`none_classifier`, from other
-seeds) and :func:`repertoire_chains` (a repertoire's ``k`` drawn uniformly:
-the ceiling any planner reaches with it, ``fep-bullet reachable``).  A
-chain's *reach* is ``max(x extent, y extent)`` of its pen path (m), as
-:func:`fep_bullet.classifier.letter_extents` measures letters.
+A *random chain* is ``M`` primitives run one after another from the start posture on a blank canvas:
+:func:`scribble_images` (random reservoirs and activations: the quality's calibration and the "none of
+these letters" state) or :func:`repertoire_chains` (a repertoire's ``k`` drawn uniformly: the ceiling of
+any planner, ``fep-bullet reachable``).  A chain's *reach* is ``max(x extent, y extent)`` of its pen path
+(m), as :func:`fep_bullet.classifier.letter_extents` measures letters.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 from pathlib import Path
 from typing import Any
@@ -33,7 +30,7 @@ from ..env import DrawingEnv
 from ..errors import ConfigError
 from ..letters import CharacterTrajectories, load
 from ..quality import DrawingQuality
-from .common import chain_env, load_repertoire, random_repertoire, repertoire_config
+from .common import at_least, chain_env, load_repertoire, random_repertoire, repertoire_config
 from .sweep import parallel_map
 from .threads import one_blas_thread
 
@@ -47,9 +44,7 @@ _RESERVOIRS = 8  # the scribbles are spread over this many random reservoirs
 
 
 def execute_chains(env: DrawingEnv, chains: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Run chains (K, M, T, n_joints) of commands in (-1, 1), each from a reset: final images (K, d) and
-    reaches (K,) in metres.
-    """
+    """Run chains (K, M, T, n_joints) of commands in (-1, 1), each from a reset: final images (K, d), reaches (K,) m."""
     chains = np.asarray(chains, dtype=np.float64)
     d = env.canvas.config.size ** 2
     images = np.empty((chains.shape[0], d))
@@ -68,11 +63,8 @@ def execute_chains(env: DrawingEnv, chains: np.ndarray) -> tuple[np.ndarray, np.
 
 def scribble_images(cfg: RunConfig, env: DrawingEnv, steps: int = 5, count: int = CALIBRATION_CHAINS,
                     rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Final images and reaches of ``count`` random chains of ``steps`` random primitives.
-
-    The reservoirs have ``cfg.reservoir``'s settings with seeds drawn from
-    ``rng`` (default ``default_rng(CALIBRATION_SEED)``); T is ``cfg.search.steps``.
-    """
+    """Final images and reaches of ``count`` random chains of ``steps`` random primitives (``x ~ N(0, 1)``, T =
+    ``cfg.search.steps``) on reservoirs of ``cfg.reservoir``'s settings seeded from ``rng``."""
     rng = np.random.default_rng(CALIBRATION_SEED) if rng is None else rng
     T, J, n_units = cfg.search.steps, env.n_joints, cfg.reservoir.n_units
     groups = np.array_split(np.arange(count), min(_RESERVOIRS, count))
@@ -104,10 +96,8 @@ def build_quality(cfg: RunConfig, env: DrawingEnv, data: CharacterTrajectories, 
 def none_classifier(cfg: RunConfig, data: CharacterTrajectories, letters, steps: int = 5,
                     canvas: CanvasConfig = CHAIN_CANVAS, letter_size: float = DEFAULT_LETTER_SIZE,
                     temperature: float | str = "auto") -> LetterClassifier:
-    """The letters plus :data:`fep_bullet.classifier.NONE_STATE`, on ``cfg``'s arm; the none state learns
-    from the blank canvas and ``CALIBRATION_CHAINS`` random chains of each length 1..``steps``
-    (alternately train and test).
-    """
+    """The letters plus :data:`fep_bullet.classifier.NONE_STATE`, which learns from the blank canvas and
+    ``CALIBRATION_CHAINS`` scribbles of each length 1..``steps`` on ``cfg``'s arm (alternately train, test)."""
     obs = letter_observations(data, letters, canvas, letter_size)
     rng = np.random.default_rng(NONE_SEED)
     env = chain_env(cfg, canvas)
@@ -129,9 +119,6 @@ def none_classifier(cfg: RunConfig, data: CharacterTrajectories, letters, steps:
     return clf
 
 
-# -------------------------------------------------- fep-bullet reachable
-
-
 def _reach_summary(values: np.ndarray) -> dict[str, float]:
     return {"median": float(np.median(values)), "p10": float(np.percentile(values, 10)),
             "p90": float(np.percentile(values, 90))}
@@ -140,21 +127,15 @@ def _reach_summary(values: np.ndarray) -> dict[str, float]:
 def reachable(folder: Path, chains: int, seed: int = 0, workers: int = 1,
               data_location: str | None = None) -> dict[str, Any]:
     """Ceiling and reach of every repertoire of an ``evaluate-chaining`` folder (learned and random kinds)."""
-    report_path = folder / "chaining.json"
-    if not report_path.is_file():
-        raise ConfigError(f"--eval {folder} holds no chaining.json; run `fep-bullet evaluate-chaining` there first.")
-    ev = json.loads(report_path.read_text())
+    ev = _records(folder)
     quality = DrawingQuality.load(folder / "quality.npz")
     learned = Path(ev.get("learned_dir", folder / "learned"))
-    tasks = []
-    for n in ev["sizes"]:
-        for r in range(ev["repertoires"]):
-            for kind in ("learned", "random"):
-                tasks.append({"repertoire": str(learned / f"n{n}_r{r}" / "repertoire.npz"), "kind": kind,
-                              "random_seed": int(np.random.SeedSequence([ev["seed"], n, r, 1]).generate_state(1)[0]),
-                              "chain_seed": int(np.random.SeedSequence([seed, n, r, 2]).generate_state(1)[0]),
-                              "quality": str(folder / "quality.npz"), "letters": ev["letters"],
-                              "steps": ev["steps"], "chains": chains, "size": n, "index": r})
+    tasks = [{"repertoire": str(learned / f"n{n}_r{r}" / "repertoire.npz"), "kind": kind,
+              "random_seed": int(np.random.SeedSequence([ev["seed"], n, r, 1]).generate_state(1)[0]),
+              "chain_seed": int(np.random.SeedSequence([seed, n, r, 2]).generate_state(1)[0]),
+              "quality": str(folder / "quality.npz"), "letters": ev["letters"], "steps": ev["steps"],
+              "chains": chains, "size": n, "index": r}
+             for n, r, kind in itertools.product(ev["sizes"], range(ev["repertoires"]), ("learned", "random"))]
     results = parallel_map(_ceiling_task, tasks, workers)
     data = load(data_location)
     sizes = {}
@@ -162,14 +143,13 @@ def reachable(folder: Path, chains: int, seed: int = 0, workers: int = 1,
         sub = CharacterTrajectories(tuple(s for s in data if s.letter == L), data.source)
         sizes[L] = _reach_summary(letter_extents(sub) * quality.scale)
     summary = {}
-    for n in ev["sizes"]:
-        for kind in ("learned", "random"):
-            rs = [r for r in results if r["size"] == n and r["kind"] == kind]
-            summary[f"{n} {kind}"] = {
-                "reach_median_m": float(np.median([r["reach_m"]["median"] for r in rs])),
-                "letters": {L: {"mean_best": float(np.mean([r["letters"][L]["best"] for r in rs])),
-                                "reached": int(sum(r["letters"][L]["looks_like"] > 0 for r in rs)),
-                                "repertoires": len(rs)} for L in ev["letters"]}}
+    for n, kind in itertools.product(ev["sizes"], ("learned", "random")):
+        rs = [r for r in results if r["size"] == n and r["kind"] == kind]
+        summary[f"{n} {kind}"] = {
+            "reach_median_m": float(np.median([r["reach_m"]["median"] for r in rs])),
+            "letters": {L: {"mean_best": float(np.mean([r["letters"][L]["best"] for r in rs])),
+                            "reached": int(sum(r["letters"][L]["looks_like"] > 0 for r in rs)),
+                            "repertoires": len(rs)} for L in ev["letters"]}}
     out = {"eval": str(folder), "chains": chains, "seed": seed, "steps": ev["steps"],
            "thresholds": {L: quality.threshold(L) for L in ev["letters"]},
            "letter_extent_m": sizes, "repertoires": results, "summary": summary}
@@ -199,10 +179,8 @@ def _ceiling_task(task: dict[str, Any]) -> dict[str, Any]:
             "letters": letters}
 
 
-# --------------------------------------------- fep-bullet drawing-report
-
-
 def _records(folder: Path) -> dict[str, Any]:
+    """An evaluation's ``chaining.json``, with the drawing quality of its chains."""
     path = folder / "chaining.json"
     if not path.is_file():
         raise ConfigError(f"{folder} holds no chaining.json; run `fep-bullet evaluate-chaining` there first.")
@@ -215,24 +193,19 @@ def _records(folder: Path) -> dict[str, Any]:
 def looks_like_table(ev: dict[str, Any]) -> list[dict[str, Any]]:
     """Rows (letter, size, kind): chains that look like their letter, of how many, and their median quality."""
     rows = []
-    for L in ev["letters"]:
-        for n in ev["sizes"]:
-            for kind in ("learned", "random"):
-                chains = [c for c in ev["chains"] if c["size"] == n and c["kind"] == kind and c["letter"] == L]
-                q = [c["quality"] for c in chains]
-                hit = [c["hit"] for c in chains]
-                yes = [c["looks_like"] for c in chains]
-                rows.append({"letter": L, "size": n, "kind": kind, "looks_like": int(sum(yes)), "chains": len(q),
-                             "median_quality": float(np.median(q)), "best_quality": float(np.max(q)),
-                             "hits": int(sum(hit))})
+    for L, n, kind in itertools.product(ev["letters"], ev["sizes"], ("learned", "random")):
+        chains = [c for c in ev["chains"] if c["size"] == n and c["kind"] == kind and c["letter"] == L]
+        q = [c["quality"] for c in chains]
+        rows.append({"letter": L, "size": n, "kind": kind, "looks_like": int(sum(c["looks_like"] for c in chains)),
+                     "chains": len(q), "median_quality": float(np.median(q)), "best_quality": float(np.max(q)),
+                     "hits": int(sum(c["hit"] for c in chains))})
     return rows
 
 
 def compare_classes(paper: dict[str, Any], other: dict[str, Any]) -> dict[str, Any]:
-    """The ``--classes`` default criterion of docs/results-drawing.md, on learned repertoires pooled over sizes:
-    ``other`` wins only if more of its chains look like their letter and the 95% interval (mean +- 1.96
-    SE over repertoires) of the paired quality difference (other - paper) lies above 0.
-    """
+    """The ``--classes`` criterion of docs/results-drawing.md (learned repertoires, sizes pooled): ``other``
+    wins only if more of its chains look like their letter and the 95% interval (mean +- 1.96 SE over
+    repertoires) of the paired quality difference (other - paper) lies above 0."""
     if (paper["sizes"], paper["repertoires"], paper["letters"], paper["run_seeds"]) != \
             (other["sizes"], other["repertoires"], other["letters"], other["run_seeds"]):
         raise ConfigError("the two evaluations differ in sizes, repertoires, letters or run seeds; "
@@ -292,8 +265,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_reachable(args: argparse.Namespace) -> int:
-    if args.chains < 1 or args.workers < 1:
-        raise ConfigError("--chains and --workers must be >= 1.")
+    at_least(chains=(args.chains, 1), workers=(args.workers, 1))
     out = reachable(Path(args.eval), args.chains, args.seed, args.workers, args.data)
     print(f"{'n':>3} {'kind':<8} {'reach m (p10-p90)':<20} " + " ".join(f"{L + ' best/share':>14}" for L in
                                                                           out["letter_extent_m"]))
@@ -315,7 +287,7 @@ def _cmd_reachable(args: argparse.Namespace) -> int:
 
 
 def register(sub) -> None:
-    """Add the ``reachable`` subcommand."""
+    """Add the ``reachable`` and ``drawing-report`` subcommands."""
     p = sub.add_parser("reachable", help="what random chains of each repertoire of an evaluation reach: "
                                          "reach against letter sizes, best drawing quality (the ceiling)")
     p.add_argument("--eval", required=True, help="an evaluate-chaining output folder")
