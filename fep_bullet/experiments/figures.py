@@ -43,8 +43,7 @@ def plot_training_curves(run: Path, path: Path, bins: int = 100) -> None:
         c, m, w = binned(h[key], bins)
         ax.plot(c, m, color=colour, lw=1.5)
         ax.fill_between(c, m - w, m + w, color=colour, alpha=0.25, lw=0)
-        ax.set_xlabel("iteration e")
-        ax.set_ylabel(f"{key} (nats)")
+        ax.set(xlabel="iteration e", ylabel=f"{key} (nats)")
         ax.grid(alpha=0.3)
         tw = ax.twinx()
         tw.plot(np.arange(E), h["sigma"], color="0.4", lw=0.8, ls="--", label="search std σ")
@@ -61,9 +60,7 @@ def plot_primitives(detail: dict[str, np.ndarray], filters: np.ndarray, size: in
                     path: Path) -> None:
     """Paper's fig. 7: each primitive's drawing (blue) over its Kohonen filter k (red)."""
     plt = _pyplot()
-    images = detail["images"]
-    winners = detail["winners"]
-    paths = detail["paths"]
+    images, winners, paths = detail["images"], detail["winners"], detail["paths"]
     n = images.shape[0]
     cols = min(10, n)
     rows = int(np.ceil(n / cols))
@@ -73,28 +70,18 @@ def plot_primitives(detail: dict[str, np.ndarray], filters: np.ndarray, size: in
     norm = filters / np.maximum(filters.max(axis=1, keepdims=True), 1e-12)
     used = ((images > 0.5) | (norm > 0.1)).any(axis=0).reshape(size, size)
     rs, cs = np.nonzero(used) if used.any() else (np.array([0, size - 1]), np.array([0, size - 1]))
-    half = max(rs.max() - rs.min(), cs.max() - cs.min()) / 2 + 3
-    r_mid, c_mid = (rs.max() + rs.min()) / 2, (cs.max() + cs.min()) / 2
-    half = min(half, size / 2)
-    r_mid = min(max(r_mid, half - 0.5), size - 0.5 - half)
-    c_mid = min(max(c_mid, half - 0.5), size - 0.5 - half)
+    half = min(max(rs.max() - rs.min(), cs.max() - cs.min()) / 2 + 3, size / 2)
+    r_mid, c_mid = np.clip([(rs.max() + rs.min()) / 2, (cs.max() + cs.min()) / 2], half - 0.5, size - 0.5 - half)
     for k in range(rows * cols):
         ax = axes[k // cols, k % cols]
-        ax.set_xticks([])
-        ax.set_yticks([])
+        ax.set(xticks=[], yticks=[])
         if k >= n:
             ax.axis("off")
             continue
-        f = filters[k].reshape(size, size)
-        f = f / max(f.max(), 1e-12)
-        rgb = np.ones((size, size, 3))
-        rgb[..., 1] -= 0.8 * f
-        rgb[..., 2] -= 0.8 * f
-        ink = images[k].reshape(size, size) > 0.5
-        rgb[ink] = (0.1, 0.2, 0.95)
+        rgb = _red_filter(filters[k].reshape(size, size), 0.8)
+        rgb[images[k].reshape(size, size) > 0.5] = (0.1, 0.2, 0.95)
         ax.imshow(rgb, interpolation="nearest")
-        ax.set_xlim(c_mid - half, c_mid + half)
-        ax.set_ylim(r_mid + half, r_mid - half)
+        ax.set(xlim=(c_mid - half, c_mid + half), ylim=(r_mid + half, r_mid - half))
         d = paths[k, -1] - paths[k, 0]
         ang = np.degrees(np.arctan2(d[1], d[0]))
         colour = "black" if winners[k] == k else "darkorange"
@@ -107,6 +94,13 @@ def plot_primitives(detail: dict[str, np.ndarray], filters: np.ndarray, size: in
                  f"(s = {final['topology_direction']:+d}, permutation p = {final['topology_p_value']:.3g})",
                  fontsize=7)
     save_figure(fig, path)
+
+
+def _red_filter(f: np.ndarray, strength: float) -> np.ndarray:
+    """An RGB image (size, size, 3) of a filter in red on white, its maximum at ``strength``."""
+    rgb = np.ones(f.shape + (3,))
+    rgb[..., 1:] -= strength * (f / max(f.max(), 1e-12))[..., None]
+    return rgb
 
 
 def plot_chain(classifier, summary: dict[str, Any], paths: list[np.ndarray],
@@ -123,12 +117,8 @@ def plot_chain(classifier, summary: dict[str, Any], paths: list[np.ndarray],
     ax.imshow(f, cmap="gray_r", vmin=0, vmax=max(f.max(), 1e-12), extent=ext, interpolation="nearest")
     ax.set_title(f"filter of '{letter}' (mean train image)", fontsize=9)
     ax = axes[1]
-    rgb = np.ones((c.size, c.size, 3))
-    fn = f / max(f.max(), 1e-12)
-    rgb[..., 1] -= 0.35 * fn
-    rgb[..., 2] -= 0.35 * fn
-    ink = np.asarray(image).reshape(c.size, c.size) > 0.5
-    rgb[ink] = (0.72, 0.72, 0.72)
+    rgb = _red_filter(f, 0.35)
+    rgb[np.asarray(image).reshape(c.size, c.size) > 0.5] = (0.72, 0.72, 0.72)
     ax.imshow(rgb, extent=ext, interpolation="nearest")
     colours = plt.get_cmap("tab10")
     for m, (p, k) in enumerate(zip(paths, summary["ks"])):
@@ -137,8 +127,7 @@ def plot_chain(classifier, summary: dict[str, Any], paths: list[np.ndarray],
     if paths:
         ax.plot(paths[-1][-1, 0], paths[-1][-1, 1], "o", color="black", ms=3.5, zorder=5)
         ax.plot(0.0, 0.0, "s", color="black", ms=5, zorder=6)
-    ax.set_xlim(-half, half)
-    ax.set_ylim(-half, half)
+    ax.set(xlim=(-half, half), ylim=(-half, half))
     ax.legend(fontsize=6, loc="lower right", framealpha=0.7)
     ax.set_title(f"{summary['steps']} primitives (pen paths; grey: drawn pixels)", fontsize=9)
     for a in axes[:2]:
@@ -152,8 +141,7 @@ def plot_chain(classifier, summary: dict[str, Any], paths: list[np.ndarray],
            color=["tab:green" if a == letter else "tab:gray" for a in letters])
     ax.plot(x, [summary["preferences"][a] for a in letters], "_", color="black", ms=18, mew=2, label="p(σ)")
     ax.set_xticks(x, letters)
-    ax.set_ylim(0, 1.05)
-    ax.set_ylabel("q(σ | o)")
+    ax.set(ylim=(0, 1.05), ylabel="q(σ | o)")
     ax.legend(fontsize=7)
     ax.set_title(f"argmax '{summary['argmax']}' ({'hit' if summary['hit'] else 'miss'}), "
                  f"KL(q||p) = {summary['complexity']:.2f} nats", fontsize=9)
@@ -175,13 +163,18 @@ def plot_sweep(summary: dict[str, Any], path: Path, others: Sequence[dict[str, A
         ax.errorbar(b, m, yerr=err, marker="o", capsize=3,
                     label=f"{s['inaccuracy']} (ρ = {s['spearman_rho_beta_le_1']:+.2f} for β ≤ 1)")
     ax.set_xscale("log", base=2)
-    ax.set_xlabel("β")
-    ax.set_ylabel("final mean |i_w − k| (cyclic)")
+    ax.set(xlabel="β", ylabel="final mean |i_w − k| (cyclic)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(f"n = {summary['primitives']}, E = {summary['iterations']}, {len(summary['seeds'])} seeds",
                  fontsize=9)
     save_figure(fig, path)
+
+
+def _interval(entries: list[dict[str, Any]], key: str = "mean") -> tuple[np.ndarray, np.ndarray]:
+    """The ``key`` values (k,) of summaries with bootstrap bounds, and their error bars (2, k) for matplotlib."""
+    v = np.array([e[key] for e in entries])
+    return v, np.array([v - [e["bootstrap95_low"] for e in entries], [e["bootstrap95_high"] for e in entries] - v])
 
 
 def plot_chaining(report: dict[str, Any], path: Path, metric: str = "complexity") -> None:
@@ -193,24 +186,19 @@ def plot_chaining(report: dict[str, Any], path: Path, metric: str = "complexity"
     x = np.arange(len(sizes))
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.6))
     for off, kind, colour in ((-0.2, "learned", "tab:blue"), (0.2, "random", "tab:gray")):
-        e = [st["per_size"][str(n)][kind] for n in sizes]
-        m = np.array([v["mean"] for v in e])
-        err = np.array([[v["mean"] - v["bootstrap95_low"] for v in e], [v["bootstrap95_high"] - v["mean"] for v in e]])
+        m, err = _interval([st["per_size"][str(n)][kind] for n in sizes])
         ax.bar(x + off, m, width=0.38, yerr=err, capsize=3, color=colour, label=kind)
     ax.set_xticks(x, [str(n) for n in sizes])
-    ax.set_xlabel("repertoire size n")
-    ax.set_ylabel("final complexity KL(q ∥ p) (nats)" if metric == "complexity" else metric)
+    ax.set(xlabel="repertoire size n",
+           ylabel="final complexity KL(q ∥ p) (nats)" if metric == "complexity" else metric)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, axis="y")
-    entries = [st["per_size"][str(n)] for n in sizes] + [st["pooled"]]
-    d = np.array([v["mean_difference"] for v in entries])
-    err = np.array([d - [v["bootstrap95_low"] for v in entries], [v["bootstrap95_high"] for v in entries] - d])
-    xs = np.arange(len(entries))
+    d, err = _interval([st["per_size"][str(n)] for n in sizes] + [st["pooled"]], "mean_difference")
+    xs = np.arange(d.size)
     bx.errorbar(xs, d, yerr=err, fmt="o", capsize=3, color="tab:blue")
     bx.axhline(0.0, color="black", lw=0.8)
     bx.set_xticks(xs, [str(n) for n in sizes] + ["pooled"])
-    bx.set_xlabel("repertoire size n")
-    bx.set_ylabel("learned − random (paired)")
+    bx.set(xlabel="repertoire size n", ylabel="learned − random (paired)")
     bx.grid(alpha=0.3, axis="y")
     fig.suptitle(f"{report['repertoires']} repertoires per size × letters {' '.join(report['letters'])}, "
                  f"E = {report['iterations']}, ambiguity {report['ambiguity']}, letters {report['letter_size']:g} m; "
@@ -229,22 +217,16 @@ def plot_comparison(report: dict[str, Any], path: Path) -> None:
     for ax, metric, label in zip(axes, ("complexity", "hit"), ("final complexity KL(q ∥ p) (nats)", "hit rate")):
         st = report["statistics"][metric]
         for j, m in enumerate(methods):
-            e = [st["per_size"][str(n)][m] for n in sizes]
-            mean = np.array([v["mean"] for v in e])
-            err = [mean - [v["bootstrap95_low"] for v in e], [v["bootstrap95_high"] for v in e] - mean]
+            mean, err = _interval([st["per_size"][str(n)][m] for n in sizes])
             ax.bar(np.arange(len(sizes)) + (j - (len(methods) - 1) / 2) * w, mean, width=w, yerr=err, capsize=2,
                    label=m)
         for j, m in enumerate(methods[1:]):
-            d = st["pooled_minus_fep"][m]
-            x = len(sizes) + 0.5 + j * w
-            ax.errorbar([x], [d["mean_difference"]], yerr=[[d["mean_difference"] - d["bootstrap95_low"]],
-                                                          [d["bootstrap95_high"] - d["mean_difference"]]],
-                        fmt="o", capsize=3, color=f"C{j + 1}")
+            d, err = _interval([st["pooled_minus_fep"][m]], "mean_difference")
+            ax.errorbar([len(sizes) + 0.5 + j * w], d, yerr=err, fmt="o", capsize=3, color=f"C{j + 1}")
         ax.axvline(len(sizes) - 0.1, color="gray", ls="--", lw=0.8)
         ax.axhline(0.0, color="black", lw=0.8)
         ax.set_xticks(list(range(len(sizes))) + [len(sizes) + 0.5], [str(n) for n in sizes] + ["− fep, pooled"])
-        ax.set_xlabel("repertoire size n")
-        ax.set_ylabel(label)
+        ax.set(xlabel="repertoire size n", ylabel=label)
         ax.grid(alpha=0.3, axis="y")
     axes[0].legend(fontsize=7)
     fig.suptitle(f"{report['repertoires']} repertoires per method and size (the same reservoirs) × letters "
@@ -288,8 +270,7 @@ def plot_drawings(report: dict[str, Any], clf, path: Path, crop: int = 8) -> Non
                 ax.text(0.5, 1.35, f"n={n} {kind[:5]} r{r}", transform=ax.transAxes, ha="center", fontsize=6)
     axes[0, 0].set_title("filter", fontsize=7, pad=2)
     for ax in axes.flat:
-        ax.set_xticks([])
-        ax.set_yticks([])
+        ax.set(xticks=[], yticks=[])
     fig.suptitle(f"Chained drawings (M = {report['steps']}, classes {report.get('classes', 'paper')}); number: "
                  f"drawing quality (scribble 0, human 1); green frame: looks like its letter", fontsize=8)
     fig.tight_layout(rect=(0, 0, 1, 0.96))
@@ -297,6 +278,7 @@ def plot_drawings(report: dict[str, Any], clf, path: Path, crop: int = 8) -> Non
 
 
 def plot_late_climb(r: dict[str, Any], path: Path) -> None:
+    """Inaccuracy binned over training, mean and range over seeds per learning variant (``report.json``)."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 3.6))
     for variant, colour in (("unit_step", "tab:blue"), ("paper_order", "tab:green"), ("probe_step", "tab:red")):
@@ -307,9 +289,7 @@ def plot_late_climb(r: dict[str, Any], path: Path) -> None:
         ax.fill_between(x, y.min(axis=0), y.max(axis=0), color=colour, alpha=0.15, lw=0)
     floor = r["learning"]["unit_step"][0]["history"]["sigma_floor_from"]
     ax.axvline(floor, color="0.4", ls="--", lw=0.8, label="search std at its floor")
-    ax.set_xlabel("iteration e")
-    ax.set_ylabel("inaccuracy (nats, binned)")
-    ax.set_yscale("log")
+    ax.set(xlabel="iteration e", ylabel="inaccuracy (nats, binned)", yscale="log")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     save_figure(fig, path)
