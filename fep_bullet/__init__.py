@@ -1,8 +1,7 @@
 """fep-bullet: motor primitives learned and chained by free-energy minimisation.
 
-The world (this package): a URDF arm in headless pybullet, Pinocchio forward
-kinematics, and a canvas.  The agent lives in the sibling package
-``controllers``.
+The world (this package): a URDF arm in headless pybullet, Pinocchio forward kinematics, and a canvas.
+The agent lives in the sibling package ``controllers``.
 """
 
 from .arm import DEFAULT_POSTURE, Arm, default_urdf

@@ -1,8 +1,7 @@
 """Command-line interface: argument parsing only; the work is in ``fep_bullet.experiments``.
 
-Exit codes: 0 success, 2 bad input or usage (one sentence, no traceback),
-130/143 interrupted by SIGINT/SIGTERM, 1 internal error (traceback only with
-``--debug``).
+Exit codes: 0 success, 2 bad input or usage (one sentence, no traceback), 130/143 interrupted by
+SIGINT/SIGTERM, 1 internal error (traceback only with ``--debug``).
 """
 
 from __future__ import annotations

@@ -1,7 +1,5 @@
-"""One BLAS thread per process: every learning run, chaining task and benchmark runs with BLAS limited
-to one thread, so that the runs of a sweep, one per core, do not fight over the cores.  The numbers
-are the same either way; only the time changes.
-"""
+"""One BLAS thread per process, so that parallel runs, one per core, do not fight over the cores (the numbers
+are the same either way)."""
 
 from __future__ import annotations
 

@@ -1,7 +1,6 @@
 """``fep-bullet verify URDF``: the kinematics checks of :mod:`fep_bullet.testing` on a user's arm, as a table.
 
-Exit code 0 when every check passes, 1 when one fails (each failure is named
-with its worst configuration), 2 for bad input.
+Exit code 0 when every check passes, 1 when one fails (named with its worst configuration), 2 for bad input.
 """
 
 from __future__ import annotations
