@@ -6,9 +6,8 @@ Runs headless.  With a learned repertoire (``fep-bullet learn --preset quick --o
         python examples/chain_env_policies.py --repertoire runs/quick --letter c
 
 or, without one, on a random repertoire of ``--n`` primitives.  For each policy it prints the final
-complexity KL(q || p) (nats), whether argmax q is the target (hit), the episode's return
-(G(blank) - G(final)) and the wall time.  If stable-baselines3 is installed, it also trains PPO
-for ``--rl-steps`` env steps and scores its deterministic policy the same way.
+complexity KL(q || p) (nats), the hit, the return (G(blank) - G(final)) and the wall time; with
+stable-baselines3 installed, it also trains PPO for ``--rl-steps`` env steps and scores it the same way.
 """
 
 from __future__ import annotations

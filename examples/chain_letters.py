@@ -9,10 +9,9 @@ then
     FEP_BULLET_DATA=path/to/character_trajectories \
         python examples/chain_letters.py --repertoire runs/learned/repertoire.npz --letters c h l s r
 
-prints, for each target letter, the chosen primitives, the final posterior of
-the target, whether its argmax hits the target, and the final complexity
-KL(q || p); ``--random-seed`` adds the same chains with a random repertoire
-(same reservoir, x_k ~ N(0, 1)) for comparison (paper section III, R4).
+prints, for each target letter, the chosen primitives, the target's final posterior, whether its argmax
+hits the target, and the final complexity KL(q || p); ``--random-seed`` adds the same chains with a random
+repertoire (same reservoir, x_k ~ N(0, 1)) for comparison (paper section III, R4).
 """
 
 from __future__ import annotations

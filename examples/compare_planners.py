@@ -17,10 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from controllers.planning import beam_rollouts, planner
-from controllers.repertoire import Repertoire
 from fep_bullet.classifier import CHAIN_CANVAS, DEFAULT_LETTERS
 from fep_bullet.experiments.chain import EnvWorld
-from fep_bullet.experiments.common import chain_env, load_repertoire, repertoire_config
+from fep_bullet.experiments.common import chain_env, load_repertoire, random_repertoire, repertoire_config
 from fep_bullet.experiments.drawing import none_classifier
 from fep_bullet.letters import load
 
@@ -34,8 +33,7 @@ def main() -> None:
     args = ap.parse_args()
     reps = {run.name: load_repertoire(run) for run in args.runs}
     last = reps[args.runs[-1].name]
-    twin = np.random.default_rng(0).normal(0.0, 1.0, size=last.x.shape)
-    reps[f"random{last.n}"] = Repertoire(twin, last.reservoir, last.filters, last.config_toml)
+    reps[f"random{last.n}"] = random_repertoire(last, 0)
     clf = none_classifier(repertoire_config(last), load(None), DEFAULT_LETTERS, args.steps, CHAIN_CANVAS)
     for name, rep in reps.items():
         cfg = repertoire_config(rep)

@@ -2,13 +2,10 @@
 
     FEP_BULLET_DATA=path/to/character_trajectories python examples/real_arm.py [--urdf FILE] [--out runs/real_arm]
 
-The default arm is Universal Robots' UR5 as published in the example-robot-data
-package (pip install example-robot-data; its meshes are COLLADA files, which
-fep-bullet never hands to pybullet).  Every drawing setting comes from the arm:
-the start posture away from singularities, the canvas side from the pen's
-reach, the joint speed.  The chaining canvas and the letters are scaled to that
-canvas.  The GIF shows the arm as pybullet renders the URDF generated from the
-user's file (sticks where the file had meshes), seen down the canvas normal.
+The default arm is Universal Robots' UR5 from the example-robot-data package (pip install
+example-robot-data).  Every drawing setting comes from the arm (start posture, canvas side, joint speed);
+the chaining canvas and the letters are scaled to that canvas.  The GIF shows the arm as pybullet renders
+the URDF generated from the user's file (sticks where the file had meshes), seen down the canvas normal.
 """
 
 from __future__ import annotations
