@@ -164,10 +164,6 @@ def random_repertoire(rep: Repertoire, seed: int) -> Repertoire:
 
 
 def chain_env(cfg: RunConfig, canvas: CanvasConfig = CHAIN_CANVAS) -> DrawingEnv:
-    """The world of a run (arm, simulation, maximum joint speed) with the chaining canvas."""
-    c = {"size": canvas.size, "extent": float(canvas.extent), "stroke_width": canvas.stroke_width}
-    try:
-        cfg = cfg.replace(canvas=c)
-    except PARAMETER_ERRORS as exc:
-        raise ConfigError(str(exc)) from None
-    return make_env(cfg)
+    """The world of a run (arm, simulation, maximum joint speed) with the chaining canvas (a checked config)."""
+    return make_env(cfg.replace(canvas={"size": canvas.size, "extent": float(canvas.extent),
+                                        "stroke_width": canvas.stroke_width}))
