@@ -18,17 +18,11 @@ from .metrics import chance_index_error
 def binned(values: np.ndarray, bins: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Centres, means and 95% half-widths of ``bins`` consecutive bins of a series of shape (E,)."""
     E = values.shape[0]
-    bins = max(1, min(bins, E))
-    edges = np.linspace(0, E, bins + 1).astype(int)
-    centres, means, half = [], [], []
-    for a, b in zip(edges[:-1], edges[1:]):
-        if b <= a:
-            continue
-        v = values[a:b]
-        centres.append((a + b - 1) / 2)
-        means.append(v.mean())
-        half.append(1.96 * v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else 0.0)
-    return np.array(centres), np.array(means), np.array(half)
+    edges = np.linspace(0, E, max(1, min(bins, E)) + 1).astype(int)
+    parts = [values[a:b] for a, b in zip(edges[:-1], edges[1:]) if b > a]
+    centres = [(a + b - 1) / 2 for a, b in zip(edges[:-1], edges[1:]) if b > a]
+    half = [1.96 * v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else 0.0 for v in parts]
+    return np.array(centres), np.array([v.mean() for v in parts]), np.array(half)
 
 
 def plot_training_curves(run: Path, path: Path, bins: int = 100) -> None:
@@ -236,10 +230,8 @@ def plot_comparison(report: dict[str, Any], path: Path) -> None:
 
 
 def plot_drawings(report: dict[str, Any], clf, path: Path, crop: int = 8) -> None:
-    """The chains' final canvases (black) over the faint filter of their letter: letters (rows) x sizes x
-    kinds x repertoires, titled with the drawing quality, green-framed where the drawing looks like its
-    letter; ``crop`` pixels are cut from every side.
-    """
+    """The chains' final canvases (black) over their letter's faint filter, letters (rows) x sizes x kinds x
+    repertoires: titled with the quality, framed green where it looks like its letter, ``crop`` px cut off."""
     plt = _pyplot()
     letters, sizes, R = report["letters"], report["sizes"], report["repertoires"]
     s = clf.canvas.size
