@@ -108,10 +108,9 @@ def run_learning(cfg: RunConfig, out: Path, quiet: bool = True, resume: bool = F
                  stop: StopFlag | None = None, workers: int = 1, method: str = "fep") -> dict[str, Any]:
     """Run the whole protocol and write the run folder; returns ``metrics.json``'s content.
 
-    ``workers`` > 1 runs the rollouts' physics in a :class:`~fep_bullet.experiments.pool.PhysicsPool`, with
-    the same bits.  A checkpoint is written every ``checkpoint_every`` iterations (None: about every
-    ``checkpoint_seconds``) and when ``stop`` is set (then :class:`Interrupted` is raised); ``resume``
-    continues from it, bit for bit.  Other :data:`METHODS` than ``fep`` are not checkpointed.
+    ``workers`` > 1 runs the physics in a :class:`~fep_bullet.experiments.pool.PhysicsPool` (same bits).  A
+    checkpoint is written every ``checkpoint_every`` iterations (None: about every ``checkpoint_seconds``)
+    and when ``stop`` is set (then :class:`Interrupted`); ``resume`` continues from it, bit for bit.
     """
     with one_blas_thread():
         return _run_learning(cfg, out, quiet, resume, checkpoint_every, checkpoint_seconds, stop, workers, method)

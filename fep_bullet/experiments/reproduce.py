@@ -212,10 +212,8 @@ def _seed_runs(out: Path, scale: Scale, rerun: bool) -> tuple[list, list]:
 def _evaluation(out: Path, name: str, scale: Scale, letters: tuple[str, ...], workers: int, backend: str,
                 address: str | None, data: str | None, rerun: bool, ambiguity: str = "tempered",
                 letter_size: float | None = None, methods: list[str] | None = None) -> dict[str, Any]:
-    """One chaining evaluation in ``out/chaining/<name>``; its ``chaining.json`` is reused when its settings match.
-
-    ``methods`` makes it the comparison of those kinds of repertoire (``evaluate-chaining --methods``).
-    """
+    """One chaining evaluation in ``out/chaining/<name>``, reused when its settings match; ``methods`` makes it
+    the comparison of those kinds of repertoire (``evaluate-chaining --methods``)."""
     folder = out / "chaining" / name
     size = DEFAULT_LETTER_SIZE if letter_size is None else letter_size
     want = {"sizes": list(scale.sizes), "repertoires": scale.repertoires, "letters": list(letters),

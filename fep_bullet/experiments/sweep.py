@@ -112,12 +112,8 @@ def parallel_map(fn: Callable[[Any], Any], tasks: list, workers: int, backend: s
 
 
 def _map_ray(fn: Callable[[Any], Any], tasks: list, address: str | None, workers: int) -> list:
-    """``[fn(t) for t in tasks]`` as Ray tasks of one CPU each (``pip install 'fep-bullet[ray]'``).
-
-    On the cluster at ``address`` (``ray://HEAD:10001``, or ``auto`` on a node; every node needs fep-bullet),
-    else on a local instance of ``workers`` CPUs started and stopped here.  Each task builds its own pybullet
-    client and seeds itself from its config, so the results equal the process backend's.
-    """
+    """``[fn(t) for t in tasks]`` as Ray tasks of one CPU each, on the cluster at ``address`` (``ray://HEAD:10001``,
+    or ``auto`` on a node) or on a local instance of ``workers`` CPUs; the results equal the process pool's."""
     try:
         import ray
     except ImportError:
