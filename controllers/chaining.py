@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
@@ -30,7 +30,7 @@ import numpy as np
 from controllers.errors import ParameterError
 
 __all__ = ["AMBIGUITIES", "ChainWorld", "ChainResult", "EFEScorer", "Score", "tempered_posterior", "risk",
-           "bernoulli_entropy", "ambiguity", "expected_free_energy", "preferences", "greedy_chain"]
+           "bernoulli_entropy", "ambiguity", "expected_free_energy", "preferences", "trial_images", "greedy_chain"]
 
 #: The ambiguity terms understood by :func:`ambiguity`.
 AMBIGUITIES: tuple[str, ...] = ("tempered", "raw", "none")
@@ -138,6 +138,24 @@ class ChainWorld(Protocol):
         """Execute commands of shape (T, n_joints); return the image after them, shape (d,)."""
 
 
+def trial_images(world: ChainWorld, snap: Any, commands: np.ndarray) -> Iterator[np.ndarray]:
+    """The image of each row of ``commands`` (n, T, n_joints) run from ``snap``, in row order.
+
+    A world with a ``trials(snap, commands)`` method (an iterator of images,
+    such as :class:`fep_bullet.experiments.pool.ChainPool`'s, which runs them
+    in worker processes) gives them itself; otherwise each is ``restore(snap)``
+    then ``run(row)``, one at a time, as the image is asked for.  Either way
+    the world's state after the trials is not defined: restore before running on.
+    """
+    batch = getattr(world, "trials", None)
+    if batch is not None:
+        yield from batch(snap, commands)
+        return
+    for c in commands:
+        world.restore(snap)
+        yield np.asarray(world.run(c))
+
+
 #: A scoring function: image (d,) -> (expected free energy in nats, posterior q of shape (m,)).
 Score = Callable[[np.ndarray], "tuple[float, np.ndarray]"]
 
@@ -180,7 +198,9 @@ def greedy_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: i
     """Chain ``steps`` (>= 1) primitives, each the argmin of the expected free energy (the paper's algorithm).
 
     At each step: snapshot the world; for every primitive ``k`` restore the
-    snapshot, run ``commands[k]`` and score the image; restore once more,
+    snapshot, run ``commands[k]`` and score the image (:func:`trial_images`:
+    a world may run the trials elsewhere, they are scored here in order of
+    ``k``); restore once more,
     execute the primitive of lowest ``G`` (ties go to the lowest ``k``) and
     release the snapshot.  The world is not reset between steps.
     ``commands`` (n, T, n_joints) are computed once: the reservoir restarts
@@ -199,9 +219,7 @@ def greedy_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: i
         snap = world.snapshot()
         try:
             best_k, best_g, best_image = -1, math.inf, None
-            for k in range(n):
-                world.restore(snap)
-                image = np.asarray(world.run(A[k]))
+            for k, image in enumerate(trial_images(world, snap, A)):
                 g, _ = _score(score, image, m, k)
                 efe[m, k] = g
                 if best_image is None or g < best_g:  # strict: ties keep the lowest k

@@ -29,7 +29,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from controllers.chaining import ChainResult, ChainWorld, Score, greedy_chain, risk
+from controllers.chaining import ChainResult, ChainWorld, Score, greedy_chain, risk, trial_images
 from controllers.errors import ParameterError, is_int
 
 __all__ = ["PLANNERS", "Planner", "beam_chain", "beam_rollouts", "planner"]
@@ -84,7 +84,7 @@ def beam_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: int
 
     Depth by depth, every kept prefix (a world snapshot) is extended by every
     primitive ``k``: restore the prefix's snapshot, run ``commands[k]``, score
-    the image.  Of all extensions the ``width`` of lowest ``G`` are kept (ties
+    the image (:func:`controllers.chaining.trial_images`, in order of ``k``).  Of all extensions the ``width`` of lowest ``G`` are kept (ties
     go to the earlier prefix, then the lower ``k``, so width 1 makes greedy's
     choices), the last of them giving way to greedy's own prefix when that one
     is not among them: the final ``G`` is then never above greedy's.  Each kept
@@ -140,9 +140,8 @@ def beam_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: int
             cands: list[tuple[float, int, int, np.ndarray]] = []  # (G, prefix rank, k, trial image)
             for rank, node in enumerate(beam):
                 node.efe = np.empty(n)
-                for k in range(n):
-                    world.restore(node.snap)
-                    image = np.array(world.run(A[k]), dtype=np.float64, copy=True)
+                for k, image in enumerate(trial_images(world, node.snap, A)):
+                    image = np.array(image, dtype=np.float64, copy=True)
                     node.efe[k] = _score(score, image, m, k)[0]
                     cands.append((node.efe[k], rank, k, image))
             cands.sort(key=lambda c: c[:3])

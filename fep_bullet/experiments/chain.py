@@ -33,11 +33,12 @@ from .. import io as fio
 from ..canvas import CanvasConfig
 from ..classifier import (AMBIGUITIES, CHAIN_CANVAS, DEFAULT_LETTER_SIZE, DEFAULT_LETTERS, LetterClassifier,
                           check_letters)
-from ..env import DrawingEnv, EnvSnapshot
+from ..env import DrawingEnv
 from ..errors import PARAMETER_ERRORS, ConfigError, DataError, InputError
 from ..letters import LETTERS, CharacterTrajectories, load
 from ..quality import DrawingQuality
 from .common import chain_env, load_repertoire, out_folder, repertoire_config
+from .world import EnvWorld
 from .drawing import build_quality, none_classifier
 from .figures import plot_chain
 
@@ -47,27 +48,6 @@ CLASS_SETS: tuple[str, ...] = ("paper", "all", "none")
 
 #: The default of ``--classes``, chosen by drawing quality with the criterion of docs/results-drawing.md.
 DEFAULT_CLASSES = "none"
-
-
-class EnvWorld:
-    """A :class:`DrawingEnv` as a :class:`controllers.chaining.ChainWorld`: ``run`` continues from the
-    current state and returns the flat canvas (size * size,).
-    """
-
-    def __init__(self, env: DrawingEnv) -> None:
-        self.env = env
-
-    def snapshot(self) -> EnvSnapshot:
-        return self.env.snapshot()
-
-    def restore(self, snap: EnvSnapshot) -> None:
-        self.env.restore(snap)
-
-    def release(self, snap: EnvSnapshot) -> None:
-        self.env.release(snap)
-
-    def run(self, commands: np.ndarray) -> np.ndarray:
-        return self.env.run(commands).image.reshape(-1)
 
 
 def build_classifier(letters: tuple[str, ...] | list[str] = DEFAULT_LETTERS,
@@ -101,12 +81,16 @@ def _commands(repertoire: Repertoire, env: DrawingEnv, T: int | None) -> tuple[n
 
 def run_chain(repertoire: Repertoire, letter: str, classifier: LetterClassifier, env: DrawingEnv,
               steps: int = 5, ambiguity: str = "tempered", T: int | None = None, high: float = 0.96,
-              low: float = 0.01, plan: Planner = greedy_chain) -> tuple[ChainResult, np.ndarray]:
+              low: float = 0.01, plan: Planner = greedy_chain, workers: int = 1) -> tuple[ChainResult, np.ndarray]:
     """Reset ``env`` and chain ``steps`` primitives towards ``letter`` with ``plan`` (controllers.planning).
 
     Returns the :class:`controllers.chaining.ChainResult` and the commands of
     all primitives (n, T, n_joints).  DataError for a letter the classifier does
     not know; ConfigError when the env's canvas is not the classifier's.
+    With ``workers`` > 1 each step's candidates run in that many processes
+    (:class:`fep_bullet.experiments.pool.ChainPool`, worlds built as
+    ``chain_env(repertoire's config, classifier's canvas)``, as ``env`` must be)
+    and are scored here in the same order: the result is the same, bit for bit.
     """
     if not _same_canvas(env.canvas.config, classifier.canvas):
         e, c = env.canvas.config, classifier.canvas
@@ -116,9 +100,16 @@ def run_chain(repertoire: Repertoire, letter: str, classifier: LetterClassifier,
         raise ConfigError(f"steps must be an integer >= 1, got {steps!r}.")
     scorer = classifier.scorer(letter, ambiguity, high, low)
     A, _ = _commands(repertoire, env, T)
-    env.reset()
-    result = plan(EnvWorld(env), A, scorer, int(steps), log_pref=scorer.log_pref)
-    return result, A
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ConfigError(f"workers must be an integer >= 1, got {workers!r}.")
+    if workers == 1:
+        env.reset()
+        return plan(EnvWorld(env), A, scorer, int(steps), log_pref=scorer.log_pref), A
+    from .pool import ChainPool
+
+    with ChainPool(env, repertoire_config(repertoire), classifier.canvas, int(workers)) as pool:
+        pool.reset()
+        return plan(pool, A, scorer, int(steps), log_pref=scorer.log_pref), A
 
 
 def summarise(result: ChainResult, letter: str, classifier: LetterClassifier, ambiguity: str,
@@ -250,6 +241,8 @@ def _cmd_chain(args: argparse.Namespace) -> int:
     temperature = _temperature(args.temperature)
     if args.steps < 1:
         raise ConfigError(f"--steps must be an integer >= 1, got {args.steps}.")
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be an integer >= 1, got {args.workers}.")
     plan = make_planner(args.planner, args.beam_width)
     out = out_folder(args.out)
     repertoire = load_repertoire(args.repertoire)
@@ -275,7 +268,8 @@ def _cmd_chain(args: argparse.Namespace) -> int:
     classifier.index(args.letter)  # an unknown target fails before the arm is built
     env = chain_env(cfg, classifier.canvas)
     try:
-        result, A = run_chain(repertoire, args.letter, classifier, env, args.steps, args.ambiguity, plan=plan)
+        result, A = run_chain(repertoire, args.letter, classifier, env, args.steps, args.ambiguity, plan=plan,
+                              workers=args.workers)
         summary = summarise(result, args.letter, classifier, args.ambiguity, A.shape[1])
         if args.planner != "greedy":
             summary["planner"] = {"name": args.planner, "beam_width": plan.keywords["width"]}
@@ -334,6 +328,9 @@ def register(sub) -> None:
     p.add_argument("--planner", choices=PLANNERS, default="greedy",
                    help="greedy EFE (default, the paper's) or beam search over the remaining steps")
     p.add_argument("--beam-width", type=int, default=None, metavar="B", help="beam width (default 3)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="processes that try each step's candidates, each with its own pybullet world; the chain "
+                        "is the same bit for bit (default 1: starting workers costs more than one short chain)")
     p.add_argument("--gif", action="store_true", help="also write an animation of the arm drawing")
     p.add_argument("--out", required=True, help="folder to write chain_<letter>.json/.png (created if needed)")
     p.set_defaults(func=_cmd_chain)

@@ -1,10 +1,19 @@
-"""Rollouts' physics in worker processes: commands (B, T, n_joints) in, images (B, d) out, in order.
+"""Rollouts' physics in worker processes, each with its own pybullet world, the results used in order.
 
-Each worker builds its own pybullet world from the run's config and runs
+:class:`PhysicsPool` (learning): commands (B, T, n_joints) in, images (B, d)
+out.  Each worker builds its world from the run's config and runs
 :meth:`PrimitiveWorld.observe` on the blocks it is sent; every rollout starts
 from a reset arm on a blank canvas, so an image does not depend on which
 worker drew it or what it drew before (``tests/test_learn_workers.py``).
-Images travel as uint8 (they are 0 or 1), exactly.  Workers ignore SIGINT
+
+:class:`ChainPool` (chaining): a :class:`controllers.chaining.ChainWorld`
+whose candidate trials run in the workers.  Every worker repeats the
+planner's snapshots, restores and executed runs, so it holds the same state
+as the main process's world (which executes them too, and whose image each
+worker's is checked against); only the trials are split between them
+(``tests/test_chain_workers.py``).
+
+Images travel as uint8 when they are 0 or 1, exactly.  Workers ignore SIGINT
 and SIGTERM (the main process checkpoints and stops them) and quit when the
 main process's end of their pipe closes.
 """
@@ -15,12 +24,14 @@ import multiprocessing as mp
 import os
 import signal
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
 
+from ..canvas import CanvasConfig
 from ..config import RunConfig
-from .world import PrimitiveWorld, make_env
+from .world import EnvWorld, PrimitiveWorld, make_env
 
 
 def available_cores() -> int:
@@ -55,6 +66,43 @@ def _serve(conn, cfg: RunConfig) -> None:
             pass
 
 
+def _start(pool, target, args: tuple, workers: int) -> None:
+    """Start ``workers`` spawned processes ``target(conn, *args)``, filling ``pool._conns`` and ``pool._procs``."""
+    ctx = mp.get_context("spawn")
+    # Children inherit ignored signals across exec, so that Ctrl-C reaches only the main process.
+    saved = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        for _ in range(workers):
+            here, there = ctx.Pipe()
+            proc = ctx.Process(target=target, args=(there, *args), daemon=True)
+            proc.start()
+            there.close()
+            pool._conns.append(here)
+            pool._procs.append(proc)
+    except BaseException:
+        pool.close()
+        raise
+    finally:
+        for s, h in saved.items():
+            signal.signal(s, h)
+
+
+def _close(conns: list, procs: list) -> None:
+    """Stop workers (politely, then by force) and close their pipes."""
+    for conn in conns:
+        try:
+            conn.send(None)
+        except OSError:
+            pass
+    for proc in procs:
+        proc.join(timeout=2.0)
+        if proc.is_alive():
+            proc.terminate()
+            proc.join(timeout=2.0)
+    for conn in conns:
+        conn.close()
+
+
 class PhysicsPool:
     """``workers`` processes, each with its own pybullet client built from ``cfg``.
 
@@ -70,23 +118,7 @@ class PhysicsPool:
         self._next = 0  # task ids, increasing
         self._early: dict[int, np.ndarray] = {}  # results received before they were asked for
         self._turn = 0  # the worker the next block goes to
-        ctx = mp.get_context("spawn")
-        # Children inherit ignored signals across exec, so that Ctrl-C reaches only the main process.
-        saved = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
-        try:
-            for _ in range(workers):
-                here, there = ctx.Pipe()
-                proc = ctx.Process(target=_serve, args=(there, cfg), daemon=True)
-                proc.start()
-                there.close()
-                self._conns.append(here)
-                self._procs.append(proc)
-        except BaseException:
-            self.close()
-            raise
-        finally:
-            for s, h in saved.items():
-                signal.signal(s, h)
+        _start(self, _serve, (cfg,), workers)
 
     @property
     def workers(self) -> int:
@@ -128,21 +160,180 @@ class PhysicsPool:
 
     def close(self) -> None:
         """Stop the workers (politely, then by force) and close the pipes."""
-        for conn in self._conns:
-            try:
-                conn.send(None)
-            except OSError:
-                pass
-        for proc in self._procs:
-            proc.join(timeout=2.0)
-            if proc.is_alive():
-                proc.terminate()
-                proc.join(timeout=2.0)
-        for conn in self._conns:
-            conn.close()
+        _close(self._conns, self._procs)
         self._conns, self._procs = [], []
 
     def __enter__(self) -> "PhysicsPool":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _pack(images: np.ndarray) -> np.ndarray:
+    """Images as uint8 when every value is 0 or 1 (exactly recoverable), else as they are."""
+    small = images.astype(np.uint8)
+    return small if np.array_equal(small, images) else images
+
+
+def _serve_chain(conn, cfg: RunConfig, canvas: CanvasConfig) -> None:
+    """A chaining worker: repeats the planner's snapshot, restore, release, reset and run on its own world,
+    and runs the trials it is sent; replies (task id, images) or (None, traceback text)."""
+    from .common import chain_env
+    from .threads import one_blas_thread
+
+    try:
+        with one_blas_thread():
+            world = EnvWorld(chain_env(cfg, canvas))
+            snaps: dict[int, Any] = {}
+            A = np.empty((0, 0, 0))
+            while True:
+                try:
+                    msg = conn.recv()
+                except EOFError:
+                    return
+                if msg is None:
+                    return
+                op = msg[0]
+                if op == "trials":
+                    _, tid, sid, lo, hi = msg
+                    out = np.empty((hi - lo, world.env.canvas.config.size ** 2))
+                    for b in range(lo, hi):
+                        world.restore(snaps[sid])
+                        out[b - lo] = world.run(A[b])
+                    conn.send((tid, _pack(out)))
+                elif op == "run":
+                    conn.send((msg[1], _pack(world.run(msg[2])[None])))
+                elif op == "commands":
+                    A = msg[1]
+                elif op == "snapshot":
+                    snaps[msg[1]] = world.snapshot()
+                elif op == "restore":
+                    world.restore(snaps[msg[1]])
+                elif op == "release":
+                    world.release(snaps.pop(msg[1]))
+                elif op == "reset":
+                    world.env.reset()
+    except Exception:  # noqa: BLE001 - the main process raises it
+        try:
+            conn.send((None, traceback.format_exc()))
+        except OSError:
+            pass
+
+
+class ChainPool:
+    """A :class:`controllers.chaining.ChainWorld` over ``env`` whose candidate trials run in ``workers``
+    processes, each with its own world built as ``chain_env(cfg, canvas)`` (which must be how ``env`` was
+    built: the executed runs check it, bit for bit).
+
+    ``snapshot``, ``restore``, ``release`` and ``run`` act on ``env`` and are
+    repeated in every worker, so all hold the same state; :meth:`trials`
+    splits one step's candidates into chunks dealt to the workers in turn and
+    yields their images in row order, as they arrive.  :meth:`reset` resets
+    ``env`` and the workers (a chain starts from it).  Use as a context
+    manager: :meth:`close` stops the workers.
+    """
+
+    def __init__(self, env, cfg: RunConfig, canvas: CanvasConfig, workers: int) -> None:
+        self.local = EnvWorld(env)
+        self._conns, self._procs = [], []
+        self._next = 0  # task ids and snapshot ids, increasing
+        self._early: dict[int, np.ndarray] = {}
+        self._commands: np.ndarray | None = None  # the rows the workers hold
+        _start(self, _serve_chain, (cfg, canvas), workers)
+
+    @property
+    def workers(self) -> int:
+        return len(self._procs)
+
+    def _id(self) -> int:
+        self._next += 1
+        return self._next
+
+    def _send(self, w: int, msg: tuple) -> None:
+        try:
+            self._conns[w].send(msg)
+        except OSError:
+            raise RuntimeError(f"chaining worker {w} stopped unexpectedly.") from None
+
+    def _all(self, msg: tuple) -> None:
+        for w in range(len(self._conns)):
+            self._send(w, msg)
+
+    def _wait(self, w: int, tid: int) -> np.ndarray:
+        conn = self._conns[w]
+        while tid not in self._early:
+            try:
+                got, images = conn.recv()
+            except EOFError:
+                raise RuntimeError(f"chaining worker {w} stopped unexpectedly.") from None
+            if got is None:
+                raise RuntimeError(f"chaining worker {w} failed:\n{images}")
+            self._early[got] = images
+        return self._early.pop(tid).astype(np.float64)
+
+    def reset(self) -> None:
+        self.local.env.reset()
+        self._all(("reset",))
+
+    def snapshot(self) -> tuple[int, Any]:
+        sid = self._id()
+        snap = self.local.snapshot()
+        self._all(("snapshot", sid))
+        return sid, snap
+
+    def restore(self, snap: tuple[int, Any]) -> None:
+        self.local.restore(snap[1])
+        self._all(("restore", snap[0]))
+
+    def release(self, snap: tuple[int, Any]) -> None:
+        self.local.release(snap[1])
+        if self._conns:
+            self._all(("release", snap[0]))
+
+    def run(self, commands: np.ndarray) -> np.ndarray:
+        """Execute ``commands`` here and in every worker; the image here, after checking the workers' are it."""
+        c = np.ascontiguousarray(commands, dtype=np.float64)
+        tids = []
+        for w in range(len(self._conns)):
+            tids.append(self._id())
+            self._send(w, ("run", tids[-1], c))
+        image = self.local.run(c)
+        for w, tid in enumerate(tids):
+            if not np.array_equal(self._wait(w, tid)[0], image):
+                raise RuntimeError(f"chaining worker {w}'s world drew another image than the main process's; "
+                                   "its world is not the one the chain runs in.")
+        return image
+
+    def trials(self, snap: tuple[int, Any], commands: np.ndarray) -> Iterator[np.ndarray]:
+        """Images (d,) of every row of ``commands`` (n, T, n_joints) run from ``snap``, in row order."""
+        A = np.asarray(commands, dtype=np.float64)
+        if self._commands is None or self._commands.shape != A.shape or not np.array_equal(self._commands, A):
+            self._commands = np.array(A, copy=True)
+            self._all(("commands", self._commands))
+        n, W = A.shape[0], len(self._conns)
+        size = max(1, -(-n // (4 * W)))  # about four chunks per worker, so that scoring overlaps the physics
+        pending = []
+        for j, lo in enumerate(range(0, n, size)):
+            w, tid = j % W, self._id()
+            self._send(w, ("trials", tid, snap[0], lo, min(n, lo + size)))
+            pending.append((w, tid))
+        try:
+            while pending:
+                w, tid = pending[0]
+                images = self._wait(w, tid)
+                pending.pop(0)
+                yield from images
+        finally:
+            for w, tid in pending:  # the consumer stopped early: collect the rest, so the pipes stay in step
+                self._wait(w, tid)
+
+    def close(self) -> None:
+        """Stop the workers and close the pipes (``env`` stays open)."""
+        _close(self._conns, self._procs)
+        self._conns, self._procs = [], []
+
+    def __enter__(self) -> "ChainPool":
         return self
 
     def __exit__(self, *exc) -> None:

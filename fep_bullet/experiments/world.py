@@ -8,7 +8,7 @@ from controllers.reservoir import Reservoir
 
 from ..arm import Arm
 from ..config import RunConfig
-from ..env import DrawingEnv, EnvConfig
+from ..env import DrawingEnv, EnvConfig, EnvSnapshot
 
 
 def make_arm(cfg: RunConfig) -> Arm:
@@ -65,3 +65,24 @@ class PrimitiveWorld:
             out[b] = r.image.reshape(-1)
             paths[b] = r.pen_path
         return out, paths
+
+
+class EnvWorld:
+    """A :class:`DrawingEnv` as a :class:`controllers.chaining.ChainWorld`: ``run`` continues from the
+    current state and returns the flat canvas (size * size,).
+    """
+
+    def __init__(self, env: DrawingEnv) -> None:
+        self.env = env
+
+    def snapshot(self) -> EnvSnapshot:
+        return self.env.snapshot()
+
+    def restore(self, snap: EnvSnapshot) -> None:
+        self.env.restore(snap)
+
+    def release(self, snap: EnvSnapshot) -> None:
+        self.env.release(snap)
+
+    def run(self, commands: np.ndarray) -> np.ndarray:
+        return self.env.run(commands).image.reshape(-1)

@@ -1,0 +1,119 @@
+"""Chaining across worker processes (ChainPool): the same chain, bit for bit, as in one process."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controllers.chaining import ChainResult, greedy_chain, trial_images
+from controllers.errors import ParameterError
+from controllers.planning import beam_chain, planner
+from controllers.repertoire import Repertoire
+from controllers.reservoir import Reservoir, ReservoirConfig
+from fep_bullet.classifier import CHAIN_CANVAS, LetterClassifier
+from fep_bullet.config import RunConfig, to_toml
+from fep_bullet.errors import ConfigError
+from fep_bullet.experiments.chain import EnvWorld, chain_env, run_chain
+from fep_bullet.experiments.pool import ChainPool
+
+
+def _setup(n: int = 7, T: int = 40, seed: int = 3):
+    cfg = RunConfig().replace(search={"steps": T, "primitives": n})
+    rng = np.random.default_rng(seed)
+    rep = Repertoire(rng.normal(0.0, 1.0, size=(n, 40)), Reservoir(ReservoirConfig(n_units=40, seed=seed), 2),
+                     np.zeros((n, 4)), to_toml(cfg))
+    means = rng.uniform(0.0, 0.4, size=(3, CHAIN_CANVAS.size ** 2))
+    return cfg, rep, LetterClassifier(("a", "b", "c"), means, temperature=7.0, canvas=CHAIN_CANVAS)
+
+
+def _same(a: ChainResult, b: ChainResult) -> None:
+    for name in ("ks", "efe", "q_steps", "q", "images", "rewind_exact", "risk_steps"):
+        np.testing.assert_array_equal(getattr(b, name), getattr(a, name), err_msg=name)
+    assert a.risk == b.risk
+
+
+@pytest.mark.parametrize("name, width", [("greedy", None), ("beam", 3)])
+def test_two_workers_give_the_one_process_chain(name, width):
+    cfg, rep, clf = _setup()
+    env = chain_env(cfg, CHAIN_CANVAS)
+    try:
+        one, A = run_chain(rep, "b", clf, env, steps=4, plan=planner(name, width))
+        two, A2 = run_chain(rep, "b", clf, env, steps=4, plan=planner(name, width), workers=2)
+        np.testing.assert_array_equal(A, A2)
+        _same(one, two)
+        assert len(set(one.ks.tolist())) > 1  # the candidates' states differ from step to step
+        # The main process's world ends after the chosen sequence, as in one process.
+        np.testing.assert_array_equal(env.canvas.image.reshape(-1), two.images[-1])
+    finally:
+        env.close()
+
+
+def test_pool_trials_are_the_restore_and_run_images_in_order():
+    cfg, rep, clf = _setup(n=5)
+    A = rep.commands(cfg.search.steps)
+    env, ref = chain_env(cfg, CHAIN_CANVAS), chain_env(cfg, CHAIN_CANVAS)
+    try:
+        with ChainPool(env, cfg, CHAIN_CANVAS, 2) as pool:
+            pool.reset()
+            ref.reset()
+            world = EnvWorld(ref)
+            for k in (3, 0):  # a prefix, executed in both
+                pool.run(A[k])
+                world.run(A[k])
+            snap, snap_ref = pool.snapshot(), world.snapshot()
+            got = np.stack(list(trial_images(pool, snap, A)))
+            want = np.stack([image.copy() for image in trial_images(world, snap_ref, A)])
+            np.testing.assert_array_equal(got, want)
+            assert got.dtype == want.dtype == np.float64
+            assert not all(np.array_equal(got[0], g) for g in got[1:])
+            # A consumer that stops early (a NaN score) leaves the pool in step for the next call.
+            with pytest.raises(ParameterError, match="NaN for candidate 0 at step 0"):
+                greedy_chain(pool, A, lambda image: (math.nan, np.ones(2) / 2), steps=1)
+            pool.restore(snap)
+            np.testing.assert_array_equal(np.stack(list(pool.trials(snap, A))), want)
+            pool.release(snap)
+            world.release(snap_ref)
+    finally:
+        env.close()
+        ref.close()
+
+
+def test_a_worker_in_another_world_is_refused():
+    cfg, rep, clf = _setup(n=3)
+    A = rep.commands(cfg.search.steps)
+    env = chain_env(cfg, CHAIN_CANVAS)
+    other = cfg.replace(arm={"max_joint_speed": 0.6})  # the workers' arm moves at half the speed
+    try:
+        with ChainPool(env, other, CHAIN_CANVAS, 2) as pool:
+            pool.reset()
+            with pytest.raises(RuntimeError, match="chaining worker 0's world drew another image"):
+                pool.run(A[0])
+    finally:
+        env.close()
+
+
+def test_run_chain_refuses_a_bad_worker_count():
+    cfg, rep, clf = _setup(n=3)
+    env = chain_env(cfg, CHAIN_CANVAS)
+    try:
+        with pytest.raises(ConfigError, match="workers must be an integer >= 1, got 0"):
+            run_chain(rep, "a", clf, env, steps=1, workers=0)
+    finally:
+        env.close()
+
+
+def test_beam_through_the_pool_matches_beam_in_one_world():
+    cfg, rep, clf = _setup(n=4, seed=5)
+    A = rep.commands(cfg.search.steps)
+    score = clf.scorer("c")
+    env = chain_env(cfg, CHAIN_CANVAS)
+    try:
+        env.reset()
+        one = beam_chain(EnvWorld(env), A, score, steps=3, width=2, log_pref=score.log_pref)
+        with ChainPool(env, cfg, CHAIN_CANVAS, 3) as pool:  # more workers than some chunks
+            pool.reset()
+            _same(one, beam_chain(pool, A, score, steps=3, width=2, log_pref=score.log_pref))
+    finally:
+        env.close()
