@@ -29,7 +29,11 @@ def test_bench_json_reports_the_floor_ratios_and_stage_shares():
     for stage, us in r["rollout_stage_us"].items():
         assert us >= 0 and abs(r["rollout_stage_share"][stage] - us / total_us) < 1e-9
     assert r["chaining_candidates"] == 50 and r["chaining_seconds_per_step"] > 0
-    assert r["chaining_floor_multiple"] > 0
+    assert r["chaining_floor_multiple"] == r["chaining_seconds_per_step"] / (50 * r["floor_seconds_per_rollout"])
+    # (d2): the same greedy step with 2 chaining workers, against the same floor.
+    assert r["chaining_workers"] == 2 and r["chaining_workers_seconds_per_step"] > 0
+    assert r["chaining_workers_floor_multiple"] == r["chaining_workers_seconds_per_step"] / (
+        50 * r["floor_seconds_per_rollout"])
     # (c2): the same protocol with 2 physics workers, against the same floor.
     assert r["workers"] == 2 and r["learning_workers_rollouts_per_s"] > 0
     assert r["learning_workers_ratio"] == r["learning_workers_rollouts_per_s"] / r["floor_rollouts_per_s"]

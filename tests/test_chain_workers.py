@@ -117,3 +117,29 @@ def test_beam_through_the_pool_matches_beam_in_one_world():
             _same(one, beam_chain(pool, A, score, steps=3, width=2, log_pref=score.log_pref))
     finally:
         env.close()
+
+
+def test_the_chaining_time_line_is_the_wall_time_over_the_floor_share():
+    from fep_bullet.experiments.evaluate import chaining_time_line
+
+    line = chaining_time_line({"wall_seconds": 2.0, "rollouts": 100, "workers": 2}, 0.01)
+    # 100 rollouts x 10 ms / 2 workers = 0.5 s of floor; 2 s of wall is 4 times that.
+    assert line == ("chaining: 2.0 s wall for 100 rollouts on 2 worker(s) = 4.00 x (rollouts x floor rollout "
+                    "10.000 ms / workers)")
+
+
+def test_evaluate_chaining_counts_the_rollouts_it_ran(tmp_path):
+    import os
+    from pathlib import Path
+
+    from controllers.planning import beam_rollouts
+    from fep_bullet.experiments.evaluate import evaluate_chaining
+
+    base = RunConfig().replace(search={"iterations": 20, "steps": 30})
+    rep = evaluate_chaining(base, [3], 1, ["c"], tmp_path, workers=1, data=str(Path(os.environ["FEP_BULLET_DATA"])),
+                            steps=2, classes="paper")
+    timing = rep["chaining_time"]
+    # learned and random, one letter each, M = 2 greedy steps over n = 3: (3 + 1) runs per step.
+    assert timing["rollouts"] == 2 * 1 * 2 * (3 + 1) == 2 * beam_rollouts(3, 2, 1)
+    assert timing["workers"] == 1 and timing["wall_seconds"] > 0
+    assert "chaining_time" not in (tmp_path / "chaining.json").read_text()  # a timing: printed, not written

@@ -5,7 +5,8 @@ rollouts/s of reservoir -> sim -> FK -> canvas, in batches of 2 as in
 learning; (c) learning: rollouts/s of the real learner over one whole short
 protocol (n = 50, E = ``--iterations``), in one process and (c2) with
 ``--workers`` physics processes; (d) chaining: seconds per greedy step over n
-candidates, rewinds included.  (a)-(c2) run in interleaved rounds, so that a
+candidates, rewinds included, in one process and (d2) with ``--workers``
+chaining workers.  (a)-(c2) run in interleaved rounds, so that a
 slow spell of a shared machine hits all alike; every figure is a median or
 total over rounds after a warm-up.  Peak RSS comes from ``learn`` runs in
 child processes (default arm and pybullet_data's kuka_iiwa).  ``--scaling``
@@ -35,10 +36,9 @@ from controllers.random_search import Learner
 from ..classifier import CHAIN_CANVAS, LetterClassifier
 from ..config import RunConfig
 from ..errors import ConfigError
-from .chain import EnvWorld
 from .common import chain_env, seeds_for
-from .pool import PhysicsPool, available_cores
-from .world import PrimitiveWorld, make_env, make_reservoir
+from .pool import ChainPool, PhysicsPool, available_cores
+from .world import EnvWorld, PrimitiveWorld, make_env, make_reservoir
 
 
 def _median_rate(fn: Callable[[], None], per_call: int, repeats: int = 7, min_time: float = 0.3) -> float:
@@ -68,6 +68,23 @@ def _burst(fn: Callable[[], int], seconds: float) -> tuple[int, float]:
         dt = time.perf_counter() - t0
         if dt >= seconds:
             return units, dt
+
+
+def floor_seconds(cfg: RunConfig, repeats: int = 5) -> float:
+    """The single-core physics floor, seconds per rollout of ``cfg.search.steps`` control steps: bare
+    pybullet stepping of the run's arm under reservoir commands, reading nothing back (median of repeats)."""
+    env = make_env(cfg)
+    try:
+        reservoir = make_reservoir(cfg, env.n_joints)
+        V = reservoir.run(np.random.default_rng(0).normal(size=(1, reservoir.n_units)), cfg.search.steps)[0] * env.speed
+
+        def floor() -> None:
+            env.sim.reset()
+            env.sim.step_only(V)
+
+        return 1.0 / _median_rate(floor, 1, repeats)
+    finally:
+        env.close()
 
 
 def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool = True,
@@ -189,19 +206,22 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
         out["learning_workers_speedup"] = rate["learning_workers"] / rate["learning"]
 
     if chaining:
-        out.update(_bench_chaining(cfg, reservoir, repeats))
+        out.update(_bench_chaining(cfg, reservoir, repeats, workers=workers))
     env.close()
     if rss:
         out["rss"] = [_bench_rss(None, 4000, workers), _bench_rss(_kuka(), 1000, workers)]
     out["floor_seconds_per_rollout"] = 1.0 / out["floor_rollouts_per_s"]
     if "chaining_seconds_per_step" in out:
-        out["chaining_floor_multiple"] = out["chaining_seconds_per_step"] / (
-            out["chaining_candidates"] * out["floor_seconds_per_rollout"])
+        ideal = out["chaining_candidates"] * out["floor_seconds_per_rollout"]
+        out["chaining_floor_multiple"] = out["chaining_seconds_per_step"] / ideal
+        if "chaining_workers_seconds_per_step" in out:
+            out["chaining_workers_floor_multiple"] = out["chaining_workers_seconds_per_step"] / ideal
     return out
 
 
-def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50) -> dict[str, Any]:
-    """(d): one greedy step over ``n`` candidates: batched reservoir, n trials with rewinds, execution.
+def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50, workers: int = 2) -> dict[str, Any]:
+    """(d): one greedy step over ``n`` candidates: batched reservoir, n trials with rewinds, execution; in one
+    process and with ``workers`` chaining workers (:class:`ChainPool`), in interleaved rounds.
 
     The classifier has synthetic filters (the scoring cost does not depend on
     their values), so the bench needs no data set.
@@ -212,17 +232,34 @@ def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50) -> dic
     clf = LetterClassifier(("c", "h", "l", "s", "r"), rng.uniform(0.0, 0.3, size=(5, d)), temperature=17.0,
                            canvas=CHAIN_CANVAS)
     score = clf.scorer("s")
-    world = EnvWorld(env)
     x = rng.normal(size=(n, reservoir.n_units))
     T = cfg.search.steps
+    pool = ChainPool(env, cfg, CHAIN_CANVAS, workers) if workers > 1 else None
+    try:
+        worlds = {"one": EnvWorld(env)} if pool is None else {"one": EnvWorld(env), "pool": pool}
 
-    def step() -> None:
-        env.reset()
-        greedy_chain(world, reservoir.run(x, T), score, steps=1)
+        def step(name: str) -> float:
+            world = worlds[name]
+            t0 = time.perf_counter()
+            env.reset() if name == "one" else pool.reset()
+            greedy_chain(world, reservoir.run(x, T), score, steps=1)
+            return time.perf_counter() - t0
 
-    per_s = _median_rate(step, 1, max(3, repeats // 2))
-    env.close()
-    return {"chaining_seconds_per_step": 1.0 / per_s, "chaining_candidates": n}
+        for name in worlds:
+            step(name), step(name)  # warm-up (and the workers' start)
+        times: dict[str, list[float]] = {name: [] for name in worlds}
+        for _ in range(max(3, repeats)):
+            for name in worlds:
+                times[name].append(step(name))
+    finally:
+        if pool is not None:
+            pool.close()
+        env.close()
+    out = {"chaining_seconds_per_step": float(np.median(times["one"])), "chaining_candidates": n}
+    if pool is not None:
+        out["chaining_workers"] = workers
+        out["chaining_workers_seconds_per_step"] = float(np.median(times["pool"]))
+    return out
 
 
 def _kuka() -> str:
@@ -296,6 +333,11 @@ def format_table(r: dict[str, Any]) -> str:
         lines.append(f"(d) chaining  {r['chaining_seconds_per_step']:9.4f} s per greedy step over "
                      f"{r['chaining_candidates']} candidates  = {r['chaining_floor_multiple']:.2f} x "
                      f"(candidates x floor rollout)")
+        if "chaining_workers_seconds_per_step" in r:
+            lines.append(f"(d2) chaining {r['chaining_workers_seconds_per_step']:9.4f} s per greedy step with "
+                         f"{r['chaining_workers']} chaining workers = {r['chaining_workers_floor_multiple']:.2f} x "
+                         f"(candidates x floor rollout), "
+                         f"{r['chaining_seconds_per_step'] / r['chaining_workers_seconds_per_step']:.2f} x (d)")
     lines.append("share of (b): " + ", ".join(f"{k} {100 * v:.0f}% ({r['rollout_stage_us'][k]:.0f} us)"
                                              for k, v in r["rollout_stage_share"].items()))
     for m in r.get("rss", []):

@@ -22,6 +22,7 @@ with ``fep`` on its reservoir; ``OUT/comparison.png`` shows the table.
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 from typing import Any
 
@@ -33,9 +34,10 @@ from ..config import RunConfig
 from ..errors import ConfigError
 from ..letters import LETTERS, load
 from controllers.baselines import METHODS
-from controllers.planning import planner as make_planner
+from controllers.planning import beam_rollouts, planner as make_planner
 
 from ..quality import DrawingQuality
+from .bench import floor_seconds
 from .chain import CLASS_SETS, DEFAULT_CLASSES, build_classifier, drawing_quality, run_chain, summarise
 from .common import (add_pool_options, add_run_options, chain_env, config_from_args, load_repertoire, prepare_out,
                      random_repertoire, repertoire_config)
@@ -232,8 +234,12 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
                                 "classifier": str(clf_path), "quality": str(quality_path),
                                 "letters": list(letters), "steps": steps, "ambiguity": ambiguity,
                                 "size": n, "index": r, "planner": planner, "beam_width": beam_width})
+    t0 = time.perf_counter()
     records = chain_records(parallel_map(_chain_task, chain_tasks, workers, backend, address,
                                          "repertoires chained" if progress else None))
+    chaining_time = {"wall_seconds": time.perf_counter() - t0, "workers": workers,
+                     "rollouts": sum(len(t["letters"]) * beam_rollouts(t["size"], steps, _width(planner, beam_width))
+                                     for t in chain_tasks)}
     rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
     report: dict[str, Any] = {
         "sizes": sizes, "repertoires": repertoires, "letters": list(letters), "steps": steps,
@@ -273,7 +279,13 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
     else:
         plot_comparison(report, out / "comparison.png")
     plot_drawings(report, clf, out / "drawings.png")
+    report["chaining_time"] = chaining_time  # returned, not written: a timing of this machine
     return report
+
+
+def _width(planner: str, beam_width: int | None) -> int:
+    """The beam width a planner keeps (greedy: 1), for :func:`controllers.planning.beam_rollouts`."""
+    return 1 if planner == "greedy" else make_planner(planner, beam_width).keywords["width"]
 
 
 def _quality_file(path: Path, base: RunConfig, clf, letters: list[str], steps: int, data: str | None) -> Path:
@@ -329,8 +341,18 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         print_chaining(rep)
     else:
         print(comparison_table(rep))
+    print(chaining_time_line(rep["chaining_time"], floor_seconds(cfg)))
     print(f"wrote {out}/chaining.json")
     return 0
+
+
+def chaining_time_line(timing: dict[str, Any], floor: float) -> str:
+    """The chaining phase's wall time and its multiple of the floor, ``rollouts x floor / workers``
+    (``floor`` in seconds per rollout, single core)."""
+    ideal = timing["rollouts"] * floor / timing["workers"]
+    return (f"chaining: {timing['wall_seconds']:.1f} s wall for {timing['rollouts']} rollouts on "
+            f"{timing['workers']} worker(s) = {timing['wall_seconds'] / ideal:.2f} x (rollouts x floor rollout "
+            f"{1e3 * floor:.3f} ms / workers)")
 
 
 def print_chaining(rep: dict[str, Any]) -> None:
