@@ -32,6 +32,25 @@ DEFAULT_POSTURE = (-math.pi / 12.0, 2.0 * math.pi / 3.0)
 DEFAULT_JOINT_SPEED = 1.2
 
 
+_kernel = None
+
+
+def _fk_kernel():
+    """The compiled ``pen_positions`` of ``fep_bullet/_fk_kernel.py``, or None without numba (or with
+    ``FEP_BULLET_NO_NUMBA`` set)."""
+    global _kernel
+    if _kernel is None:
+        _kernel = False
+        if os.environ.get("FEP_BULLET_NO_NUMBA", "") in ("", "0"):
+            try:
+                from ._fk_kernel import pen_positions
+            except ImportError:
+                pass
+            else:
+                _kernel = pen_positions
+    return _kernel or None
+
+
 def default_urdf() -> Path:
     """Path of the default arm, ``planar_2dof.urdf``, as installed with the package."""
     return Path(str(resources.files("fep_bullet.urdf").joinpath("planar_2dof.urdf")))
@@ -99,6 +118,15 @@ class Arm:
         v = np.cross(n, u)
         self.canvas_normal, self.canvas_u, self.canvas_v = n, u, v
         self._basis = np.stack([u, v], axis=1)  # (3, 2)
+        self._chain_fk = self._fk_chain(model)
+        if self._chain_fk is not None:
+            links, pen = self._chain_fk
+            self._chain_arrays = (np.array([-1 if c is None else c for _, _, c, _ in links], dtype=np.int64),
+                                  np.ascontiguousarray([r for r, _, _, _ in links], dtype=np.float64).reshape(-1, 3, 3),
+                                  np.ascontiguousarray([t for _, t, _, _ in links], dtype=np.float64).reshape(-1, 3),
+                                  np.ascontiguousarray([np.zeros(3) if a is None else a for _, _, _, a in links],
+                                                       dtype=np.float64).reshape(-1, 3),
+                                  np.ascontiguousarray(pen, dtype=np.float64))
         q0 = self._posture_away_from_singularities() if initial_posture is None else initial_posture
         self.initial_posture = np.asarray(q0, dtype=float)
         self.pen_start = self.pen_position(self.initial_posture)
@@ -274,6 +302,81 @@ class Arm:
             fk(model, data, q if direct else full(q))
             append(upd(model, data, fid).translation)  # a new array per call, not a view
         return np.array(pts) if pts else np.empty((0, 3))
+
+    def _fk_chain(self, model):
+        """The pen's kinematic chain read from Pinocchio's model, for :meth:`pen_positions_batch`: per joint
+        from the root, (placement rotation (3, 3), placement translation (3,), our column or None, unit axis),
+        and the pen frame's placement in its joint; None when a joint's motion is not a known revolute one.
+
+        Joints that are not ours (held) sit at Pinocchio's neutral configuration, whose motion is the identity.
+        """
+        axes = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
+        frame = model.frames[self._frame_id]
+        column = {jid: i for i, jid in enumerate(self._joint_ids)}
+        links = []
+        for jid in list(model.supports[frame.parentJoint])[1:]:  # the universe (0) first, then root to pen
+            place = model.jointPlacements[jid]
+            axis = None
+            if jid in column:
+                name = model.joints[jid].shortname()
+                if name in ("JointModelRevoluteUnaligned", "JointModelRevoluteUnboundedUnaligned"):
+                    axis = np.array(model.joints[jid].extract().axis, dtype=float)
+                elif name[:-1] in ("JointModelR", "JointModelRUB"):
+                    axis = np.array(axes.get(name[-1], (0.0, 0.0, 0.0)))
+                if axis is None or not abs(float(np.linalg.norm(axis)) - 1.0) < 1e-12:
+                    return None
+            links.append((place.rotation.copy(), place.translation.copy(), column.get(jid), axis))
+        return links, frame.placement.translation.copy()
+
+    def pen_positions_batch(self, qs: np.ndarray) -> np.ndarray:
+        """Pen positions (m), shape (T, 3), for joint angles ``qs`` (T, n_joints): Pinocchio's model (joint
+        placements and axes) composed over all T configurations in one compiled loop
+        (``fep_bullet/_fk_kernel.py``; its numpy twin without numba).
+
+        Equal to :meth:`pen_positions` (one Pinocchio call per configuration)
+        to 1e-12 m (``tests/test_arm.py``); on the default arm, bit for bit.
+        Falls back to Pinocchio's loop for a joint whose motion it does not know.
+        """
+        qs = self._check_q(qs, 2)
+        if self._chain_fk is None:
+            return self._pen_positions_unchecked(qs)
+        return self._pen_positions_batch_unchecked(qs)
+
+    def _rollout_pen_positions(self, qs: np.ndarray) -> np.ndarray:
+        """The rollouts' FK (:meth:`fep_bullet.env.DrawingEnv.run`): the compiled batch where numba is
+        installed and the chain is known, else Pinocchio per configuration.  On the default arm the two
+        agree bit for bit (``tests/test_arm.py``), so recorded results do not depend on which ran."""
+        if self._chain_fk is None or _fk_kernel() is None:
+            return self._pen_positions_unchecked(qs)
+        return self._pen_positions_batch_unchecked(qs)
+
+    def _pen_positions_batch_unchecked(self, qs: np.ndarray) -> np.ndarray:
+        kernel = _fk_kernel()
+        if kernel is not None:
+            cols, rot, trans, axes, pen = self._chain_arrays
+            out = np.empty((qs.shape[0], 3))
+            kernel(np.ascontiguousarray(qs, dtype=np.float64), cols, rot, trans, axes, pen, out)
+            return out
+        return self._pen_positions_batch_numpy(qs)
+
+    def _pen_positions_batch_numpy(self, qs: np.ndarray) -> np.ndarray:
+        """The numpy twin of ``fep_bullet/_fk_kernel.py`` (the same formula; it is slower than Pinocchio's loop)."""
+        links, pen = self._chain_fk
+        T = qs.shape[0]
+        R = np.broadcast_to(np.eye(3), (T, 3, 3))
+        p = np.zeros((T, 3))
+        cos, sin = np.cos(qs), np.sin(qs)
+        for Rp, pp, col, axis in links:
+            p = p + R @ pp  # the joint's origin: the parent's placement times the constant offset
+            if col is None:
+                R = R @ Rp
+                continue
+            # Rodrigues about the unit axis a: c I + s [a]x + (1 - c) a a^T, then the placement's rotation first.
+            c, s_ = cos[:, col, None, None], sin[:, col, None, None]
+            K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+            Rj = c * np.eye(3) + s_ * K + (1.0 - c) * np.outer(axis, axis)
+            R = (R @ Rp) @ Rj
+        return p + R @ pen
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Jacobian of the pen's linear velocity in world axes (m/rad), shape (3, n_joints)."""

@@ -117,7 +117,7 @@ class DrawingEnv:
 
     def _run(self, v: np.ndarray) -> Rollout:
         q = self.sim.run(v * self.speed)
-        pts = self.arm.project(self.arm._pen_positions_unchecked(q))
+        pts = self.arm.project(self.arm._rollout_pen_positions(q))
         path = np.empty((q.shape[0] + 1, 2))
         path[0] = self._pen
         path[1:] = pts

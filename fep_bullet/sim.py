@@ -67,6 +67,19 @@ def _bullet_client(mode_name: str) -> _BulletClient:
     return _BulletClient(p, getattr(p, mode_name))
 
 
+def _guard(cmd: list[float], q: list[float], guarded: list[tuple[int, float, float]], inv_dt: float) -> None:
+    """Reduce, in place, each guarded joint's command (rad/s) so that it stops at its limit within one
+    period: ``guarded`` (position in ``cmd``, lower, upper), ``q`` the angles now, ``inv_dt`` 1 / period."""
+    for i, lo, hi in guarded:
+        vmax = (hi - q[i]) * inv_dt
+        vmin = (lo - q[i]) * inv_dt
+        c = cmd[i]
+        if c > vmax:
+            cmd[i] = vmax if vmax > 0.0 else 0.0
+        elif c < vmin:
+            cmd[i] = vmin if vmin < 0.0 else 0.0
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """Physics settings: ``control_period`` (s between commands), ``substeps`` (physics steps per period),
@@ -241,14 +254,7 @@ class Simulation:
             q = q0
             for t in range(T):
                 cmd = cmds[t]
-                for i, lo, hi in guarded:
-                    vmax = (hi - q[i]) * inv_dt
-                    vmin = (lo - q[i]) * inv_dt
-                    c = cmd[i]
-                    if c > vmax:
-                        cmd[i] = vmax if vmax > 0.0 else 0.0
-                    elif c < vmin:
-                        cmd[i] = vmin if vmin < 0.0 else 0.0
+                _guard(cmd, q, guarded, inv_dt)
                 setm(body, idx, mode, targetVelocities=cmd, forces=forces)
                 for _ in range(substeps):
                     step()
@@ -259,6 +265,54 @@ class Simulation:
         out = np.fromiter(map(_first, chain.from_iterable(states)), float, count=T * self._n).reshape(T, self._n)
         self._command = cmds[-1]
         self._q = out[-1].tolist()
+        return out
+
+    def step_costs(self, velocities: np.ndarray, repeats: int = 5) -> dict[str, float]:
+        """Seconds per control step of each part of :meth:`run` for these (scaled) commands, each timed
+        alone from a reset (medians of ``repeats``): ``command`` (the velocity command), ``physics``
+        (``stepSimulation`` under the commands: commands and steps, less the commands), ``joint_reads`` (``getJointStates``) and ``limit_guard`` (every joint with
+        limits guarded, the dearest case)."""
+        import time
+
+        p, body, idx, forces = self._p, self._body, self._idx, self._forces
+        setm, step, gets, mode = p.setJointMotorControlArray, p.stepSimulation, p.getJointStates, p.VELOCITY_CONTROL
+        cmds = velocities.tolist()
+        T = len(cmds)
+        guarded = [(i, lo, hi) for i, (lo, hi) in self._bounds]
+        inv_dt = 1.0 / self.config.control_period
+        q = self.initial_posture.tolist()
+        substeps = self.config.substeps
+
+        def command():
+            for c in cmds:
+                setm(body, idx, mode, targetVelocities=c, forces=forces)
+
+        def physics():  # the commands too, taken off below: the physics runs under them
+            for c in cmds:
+                setm(body, idx, mode, targetVelocities=c, forces=forces)
+                for _ in range(substeps):
+                    step()
+
+        def joint_reads():
+            for _ in cmds:
+                gets(body, idx)
+
+        def limit_guard():
+            for c in cmds:
+                _guard(list(c), q, guarded, inv_dt)
+
+        out = {}
+        for name, fn in (("command", command), ("physics", physics), ("joint_reads", joint_reads),
+                         ("limit_guard", limit_guard)):
+            times = []
+            for _ in range(repeats):
+                self.reset()
+                t0 = time.perf_counter()
+                fn()
+                times.append((time.perf_counter() - t0) / max(T, 1))
+            out[name] = float(np.median(times))
+        out["physics"] = max(0.0, out["physics"] - out["command"])
+        self.reset()
         return out
 
     def step_only(self, velocities: np.ndarray) -> None:

@@ -30,6 +30,9 @@ def test_bench_json_reports_the_floor_ratios_and_stage_shares():
         assert us >= 0 and abs(r["rollout_stage_share"][stage] - us / total_us) < 1e-9
     assert r["chaining_candidates"] == 50 and r["chaining_seconds_per_step"] > 0
     assert r["chaining_floor_multiple"] == r["chaining_seconds_per_step"] / (50 * r["floor_seconds_per_rollout"])
+    # Per control step, the parts that grow with the joints, FK both ways.
+    assert set(r["step_us"]) == {"command", "physics", "joint_reads", "limit_guard", "fk_per_step", "fk_batch"}
+    assert all(v >= 0 for v in r["step_us"].values()) and r["step_us"]["fk_per_step"] > 0
     # (d2): the same greedy step with 2 chaining workers, against the same floor.
     assert r["chaining_workers"] == 2 and r["chaining_workers_seconds_per_step"] > 0
     assert r["chaining_workers_floor_multiple"] == r["chaining_workers_seconds_per_step"] / (

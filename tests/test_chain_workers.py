@@ -136,10 +136,10 @@ def test_evaluate_chaining_counts_the_rollouts_it_ran(tmp_path):
     from fep_bullet.experiments.evaluate import evaluate_chaining
 
     base = RunConfig().replace(search={"iterations": 20, "steps": 30})
-    rep = evaluate_chaining(base, [3], 1, ["c"], tmp_path, workers=1, data=str(Path(os.environ["FEP_BULLET_DATA"])),
+    rep = evaluate_chaining(base, [3], 1, ["c", "s"], tmp_path, workers=1, data=str(Path(os.environ["FEP_BULLET_DATA"])),
                             steps=2, classes="paper")
     timing = rep["chaining_time"]
-    # learned and random, one letter each, M = 2 greedy steps over n = 3: (3 + 1) runs per step.
-    assert timing["rollouts"] == 2 * 1 * 2 * (3 + 1) == 2 * beam_rollouts(3, 2, 1)
+    # learned and random, two letters each, M = 2 greedy steps over n = 3: (3 + 1) runs per step.
+    assert timing["rollouts"] == 2 * 2 * 2 * (3 + 1) == 4 * beam_rollouts(3, 2, 1)
     assert timing["workers"] == 1 and timing["wall_seconds"] > 0
     assert "chaining_time" not in (tmp_path / "chaining.json").read_text()  # a timing: printed, not written

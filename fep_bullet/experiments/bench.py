@@ -164,7 +164,7 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
 
     # Stage shares of (b), each stage timed alone on the same inputs.
     qs = env.sim.run(V)
-    pts = env.arm._pen_positions_unchecked(qs)
+    pts = env.arm._rollout_pen_positions(qs)
     path = np.vstack([[0.0, 0.0], env.arm.project(pts)])
 
     def stage_reservoir() -> None:
@@ -175,7 +175,7 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
         env.sim.run(V)
 
     def stage_fk() -> None:
-        env.arm.project(env.arm._pen_positions_unchecked(qs))
+        env.arm.project(env.arm._rollout_pen_positions(qs))
 
     def stage_canvas() -> None:
         env.canvas.clear()
@@ -191,6 +191,7 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
     per_rollout["other"] = max(0.0, total - sum(per_rollout.values()))
     out["rollout_stage_us"] = {k: v * 1e6 for k, v in per_rollout.items()}
     out["rollout_stage_share"] = {k: v / total for k, v in per_rollout.items()}
+    out["step_us"] = _step_costs(env, V, qs, repeats)
 
     out["learning_protocol_iterations"] = iterations
     out["learning_primitives"] = search.primitives
@@ -216,6 +217,18 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
         out["chaining_floor_multiple"] = out["chaining_seconds_per_step"] / ideal
         if "chaining_workers_seconds_per_step" in out:
             out["chaining_workers_floor_multiple"] = out["chaining_workers_seconds_per_step"] / ideal
+    return out
+
+
+def _step_costs(env, V: np.ndarray, qs: np.ndarray, repeats: int) -> dict[str, float]:
+    """Microseconds per control step of the parts of a rollout that grow with the joints: the velocity
+    command, the physics, the joint-state reads, the limit guard (every bounded joint), and FK both ways:
+    Pinocchio once per step (``fk_per_step``, before) and the whole rollout at once (``fk_batch``, after)."""
+    out = {k: 1e6 * v for k, v in env.sim.step_costs(V, max(3, repeats)).items()}
+    T = qs.shape[0]
+    arm = env.arm
+    out["fk_per_step"] = 1e6 / T / _median_rate(lambda: arm._pen_positions_unchecked(qs), 1, repeats)
+    out["fk_batch"] = 1e6 / T / _median_rate(lambda: arm._rollout_pen_positions(qs), 1, repeats)
     return out
 
 
@@ -338,6 +351,11 @@ def format_table(r: dict[str, Any]) -> str:
                          f"{r['chaining_workers']} chaining workers = {r['chaining_workers_floor_multiple']:.2f} x "
                          f"(candidates x floor rollout), "
                          f"{r['chaining_seconds_per_step'] / r['chaining_workers_seconds_per_step']:.2f} x (d)")
+    st = r["step_us"]
+    lines.append(f"per control step: command {st['command']:.2f} us, physics {st['physics']:.2f} us, joint reads "
+                 f"{st['joint_reads']:.2f} us, limit guard {st['limit_guard']:.2f} us, FK {st['fk_per_step']:.2f} us "
+                 f"per step (Pinocchio) -> {st['fk_batch']:.2f} us (whole rollout at once): after/before = "
+                 f"{st['fk_batch'] / st['fk_per_step']:.3f}")
     lines.append("share of (b): " + ", ".join(f"{k} {100 * v:.0f}% ({r['rollout_stage_us'][k]:.0f} us)"
                                              for k, v in r["rollout_stage_share"].items()))
     for m in r.get("rss", []):
