@@ -185,6 +185,9 @@ def _serve_chain(conn, cfg: RunConfig, canvas: CanvasConfig) -> None:
     try:
         with one_blas_thread():
             world = EnvWorld(chain_env(cfg, canvas))
+            world.env.run(np.zeros((2, world.env.n_joints)))  # compile (or load) the kernels now
+            world.env.reset()
+            conn.send((0, np.zeros((1, 1), dtype=np.uint8)))  # ready
             snaps: dict[int, Any] = {}
             A = np.empty((0, 0, 0))
             while True:
@@ -241,6 +244,12 @@ class ChainPool:
         self._early: dict[int, np.ndarray] = {}
         self._commands: np.ndarray | None = None  # the rows the workers hold
         _start(self, _serve_chain, (cfg, canvas), workers)
+        try:
+            for w in range(workers):  # each world is built before the chain's clock starts
+                self._wait(w, 0)
+        except BaseException:
+            self.close()
+            raise
 
     @property
     def workers(self) -> int:
