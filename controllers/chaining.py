@@ -141,9 +141,9 @@ class ChainWorld(Protocol):
 def trial_images(world: ChainWorld, snap: Any, commands: np.ndarray) -> Iterator[np.ndarray]:
     """The image of each row of ``commands`` (n, T, n_joints) run from ``snap``, in row order.
 
-    A world with a ``trials(snap, commands)`` method (an iterator of images,
-    such as :class:`fep_bullet.experiments.pool.ChainPool`'s, which runs them
-    in worker processes) gives them itself; otherwise each is ``restore(snap)``
+    A world with a ``trials(snap, commands)`` method (an iterator of images in
+    row order, such as a world that runs them in worker processes) gives them
+    itself; otherwise each is ``restore(snap)``
     then ``run(row)``, one at a time, as the image is asked for.  Either way
     the world's state after the trials is not defined: restore before running on.
     """
