@@ -143,3 +143,14 @@ def test_evaluate_chaining_counts_the_rollouts_it_ran(tmp_path):
     assert timing["rollouts"] == 2 * 2 * 2 * (3 + 1) == 4 * beam_rollouts(3, 2, 1)
     assert timing["workers"] == 1 and timing["wall_seconds"] > 0
     assert "chaining_time" not in (tmp_path / "chaining.json").read_text()  # a timing: printed, not written
+
+
+def test_chain_refuses_a_bad_worker_count_with_exit_2(tmp_path):
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "fep_bullet", "chain", "--repertoire", str(tmp_path / "none.npz"),
+                           "--letter", "s", "--out", str(tmp_path / "out"), "--workers", "0"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "--workers must be an integer >= 1, got 0." in proc.stderr
+    assert "Traceback" not in proc.stderr
