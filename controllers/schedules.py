@@ -46,22 +46,11 @@ def antithetic_step(x: np.ndarray, delta: np.ndarray, f_plus: float | np.ndarray
     """Normalised antithetic step ``x - lr / (scale sigma) mean_p[(f_plus_p - f_minus_p) delta_p]`` (a new array).
 
     It replaces the paper's ``x - lambda (f+ - f-) dx`` (docs/FAITHFULNESS.md
-    row 8), whose raw differences of hundreds of nats make it explode.
-
-    Parameters
-    ----------
-    x : np.ndarray, shape (n_units,)
-        Activation signal.
-    delta : np.ndarray, shape (n_units,) or (P, n_units)
-        Perturbation(s); ``x + delta`` scored ``f_plus``, ``x - delta`` ``f_minus``.
-    f_plus, f_minus : float, or np.ndarray of shape (P,)
-        Free energies, nats.
-    sigma : float
-        Length unit of the step (> 0), e.g. the std of ``delta``.
-    scale : float
-        Running mean of ``|f_plus - f_minus|``, nats; a value <= 0 or NaN counts as 1.
-    lr : float
-        Step size (>= 0).
+    row 8), whose raw differences of hundreds of nats make it explode.  ``x``
+    (n_units,) is the activation signal; ``delta`` (n_units,) or (P, n_units)
+    the perturbations, ``x + delta`` scored ``f_plus`` and ``x - delta``
+    ``f_minus`` (nats, scalars or (P,)); ``sigma`` (> 0) the step's length unit;
+    ``scale`` the running mean of ``|f_plus - f_minus|`` (<= 0 or NaN counts as 1).
     """
     if not scale > 0.0:
         scale = 1.0
