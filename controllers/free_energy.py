@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.errors import ParameterError, check_number
+from controllers.errors import ParameterError, check_interval, check_number
 from controllers.kohonen import ring_distance
 
 __all__ = ["DEFAULT_EPS", "FreeEnergyConfig", "log_ring_prior", "ring_prior", "complexity", "clip_filters",
@@ -62,8 +62,7 @@ class FreeEnergyConfig:
             raise ParameterError(f"free_energy.inaccuracy must be 'goal' or 'winner', got {self.inaccuracy!r}.")
         if not isinstance(self.cyclic, bool):
             raise ParameterError(f"free_energy.cyclic must be true or false, got {self.cyclic!r}.")
-        if not (isinstance(self.eps, (int, float)) and 0.0 < self.eps < 0.5):
-            raise ParameterError(f"free_energy.eps must be in (0, 0.5), got {self.eps!r}.")
+        check_interval("free_energy.eps", self.eps, 0.0, 0.5, open_low=True, open_high=True)
 
 
 def log_ring_prior(k: int, n: int, beta: float, cyclic: bool = True) -> np.ndarray:

@@ -22,7 +22,7 @@ from functools import lru_cache
 import numpy as np
 
 from controllers import schedules
-from controllers.errors import ParameterError, check_number
+from controllers.errors import ParameterError, check_interval, check_number
 from controllers.kernels import kohonen_move
 
 __all__ = ["UPDATE_SKIP_BELOW", "KohonenConfig", "ring_distance", "KohonenRing"]
@@ -58,10 +58,8 @@ class KohonenConfig:
     init_high: float = 0.1
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.learning_rate, (int, float)) and 0.0 <= self.learning_rate <= 1.0):
-            raise ParameterError(f"kohonen.learning_rate must be in [0, 1], got {self.learning_rate!r}.")
-        if not (isinstance(self.freeze_at, (int, float)) and 0.0 <= self.freeze_at <= 1.0):
-            raise ParameterError(f"kohonen.freeze_at must be in [0, 1], got {self.freeze_at!r}.")
+        check_interval("kohonen.learning_rate", self.learning_rate, 0.0, 1.0)
+        check_interval("kohonen.freeze_at", self.freeze_at, 0.0, 1.0)
         check_number("kohonen.width_start", self.width_start, strict=True)
         check_number("kohonen.width_decay", self.width_decay, strict=False)
         if not (isinstance(self.init_low, (int, float)) and isinstance(self.init_high, (int, float))
@@ -88,13 +86,6 @@ def ring_distance(n: int) -> np.ndarray:
     return dist
 
 
-@lru_cache(maxsize=64)
-def _ring_distance_sq(n: int) -> np.ndarray:
-    dist_sq = ring_distance(n).astype(np.float64) ** 2
-    dist_sq.flags.writeable = False
-    return dist_sq
-
-
 class KohonenRing:
     """A ring of ``n`` filters (rows of ``filters``, shape (n, d), copied to float64) over images of ``d`` pixels.
 
@@ -116,7 +107,7 @@ class KohonenRing:
         self._half_sq = 0.5 * np.matmul(W[:, None, :], W[:, :, None])[:, 0, 0]
         self._scores = np.empty(n)
         self._buf = np.empty((n, d))
-        self._dist_sq = _ring_distance_sq(n)
+        self._dist_sq = ring_distance(n).astype(np.float64) ** 2
 
     @classmethod
     def restore(cls, filters: np.ndarray, half_sq: np.ndarray) -> KohonenRing:
@@ -151,9 +142,6 @@ class KohonenRing:
     @property
     def d(self) -> int:
         return self._W.shape[1]
-
-    def __repr__(self) -> str:
-        return f"KohonenRing(n={self.n}, d={self.d})"
 
     def winner(self, o: np.ndarray) -> int:
         """``argmin_i ||W_i - o||^2`` for one image (d,) (eq 4), as ``argmin (0.5 ||W_i||^2 - W_i . o)``.

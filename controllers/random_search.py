@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controllers import kernels, schedules
-from controllers.errors import ParameterError, check_number
+from controllers.errors import ParameterError, check_interval, check_number
 from controllers.free_energy import FreeEnergyConfig, Likelihood, complexity, log_ring_prior
 from controllers.kohonen import KohonenConfig, KohonenRing
 from controllers.reservoir import Reservoir
@@ -114,10 +114,8 @@ class SearchConfig:
         if self.update_order not in ("interleaved", "paper"):
             raise ParameterError(f"search.update_order must be 'interleaved' or 'paper', "
                                  f"got {self.update_order!r}.")
-        if not (isinstance(self.sigma_switch, (int, float)) and 0.0 <= self.sigma_switch <= 1.0):
-            raise ParameterError(f"search.sigma_switch must be in [0, 1], got {self.sigma_switch!r}.")
-        if not (isinstance(self.scale_rate, (int, float)) and 0.0 < self.scale_rate <= 1.0):
-            raise ParameterError(f"search.scale_rate must be in (0, 1], got {self.scale_rate!r}.")
+        check_interval("search.sigma_switch", self.sigma_switch, 0.0, 1.0)
+        check_interval("search.scale_rate", self.scale_rate, 0.0, 1.0, open_low=True)
 
     def sigma(self, f: float) -> float:
         """Search std at training fraction ``f = e/E``."""

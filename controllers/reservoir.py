@@ -21,18 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.errors import ParameterError, is_int
+from controllers.errors import ParameterError, check_interval, check_number
 
 __all__ = ["INITS", "ReservoirConfig", "Reservoir"]
 
 #: The weight initialisations understood by :class:`ReservoirConfig`.
 INITS: frozenset[str] = frozenset({"laje", "literal"})
-
-
-def _is_real(value: object) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
-        value, (bool, np.bool_)
-    )
 
 
 @dataclass(frozen=True)
@@ -58,22 +52,15 @@ class ReservoirConfig:
     readout_init: str = "laje"
 
     def __post_init__(self) -> None:
-        if not is_int(self.n_units) or self.n_units < 1:
-            raise ParameterError(f"reservoir.n_units must be an integer >= 1, got {self.n_units!r}.")
-        if not _is_real(self.tau) or not math.isfinite(self.tau) or self.tau < 1:
-            raise ParameterError(f"reservoir.tau must be a finite number >= 1, got {self.tau!r}.")
-        if not _is_real(self.p_connect) or not 0.0 < self.p_connect <= 1.0:
-            raise ParameterError(f"reservoir.p_connect must be in (0, 1], got {self.p_connect!r}.")
-        if not _is_real(self.sigma_r2) or not math.isfinite(self.sigma_r2) or self.sigma_r2 <= 0:
-            raise ParameterError(f"reservoir.sigma_r2 must be a finite number > 0, got {self.sigma_r2!r}.")
-        if self.init not in INITS:
-            raise ParameterError(f"reservoir.init must be 'laje' or 'literal', got {self.init!r}.")
-        if not _is_real(self.sigma_o2) or not math.isfinite(self.sigma_o2) or self.sigma_o2 <= 0:
-            raise ParameterError(f"reservoir.sigma_o2 must be a finite number > 0, got {self.sigma_o2!r}.")
-        if self.readout_init not in INITS:
-            raise ParameterError(f"reservoir.readout_init must be 'laje' or 'literal', got {self.readout_init!r}.")
-        if not is_int(self.seed) or self.seed < 0:
-            raise ParameterError(f"reservoir.seed must be an integer >= 0, got {self.seed!r}.")
+        check_number("reservoir.n_units", self.n_units, integer=True, minimum=1, strict=False)
+        check_number("reservoir.tau", self.tau, minimum=1, strict=False)
+        check_interval("reservoir.p_connect", self.p_connect, 0.0, 1.0, open_low=True)
+        check_number("reservoir.sigma_r2", self.sigma_r2)
+        check_number("reservoir.sigma_o2", self.sigma_o2)
+        check_number("reservoir.seed", self.seed, integer=True, strict=False)
+        for name in ("init", "readout_init"):
+            if getattr(self, name) not in INITS:
+                raise ParameterError(f"reservoir.{name} must be 'laje' or 'literal', got {getattr(self, name)!r}.")
 
     @property
     def readout_variance(self) -> float:
@@ -128,10 +115,9 @@ class Reservoir:
             raise ParameterError(f"reservoir.W_r must have shape ({n}, {n}), got {W_r.shape}.")
         if W_o.ndim != 2 or W_o.shape[0] < 1 or W_o.shape[1] != n:
             raise ParameterError(f"reservoir.W_o must have shape (n_outputs, {n}), got {W_o.shape}.")
-        if not np.isfinite(W_r).all():
-            raise ParameterError("reservoir.W_r must be finite, got a NaN or infinite coefficient.")
-        if not np.isfinite(W_o).all():
-            raise ParameterError("reservoir.W_o must be finite, got a NaN or infinite coefficient.")
+        for name, W in (("W_r", W_r), ("W_o", W_o)):
+            if not np.isfinite(W).all():
+                raise ParameterError(f"reservoir.{name} must be finite, got a NaN or infinite coefficient.")
         self = cls.__new__(cls)
         self._set(config, W_r, W_o)
         return self
@@ -156,9 +142,6 @@ class Reservoir:
         """Number of recurrent units."""
         return self.config.n_units
 
-    def __repr__(self) -> str:
-        return f"Reservoir(config={self.config!r}, n_outputs={self.n_outputs})"
-
     def spectral_radius(self) -> float:
         """Largest modulus of the eigenvalues of ``W_r`` (dimensionless)."""
         return float(np.max(np.abs(np.linalg.eigvals(self.W_r))))
@@ -169,11 +152,7 @@ class Reservoir:
         return (x0[None, :] if x0.ndim == 1 else x0), x0.ndim == 1
 
     def _integrate(self, U0: np.ndarray, T: int, R: np.ndarray, first: int) -> None:
-        """Write r(first .. T) of the rows of ``U0`` (B, n) into ``R`` (T + 1 - first, B, n).
-
-        ``first`` is 0 (also store r(0) = tanh(u(0))) or 1.  Each step costs one
-        matrix product over the batch and three in-place element-wise calls.
-        """
+        """Write r(first .. T) of the rows of ``U0`` (B, n) into ``R`` (T + 1 - first, B, n); ``first`` is 0 or 1."""
         leak = self._leak
         W = self._WrT_tau
         u = U0.copy()
@@ -192,24 +171,17 @@ class Reservoir:
             r = tanh(u, out=R[j])
 
     def run(self, x0: np.ndarray, T: int) -> np.ndarray:
-        """Commands a(1..T) of one or several primitives from ``x0`` = u(0), shape (n_units,) or (B, n_units).
+        """Commands a(1..T) in (-1, 1) from ``x0`` = u(0) (n_units,) or (B, n_units): shape (T, n_outputs) or
+        (B, T, n_outputs), a new C-contiguous float64 array; ``T >= 1``.
 
-        Returns shape (T, n_outputs) or (B, T, n_outputs), float64, a new
-        C-contiguous array; row ``t - 1`` holds a(t), in (-1, 1)
-        (dimensionless; the world scales them to joint speeds).  ``T >= 1``.
-
-        A batch is integrated together (one matrix product per step); a row
-        agrees with a single run to ~1e-15 but BLAS may pick other kernels for
-        other batch sizes.  The r(t) history lives in a scratch buffer kept
-        between calls of the same shape, so one reservoir must not run in two
-        threads at once.
+        A batch row agrees with a single run to ~1e-15 (BLAS may pick other
+        kernels for other batch sizes).  r(t) lives in a scratch buffer kept
+        between calls of one shape, so a reservoir must not run in two threads.
         """
         U0, single = self._prepare(x0)
         B, n = U0.shape
         R = self._scratch
-        if R is None or R.shape != (T, B, n):
-            # Reused between calls of the same shape: a fresh buffer of this
-            # size would be page-faulted in at every call.
+        if R is None or R.shape != (T, B, n):  # a fresh buffer would be page-faulted in at every call
             R = self._scratch = np.empty((T, B, n))
         self._integrate(U0, T, R, first=1)
         A = np.dot(R.reshape(T * B, n), self._WoT)
