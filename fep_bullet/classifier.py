@@ -33,31 +33,15 @@ import numpy as np
 from controllers.chaining import (AMBIGUITIES, EFEScorer, ambiguity, bernoulli_entropy, preferences, risk,
                                   tempered_posterior)
 from controllers.free_energy import DEFAULT_EPS, Likelihood, clip_filters
-from controllers.repertoire import RepertoireFileError, read_npz
+from controllers.repertoire import RepertoireFileError, read_npz, save_npz
 
 from .canvas import Canvas, CanvasConfig
-from .errors import ConfigError, DataError, InputError
-from .io import atomic_path
+from .errors import ConfigError, DataError, InputError, is_positive
 from .letters import LETTERS, CharacterTrajectories
 
-__all__ = [
-    "AMBIGUITIES",
-    "CHAIN_CANVAS",
-    "DEFAULT_LETTERS",
-    "DEFAULT_LETTER_SIZE",
-    "FORMAT_VERSION",
-    "LetterClassifier",
-    "LetterImages",
-    "NONE_STATE",
-    "check_letters",
-    "fit_temperature",
-    "letter_extents",
-    "letter_images",
-    "letter_observations",
-    "letter_scale",
-    "place_letter",
-    "tempered_nll",
-]
+__all__ = ["AMBIGUITIES", "CHAIN_CANVAS", "DEFAULT_LETTERS", "DEFAULT_LETTER_SIZE", "FORMAT_VERSION",
+           "LetterClassifier", "LetterImages", "NONE_STATE", "check_letters", "fit_temperature", "letter_extents",
+           "letter_images", "letter_observations", "letter_scale", "place_letter", "tempered_nll"]
 
 #: The "none of these letters" state of ``--classes none`` (see fep_bullet/experiments/drawing.py).
 NONE_STATE = "none"
@@ -79,11 +63,6 @@ _LETTER_LIST = " ".join(LETTERS)
 _LOG_T_BOUNDS = (math.log(1e-3), math.log(1e6))
 
 
-# --------------------------------------------------------------------------
-# Letters as observations
-# --------------------------------------------------------------------------
-
-
 def check_letters(letters: Iterable[str]) -> tuple[str, ...]:
     """At least two distinct letters of ``fep_bullet.letters.LETTERS`` (or :data:`NONE_STATE`), as a tuple in order.
 
@@ -103,13 +82,6 @@ def check_letters(letters: Iterable[str]) -> tuple[str, ...]:
     return out
 
 
-def _check_letter_size(letter_size: float) -> float:
-    if (isinstance(letter_size, bool) or not isinstance(letter_size, (int, float, np.floating))
-            or not math.isfinite(letter_size) or letter_size <= 0):
-        raise ConfigError(f"letter_size must be a positive length in metres, got {letter_size!r}.")
-    return float(letter_size)
-
-
 def letter_extents(data: CharacterTrajectories) -> np.ndarray:
     """``max(x extent, y extent)`` of every sample, origin included, shape (N,), data units."""
     out = np.empty(len(data))
@@ -126,13 +98,14 @@ def letter_scale(data: CharacterTrajectories, letter_size: float = DEFAULT_LETTE
 
     Pass the whole data set (both splits), so the factor does not depend on the letter subset.
     """
-    size = _check_letter_size(letter_size)
+    if not is_positive(letter_size):
+        raise ConfigError(f"letter_size must be a positive length in metres, got {letter_size!r}.")
     if len(data) == 0:
         raise DataError(f"the data from {data.source} holds no letter samples.")
     median = float(np.median(letter_extents(data)))
     if not median > 0:
         raise DataError(f"the letters from {data.source} have a median extent of {median!r} data units.")
-    return size / median
+    return float(letter_size) / median
 
 
 def place_letter(path: np.ndarray, scale: float) -> np.ndarray:
@@ -214,11 +187,6 @@ def letter_observations(data: CharacterTrajectories, letters: Iterable[str] = DE
                         split=split, source=str(data.source))
 
 
-# --------------------------------------------------------------------------
-# Temperature
-# --------------------------------------------------------------------------
-
-
 def tempered_nll(loglik: np.ndarray, labels: np.ndarray, temperature: float) -> float:
     """Mean ``-log q(true letter | o)`` of the tempered posterior, nats, for ``loglik`` (N, m) and ``labels`` (N,)."""
     z = np.asarray(loglik, dtype=np.float64) / float(temperature)
@@ -260,15 +228,11 @@ def fit_temperature(loglik: np.ndarray, labels: np.ndarray, grid: int = 91) -> t
     return math.exp(x), f, False
 
 
-# --------------------------------------------------------------------------
-# The classifier
-# --------------------------------------------------------------------------
-
-
-def _check_ambiguity(kind: str) -> str:
-    if kind not in AMBIGUITIES:
-        raise ConfigError(f"ambiguity must be one of {', '.join(AMBIGUITIES)}, got {kind!r}.")
-    return kind
+def _labelled(images: np.ndarray, labels: np.ndarray, d: int, which: str) -> tuple[np.ndarray, np.ndarray]:
+    X, y = np.asarray(images, dtype=np.float64), np.asarray(labels)
+    if X.ndim != 2 or X.shape[1] != d or y.shape != (X.shape[0],):
+        raise InputError(f"{which} images must have shape (N, {d}) and labels (N,), got {X.shape} and {y.shape}.")
+    return X, y
 
 
 @dataclass
@@ -301,7 +265,7 @@ class LetterClassifier:
             raise InputError("classifier means must be finite pixel probabilities in [0, 1].")
         self.means = means
         t = self.temperature
-        if isinstance(t, bool) or not isinstance(t, (int, float, np.floating)) or not math.isfinite(t) or t <= 0:
+        if not is_positive(t):
             raise ConfigError(f"temperature must be a finite number > 0, got {t!r}.")
         self.temperature = float(t)
         if not (isinstance(self.eps, (int, float, np.floating)) and 0.0 < self.eps < 0.5):
@@ -312,7 +276,6 @@ class LetterClassifier:
         self._entropy = bernoulli_entropy(clip_filters(means, self.eps))
         self._entropy.flags.writeable = False
 
-    # --------------------------------------------------------------- building
     @classmethod
     def from_images(cls, letters: Iterable[str], train_images: np.ndarray, train_labels: np.ndarray,
                     test_images: np.ndarray | None = None, test_labels: np.ndarray | None = None,
@@ -325,11 +288,8 @@ class LetterClassifier:
         (else ``ConfigError``).  A letter with no train image raises ``DataError``; a wrong shape, ``InputError``.
         """
         letters = check_letters(letters)
-        X = np.asarray(train_images, dtype=np.float64)
-        y = np.asarray(train_labels)
         d = canvas.size * canvas.size
-        if X.ndim != 2 or X.shape[1] != d or y.shape != (X.shape[0],):
-            raise InputError(f"train images must have shape (N, {d}) and labels (N,), got {X.shape} and {y.shape}.")
+        X, y = _labelled(train_images, train_labels, d, "train")
         means = np.empty((len(letters), d))
         for j, letter in enumerate(letters):
             sel = y == j
@@ -344,11 +304,7 @@ class LetterClassifier:
                                 "train_accuracy": clf.accuracy(X, y),
                                 "temperature_source": "fit on test NLL" if auto else "given"}
         if test_images is not None:
-            Xt = np.asarray(test_images, dtype=np.float64)
-            yt = np.asarray(test_labels)
-            if Xt.ndim != 2 or Xt.shape[1] != d or yt.shape != (Xt.shape[0],):
-                raise InputError(f"test images must have shape (N, {d}) and labels (N,), got {Xt.shape} and "
-                                 f"{yt.shape}.")
+            Xt, yt = _labelled(test_images, test_labels, d, "test")
             ll = clf.log_likelihood(Xt)
             if auto:
                 t, _, at_bound = fit_temperature(ll, yt)
@@ -376,7 +332,6 @@ class LetterClassifier:
         clf.info["source"] = obs.source
         return clf
 
-    # ---------------------------------------------------------------- queries
     @property
     def m(self) -> int:
         return len(self.letters)
@@ -437,7 +392,9 @@ class LetterClassifier:
 
     def ambiguity(self, kind: str = "tempered") -> np.ndarray:
         """``A(σ_j)``, nats, shape (m,): see :func:`controllers.chaining.ambiguity`."""
-        return ambiguity(self._entropy, self.temperature, _check_ambiguity(kind))
+        if kind not in AMBIGUITIES:
+            raise ConfigError(f"ambiguity must be one of {', '.join(AMBIGUITIES)}, got {kind!r}.")
+        return ambiguity(self._entropy, self.temperature, kind)
 
     def preferences(self, target: str, high: float = 0.96, low: float = 0.01) -> np.ndarray:
         """``p(σ)``: ``high`` on ``target``, ``low`` on the others, normalised; shape (m,)."""
@@ -452,7 +409,6 @@ class LetterClassifier:
         return EFEScorer(self.log_likelihood, self.temperature, self.preferences(target, high, low),
                          self.ambiguity(ambiguity))
 
-    # ------------------------------------------------------------------- I/O
     def to_arrays(self) -> dict[str, np.ndarray]:
         """Plain numeric and unicode arrays (what :meth:`save` writes)."""
         arrays = {
@@ -468,18 +424,13 @@ class LetterClassifier:
             "letter_size": np.array(self.letter_size),
             "scale": np.array(self.scale),
         }
-        for key, value in self.info.items():
-            if isinstance(value, bool):
-                arrays[f"info_{key}"] = np.array(value)
-            elif isinstance(value, (int, float, str)):
-                arrays[f"info_{key}"] = np.array(value)
+        arrays.update({f"info_{key}": np.array(value) for key, value in self.info.items()
+                       if isinstance(value, (int, float, str))})
         return arrays
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the classifier as ``.npz`` atomically (no pickled objects)."""
-        with atomic_path(path) as tmp:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, **self.to_arrays())
+        save_npz(path, self.to_arrays())
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "LetterClassifier":

@@ -60,8 +60,8 @@ USER_ERRORS: tuple[type[BaseException], ...] = (FepBulletError, AgentParameterEr
 
 
 def is_positive(value) -> bool:
-    """Whether a setting is a finite number > 0 (the world's configs check theirs with it)."""
-    return isinstance(value, (int, float)) and math.isfinite(value) and value > 0
+    """Whether a setting is a finite number > 0, not a bool (the world's configs check theirs with it)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
 
 
 def is_count(value, least: int = 1) -> bool:
