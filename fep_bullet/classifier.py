@@ -41,7 +41,7 @@ from .letters import LETTERS, CharacterTrajectories
 
 __all__ = ["AMBIGUITIES", "CHAIN_CANVAS", "DEFAULT_LETTERS", "DEFAULT_LETTER_SIZE", "FORMAT_VERSION",
            "LetterClassifier", "LetterImages", "NONE_STATE", "check_letters", "fit_temperature", "letter_extents",
-           "letter_images", "letter_observations", "letter_scale", "place_letter", "tempered_nll"]
+           "letter_images", "letter_observations", "letter_scale", "place_letter", "split_images", "tempered_nll"]
 
 #: The "none of these letters" state of ``--classes none`` (see fep_bullet/experiments/drawing.py).
 NONE_STATE = "none"
@@ -82,6 +82,12 @@ def check_letters(letters: Iterable[str]) -> tuple[str, ...]:
     return out
 
 
+def _check_letter_size(letter_size: float) -> float:
+    if not is_positive(letter_size):
+        raise ConfigError(f"letter_size must be a positive length in metres, got {letter_size!r}.")
+    return float(letter_size)
+
+
 def letter_extents(data: CharacterTrajectories) -> np.ndarray:
     """``max(x extent, y extent)`` of every sample, origin included, shape (N,), data units."""
     out = np.empty(len(data))
@@ -98,14 +104,13 @@ def letter_scale(data: CharacterTrajectories, letter_size: float = DEFAULT_LETTE
 
     Pass the whole data set (both splits), so the factor does not depend on the letter subset.
     """
-    if not is_positive(letter_size):
-        raise ConfigError(f"letter_size must be a positive length in metres, got {letter_size!r}.")
+    size = _check_letter_size(letter_size)
     if len(data) == 0:
         raise DataError(f"the data from {data.source} holds no letter samples.")
     median = float(np.median(letter_extents(data)))
     if not median > 0:
         raise DataError(f"the letters from {data.source} have a median extent of {median!r} data units.")
-    return float(letter_size) / median
+    return size / median
 
 
 def place_letter(path: np.ndarray, scale: float) -> np.ndarray:
@@ -148,17 +153,29 @@ class LetterImages:
     source: str = ""
 
 
-def _splits(data: CharacterTrajectories, letter: str) -> tuple[list[np.ndarray], list[np.ndarray], str]:
+def split_images(data: CharacterTrajectories, letter: str, scale: float,
+                 canvas: CanvasConfig = CHAIN_CANVAS) -> tuple[np.ndarray, np.ndarray, str]:
+    """Train and test images (N, d) of one letter, and the split used: ``"train/test"`` or ``"alternate"``.
+
+    ``DataError`` for an unknown letter, or one without train or test samples.
+    """
     names = data.splits()
+    if letter not in LETTERS:
+        raise DataError(f"unknown letter {letter!r}; the data set has: {_LETTER_LIST}.")
     if "train" in names and "test" in names:
         train = [s.path for s in data if s.letter == letter and s.split == "train"]
         test = [s.path for s in data if s.letter == letter and s.split == "test"]
-        return train, test, "train/test"
-    if names == ("all",):
+        split = "train/test"
+    elif names == ("all",):
         paths = data.by_letter(letter)
-        return paths[0::2], paths[1::2], "alternate"
-    raise DataError(f"the data from {data.source} has splits {' '.join(names) or 'none'}; "
-                    f"the classifier needs both train and test, or only all.")
+        train, test, split = paths[0::2], paths[1::2], "alternate"
+    else:
+        raise DataError(f"the data from {data.source} has splits {' '.join(names) or 'none'}; "
+                        f"the classifier needs both train and test, or only all.")
+    if not train or not test:
+        raise DataError(f"the data from {data.source} has no {'test' if train else 'train'} sample of letter "
+                        f"{letter!r}.")
+    return letter_images(train, scale, canvas), letter_images(test, scale, canvas), split
 
 
 def letter_observations(data: CharacterTrajectories, letters: Iterable[str] = DEFAULT_LETTERS,
@@ -173,12 +190,9 @@ def letter_observations(data: CharacterTrajectories, letters: Iterable[str] = DE
     tr_img, tr_lab, te_img, te_lab = [], [], [], []
     split = ""
     for j, letter in enumerate(letters):
-        train, test, split = _splits(data, letter)
-        if not train or not test:
-            which = "train" if not train else "test"
-            raise DataError(f"the data from {data.source} has no {which} sample of letter {letter!r}.")
-        tr_img.append(letter_images(train, scale, canvas))
-        te_img.append(letter_images(test, scale, canvas))
+        train, test, split = split_images(data, letter, scale, canvas)
+        tr_img.append(train)
+        te_img.append(test)
         tr_lab.append(np.full(len(train), j, dtype=np.int64))
         te_lab.append(np.full(len(test), j, dtype=np.int64))
     return LetterImages(letters=letters, scale=scale, letter_size=float(letter_size), canvas=canvas,

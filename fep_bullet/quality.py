@@ -32,9 +32,9 @@ from scipy.ndimage import distance_transform_edt
 from controllers.repertoire import RepertoireFileError, read_npz, save_npz
 
 from .canvas import CanvasConfig
-from .classifier import CHAIN_CANVAS, DEFAULT_LETTER_SIZE, _splits, letter_images, letter_scale
+from .classifier import CHAIN_CANVAS, DEFAULT_LETTER_SIZE, letter_scale, split_images
 from .errors import DataError, InputError
-from .letters import LETTERS, CharacterTrajectories
+from .letters import CharacterTrajectories
 
 __all__ = ["EMPTY_PX", "HUMAN_PERCENTILE", "DrawingQuality", "chamfer", "distance_map"]
 
@@ -132,7 +132,6 @@ class DrawingQuality:
         self._refs = {L: _Reference(self.reference_ink[self.reference_labels == j], self.canvas.size)
                       for j, L in enumerate(self.letters)}
 
-    # --------------------------------------------------------------- building
     @classmethod
     def fit(cls, data: CharacterTrajectories, letters: Iterable[str], scribbles: np.ndarray,
             canvas: CanvasConfig = CHAIN_CANVAS, letter_size: float = DEFAULT_LETTER_SIZE) -> "DrawingQuality":
@@ -143,9 +142,6 @@ class DrawingQuality:
         DataError for an unknown letter or one without train or test samples.
         """
         letters = tuple(letters)
-        for L in letters:
-            if L not in LETTERS:
-                raise DataError(f"unknown letter {L!r}; the data set has: {' '.join(LETTERS)}.")
         scale = letter_scale(data, letter_size)
         size = canvas.size
         sc = _ink(scribbles, size)
@@ -153,13 +149,10 @@ class DrawingQuality:
             raise InputError(f"scribbles must be a stack (K, {size * size}) with K >= 1, got {np.shape(scribbles)}.")
         ink, labels, tests = [], [], []
         for j, L in enumerate(letters):
-            train, test, _ = _splits(data, L)
-            if not train or not test:
-                raise DataError(f"the data from {data.source} has no {'train' if not train else 'test'} sample "
-                                f"of letter {L!r}.")
-            ink.append(letter_images(train, scale, canvas) > 0.5)
+            train, test, _ = split_images(data, L, scale, canvas)
+            ink.append(train > 0.5)
             labels.append(np.full(len(train), j, dtype=np.int64))
-            tests.append(letter_images(test, scale, canvas) > 0.5)
+            tests.append(test > 0.5)
         obj = cls(letters, canvas, float(scale), np.concatenate(ink), np.concatenate(labels),
                   np.zeros(len(letters)), np.zeros(len(letters)), {}, {})
         for j, L in enumerate(letters):
@@ -173,7 +166,6 @@ class DrawingQuality:
             obj.scribble_quality[L] = obj.to_quality(ds, L)
         return obj
 
-    # ---------------------------------------------------------------- queries
     def _index(self, letter: str) -> int:
         if letter not in self.letters:
             raise DataError(f"letter {letter!r} is not one of the quality measure's letters {' '.join(self.letters)}.")
@@ -218,7 +210,6 @@ class DrawingQuality:
                     "scribble_count": int(self.scribble_quality[L].size)}
                 for j, L in enumerate(self.letters)}
 
-    # ------------------------------------------------------------------- I/O
     def save(self, path: str | os.PathLike) -> None:
         """Write an ``.npz`` of plain arrays, atomically (read back with ``allow_pickle=False``)."""
         arrays = {"kind": np.array(_KIND), "letters": np.array(self.letters),
