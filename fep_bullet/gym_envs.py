@@ -42,7 +42,7 @@ from controllers.reservoir import Reservoir
 from .classifier import DEFAULT_LETTERS, LetterClassifier
 from .config import RunConfig, to_toml
 from .env import DrawingEnv, EnvConfig
-from .errors import ConfigError, InputError
+from .errors import ConfigError, InputError, is_count
 from .experiments.chain import EnvWorld, build_classifier
 from .experiments.common import chain_env, load_repertoire, repertoire_config
 from .experiments.world import make_arm
@@ -70,6 +70,13 @@ def _rgb(image: np.ndarray, tint: np.ndarray | None = None) -> np.ndarray:
     return rgb.astype(np.uint8)
 
 
+def _check_arguments(render_mode: str | None, name: str, count: int) -> None:
+    if render_mode not in (None, "rgb_array"):
+        raise ConfigError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}.")
+    if not is_count(count):
+        raise ConfigError(f"{name} must be an integer >= 1, got {count!r}.")
+
+
 def random_repertoire(n: int, rng: np.random.Generator, config: RunConfig | None = None) -> Repertoire:
     """n primitives with ``x_k ~ N(0, 1)`` on the reservoir and arm of ``config`` (default: the defaults).
 
@@ -85,22 +92,11 @@ def random_repertoire(n: int, rng: np.random.Generator, config: RunConfig | None
 class DrawEnv(gym.Env):
     """An arm drawing on a canvas, one joint-velocity command per control period.
 
-    Parameters
-    ----------
-    urdf : path, optional
-        Any arm :meth:`fep_bullet.env.DrawingEnv.from_urdf` loads (default: the package's arm).
-    pen_frame : str, optional
-        The pen link (default: the one the arm picks).
-    config : EnvConfig, optional
-        Joint speed, simulation and canvas (:class:`fep_bullet.env.EnvConfig`).
-    canvas_image : bool
-        Add the canvas image (size, size, 1) to the observation, key ``canvas``.
-    max_steps : int
-        Control steps per episode; the episode is then truncated (default 500, i.e. 5 s).
-    score : callable, optional
-        ``score(flat image) -> (G, q)``; the reward is then the drop in ``G`` (else 0).
-    render_mode : "rgb_array" or None
-        ``render()`` returns the canvas as RGB, (size, size, 3) uint8.
+    ``urdf``, ``pen_frame`` and ``config`` (:class:`fep_bullet.env.EnvConfig`) are those of
+    :meth:`fep_bullet.env.DrawingEnv.from_urdf`.  ``canvas_image`` adds the canvas (size, size, 1)
+    to the observation; an episode is truncated after ``max_steps`` control steps (500: 5 s); with
+    ``score(flat image) -> (G, q)`` the reward is the drop in ``G`` (else 0); ``render_mode``
+    ``"rgb_array"`` makes ``render()`` return the canvas as RGB, (size, size, 3) uint8.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
@@ -108,10 +104,7 @@ class DrawEnv(gym.Env):
     def __init__(self, urdf: str | Path | None = None, pen_frame: str | None = None,
                  config: EnvConfig | None = None, canvas_image: bool = False, max_steps: int = 500,
                  score=None, render_mode: str | None = None) -> None:
-        if render_mode not in (None, "rgb_array"):
-            raise ConfigError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}.")
-        if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
-            raise ConfigError(f"max_steps must be an integer >= 1, got {max_steps!r}.")
+        _check_arguments(render_mode, "max_steps", max_steps)
         self.world = DrawingEnv.from_urdf(urdf, pen_frame=pen_frame, config=config)
         self.render_mode, self.max_steps, self.score = render_mode, max_steps, score
         self.canvas_image = bool(canvas_image)
@@ -167,30 +160,14 @@ class DrawEnv(gym.Env):
 class ChainEnv(gym.Env):
     """Chaining primitives towards a letter: action k runs primitive k from the arm's current state.
 
-    Parameters
-    ----------
-    repertoire : Repertoire, path, or None
-        A repertoire (or ``repertoire.npz`` / its run folder, from ``fep-bullet learn``); None: a
-        :func:`random_repertoire` of ``n`` primitives from ``default_rng(repertoire_seed)``.
-    letter : str
-        The target, one of the classifier's letters.
-    classifier : LetterClassifier, path, or None
-        The letter model; None fits one on ``letters`` from ``data`` (as ``fep-bullet chain
-        --classes paper`` does; for the chain command's default model pass
-        :func:`fep_bullet.experiments.drawing.none_classifier`'s).
-    steps : int
-        ``M``, primitives per episode.
-    ambiguity : str
-        The ambiguity term of ``G`` (one of :data:`fep_bullet.classifier.AMBIGUITIES`).
-    T : int, optional
-        Control steps per primitive (default: the repertoire's ``search.steps``).
-    n, repertoire_seed : int
-        Size and generator seed of the random repertoire made when ``repertoire`` is None.
-    letters, data : optional
-        The letter set and data (:func:`fep_bullet.letters.load`) of the classifier fitted when
-        ``classifier`` is None.
-    render_mode : "rgb_array" or None
-        ``render()`` returns the canvas as RGB with the target's filter tinted red.
+    ``repertoire``: a :class:`Repertoire`, a ``repertoire.npz`` or its run folder, or None for a
+    :func:`random_repertoire` of ``n`` primitives from ``default_rng(repertoire_seed)``.  ``letter``:
+    the target.  ``classifier``: a :class:`LetterClassifier` or its file, or None to fit one on
+    ``letters`` from ``data`` as ``fep-bullet chain --classes paper`` does (the chain command's
+    default model is :func:`fep_bullet.experiments.drawing.none_classifier`'s).  ``steps``: M,
+    primitives per episode; ``ambiguity``: one of :data:`fep_bullet.classifier.AMBIGUITIES`; ``T``:
+    control steps per primitive (default: the repertoire's ``search.steps``).  ``render()`` in
+    ``"rgb_array"`` mode tints the target's filter red under the canvas.
 
     Each step's ``info`` holds ``efe`` (``G`` of the canvas, nats), ``q`` (posterior, (m,)),
     ``complexity`` (``KL(q || p)``, nats) and ``hit`` (the argmax of ``q`` is the target).
@@ -203,10 +180,7 @@ class ChainEnv(gym.Env):
                  ambiguity: str = "tempered", T: int | None = None, n: int = 10, repertoire_seed: int = 0,
                  letters: tuple[str, ...] = DEFAULT_LETTERS, data: str | Path | None = None,
                  render_mode: str | None = None) -> None:
-        if render_mode not in (None, "rgb_array"):
-            raise ConfigError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}.")
-        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-            raise ConfigError(f"steps must be an integer >= 1, got {steps!r}.")
+        _check_arguments(render_mode, "steps", steps)
         if repertoire is None:
             repertoire = random_repertoire(n, np.random.default_rng(repertoire_seed))
         elif not isinstance(repertoire, Repertoire):
