@@ -69,26 +69,17 @@ class RunConfig:
 
     def replace(self, **sections: dict[str, Any]) -> "RunConfig":
         """A copy with some fields changed: ``cfg.replace(search={"iterations": 100}, seed=3)``."""
-        out: dict[str, Any] = {}
-        for name, value in sections.items():
-            if name == "seed":
-                out["seed"] = value
-                continue
-            current = getattr(self, name)
-            out[name] = dataclasses.replace(current, **value)
+        out = {name: value if name == "seed" else dataclasses.replace(getattr(self, name), **value)
+               for name, value in sections.items()}
         return dataclasses.replace(self, **out)
 
 
 _SECTIONS = [f.name for f in dataclasses.fields(RunConfig) if f.name != "seed"]
 
-
+# A short one-line repr, safe for values nested thousands deep (TOML dotted keys make them).
 _REPR = reprlib.Repr()
 _REPR.maxlevel, _REPR.maxstring, _REPR.maxother = 3, 80, 80
-
-
-def _show(value: Any) -> str:
-    """A short one-line repr, safe for values nested thousands deep (TOML dotted keys make them)."""
-    return _REPR.repr(value)
+_show = _REPR.repr
 
 
 def _finite(value: int | float) -> bool:
