@@ -40,8 +40,9 @@ from .errors import ConfigError, DataError, InputError, is_positive
 from .letters import LETTERS, CharacterTrajectories
 
 __all__ = ["AMBIGUITIES", "CHAIN_CANVAS", "DEFAULT_LETTERS", "DEFAULT_LETTER_SIZE", "FORMAT_VERSION",
-           "LetterClassifier", "LetterImages", "NONE_STATE", "check_letters", "fit_temperature", "letter_extents",
-           "letter_images", "letter_observations", "letter_scale", "place_letter", "split_images", "tempered_nll"]
+           "LetterClassifier", "LetterImages", "NONE_STATE", "check_letters", "fit_temperature", "flat_images",
+           "letter_extents", "letter_images", "letter_observations", "letter_scale", "place_letter", "split_images",
+           "tempered_nll"]
 
 #: The "none of these letters" state of ``--classes none`` (see fep_bullet/experiments/drawing.py).
 NONE_STATE = "none"
@@ -86,6 +87,19 @@ def _check_letter_size(letter_size: float) -> float:
     if not is_positive(letter_size):
         raise ConfigError(f"letter_size must be a positive length in metres, got {letter_size!r}.")
     return float(letter_size)
+
+
+def flat_images(o: np.ndarray, size: int) -> np.ndarray:
+    """Image(s) of ``size`` x ``size`` pixels as float64 (d,) or (B, d); ``InputError`` for a wrong shape or a NaN."""
+    o = np.asarray(o, dtype=np.float64)
+    d = size * size
+    if o.shape[-2:] == (size, size):
+        o = o.reshape(o.shape[:-2] + (d,))
+    if o.shape[-1:] != (d,) or o.ndim not in (1, 2):
+        raise InputError(f"images must have shape ({d},), ({size}, {size}) or (B, {d}), got {o.shape}.")
+    if not np.all(np.isfinite(o)):
+        raise InputError("images must be finite, got a NaN or infinite pixel.")
+    return o
 
 
 def letter_extents(data: CharacterTrajectories) -> np.ndarray:
@@ -372,20 +386,9 @@ class LetterClassifier:
             raise DataError(f"letter {letter!r} is not one of the classifier's letters {' '.join(self.letters)}.")
         return self.letters.index(letter)
 
-    def _images(self, o: np.ndarray) -> np.ndarray:
-        o = np.asarray(o, dtype=np.float64)
-        s, d = self.canvas.size, self.d
-        if o.shape == (s, s):
-            o = o.reshape(d)
-        if o.shape[-1:] != (d,) or o.ndim not in (1, 2):
-            raise InputError(f"images must have shape ({d},), ({s}, {s}) or (B, {d}), got {o.shape}.")
-        if not np.all(np.isfinite(o)):
-            raise InputError("images must be finite, got a NaN or infinite pixel.")
-        return o
-
     def log_likelihood(self, o: np.ndarray) -> np.ndarray:
         """``log p(o | σ_j)`` (eq 7), nats, shape (m,) or (B, m), of image(s) (d,), (size, size) or (B, d) in [0, 1]."""
-        return self._likelihood(self._images(o))
+        return self._likelihood(flat_images(o, self.canvas.size))
 
     def posterior(self, o: np.ndarray, temperature: float | None = None) -> np.ndarray:
         """Tempered posterior ``q(σ | o)``, shape (m,) or (B, m), at :attr:`temperature` unless one is given."""

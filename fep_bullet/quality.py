@@ -32,7 +32,7 @@ from scipy.ndimage import distance_transform_edt
 from controllers.repertoire import RepertoireFileError, read_npz, save_npz
 
 from .canvas import CanvasConfig
-from .classifier import CHAIN_CANVAS, DEFAULT_LETTER_SIZE, letter_scale, split_images
+from .classifier import CHAIN_CANVAS, DEFAULT_LETTER_SIZE, flat_images, letter_scale, split_images
 from .errors import DataError, InputError
 from .letters import CharacterTrajectories
 
@@ -48,15 +48,7 @@ _KIND = "fep-bullet drawing quality"
 
 
 def _ink(images: np.ndarray, size: int) -> np.ndarray:
-    a = np.asarray(images)
-    if a.shape[-2:] == (size, size):
-        a = a.reshape(a.shape[:-2] + (size * size,))
-    if a.shape[-1] != size * size or a.ndim not in (1, 2):
-        raise InputError(f"images must have shape ({size * size},), ({size}, {size}) or (B, {size * size}), "
-                         f"got {np.shape(images)}.")
-    if not np.all(np.isfinite(a)):
-        raise InputError("images must be finite, got a NaN or infinite pixel.")
-    return a > 0.5
+    return flat_images(images, size) > 0.5
 
 
 def distance_map(ink: np.ndarray, size: int) -> np.ndarray:
