@@ -3,16 +3,18 @@
 The numba kernel and its numpy twin perform the same IEEE operations in the
 same order on every element, so both give bit-identical results
 (``tests/test_fast_path.py`` checks it).  Without numba, or with the environment
-variable ``FEP_BULLET_NO_NUMBA=1``, the numpy twin runs.
+variable ``FEP_BULLET_NO_NUMBA=1``, the numpy twin runs; :func:`compiled_twin`
+makes that choice here and for the rasteriser (``fep_bullet/canvas.py``).
 """
 
 from __future__ import annotations
 
+import importlib
 import os
 
 import numpy as np
 
-__all__ = ["backend", "kohonen_move"]
+__all__ = ["backend", "compiled_twin", "kohonen_move"]
 
 _compiled = None  # the numba Kohonen kernel once built; False when numba is not used
 
@@ -25,18 +27,20 @@ def _move_numpy(W: np.ndarray, o: np.ndarray, coef: np.ndarray, a: int, b: int, 
     rows += tmp
 
 
+def compiled_twin(module: str, name: str):
+    """Function ``name`` of the numba module ``module``; None without numba or with ``FEP_BULLET_NO_NUMBA`` set."""
+    if os.environ.get("FEP_BULLET_NO_NUMBA", "") not in ("", "0"):
+        return None
+    try:
+        return getattr(importlib.import_module(module), name)
+    except ImportError:
+        return None
+
+
 def _build():
     global _compiled
-    if _compiled is not None:
-        return _compiled
-    _compiled = False
-    if os.environ.get("FEP_BULLET_NO_NUMBA", "") not in ("", "0"):
-        return _compiled
-    try:
-        from controllers._numba_kernels import kohonen_move
-    except ImportError:
-        return _compiled
-    _compiled = kohonen_move
+    if _compiled is None:
+        _compiled = compiled_twin("controllers._numba_kernels", "kohonen_move") or False
     return _compiled
 
 

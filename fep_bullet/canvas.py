@@ -16,10 +16,11 @@ and, when numba is installed (``pip install 'fep-bullet[fast]'``) and
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
 
 import numpy as np
+
+from controllers.kernels import compiled_twin
 
 from .errors import ParameterError, is_count, is_positive
 
@@ -100,14 +101,7 @@ def raster_kernel():
     """The compiled twin ``draw_path(flat, path, size, extent, dr, dc) -> bool``, or None without numba."""
     global _kernel
     if _kernel is None:
-        _kernel = False
-        if os.environ.get("FEP_BULLET_NO_NUMBA", "") in ("", "0"):
-            try:
-                from ._raster_kernel import draw_path
-            except ImportError:
-                pass
-            else:
-                _kernel = draw_path
+        _kernel = compiled_twin("fep_bullet._raster_kernel", "draw_path") or False
     return _kernel or None
 
 
