@@ -38,17 +38,9 @@ DEFAULT_EPS: float = 5e-4
 class FreeEnergyConfig:
     """The free energy F1 (eqs 6-10; docs/FAITHFULNESS.md rows 5-7).
 
-    Attributes
-    ----------
-    beta
-        Prior precision (paper's full protocol: 8).
-    inaccuracy
-        ``"goal"``: -log p(o | s_k) (authors' notebook, default);
-        ``"winner"``: -log p(o | s_iw) (eq 10 as printed).
-    cyclic
-        Cyclic ring distance in the prior (default) or |k - i|.
-    eps
-        Filter clipping margin.
+    ``beta``: prior precision (paper's full protocol: 8); ``inaccuracy``: -log p(o | s_k)
+    (``"goal"``, the authors' notebook) or -log p(o | s_iw) (``"winner"``, eq 10 as printed);
+    ``cyclic``: the prior's ring distance is cyclic, else |k - i|; ``eps``: filter clipping margin.
     """
 
     beta: float = 8.0

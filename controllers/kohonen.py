@@ -36,18 +36,9 @@ UPDATE_SKIP_BELOW: float = 1e-16
 class KohonenConfig:
     """The Kohonen ring and its schedules (docs/FAITHFULNESS.md rows 3, 4 and 9).
 
-    Attributes
-    ----------
-    learning_rate
-        lambda_k (paper: 0.01).
-    freeze_at
-        Fraction of E after which the map no longer learns (notebook: 0.7).
-    width_start
-        Initial neighbourhood width as a fraction of n (notebook: 10 of 50 = 0.2).
-    width_decay
-        The width is ``width_start * n * exp(-width_decay * e/E)`` neurons.
-    init_low, init_high
-        Filters start uniform in [init_low, init_high] (paper: "random initialisation").
+    ``learning_rate``: lambda_k (paper: 0.01), until the fraction ``freeze_at`` of E (notebook:
+    0.7); the width is ``width_start * n * exp(-width_decay * e/E)`` neurons (notebook: 10 of 50 at
+    the start); filters start uniform in [init_low, init_high] (paper: "random initialisation").
     """
 
     learning_rate: float = 0.01

@@ -47,36 +47,17 @@ LOOKAHEAD_ROWS: int = 32
 class SearchConfig:
     """Random search (algorithm 1 of the paper; docs/FAITHFULNESS.md rows 8-10).
 
-    Attributes
-    ----------
-    primitives
-        n, the number of primitives and of Kohonen filters (paper: 50).
-    iterations
-        E (paper: 20 000).
-    steps
-        T, control steps per primitive (docs/FAITHFULNESS.md row 10: 100).
-    pairs
-        Antithetic pairs per iteration (paper: 1).
-    step_size
-        lambda of the normalised step ``x -= lambda (f+ - f-)/s * delta/sigma``.
-    step_size_early
-        lambda while the Kohonen map is still learning (e/E < kohonen.freeze_at);
-        ``None`` means ``step_size`` throughout.
-    step_scaling
-        ``"probe"`` (default): the step moves along ``delta / sigma_high``, so it
-        shrinks with the probe; ``"unit"``: along ``delta / sigma``, so its
-        length does not (docs/RESULTS.md compares them).
-    update_order
-        ``"interleaved"`` (default): each rollout is scored against the map as it
-        stands, then the map learns it (+ before -); ``"paper"``: as algorithm 1
-        is printed, both rollouts update the map (eqs 4-5) before both free
-        energies are computed against the updated map.
-    sigma_high, sigma_low, sigma_switch, sigma_sharpness
-        The search std schedule ``sigma(e/E)`` (see ``schedules.search_std``).
-    x_init_std
-        Std of the initial ``x_k ~ N(0, x_init_std^2)`` (paper: 1).
-    scale_rate
-        Rate of the running mean ``s`` of ``|f+ - f-|``.
+    ``primitives``: n, primitives and Kohonen filters (paper: 50); ``iterations``: E (paper:
+    20 000); ``steps``: T, control steps per primitive (row 10: 100); ``pairs``: antithetic pairs
+    per iteration (paper: 1); ``step_size``: lambda of the normalised step ``x -= lambda (f+ -
+    f-)/s * delta/sigma``, and ``step_size_early`` (None: ``step_size``) its value while
+    e/E < kohonen.freeze_at.  ``step_scaling``: the step moves along ``delta / sigma_high``
+    (``"probe"``, so it shrinks with the probe) or ``delta / sigma`` (``"unit"``; docs/RESULTS.md
+    compares them).  ``update_order``: each rollout is scored against the map as it stands, then
+    the map learns it (``"interleaved"``, + before -), or both rollouts update the map (eqs 4-5)
+    before both are scored (``"paper"``, as algorithm 1 is printed).  ``sigma_*``: the search std
+    schedule (``schedules.search_std``); ``x_init_std``: std of the initial ``x_k`` (paper: 1);
+    ``scale_rate``: rate of the running mean ``s`` of ``|f+ - f-|``.
     """
 
     primitives: int = 50

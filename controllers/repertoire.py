@@ -87,18 +87,8 @@ def read_npz(path: str | os.PathLike, what: str) -> dict[str, np.ndarray]:
 
 @dataclass
 class Repertoire:
-    """n primitives on one reservoir.
-
-    Attributes
-    ----------
-    x
-        Activation signals (initial reservoir states), shape (n, n_units).
-    reservoir
-        The reservoir whose weights turn ``x_k`` into commands.
-    filters
-        Kohonen filters, shape (n, d), in [0, 1].
-    config_toml
-        The full run configuration as TOML text (opaque here).
+    """n primitives on one reservoir: activation signals ``x`` (n, n_units), the ``reservoir`` that turns
+    them into commands, Kohonen ``filters`` (n, d) in [0, 1] and the run's config as TOML text (opaque here).
     """
 
     x: np.ndarray
