@@ -88,10 +88,6 @@ def _simulation(arm: Arm, bullet_urdf) -> Simulation:
     return Simulation(text, arm.joint_names, arm.initial_posture)
 
 
-def _rng(seed: int | np.random.Generator) -> np.random.Generator:
-    return seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-
-
 def _q(q: np.ndarray) -> str:
     return "q = (" + ", ".join(f"{a:.4f}" for a in q) + ") rad"
 
@@ -120,7 +116,7 @@ def random_configurations(arm: Arm, samples: int, seed: int | np.random.Generato
     """Joint angles (rad), shape (samples, n_joints), uniform within the limits (unlimited: [-pi, pi])."""
     lo = np.maximum(arm.lower, -math.pi)
     hi = np.minimum(arm.upper, math.pi)
-    return _rng(seed).uniform(lo, hi, size=(samples, arm.n_joints))
+    return np.random.default_rng(seed).uniform(lo, hi, size=(samples, arm.n_joints))
 
 
 def _worst_of(name: str, errors: np.ndarray, qs: np.ndarray, tolerance: float, unit: str) -> Check:
