@@ -52,6 +52,7 @@ _SHAPES = {"box": ("size", 3), "sphere": ("radius", 1), "cylinder": ("radius", 1
 _TOOL_WORDS = (("pen", "nib"), ("tcp", "grasp"), ("tool", "flange", "ee", "eef", "effector", "endeffector"), ("tip",))
 #: Words that mark a joint of a gripper, whose jaws the pen does not ride on.
 _GRIPPER_WORDS = ("gripper", "finger", "jaw", "claw", "knuckle", "thumb")
+_INERTIA = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")  # the inertia terms, in the order LinkSpec keeps them
 _GREY = (0.7, 0.7, 0.7, 1.0)
 _RED = (0.85, 0.1, 0.1, 1.0)
 
@@ -313,7 +314,7 @@ def _link(path: Path, el: ET.Element, name: str, materials: dict) -> LinkSpec:
         if not 0.0 <= m <= _MAX_MAGNITUDE:
             raise URDFError(f"{path}: {what} mass is {m} kg, outside [0, {_MAX_MAGNITUDE:g}].")
         terms = []
-        for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+        for key in _INERTIA:
             v = _float(inertia.get(key), f"{what} {key}", path)
             if key[1] == key[2] and -1e-9 <= v < 0:
                 v = 0.0  # exporters write rounding noise such as -5.4e-20 for a zero moment
@@ -465,11 +466,6 @@ def _tool_rank(name: str) -> int:
     return len(_TOOL_WORDS)
 
 
-def _offset(joint: JointSpec) -> np.ndarray:
-    """4x4 transform of a joint's origin."""
-    return _transform(joint.xyz, joint.rpy)
-
-
 def _transform(xyz, rpy) -> np.ndarray:
     """4x4 transform of an URDF origin (rpy: R = Rz(yaw) Ry(pitch) Rx(roll))."""
     r, p, y = rpy
@@ -528,7 +524,7 @@ def _default_pen(model: URDFModel, skip_grippers: bool = True) -> str:
         rigid.append((lk, T[:3, 3]))
         if not fixed:
             tips.append((lk, T[:3, 3]))
-        stack.extend((j.child, T @ _offset(j)) for j in fixed)
+        stack.extend((j.child, T @ _transform(j.xyz, j.rpy)) for j in fixed)
     best = min(_tool_rank(t[0]) for t in rigid)
     if best < len(_TOOL_WORDS):
         tools = [t for t in rigid if _tool_rank(t[0]) == best]
@@ -651,18 +647,17 @@ def generate(model: URDFModel, chain: list[JointSpec], pen: str, geometry: bool)
         for lk, T in group:
             for j in model.children[lk.name]:
                 if j.child in merged:
-                    group.append((model.links[j.child], T @ _offset(j)))
+                    group.append((model.links[j.child], T @ _transform(j.xyz, j.rpy)))
                 else:
                     placement[j.child] = (link.name, T)
         parts = [f"  <link name={_attr(link.name)}>"]
         inertial = link.inertial if len(group) == 1 else _combined_inertial(
             [(lk.inertial, T) for lk, T in group if lk.inertial is not None])
         if inertial is not None:
-            xyz, rpy, mass, (ixx, ixy, ixz, iyy, iyz, izz) = inertial
+            xyz, rpy, mass, terms = inertial
+            inertia = " ".join(f"{key}=\"{float(v)!r}\"" for key, v in zip(_INERTIA, terms))
             parts.append(f"    <inertial><origin xyz=\"{_num(xyz)}\" rpy=\"{_num(rpy)}\"/>"
-                         f"<mass value=\"{float(mass)!r}\"/><inertia ixx=\"{float(ixx)!r}\" ixy=\"{float(ixy)!r}\" "
-                         f"ixz=\"{float(ixz)!r}\" iyy=\"{float(iyy)!r}\" iyz=\"{float(iyz)!r}\" "
-                         f"izz=\"{float(izz)!r}\"/></inertial>")
+                         f"<mass value=\"{float(mass)!r}\"/><inertia {inertia}/></inertial>")
         elif geometry:
             # No inertial means massless; pybullet would give the link 1 kg and 1 kg m^2 instead.
             parts.append("    <inertial><mass value=\"1e-06\"/>"
