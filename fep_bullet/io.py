@@ -1,15 +1,15 @@
-"""Atomic file writing: a temporary file in the same folder, then ``os.replace``."""
+"""Atomic file writing (a temporary file in the same folder, then ``os.replace``) and the run folder's lock."""
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import json
 import os
-import socket
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from .errors import ConfigError
 
@@ -51,58 +51,33 @@ def write_json(path: str | os.PathLike, obj: Any) -> None:
 
 
 class RunLock:
-    """One writer per run folder: ``DIR/.lock`` holds the writer's host and pid.
+    """One writer per run folder: a POSIX record lock (``fcntl.lockf``) on ``DIR/.lock``, which holds its pid.
 
-    A lock whose process is gone (same host, pid not alive) is recognised as
-    stale and taken over.  Use as a context manager.
+    The kernel drops the lock when its process ends, so the lock file of a
+    killed run is taken over; forked workers do not inherit it.  Use as a
+    context manager; leaving it removes the file.
     """
 
     def __init__(self, folder: str | os.PathLike) -> None:
         self.path = Path(folder) / ".lock"
-        self._held = False
-
-    @staticmethod
-    def _alive(pid: int) -> bool:
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            return False
-        except PermissionError:  # exists, owned by someone else
-            return True
-        return True
-
-    def acquire(self) -> None:
-        me = f"{socket.gethostname()} {os.getpid()}\n"
-        for _ in range(3):
-            try:
-                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            except FileExistsError:
-                try:
-                    host, pid_text = self.path.read_text().split()
-                    pid = int(pid_text)
-                except (OSError, ValueError):
-                    host, pid = "", -1
-                if host == socket.gethostname() and pid > 0 and pid != os.getpid() and self._alive(pid):
-                    raise ConfigError(f"{self.path.parent} is being written by a live run (pid {pid}); "
-                                      f"wait for it to finish or stop it first.") from None
-                with contextlib.suppress(FileNotFoundError):
-                    self.path.unlink()  # stale: its writer is gone
-                continue
-            with os.fdopen(fd, "w") as fh:
-                fh.write(me)
-            self._held = True
-            return
-        raise ConfigError(f"could not take the lock {self.path}.")
-
-    def release(self) -> None:
-        if self._held:
-            with contextlib.suppress(FileNotFoundError):
-                self.path.unlink()
-            self._held = False
+        self._fh: IO[str] | None = None
 
     def __enter__(self) -> "RunLock":
-        self.acquire()
+        fh = open(self.path, "a+", encoding="utf-8")
+        try:
+            fcntl.lockf(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.seek(0)
+            pid = fh.read().strip() or "unknown"
+            fh.close()
+            raise ConfigError(f"{self.path.parent} is being written by a live run (pid {pid}); "
+                              f"wait for it to finish or stop it first.") from None
+        fh.truncate(0)
+        fh.write(f"{os.getpid()}\n")
+        fh.flush()
+        self._fh = fh
         return self
 
     def __exit__(self, *exc) -> None:
-        self.release()
+        self.path.unlink(missing_ok=True)
+        self._fh.close()
