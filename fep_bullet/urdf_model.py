@@ -25,6 +25,7 @@ import math
 import os
 import re
 import xml.etree.ElementTree as ET
+from xml.sax.saxutils import quoteattr
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -261,12 +262,8 @@ def _compile_xacro(path: Path, raw: bytes) -> bytes:
 # -------------------------------------------------------------------- links
 def _materials(root: ET.Element) -> dict[str, tuple[float, ...]]:
     """Colours of the robot's named top-level materials (for rendering only; bad ones are skipped)."""
-    out = {}
-    for m in root.findall("material"):
-        rgba = _rgba(m)
-        if m.get("name") and rgba is not None:
-            out[m.get("name")] = rgba
-    return out
+    return {m.get("name"): rgba for m in root.findall("material")
+            if m.get("name") and (rgba := _rgba(m)) is not None}
 
 
 def _rgba(material: ET.Element | None) -> tuple[float, ...] | None:
@@ -575,9 +572,8 @@ def _num(values) -> str:
 
 
 def _attr(text: str) -> str:
-    """An XML attribute value, quoted and escaped."""
-    return '"' + (text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace('"', "&quot;")
-                  .replace("\n", "&#10;").replace("\r", "&#13;").replace("\t", "&#9;")) + '"'
+    """An XML attribute value, escaped and always in double quotes."""
+    return quoteattr(text, {'"': "&quot;"})
 
 
 def _stick_rpy(d: np.ndarray) -> tuple[float, float, float]:
@@ -611,8 +607,7 @@ def _combined_inertial(parts: list[tuple[tuple, np.ndarray]]) -> tuple | None:
     total = sum(m for m, _, _ in pieces)
     com = sum(m * c for m, c, _ in pieces) / total if total > 0 else np.zeros(3)
     inertia = sum(I + m * (float(d @ d) * np.eye(3) - np.outer(d, d)) for m, c, I in pieces for d in [c - com])
-    return (tuple(com), (0.0, 0.0, 0.0), total,
-            (inertia[0, 0], inertia[0, 1], inertia[0, 2], inertia[1, 1], inertia[1, 2], inertia[2, 2]))
+    return tuple(com), (0.0, 0.0, 0.0), total, tuple(inertia[np.triu_indices(3)])  # in _INERTIA's order
 
 
 def _placed(T: np.ndarray, xyz, rpy) -> tuple[tuple, tuple]:
@@ -660,8 +655,8 @@ def generate(model: URDFModel, chain: list[JointSpec], pen: str, geometry: bool)
                          f"<mass value=\"{float(mass)!r}\"/><inertia {inertia}/></inertial>")
         elif geometry:
             # No inertial means massless; pybullet would give the link 1 kg and 1 kg m^2 instead.
-            parts.append("    <inertial><mass value=\"1e-06\"/>"
-                         "<inertia ixx=\"1e-12\" ixy=\"0\" ixz=\"0\" iyy=\"1e-12\" iyz=\"0\" izz=\"1e-12\"/></inertial>")
+            parts.append("    <inertial><mass value=\"1e-06\"/><inertia ixx=\"1e-12\" ixy=\"0\" ixz=\"0\" "
+                         "iyy=\"1e-12\" iyz=\"0\" izz=\"1e-12\"/></inertial>")
         if geometry:
             for lk, T in group:
                 for v in lk.visuals:
