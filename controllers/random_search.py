@@ -4,10 +4,8 @@ Each iteration ``e`` of ``E``: draw a primitive ``k`` and ``P`` perturbations
 ``delta ~ N(0, sigma(e/E)^2)``; run the reservoir from ``x_k ± delta`` and let
 the world turn the commands (B, T, n_joints) into images (B, d) (``observe``);
 score each image (Kohonen winner, then ``F1`` for goal ``k``, eqs 4 and 6-10)
-and let the map learn it, in that order per image (``update_order =
-"interleaved"``) or, as printed, both map updates before both scores
-(``"paper"``); then move ``x_k`` by the normalised antithetic step
-(``schedules.antithetic_step``).  Schedules are functions of ``e / E``.
+and let the map learn it (in the order ``SearchConfig.update_order`` says);
+then move ``x_k`` by the normalised antithetic step (``schedules.antithetic_step``).
 
 Two things make it faster without changing a bit (``tests/test_fast_path.py``
 checks it against a plain loop): the coming iterations' draws are made early,

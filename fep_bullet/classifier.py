@@ -10,13 +10,11 @@ the pen starts where the letter starts, and multiplying by ONE global factor
 0.7 m is the median reach of 5 randomly chained primitives (docs/RESULTS.md).
 
 :class:`LetterClassifier` fits the model's parts on data: the filters are the
-mean TRAIN image of each letter (clipped into ``[eps, 1 - eps]``, eq 7), and the
-temperature of the posterior minimises the mean NLL of the true letter on the
-TEST split (convex in ``1 / T``: a grid over ``log T`` then a bounded Brent
-refinement).  Data with only the ``"all"`` split are split per letter by
-alternation.  The model itself (tempered posterior, preferences, ambiguity,
-risk, expected free energy) is in :mod:`controllers.chaining`.  Files are
-``.npz`` of plain arrays, read with ``allow_pickle=False``.
+mean TRAIN image of each letter (eq 7), and the temperature of the posterior
+minimises the mean NLL of the true letter on the TEST split
+(:func:`fit_temperature`); data with only the ``"all"`` split are split per
+letter by alternation.  The model itself (tempered posterior, preferences,
+ambiguity, risk, expected free energy) is in :mod:`controllers.chaining`.
 """
 
 from __future__ import annotations
