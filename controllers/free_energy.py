@@ -134,10 +134,10 @@ class Likelihood:
         self.ok[i] = True
 
     def row(self, o: np.ndarray, i: int) -> float:
-        """``log p(o | s_i)`` of one image (d,), nats (one dot product)."""
+        """``log p(o | s_i)`` of one image (d,), nats: minus :func:`inaccuracy` under row ``i``'s cached terms."""
         if not self.ok[i]:
             self._fill(i)
-        return float(o @ self.a[i] + self.b[i])
+        return -inaccuracy(o, self.a[i], self.b[i])
 
     def __call__(self, o: np.ndarray) -> np.ndarray:
         """``log p(o | s_i)`` under every row, shape (n,) for ``o`` (d,), (B, n) for ``O`` (B, d), nats."""
