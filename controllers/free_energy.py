@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.errors import ParameterError, check_number
+from controllers.errors import ParameterError, check_interval, check_number
 from controllers.kohonen import ring_distance
 
 __all__ = ["DEFAULT_EPS", "FreeEnergyConfig", "log_ring_prior", "ring_prior", "complexity", "clip_filters",
@@ -38,17 +38,9 @@ DEFAULT_EPS: float = 5e-4
 class FreeEnergyConfig:
     """The free energy F1 (eqs 6-10; docs/FAITHFULNESS.md rows 5-7).
 
-    Attributes
-    ----------
-    beta
-        Prior precision (paper's full protocol: 8).
-    inaccuracy
-        ``"goal"``: -log p(o | s_k) (authors' notebook, default);
-        ``"winner"``: -log p(o | s_iw) (eq 10 as printed).
-    cyclic
-        Cyclic ring distance in the prior (default) or |k - i|.
-    eps
-        Filter clipping margin.
+    ``beta``: prior precision (paper's full protocol: 8); ``inaccuracy``: -log p(o | s_k)
+    (``"goal"``, the authors' notebook) or -log p(o | s_iw) (``"winner"``, eq 10 as printed);
+    ``cyclic``: the prior's ring distance is cyclic, else |k - i|; ``eps``: filter clipping margin.
     """
 
     beta: float = 8.0
@@ -62,8 +54,7 @@ class FreeEnergyConfig:
             raise ParameterError(f"free_energy.inaccuracy must be 'goal' or 'winner', got {self.inaccuracy!r}.")
         if not isinstance(self.cyclic, bool):
             raise ParameterError(f"free_energy.cyclic must be true or false, got {self.cyclic!r}.")
-        if not (isinstance(self.eps, (int, float)) and 0.0 < self.eps < 0.5):
-            raise ParameterError(f"free_energy.eps must be in (0, 0.5), got {self.eps!r}.")
+        check_interval("free_energy.eps", self.eps, 0.0, 0.5, open_low=True, open_high=True)
 
 
 def log_ring_prior(k: int, n: int, beta: float, cyclic: bool = True) -> np.ndarray:
@@ -143,10 +134,10 @@ class Likelihood:
         self.ok[i] = True
 
     def row(self, o: np.ndarray, i: int) -> float:
-        """``log p(o | s_i)`` of one image (d,), nats (one dot product)."""
+        """``log p(o | s_i)`` of one image (d,), nats: minus :func:`inaccuracy` under row ``i``'s cached terms."""
         if not self.ok[i]:
             self._fill(i)
-        return float(o @ self.a[i] + self.b[i])
+        return -inaccuracy(o, self.a[i], self.b[i])
 
     def __call__(self, o: np.ndarray) -> np.ndarray:
         """``log p(o | s_i)`` under every row, shape (n,) for ``o`` (d,), (B, n) for ``O`` (B, d), nats."""

@@ -4,10 +4,8 @@ Each iteration ``e`` of ``E``: draw a primitive ``k`` and ``P`` perturbations
 ``delta ~ N(0, sigma(e/E)^2)``; run the reservoir from ``x_k ± delta`` and let
 the world turn the commands (B, T, n_joints) into images (B, d) (``observe``);
 score each image (Kohonen winner, then ``F1`` for goal ``k``, eqs 4 and 6-10)
-and let the map learn it, in that order per image (``update_order =
-"interleaved"``) or, as printed, both map updates before both scores
-(``"paper"``); then move ``x_k`` by the normalised antithetic step
-(``schedules.antithetic_step``).  Schedules are functions of ``e / E``.
+and let the map learn it (in the order ``SearchConfig.update_order`` says);
+then move ``x_k`` by the normalised antithetic step (``schedules.antithetic_step``).
 
 Two things make it faster without changing a bit (``tests/test_fast_path.py``
 checks it against a plain loop): the coming iterations' draws are made early,
@@ -29,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controllers import kernels, schedules
-from controllers.errors import ParameterError, check_number
+from controllers.errors import ParameterError, check_interval, check_number
 from controllers.free_energy import FreeEnergyConfig, Likelihood, complexity, log_ring_prior
 from controllers.kohonen import KohonenConfig, KohonenRing
 from controllers.reservoir import Reservoir
@@ -47,36 +45,17 @@ LOOKAHEAD_ROWS: int = 32
 class SearchConfig:
     """Random search (algorithm 1 of the paper; docs/FAITHFULNESS.md rows 8-10).
 
-    Attributes
-    ----------
-    primitives
-        n, the number of primitives and of Kohonen filters (paper: 50).
-    iterations
-        E (paper: 20 000).
-    steps
-        T, control steps per primitive (docs/FAITHFULNESS.md row 10: 100).
-    pairs
-        Antithetic pairs per iteration (paper: 1).
-    step_size
-        lambda of the normalised step ``x -= lambda (f+ - f-)/s * delta/sigma``.
-    step_size_early
-        lambda while the Kohonen map is still learning (e/E < kohonen.freeze_at);
-        ``None`` means ``step_size`` throughout.
-    step_scaling
-        ``"probe"`` (default): the step moves along ``delta / sigma_high``, so it
-        shrinks with the probe; ``"unit"``: along ``delta / sigma``, so its
-        length does not (docs/RESULTS.md compares them).
-    update_order
-        ``"interleaved"`` (default): each rollout is scored against the map as it
-        stands, then the map learns it (+ before -); ``"paper"``: as algorithm 1
-        is printed, both rollouts update the map (eqs 4-5) before both free
-        energies are computed against the updated map.
-    sigma_high, sigma_low, sigma_switch, sigma_sharpness
-        The search std schedule ``sigma(e/E)`` (see ``schedules.search_std``).
-    x_init_std
-        Std of the initial ``x_k ~ N(0, x_init_std^2)`` (paper: 1).
-    scale_rate
-        Rate of the running mean ``s`` of ``|f+ - f-|``.
+    ``primitives``: n, primitives and Kohonen filters (paper: 50); ``iterations``: E (paper:
+    20 000); ``steps``: T, control steps per primitive (row 10: 100); ``pairs``: antithetic pairs
+    per iteration (paper: 1); ``step_size``: lambda of the normalised step ``x -= lambda (f+ -
+    f-)/s * delta/sigma``, and ``step_size_early`` (None: ``step_size``) its value while
+    e/E < kohonen.freeze_at.  ``step_scaling``: the step moves along ``delta / sigma_high``
+    (``"probe"``, so it shrinks with the probe) or ``delta / sigma`` (``"unit"``; docs/RESULTS.md
+    compares them).  ``update_order``: each rollout is scored against the map as it stands, then
+    the map learns it (``"interleaved"``, + before -), or both rollouts update the map (eqs 4-5)
+    before both are scored (``"paper"``, as algorithm 1 is printed).  ``sigma_*``: the search std
+    schedule (``schedules.search_std``); ``x_init_std``: std of the initial ``x_k`` (paper: 1);
+    ``scale_rate``: rate of the running mean ``s`` of ``|f+ - f-|``.
     """
 
     primitives: int = 50
@@ -114,10 +93,8 @@ class SearchConfig:
         if self.update_order not in ("interleaved", "paper"):
             raise ParameterError(f"search.update_order must be 'interleaved' or 'paper', "
                                  f"got {self.update_order!r}.")
-        if not (isinstance(self.sigma_switch, (int, float)) and 0.0 <= self.sigma_switch <= 1.0):
-            raise ParameterError(f"search.sigma_switch must be in [0, 1], got {self.sigma_switch!r}.")
-        if not (isinstance(self.scale_rate, (int, float)) and 0.0 < self.scale_rate <= 1.0):
-            raise ParameterError(f"search.scale_rate must be in (0, 1], got {self.scale_rate!r}.")
+        check_interval("search.sigma_switch", self.sigma_switch, 0.0, 1.0)
+        check_interval("search.scale_rate", self.scale_rate, 0.0, 1.0, open_low=True)
 
     def sigma(self, f: float) -> float:
         """Search std at training fraction ``f = e/E``."""

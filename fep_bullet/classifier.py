@@ -10,13 +10,11 @@ the pen starts where the letter starts, and multiplying by ONE global factor
 0.7 m is the median reach of 5 randomly chained primitives (docs/RESULTS.md).
 
 :class:`LetterClassifier` fits the model's parts on data: the filters are the
-mean TRAIN image of each letter (clipped into ``[eps, 1 - eps]``, eq 7), and the
-temperature of the posterior minimises the mean NLL of the true letter on the
-TEST split (convex in ``1 / T``: a grid over ``log T`` then a bounded Brent
-refinement).  Data with only the ``"all"`` split are split per letter by
-alternation.  The model itself (tempered posterior, preferences, ambiguity,
-risk, expected free energy) is in :mod:`controllers.chaining`.  Files are
-``.npz`` of plain arrays, read with ``allow_pickle=False``.
+mean TRAIN image of each letter (eq 7), and the temperature of the posterior
+minimises the mean NLL of the true letter on the TEST split
+(:func:`fit_temperature`); data with only the ``"all"`` split are split per
+letter by alternation.  The model itself (tempered posterior, preferences,
+ambiguity, risk, expected free energy) is in :mod:`controllers.chaining`.
 """
 
 from __future__ import annotations
@@ -33,31 +31,16 @@ import numpy as np
 from controllers.chaining import (AMBIGUITIES, EFEScorer, ambiguity, bernoulli_entropy, preferences, risk,
                                   tempered_posterior)
 from controllers.free_energy import DEFAULT_EPS, Likelihood, clip_filters
-from controllers.repertoire import RepertoireFileError, read_npz
+from controllers.repertoire import RepertoireFileError, read_npz, save_npz
 
 from .canvas import Canvas, CanvasConfig
-from .errors import ConfigError, DataError, InputError
-from .io import atomic_path
+from .errors import ConfigError, DataError, InputError, is_positive
 from .letters import LETTERS, CharacterTrajectories
 
-__all__ = [
-    "AMBIGUITIES",
-    "CHAIN_CANVAS",
-    "DEFAULT_LETTERS",
-    "DEFAULT_LETTER_SIZE",
-    "FORMAT_VERSION",
-    "LetterClassifier",
-    "LetterImages",
-    "NONE_STATE",
-    "check_letters",
-    "fit_temperature",
-    "letter_extents",
-    "letter_images",
-    "letter_observations",
-    "letter_scale",
-    "place_letter",
-    "tempered_nll",
-]
+__all__ = ["AMBIGUITIES", "CHAIN_CANVAS", "DEFAULT_LETTERS", "DEFAULT_LETTER_SIZE", "FORMAT_VERSION",
+           "LetterClassifier", "LetterImages", "NONE_STATE", "check_letters", "fit_temperature", "flat_images",
+           "letter_extents", "letter_images", "letter_observations", "letter_scale", "place_letter", "split_images",
+           "tempered_nll"]
 
 #: The "none of these letters" state of ``--classes none`` (see fep_bullet/experiments/drawing.py).
 NONE_STATE = "none"
@@ -77,11 +60,6 @@ FORMAT_VERSION = 1
 _KIND = "fep-bullet letter classifier"
 _LETTER_LIST = " ".join(LETTERS)
 _LOG_T_BOUNDS = (math.log(1e-3), math.log(1e6))
-
-
-# --------------------------------------------------------------------------
-# Letters as observations
-# --------------------------------------------------------------------------
 
 
 def check_letters(letters: Iterable[str]) -> tuple[str, ...]:
@@ -104,10 +82,22 @@ def check_letters(letters: Iterable[str]) -> tuple[str, ...]:
 
 
 def _check_letter_size(letter_size: float) -> float:
-    if (isinstance(letter_size, bool) or not isinstance(letter_size, (int, float, np.floating))
-            or not math.isfinite(letter_size) or letter_size <= 0):
+    if not is_positive(letter_size):
         raise ConfigError(f"letter_size must be a positive length in metres, got {letter_size!r}.")
     return float(letter_size)
+
+
+def flat_images(o: np.ndarray, size: int) -> np.ndarray:
+    """Image(s) of ``size`` x ``size`` pixels as float64 (d,) or (B, d); ``InputError`` for a wrong shape or a NaN."""
+    o = np.asarray(o, dtype=np.float64)
+    d = size * size
+    if o.shape[-2:] == (size, size):
+        o = o.reshape(o.shape[:-2] + (d,))
+    if o.shape[-1:] != (d,) or o.ndim not in (1, 2):
+        raise InputError(f"images must have shape ({d},), ({size}, {size}) or (B, {d}), got {o.shape}.")
+    if not np.all(np.isfinite(o)):
+        raise InputError("images must be finite, got a NaN or infinite pixel.")
+    return o
 
 
 def letter_extents(data: CharacterTrajectories) -> np.ndarray:
@@ -175,17 +165,29 @@ class LetterImages:
     source: str = ""
 
 
-def _splits(data: CharacterTrajectories, letter: str) -> tuple[list[np.ndarray], list[np.ndarray], str]:
+def split_images(data: CharacterTrajectories, letter: str, scale: float,
+                 canvas: CanvasConfig = CHAIN_CANVAS) -> tuple[np.ndarray, np.ndarray, str]:
+    """Train and test images (N, d) of one letter, and the split used: ``"train/test"`` or ``"alternate"``.
+
+    ``DataError`` for an unknown letter, or one without train or test samples.
+    """
     names = data.splits()
+    if letter not in LETTERS:
+        raise DataError(f"unknown letter {letter!r}; the data set has: {_LETTER_LIST}.")
     if "train" in names and "test" in names:
         train = [s.path for s in data if s.letter == letter and s.split == "train"]
         test = [s.path for s in data if s.letter == letter and s.split == "test"]
-        return train, test, "train/test"
-    if names == ("all",):
+        split = "train/test"
+    elif names == ("all",):
         paths = data.by_letter(letter)
-        return paths[0::2], paths[1::2], "alternate"
-    raise DataError(f"the data from {data.source} has splits {' '.join(names) or 'none'}; "
-                    f"the classifier needs both train and test, or only all.")
+        train, test, split = paths[0::2], paths[1::2], "alternate"
+    else:
+        raise DataError(f"the data from {data.source} has splits {' '.join(names) or 'none'}; "
+                        f"the classifier needs both train and test, or only all.")
+    if not train or not test:
+        raise DataError(f"the data from {data.source} has no {'test' if train else 'train'} sample of letter "
+                        f"{letter!r}.")
+    return letter_images(train, scale, canvas), letter_images(test, scale, canvas), split
 
 
 def letter_observations(data: CharacterTrajectories, letters: Iterable[str] = DEFAULT_LETTERS,
@@ -200,23 +202,15 @@ def letter_observations(data: CharacterTrajectories, letters: Iterable[str] = DE
     tr_img, tr_lab, te_img, te_lab = [], [], [], []
     split = ""
     for j, letter in enumerate(letters):
-        train, test, split = _splits(data, letter)
-        if not train or not test:
-            which = "train" if not train else "test"
-            raise DataError(f"the data from {data.source} has no {which} sample of letter {letter!r}.")
-        tr_img.append(letter_images(train, scale, canvas))
-        te_img.append(letter_images(test, scale, canvas))
+        train, test, split = split_images(data, letter, scale, canvas)
+        tr_img.append(train)
+        te_img.append(test)
         tr_lab.append(np.full(len(train), j, dtype=np.int64))
         te_lab.append(np.full(len(test), j, dtype=np.int64))
     return LetterImages(letters=letters, scale=scale, letter_size=float(letter_size), canvas=canvas,
                         train_images=np.concatenate(tr_img), train_labels=np.concatenate(tr_lab),
                         test_images=np.concatenate(te_img), test_labels=np.concatenate(te_lab),
                         split=split, source=str(data.source))
-
-
-# --------------------------------------------------------------------------
-# Temperature
-# --------------------------------------------------------------------------
 
 
 def tempered_nll(loglik: np.ndarray, labels: np.ndarray, temperature: float) -> float:
@@ -260,15 +254,11 @@ def fit_temperature(loglik: np.ndarray, labels: np.ndarray, grid: int = 91) -> t
     return math.exp(x), f, False
 
 
-# --------------------------------------------------------------------------
-# The classifier
-# --------------------------------------------------------------------------
-
-
-def _check_ambiguity(kind: str) -> str:
-    if kind not in AMBIGUITIES:
-        raise ConfigError(f"ambiguity must be one of {', '.join(AMBIGUITIES)}, got {kind!r}.")
-    return kind
+def _labelled(images: np.ndarray, labels: np.ndarray, d: int, which: str) -> tuple[np.ndarray, np.ndarray]:
+    X, y = np.asarray(images, dtype=np.float64), np.asarray(labels)
+    if X.ndim != 2 or X.shape[1] != d or y.shape != (X.shape[0],):
+        raise InputError(f"{which} images must have shape (N, {d}) and labels (N,), got {X.shape} and {y.shape}.")
+    return X, y
 
 
 @dataclass
@@ -301,7 +291,7 @@ class LetterClassifier:
             raise InputError("classifier means must be finite pixel probabilities in [0, 1].")
         self.means = means
         t = self.temperature
-        if isinstance(t, bool) or not isinstance(t, (int, float, np.floating)) or not math.isfinite(t) or t <= 0:
+        if not is_positive(t):
             raise ConfigError(f"temperature must be a finite number > 0, got {t!r}.")
         self.temperature = float(t)
         if not (isinstance(self.eps, (int, float, np.floating)) and 0.0 < self.eps < 0.5):
@@ -312,7 +302,6 @@ class LetterClassifier:
         self._entropy = bernoulli_entropy(clip_filters(means, self.eps))
         self._entropy.flags.writeable = False
 
-    # --------------------------------------------------------------- building
     @classmethod
     def from_images(cls, letters: Iterable[str], train_images: np.ndarray, train_labels: np.ndarray,
                     test_images: np.ndarray | None = None, test_labels: np.ndarray | None = None,
@@ -325,11 +314,8 @@ class LetterClassifier:
         (else ``ConfigError``).  A letter with no train image raises ``DataError``; a wrong shape, ``InputError``.
         """
         letters = check_letters(letters)
-        X = np.asarray(train_images, dtype=np.float64)
-        y = np.asarray(train_labels)
         d = canvas.size * canvas.size
-        if X.ndim != 2 or X.shape[1] != d or y.shape != (X.shape[0],):
-            raise InputError(f"train images must have shape (N, {d}) and labels (N,), got {X.shape} and {y.shape}.")
+        X, y = _labelled(train_images, train_labels, d, "train")
         means = np.empty((len(letters), d))
         for j, letter in enumerate(letters):
             sel = y == j
@@ -344,11 +330,7 @@ class LetterClassifier:
                                 "train_accuracy": clf.accuracy(X, y),
                                 "temperature_source": "fit on test NLL" if auto else "given"}
         if test_images is not None:
-            Xt = np.asarray(test_images, dtype=np.float64)
-            yt = np.asarray(test_labels)
-            if Xt.ndim != 2 or Xt.shape[1] != d or yt.shape != (Xt.shape[0],):
-                raise InputError(f"test images must have shape (N, {d}) and labels (N,), got {Xt.shape} and "
-                                 f"{yt.shape}.")
+            Xt, yt = _labelled(test_images, test_labels, d, "test")
             ll = clf.log_likelihood(Xt)
             if auto:
                 t, _, at_bound = fit_temperature(ll, yt)
@@ -376,7 +358,6 @@ class LetterClassifier:
         clf.info["source"] = obs.source
         return clf
 
-    # ---------------------------------------------------------------- queries
     @property
     def m(self) -> int:
         return len(self.letters)
@@ -403,20 +384,9 @@ class LetterClassifier:
             raise DataError(f"letter {letter!r} is not one of the classifier's letters {' '.join(self.letters)}.")
         return self.letters.index(letter)
 
-    def _images(self, o: np.ndarray) -> np.ndarray:
-        o = np.asarray(o, dtype=np.float64)
-        s, d = self.canvas.size, self.d
-        if o.shape == (s, s):
-            o = o.reshape(d)
-        if o.shape[-1:] != (d,) or o.ndim not in (1, 2):
-            raise InputError(f"images must have shape ({d},), ({s}, {s}) or (B, {d}), got {o.shape}.")
-        if not np.all(np.isfinite(o)):
-            raise InputError("images must be finite, got a NaN or infinite pixel.")
-        return o
-
     def log_likelihood(self, o: np.ndarray) -> np.ndarray:
         """``log p(o | σ_j)`` (eq 7), nats, shape (m,) or (B, m), of image(s) (d,), (size, size) or (B, d) in [0, 1]."""
-        return self._likelihood(self._images(o))
+        return self._likelihood(flat_images(o, self.canvas.size))
 
     def posterior(self, o: np.ndarray, temperature: float | None = None) -> np.ndarray:
         """Tempered posterior ``q(σ | o)``, shape (m,) or (B, m), at :attr:`temperature` unless one is given."""
@@ -437,7 +407,9 @@ class LetterClassifier:
 
     def ambiguity(self, kind: str = "tempered") -> np.ndarray:
         """``A(σ_j)``, nats, shape (m,): see :func:`controllers.chaining.ambiguity`."""
-        return ambiguity(self._entropy, self.temperature, _check_ambiguity(kind))
+        if kind not in AMBIGUITIES:
+            raise ConfigError(f"ambiguity must be one of {', '.join(AMBIGUITIES)}, got {kind!r}.")
+        return ambiguity(self._entropy, self.temperature, kind)
 
     def preferences(self, target: str, high: float = 0.96, low: float = 0.01) -> np.ndarray:
         """``p(σ)``: ``high`` on ``target``, ``low`` on the others, normalised; shape (m,)."""
@@ -452,7 +424,6 @@ class LetterClassifier:
         return EFEScorer(self.log_likelihood, self.temperature, self.preferences(target, high, low),
                          self.ambiguity(ambiguity))
 
-    # ------------------------------------------------------------------- I/O
     def to_arrays(self) -> dict[str, np.ndarray]:
         """Plain numeric and unicode arrays (what :meth:`save` writes)."""
         arrays = {
@@ -468,18 +439,13 @@ class LetterClassifier:
             "letter_size": np.array(self.letter_size),
             "scale": np.array(self.scale),
         }
-        for key, value in self.info.items():
-            if isinstance(value, bool):
-                arrays[f"info_{key}"] = np.array(value)
-            elif isinstance(value, (int, float, str)):
-                arrays[f"info_{key}"] = np.array(value)
+        arrays.update({f"info_{key}": np.array(value) for key, value in self.info.items()
+                       if isinstance(value, (int, float, str))})
         return arrays
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the classifier as ``.npz`` atomically (no pickled objects)."""
-        with atomic_path(path) as tmp:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, **self.to_arrays())
+        save_npz(path, self.to_arrays())
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "LetterClassifier":
