@@ -103,7 +103,26 @@ def _close(conns: list, procs: list) -> None:
         conn.close()
 
 
-class PhysicsPool:
+class _Workers:
+    """What both pools share: their worker processes and pipes, stopped by :meth:`close` or on leaving a
+    ``with`` block, on errors too."""
+
+    _conns: list
+    _procs: list
+
+    def close(self) -> None:
+        """Stop the workers (politely, then by force) and close the pipes."""
+        _close(self._conns, self._procs)
+        self._conns, self._procs = [], []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class PhysicsPool(_Workers):
     """``workers`` processes, each with its own pybullet client built from ``cfg``.
 
     Call it as a learner's ``observe`` (``pool(A)``: images of every row,
@@ -158,16 +177,6 @@ class PhysicsPool:
         parts = [p for p in np.array_split(A, len(self._conns)) if p.shape[0]]
         return np.concatenate([wait() for wait in self.submit(parts)]) if parts else np.empty((0, self.d))
 
-    def close(self) -> None:
-        """Stop the workers (politely, then by force) and close the pipes."""
-        _close(self._conns, self._procs)
-        self._conns, self._procs = [], []
-
-    def __enter__(self) -> "PhysicsPool":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 def _pack(images: np.ndarray) -> np.ndarray:
@@ -224,7 +233,7 @@ def _serve_chain(conn, cfg: RunConfig, canvas: CanvasConfig) -> None:
             pass
 
 
-class ChainPool:
+class ChainPool(_Workers):
     """A :class:`controllers.chaining.ChainWorld` over ``env`` whose candidate trials run in ``workers``
     processes, each with its own world built as ``chain_env(cfg, canvas)`` (which must be how ``env`` was
     built: the executed runs check it, bit for bit).
@@ -234,7 +243,7 @@ class ChainPool:
     splits one step's candidates into chunks dealt to the workers in turn and
     yields their images in row order, as they arrive.  :meth:`reset` resets
     ``env`` and the workers (a chain starts from it).  Use as a context
-    manager: :meth:`close` stops the workers.
+    manager: :meth:`close` stops the workers and leaves ``env`` open.
     """
 
     def __init__(self, env, cfg: RunConfig, canvas: CanvasConfig, workers: int) -> None:
@@ -336,14 +345,3 @@ class ChainPool:
         finally:
             for w, tid in pending:  # the consumer stopped early: collect the rest, so the pipes stay in step
                 self._wait(w, tid)
-
-    def close(self) -> None:
-        """Stop the workers and close the pipes (``env`` stays open)."""
-        _close(self._conns, self._procs)
-        self._conns, self._procs = [], []
-
-    def __enter__(self) -> "ChainPool":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
