@@ -109,6 +109,21 @@ class _Workers:
 
     _conns: list
     _procs: list
+    _early: dict  # results received before they were asked for, by task id
+    _kind = "physics"  # the workers' name in errors
+
+    def _wait(self, w: int, tid: int) -> np.ndarray:
+        """The images of task ``tid`` from worker ``w``, float64 (results come in task order per worker)."""
+        conn = self._conns[w]
+        while tid not in self._early:
+            try:
+                got, images = conn.recv()
+            except EOFError:
+                raise RuntimeError(f"{self._kind} worker {w} stopped unexpectedly.") from None
+            if got is None:
+                raise RuntimeError(f"{self._kind} worker {w} failed:\n{images}")
+            self._early[got] = images
+        return self._early.pop(tid).astype(np.float64)
 
     def close(self) -> None:
         """Stop the workers (politely, then by force) and close the pipes."""
@@ -153,18 +168,6 @@ class PhysicsPool(_Workers):
         except OSError:
             raise RuntimeError(f"physics worker {w} stopped unexpectedly.") from None
         return w, tid
-
-    def _wait(self, w: int, tid: int) -> np.ndarray:
-        conn = self._conns[w]
-        while tid not in self._early:
-            try:
-                got, images = conn.recv()
-            except EOFError:
-                raise RuntimeError(f"physics worker {w} stopped unexpectedly.") from None
-            if got is None:
-                raise RuntimeError(f"physics worker {w} failed:\n{images}")
-            self._early[got] = images  # results come in task order per worker; keep those asked for later
-        return self._early.pop(tid).astype(np.float64)
 
     def submit(self, blocks: list[np.ndarray]) -> list[Callable[[], np.ndarray]]:
         """Send each block (B_j, T, n_joints) to the next worker in turn; returns, per block, a function
@@ -246,6 +249,8 @@ class ChainPool(_Workers):
     manager: :meth:`close` stops the workers and leaves ``env`` open.
     """
 
+    _kind = "chaining"
+
     def __init__(self, env, cfg: RunConfig, canvas: CanvasConfig, workers: int) -> None:
         self.local = EnvWorld(env)
         self._conns, self._procs = [], []
@@ -277,18 +282,6 @@ class ChainPool(_Workers):
     def _all(self, msg: tuple) -> None:
         for w in range(len(self._conns)):
             self._send(w, msg)
-
-    def _wait(self, w: int, tid: int) -> np.ndarray:
-        conn = self._conns[w]
-        while tid not in self._early:
-            try:
-                got, images = conn.recv()
-            except EOFError:
-                raise RuntimeError(f"chaining worker {w} stopped unexpectedly.") from None
-            if got is None:
-                raise RuntimeError(f"chaining worker {w} failed:\n{images}")
-            self._early[got] = images
-        return self._early.pop(tid).astype(np.float64)
 
     def reset(self) -> None:
         self.local.env.reset()
