@@ -42,14 +42,15 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
-def _serve(conn, cfg: RunConfig) -> None:
-    """A worker's loop: (task id, commands) in, (task id, uint8 images) or (None, traceback text) out."""
+def _loop(conn, build: Callable[[], Any], handle: Callable[[Any, tuple], None]) -> None:
+    """A worker's life: ``world = build()``, then ``handle(world, msg)`` for every message until None or a
+    closed pipe, with one BLAS thread; an error goes back as (None, traceback text), for the main process
+    to raise."""
     from .threads import one_blas_thread
 
     try:
         with one_blas_thread():
-            env = make_env(cfg)
-            world = PrimitiveWorld(env)
+            world = build()
             while True:
                 try:
                     msg = conn.recv()
@@ -57,13 +58,21 @@ def _serve(conn, cfg: RunConfig) -> None:
                     return
                 if msg is None:
                     return
-                tid, A = msg
-                conn.send((tid, world.observe(A).astype(np.uint8)))
+                handle(world, msg)
     except Exception:  # noqa: BLE001 - the main process raises it
         try:
             conn.send((None, traceback.format_exc()))
         except OSError:
             pass
+
+
+def _serve(conn, cfg: RunConfig) -> None:
+    """A physics worker: (task id, commands) in, (task id, uint8 images) out."""
+    def observe(world: PrimitiveWorld, msg: tuple) -> None:
+        tid, A = msg
+        conn.send((tid, world.observe(A).astype(np.uint8)))
+
+    _loop(conn, lambda: PrimitiveWorld(make_env(cfg)), observe)
 
 
 def _start(pool, target, args: tuple, workers: int) -> None:
@@ -192,48 +201,40 @@ def _serve_chain(conn, cfg: RunConfig, canvas: CanvasConfig) -> None:
     """A chaining worker: repeats the planner's snapshot, restore, release, reset and run on its own world,
     and runs the trials it is sent; replies (task id, images) or (None, traceback text)."""
     from .common import chain_env
-    from .threads import one_blas_thread
 
-    try:
-        with one_blas_thread():
-            world = EnvWorld(chain_env(cfg, canvas))
-            world.env.run(np.zeros((2, world.env.n_joints)))  # compile (or load) the kernels now
+    snaps: dict[int, Any] = {}
+    commands = [np.empty((0, 0, 0))]
+
+    def build() -> EnvWorld:
+        world = EnvWorld(chain_env(cfg, canvas))
+        world.env.run(np.zeros((2, world.env.n_joints)))  # compile (or load) the kernels now
+        world.env.reset()
+        conn.send((0, np.zeros((1, 1), dtype=np.uint8)))  # ready
+        return world
+
+    def handle(world: EnvWorld, msg: tuple) -> None:
+        op = msg[0]
+        if op == "trials":
+            _, tid, sid, lo, hi = msg
+            out = np.empty((hi - lo, world.env.canvas.config.size ** 2))
+            for b in range(lo, hi):
+                world.restore(snaps[sid])
+                out[b - lo] = world.run(commands[0][b])
+            conn.send((tid, _pack(out)))
+        elif op == "run":
+            conn.send((msg[1], _pack(world.run(msg[2])[None])))
+        elif op == "commands":
+            commands[0] = msg[1]
+        elif op == "snapshot":
+            snaps[msg[1]] = world.snapshot()
+        elif op == "restore":
+            world.restore(snaps[msg[1]])
+        elif op == "release":
+            world.release(snaps.pop(msg[1]))
+        elif op == "reset":
             world.env.reset()
-            conn.send((0, np.zeros((1, 1), dtype=np.uint8)))  # ready
-            snaps: dict[int, Any] = {}
-            A = np.empty((0, 0, 0))
-            while True:
-                try:
-                    msg = conn.recv()
-                except EOFError:
-                    return
-                if msg is None:
-                    return
-                op = msg[0]
-                if op == "trials":
-                    _, tid, sid, lo, hi = msg
-                    out = np.empty((hi - lo, world.env.canvas.config.size ** 2))
-                    for b in range(lo, hi):
-                        world.restore(snaps[sid])
-                        out[b - lo] = world.run(A[b])
-                    conn.send((tid, _pack(out)))
-                elif op == "run":
-                    conn.send((msg[1], _pack(world.run(msg[2])[None])))
-                elif op == "commands":
-                    A = msg[1]
-                elif op == "snapshot":
-                    snaps[msg[1]] = world.snapshot()
-                elif op == "restore":
-                    world.restore(snaps[msg[1]])
-                elif op == "release":
-                    world.release(snaps.pop(msg[1]))
-                elif op == "reset":
-                    world.env.reset()
-    except Exception:  # noqa: BLE001 - the main process raises it
-        try:
-            conn.send((None, traceback.format_exc()))
-        except OSError:
-            pass
+
+    _loop(conn, build, handle)
 
 
 class ChainPool(_Workers):
