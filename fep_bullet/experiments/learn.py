@@ -110,7 +110,8 @@ def run_learning(cfg: RunConfig, out: Path, quiet: bool = True, resume: bool = F
 
     ``workers`` > 1 runs the physics in a :class:`~fep_bullet.experiments.pool.PhysicsPool` (same bits).  A
     checkpoint is written every ``checkpoint_every`` iterations (None: about every ``checkpoint_seconds``)
-    and when ``stop`` is set (then :class:`Interrupted`); ``resume`` continues from it, bit for bit.
+    and when ``stop`` is set (then :class:`Interrupted`); ``resume`` continues from it, bit for bit.  The
+    other methods are not checkpointed: they start again from the beginning, and map-elites runs in one process.
     """
     with one_blas_thread():
         return _run_learning(cfg, out, quiet, resume, checkpoint_every, checkpoint_seconds, stop, workers, method)
