@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from controllers.kernels import compiled_twin
+
 from .errors import InputError, PenFrameError, URDFError
 from .urdf_model import ACTUATED, JointSpec, find_pen, generate, parse, reach
 
@@ -40,14 +42,7 @@ def _fk_kernel():
     ``FEP_BULLET_NO_NUMBA`` set)."""
     global _kernel
     if _kernel is None:
-        _kernel = False
-        if os.environ.get("FEP_BULLET_NO_NUMBA", "") in ("", "0"):
-            try:
-                from ._fk_kernel import pen_positions
-            except ImportError:
-                pass
-            else:
-                _kernel = pen_positions
+        _kernel = compiled_twin("fep_bullet._fk_kernel", "pen_positions") or False
     return _kernel or None
 
 
