@@ -41,6 +41,31 @@ def test_bench_json_reports_the_floor_ratios_and_stage_shares():
     assert r["workers"] == 2 and r["learning_workers_rollouts_per_s"] > 0
     assert r["learning_workers_ratio"] == r["learning_workers_rollouts_per_s"] / r["floor_rollouts_per_s"]
     assert len(r["learning_workers_ratio_by_round"]) == 2
+    # CPU per rollout, in floor rollouts, of the main process and of the workers, and the ceiling it implies:
+    # one process (c) uses no workers; with workers, the cores bound the total and the main process its share.
+    assert r["learning_cpu_floor_rollouts"]["workers"] == 0 and r["learning_cpu_floor_rollouts"]["main"] > 0
+    c = r["learning_workers_cpu_floor_rollouts"]
+    assert c["main"] > 0 and c["workers"] > 0 and r["cores"] >= 1
+    assert r["learning_workers_ceiling"] == min(r["cores"] / (c["main"] + c["workers"]), 1 / c["main"])
+    c = r["chaining_workers_cpu_multiple"]
+    assert c["main"] > 0 and c["workers"] > 0
+    assert abs(r["chaining_workers_floor_bound"] - max(c["main"], (c["main"] + c["workers"]) / r["cores"])) < 1e-12
+
+
+def test_cpu_seconds_counts_a_child_process_cpu_and_not_its_sleep():
+    from fep_bullet.experiments.bench import cpu_seconds
+
+    child = subprocess.Popen([sys.executable, "-c", "import time\nt = time.process_time()\n"
+                              "while time.process_time() - t < 0.6: pass\nprint(flush=True)\ntime.sleep(30)"],
+                             stdout=subprocess.PIPE, text=True)
+    try:
+        child.stdout.readline()  # it has burnt 0.6 s of CPU and sleeps now
+        _, others = cpu_seconds([child.pid])
+        assert 0.55 <= others <= 1.5  # the interpreter's start-up adds a little; the sleep adds nothing
+        assert cpu_seconds([child.pid, 2 ** 22 + 7])[1] == others  # a process that is not there counts 0
+    finally:
+        child.kill()
+        child.wait()
 
 
 def test_bench_scaling_writes_json_and_png_with_every_point(tmp_path):

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -68,6 +69,19 @@ def _burst(fn: Callable[[], int], seconds: float) -> tuple[int, float]:
         dt = time.perf_counter() - t0
         if dt >= seconds:
             return units, dt
+
+
+def cpu_seconds(pids: list[int] = ()) -> tuple[float, float]:
+    """CPU seconds (user + system) used so far by this process and by the processes ``pids`` together (read
+    from Linux's ``/proc``; a process it cannot read counts 0)."""
+    tick, others = os.sysconf("SC_CLK_TCK"), 0.0
+    for pid in pids:
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            others += (int(fields[11]) + int(fields[12])) / tick  # utime, stime: fields 14 and 15 of stat
+        except (OSError, IndexError, ValueError):
+            pass
+    return time.process_time(), others
 
 
 def floor_seconds(cfg: RunConfig, repeats: int = 5) -> float:
@@ -136,13 +150,18 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
 
         stages = [("floor", floor, 0.25), ("rollout", rollout, 0.25)] + [(k, learning(k), 0.0) for k in learners]
         totals = {name: [0, 0.0] for name, _, _ in stages}
+        pids = {"learning": [], "learning_workers": [p.pid for p in pool._procs] if pool is not None else []}
+        cpu = {name: [0.0, 0.0] for name in learners}  # CPU seconds of the main process and of the workers
         round_ratios: dict[str, list[float]] = {name: [] for name, _, _ in stages[1:]}
         for _ in range(rounds):
             rates = {}
             for name, fn, secs in stages:
                 if name in learners and learners[name].done:
                     continue
+                before = cpu_seconds(pids.get(name, []))
                 units, dt = _burst(fn, secs)
+                if name in cpu:
+                    cpu[name] = [c + a - b for c, a, b in zip(cpu[name], cpu_seconds(pids[name]), before)]
                 totals[name][0] += units
                 totals[name][1] += dt
                 rates[name] = units / dt
@@ -199,6 +218,12 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
     out["learning_iterations_per_s"] = rate["learning"] / (2 * search.pairs)
     out["learning_ratio"] = rate["learning"] / rate["floor"]
     out["learning_ratio_by_round"] = round_ratios["learning"]
+    floor_s = 1.0 / rate["floor"]
+    out["cores"] = available_cores()
+    for name in learners:  # CPU per rollout in floor rollouts: what the cores can give at most
+        main_cpu, workers_cpu = (c / totals[name][0] / floor_s for c in cpu[name])
+        out[f"{name}_cpu_floor_rollouts"] = {"main": main_cpu, "workers": workers_cpu}
+        out[f"{name}_ceiling"] = min(out["cores"] / (main_cpu + workers_cpu), 1.0 / main_cpu)
     if "learning_workers" in rate:
         out["workers"] = workers
         out["learning_workers_rollouts_per_s"] = rate["learning_workers"]
@@ -217,6 +242,10 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
         out["chaining_floor_multiple"] = out["chaining_seconds_per_step"] / ideal
         if "chaining_workers_seconds_per_step" in out:
             out["chaining_workers_floor_multiple"] = out["chaining_workers_seconds_per_step"] / ideal
+            c = out["chaining_workers_cpu_seconds_per_step"]
+            out["chaining_workers_cpu_multiple"] = {k: v / ideal for k, v in c.items()}
+            # the step can be no shorter than the main process's CPU, nor than all the CPU spread over the cores
+            out["chaining_workers_floor_bound"] = max(c["main"], (c["main"] + c["workers"]) / out["cores"]) / ideal
     return out
 
 
@@ -251,15 +280,22 @@ def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50, worker
     try:
         worlds = {"one": EnvWorld(env)} if pool is None else {"one": EnvWorld(env), "pool": pool}
 
+        pids = [p.pid for p in pool._procs] if pool is not None else []
+        cpu = {name: [0.0, 0.0] for name in worlds}  # CPU seconds of the main process and of the workers
+
         def step(name: str) -> float:
             world = worlds[name]
+            before = cpu_seconds(pids if name == "pool" else [])
             t0 = time.perf_counter()
             env.reset() if name == "one" else pool.reset()
             greedy_chain(world, reservoir.run(x, T), score, steps=1)
-            return time.perf_counter() - t0
+            dt = time.perf_counter() - t0
+            cpu[name] = [c + a - b for c, a, b in zip(cpu[name], cpu_seconds(pids if name == "pool" else []), before)]
+            return dt
 
         for name in worlds:
             step(name), step(name)  # warm-up (and the workers' start)
+        cpu = {name: [0.0, 0.0] for name in worlds}
         times: dict[str, list[float]] = {name: [] for name in worlds}
         for _ in range(max(3, repeats)):
             for name in worlds:
@@ -268,8 +304,11 @@ def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50, worker
         if pool is not None:
             pool.close()
         env.close()
-    out = {"chaining_seconds_per_step": float(np.median(times["one"])), "chaining_candidates": n}
+    out = {"chaining_seconds_per_step": float(np.median(times["one"])), "chaining_candidates": n,
+           "chaining_cpu_seconds_per_step": {k: c / len(times["one"]) for k, c in zip(("main", "workers"), cpu["one"])}}
     if pool is not None:
+        out["chaining_workers_cpu_seconds_per_step"] = {k: c / len(times["pool"])
+                                                        for k, c in zip(("main", "workers"), cpu["pool"])}
         out["chaining_workers"] = workers
         out["chaining_workers_seconds_per_step"] = float(np.median(times["pool"]))
     return out
@@ -342,6 +381,12 @@ def format_table(r: dict[str, Any]) -> str:
                      f"{r['learning_workers_ratio']:.3f}  with {r['workers']} physics workers, "
                      f"{r['learning_workers_speedup']:.2f} x (c); by round "
                      f"{_span(r['learning_workers_ratio_by_round'])}")
+    for name, label in (("learning", "(c) "), ("learning_workers", "(c2)")):
+        if f"{name}_cpu_floor_rollouts" in r:
+            c = r[f"{name}_cpu_floor_rollouts"]
+            lines.append(f"{label} CPU per rollout = {c['main'] + c['workers']:.2f} floor rollouts (main process "
+                         f"{c['main']:.2f}, workers {c['workers']:.2f}): on {r['cores']} cores at most "
+                         f"{r[f'{name}_ceiling']:.3f} x floor")
     if "chaining_seconds_per_step" in r:
         lines.append(f"(d) chaining  {r['chaining_seconds_per_step']:9.4f} s per greedy step over "
                      f"{r['chaining_candidates']} candidates  = {r['chaining_floor_multiple']:.2f} x "
@@ -351,6 +396,10 @@ def format_table(r: dict[str, Any]) -> str:
                          f"{r['chaining_workers']} chaining workers = {r['chaining_workers_floor_multiple']:.2f} x "
                          f"(candidates x floor rollout), "
                          f"{r['chaining_seconds_per_step'] / r['chaining_workers_seconds_per_step']:.2f} x (d)")
+            c = r["chaining_workers_cpu_multiple"]
+            lines.append(f"(d2) CPU per step = {c['main'] + c['workers']:.2f} x (candidates x floor rollout) (main "
+                         f"process {c['main']:.2f}, workers {c['workers']:.2f}): on {r['cores']} cores at least "
+                         f"{r['chaining_workers_floor_bound']:.2f} x")
     st = r["step_us"]
     lines.append(f"per control step: command {st['command']:.2f} us, physics {st['physics']:.2f} us, joint reads "
                  f"{st['joint_reads']:.2f} us, limit guard {st['limit_guard']:.2f} us, FK {st['fk_per_step']:.2f} us "

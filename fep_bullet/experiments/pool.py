@@ -127,7 +127,7 @@ class _Workers:
         while tid not in self._early:
             try:
                 got, images = conn.recv()
-            except EOFError:
+            except (EOFError, OSError):  # a closed or reset pipe: the worker is gone
                 raise RuntimeError(f"{self._kind} worker {w} stopped unexpectedly.") from None
             if got is None:
                 raise RuntimeError(f"{self._kind} worker {w} failed:\n{images}")
