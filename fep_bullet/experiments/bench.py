@@ -84,6 +84,21 @@ def cpu_seconds(pids: list[int] = ()) -> tuple[float, float]:
     return time.process_time(), others
 
 
+class _CPU:
+    """CPU seconds of this process (``main``) and of the processes ``pids`` (``workers``) inside its
+    ``with`` blocks, summed over them."""
+
+    def __init__(self, pids: list[int] = ()) -> None:
+        self.pids, self.main, self.workers = list(pids), 0.0, 0.0
+
+    def __enter__(self) -> None:
+        self._start = cpu_seconds(self.pids)
+
+    def __exit__(self, *exc) -> None:
+        (m0, w0), (m1, w1) = self._start, cpu_seconds(self.pids)
+        self.main, self.workers = self.main + m1 - m0, self.workers + w1 - w0
+
+
 def floor_seconds(cfg: RunConfig, repeats: int = 5) -> float:
     """The single-core physics floor, seconds per rollout of ``cfg.search.steps`` control steps: bare
     pybullet stepping of the run's arm under reservoir commands, reading nothing back (median of repeats)."""
@@ -150,18 +165,15 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
 
         stages = [("floor", floor, 0.25), ("rollout", rollout, 0.25)] + [(k, learning(k), 0.0) for k in learners]
         totals = {name: [0, 0.0] for name, _, _ in stages}
-        pids = {"learning": [], "learning_workers": [p.pid for p in pool._procs] if pool is not None else []}
-        cpu = {name: [0.0, 0.0] for name in learners}  # CPU seconds of the main process and of the workers
+        cpu = {name: _CPU([p.pid for p in pool._procs] if name == "learning_workers" else []) for name in learners}
         round_ratios: dict[str, list[float]] = {name: [] for name, _, _ in stages[1:]}
         for _ in range(rounds):
             rates = {}
             for name, fn, secs in stages:
                 if name in learners and learners[name].done:
                     continue
-                before = cpu_seconds(pids.get(name, []))
-                units, dt = _burst(fn, secs)
-                if name in cpu:
-                    cpu[name] = [c + a - b for c, a, b in zip(cpu[name], cpu_seconds(pids[name]), before)]
+                with cpu.get(name, _CPU()):
+                    units, dt = _burst(fn, secs)
                 totals[name][0] += units
                 totals[name][1] += dt
                 rates[name] = units / dt
@@ -221,7 +233,7 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
     floor_s = 1.0 / rate["floor"]
     out["cores"] = available_cores()
     for name in learners:  # CPU per rollout in floor rollouts: what the cores can give at most
-        main_cpu, workers_cpu = (c / totals[name][0] / floor_s for c in cpu[name])
+        main_cpu, workers_cpu = (c / totals[name][0] / floor_s for c in (cpu[name].main, cpu[name].workers))
         out[f"{name}_cpu_floor_rollouts"] = {"main": main_cpu, "workers": workers_cpu}
         out[f"{name}_ceiling"] = min(out["cores"] / (main_cpu + workers_cpu), 1.0 / main_cpu)
     if "learning_workers" in rate:
@@ -281,21 +293,18 @@ def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50, worker
         worlds = {"one": EnvWorld(env)} if pool is None else {"one": EnvWorld(env), "pool": pool}
 
         pids = [p.pid for p in pool._procs] if pool is not None else []
-        cpu = {name: [0.0, 0.0] for name in worlds}  # CPU seconds of the main process and of the workers
+        cpu = {"one": _CPU(), "pool": _CPU(pids)}
 
         def step(name: str) -> float:
-            world = worlds[name]
-            before = cpu_seconds(pids if name == "pool" else [])
             t0 = time.perf_counter()
-            env.reset() if name == "one" else pool.reset()
-            greedy_chain(world, reservoir.run(x, T), score, steps=1)
-            dt = time.perf_counter() - t0
-            cpu[name] = [c + a - b for c, a, b in zip(cpu[name], cpu_seconds(pids if name == "pool" else []), before)]
-            return dt
+            with cpu[name]:
+                env.reset() if name == "one" else pool.reset()
+                greedy_chain(worlds[name], reservoir.run(x, T), score, steps=1)
+            return time.perf_counter() - t0
 
         for name in worlds:
             step(name), step(name)  # warm-up (and the workers' start)
-        cpu = {name: [0.0, 0.0] for name in worlds}
+        cpu = {"one": _CPU(), "pool": _CPU(pids)}  # counted from here
         times: dict[str, list[float]] = {name: [] for name in worlds}
         for _ in range(max(3, repeats)):
             for name in worlds:
@@ -304,11 +313,12 @@ def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50, worker
         if pool is not None:
             pool.close()
         env.close()
+    per_step = {name: {"main": cpu[name].main / len(t), "workers": cpu[name].workers / len(t)}
+                for name, t in times.items()}
     out = {"chaining_seconds_per_step": float(np.median(times["one"])), "chaining_candidates": n,
-           "chaining_cpu_seconds_per_step": {k: c / len(times["one"]) for k, c in zip(("main", "workers"), cpu["one"])}}
+           "chaining_cpu_seconds_per_step": per_step["one"]}
     if pool is not None:
-        out["chaining_workers_cpu_seconds_per_step"] = {k: c / len(times["pool"])
-                                                        for k, c in zip(("main", "workers"), cpu["pool"])}
+        out["chaining_workers_cpu_seconds_per_step"] = per_step["pool"]
         out["chaining_workers"] = workers
         out["chaining_workers_seconds_per_step"] = float(np.median(times["pool"]))
     return out
