@@ -141,11 +141,9 @@ class ChainWorld(Protocol):
 def trial_images(world: ChainWorld, snap: Any, commands: np.ndarray) -> Iterator[np.ndarray]:
     """The image of each row of ``commands`` (n, T, n_joints) run from ``snap``, in row order.
 
-    A world with a ``trials(snap, commands)`` method (an iterator of images in
-    row order, such as a world that runs them in worker processes) gives them
-    itself; otherwise each is ``restore(snap)``
-    then ``run(row)``, one at a time, as the image is asked for.  Either way
-    the world's state after the trials is not defined: restore before running on.
+    A world with a ``trials(snap, commands)`` method (such as one running them in worker processes) gives
+    them itself; otherwise each is ``restore(snap)`` then ``run(row)``, as the image is asked for.  Either
+    way the world's state afterwards is not defined: restore before running on.
     """
     batch = getattr(world, "trials", None)
     if batch is not None:
@@ -164,14 +162,11 @@ Score = Callable[[np.ndarray], "tuple[float, np.ndarray]"]
 class ChainResult:
     """What :func:`greedy_chain` returns (``M`` steps, ``n`` primitives, ``m`` states).
 
-    ``ks`` (M,) the primitive chosen at each step; ``efe`` (M, n) ``G(k)`` of
-    every candidate, nats; ``q_steps`` (M, m) the posterior of the image drawn
-    after each step and ``q`` the last one; ``risk`` and ``risk_steps`` (M,)
-    ``KL(q || p)`` of the final and of each step's image, nats, when
-    ``log_pref`` was given (else None); ``images`` (M, d) the canvas after each
-    step; ``rewind_exact`` (M,) whether executing the chosen primitive gave
-    bit for bit the image of its trial; ``seconds_per_step`` the mean wall time
-    of one step (n trials and one execution).
+    ``ks`` (M,) the primitive chosen at each step; ``efe`` (M, n) ``G(k)`` of every candidate, nats;
+    ``q_steps`` (M, m) the posterior of the image after each step, ``q`` the last; ``risk`` and
+    ``risk_steps`` (M,) ``KL(q || p)`` of the final and each step's image, nats, when ``log_pref`` was
+    given (else None); ``images`` (M, d) the canvas after each step; ``rewind_exact`` (M,) whether the
+    executed image equals its trial bit for bit; ``seconds_per_step`` the mean wall time of a step.
     """
 
     ks: np.ndarray
@@ -183,6 +178,14 @@ class ChainResult:
     images: np.ndarray
     rewind_exact: np.ndarray
     seconds_per_step: float
+
+    @classmethod
+    def of(cls, ks: np.ndarray, efe: np.ndarray, q_steps: np.ndarray, images: np.ndarray,
+           rewind_exact: np.ndarray, seconds_per_step: float, log_pref: np.ndarray | None) -> "ChainResult":
+        """The result of the executed steps, with their risks when ``log_pref`` (m,) is given."""
+        r = None if log_pref is None else risk(q_steps, np.asarray(log_pref, dtype=np.float64))
+        return cls(ks, efe, q_steps, q_steps[-1].copy(), None if r is None else float(r[-1]), r, images,
+                   rewind_exact, seconds_per_step)
 
 
 def _score(score: Score, image: np.ndarray, step: int, k: int | None) -> tuple[float, np.ndarray]:
@@ -197,15 +200,11 @@ def greedy_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: i
                  log_pref: np.ndarray | None = None) -> ChainResult:
     """Chain ``steps`` (>= 1) primitives, each the argmin of the expected free energy (the paper's algorithm).
 
-    At each step: snapshot the world; for every primitive ``k`` restore the
-    snapshot, run ``commands[k]`` and score the image (:func:`trial_images`:
-    a world may run the trials elsewhere, they are scored here in order of
-    ``k``); restore once more,
-    execute the primitive of lowest ``G`` (ties go to the lowest ``k``) and
-    release the snapshot.  The world is not reset between steps.
-    ``commands`` (n, T, n_joints) are computed once: the reservoir restarts
-    from ``x_k`` at each use.  ``score`` must be deterministic; ``log_pref``
-    (m,), when given, adds the risk of each step's image to the result.
+    At each step, from a snapshot of the world, the image of every ``commands[k]`` (n, T, n_joints; computed
+    once, as the reservoir restarts from ``x_k`` at each use) is scored (:func:`trial_images`, in order of
+    ``k``), then the primitive of lowest ``G`` (ties: the lowest ``k``) is executed and the snapshot
+    released; the world is not reset between steps.  ``score`` must be deterministic; ``log_pref`` (m,),
+    when given, adds the risk of each step's image to the result.
     """
     A = np.asarray(commands, dtype=np.float64)
     n = A.shape[0]
@@ -232,9 +231,5 @@ def greedy_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: i
         exact[m] = bool(np.array_equal(image, best_image))
         images.append(image)
         qs.append(_score(score, image, m, None)[1])
-    seconds = (time.perf_counter() - t0) / steps
-    q_steps = np.stack(qs)
-    r_steps = None if log_pref is None else risk(q_steps, np.asarray(log_pref, dtype=np.float64))
-    return ChainResult(ks=ks, efe=efe, q_steps=q_steps, q=q_steps[-1].copy(),
-                       risk=None if r_steps is None else float(r_steps[-1]), risk_steps=r_steps,
-                       images=np.stack(images), rewind_exact=exact, seconds_per_step=seconds)
+    return ChainResult.of(ks, efe, np.stack(qs), np.stack(images), exact, (time.perf_counter() - t0) / steps,
+                          log_pref)

@@ -23,13 +23,12 @@ state at the call, and not revised while it is executed.
 from __future__ import annotations
 
 import functools
-import math
 import time
 from collections.abc import Callable
 
 import numpy as np
 
-from controllers.chaining import ChainResult, ChainWorld, Score, greedy_chain, risk, trial_images
+from controllers.chaining import ChainResult, ChainWorld, Score, _score, greedy_chain, trial_images
 from controllers.errors import ParameterError, is_int
 
 __all__ = ["PLANNERS", "Planner", "beam_chain", "beam_rollouts", "planner"]
@@ -59,14 +58,6 @@ def beam_rollouts(n: int, steps: int, width: int) -> int:
     return total + kept + 1
 
 
-def _score(score: Score, image: np.ndarray, step: int, k: int) -> tuple[float, np.ndarray]:
-    g, q = score(image)
-    g = float(g)
-    if math.isnan(g):
-        raise ParameterError(f"chaining.score returned NaN for candidate {k} at step {step}.")
-    return g, np.asarray(q, dtype=np.float64)
-
-
 class _Node:
     """A kept prefix: its world snapshot, its primitives, its executed and trial images, and its children's G."""
 
@@ -80,48 +71,21 @@ class _Node:
 
 def beam_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: int = 5, width: int = 3,
                log_pref: np.ndarray | None = None) -> ChainResult:
-    """Chain ``steps`` primitives minimising the expected free energy of the final drawing, by beam search.
+    """Chain ``steps`` (M >= 1) primitives minimising ``G`` (nats) of the final drawing, keeping ``width`` (B >= 1)
+    prefixes per depth.
 
-    Depth by depth, every kept prefix (a world snapshot) is extended by every
-    primitive ``k``: restore the prefix's snapshot, run ``commands[k]``, score
-    the image (:func:`controllers.chaining.trial_images`, in order of ``k``).  Of all extensions the ``width`` of lowest ``G`` are kept (ties
-    go to the earlier prefix, then the lower ``k``, so width 1 makes greedy's
-    choices), the last of them giving way to greedy's own prefix when that one
-    is not among them: the final ``G`` is then never above greedy's.  Each kept
-    extension is entered by restoring its parent and running its last
-    primitive once more, and snapshotted.  At the last depth the
-    extension of lowest ``G`` is executed the same way, and every snapshot is
-    released.  The world ends in the state after the chosen sequence.  Reset
-    it yourself before the chain.
-
-    Parameters
-    ----------
-    world : ChainWorld
-    commands : array_like, shape (n, T, n_joints)
-        The commands of every primitive (as for :func:`controllers.chaining.greedy_chain`).
-    score : callable
-        ``score(image) -> (G, q)``, ``G`` in nats, ``q`` of shape (m,); deterministic.
-    steps : int
-        ``M`` (>= 1).
-    width : int
-        ``B``, prefixes kept per depth (>= 1).
-    log_pref : array_like, shape (m,), optional
-        ``log p(σ)``; when given, the risk ``KL(q || p)`` after each step is returned.
-
-    Returns
-    -------
-    ChainResult
-        ``ks``: the executed sequence; ``efe[m, k]``: ``G`` of primitive ``k``
-        tried after ``ks[:m]`` (greedy's quantity, so width 1 gives greedy's
-        array bit for bit); ``images``, ``q_steps``: after each executed step;
-        ``rewind_exact[m]``: the executed image equals its trial image.  The
-        world makes :func:`beam_rollouts` runs.
-
-    Raises
-    ------
-    ParameterError
-        If ``commands`` is not a finite (n, T, n_joints) array, ``steps`` or
-        ``width`` is not an integer >= 1, or ``score`` returns NaN.
+    ``commands`` (n, T, n_joints) and ``score(image) -> (G, q)`` (deterministic) are greedy's
+    (:func:`controllers.chaining.greedy_chain`).  Depth by depth every kept prefix (a snapshot) is
+    extended by every ``k`` (:func:`controllers.chaining.trial_images`, scored in order of ``k``); the B
+    extensions of lowest ``G`` are kept (ties: earlier prefix, then lower ``k``, so width 1 makes greedy's
+    choices), the last giving way to greedy's own prefix when that one is not among them, so the final
+    ``G`` is never above greedy's.  A kept extension is entered by restoring its parent, running its last
+    primitive once more and snapshotting it; at the last depth the best is executed so, every snapshot is
+    released, and the world ends after the chosen sequence (reset it before the chain).  The world makes
+    :func:`beam_rollouts` runs.  ``efe[m, k]`` is ``G`` of ``k`` tried after ``ks[:m]``, so width 1 gives
+    greedy's :class:`~controllers.chaining.ChainResult` bit for bit; ``log_pref`` (m,) adds the risks.
+    ``ParameterError`` if ``commands`` is not a finite (n, T, n_joints) array, ``steps`` or ``width`` not an
+    integer >= 1, or ``score`` returns NaN.
     """
     A = np.asarray(commands, dtype=np.float64)
     if A.ndim != 3 or min(A.shape) < 1 or not np.all(np.isfinite(A)):
@@ -171,27 +135,18 @@ def beam_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: int
     while path[-1].parent is not root:
         path.append(path[-1].parent)
     path.reverse()
-    parents = [root] + path[:-1]
     images = np.stack([node.image for node in path])
     q_steps = np.stack([_score(score, image, m, path[m].ks[-1])[1] for m, image in enumerate(images)])
-    seconds = (time.perf_counter() - t0) / steps
-    r_steps = None if log_pref is None else risk(q_steps, np.asarray(log_pref, dtype=np.float64))
-    return ChainResult(ks=np.array(path[-1].ks, dtype=np.int64), efe=np.stack([p.efe for p in parents]),
-                       q_steps=q_steps, q=q_steps[-1].copy(), risk=None if r_steps is None else float(r_steps[-1]), risk_steps=r_steps,
-                       images=images, rewind_exact=np.array([np.array_equal(p.image, p.trial_image) for p in path]),
-                       seconds_per_step=seconds)
+    return ChainResult.of(np.array(path[-1].ks, dtype=np.int64), np.stack([p.parent.efe for p in path]), q_steps,
+                          images, np.array([np.array_equal(p.image, p.trial_image) for p in path]),
+                          (time.perf_counter() - t0) / steps, log_pref)
 
 
 def planner(name: str, width: int | None = None) -> Planner:
     """The planner called ``name`` (one of :data:`PLANNERS`), as ``plan(world, commands, score, steps, log_pref)``.
 
-    ``width`` is the beam's ``B`` (default 3); the greedy planner takes only
-    ``width`` None or 1.
-
-    Raises
-    ------
-    ParameterError
-        For an unknown name or a width the planner does not take.
+    ``width`` is the beam's B (default 3); greedy takes only None or 1.  ``ParameterError`` otherwise, or
+    for an unknown name.
     """
     if name == "greedy":
         if width not in (None, 1):
