@@ -1,20 +1,16 @@
 """The learner of section II: random search on the reservoir's initial states (algorithm 1).
 
-Each iteration ``e`` of ``E``: draw a primitive ``k`` and ``P`` perturbations
-``delta ~ N(0, sigma(e/E)^2)``; run the reservoir from ``x_k ± delta`` and let
-the world turn the commands (B, T, n_joints) into images (B, d) (``observe``);
-score each image (Kohonen winner, then ``F1`` for goal ``k``, eqs 4 and 6-10)
-and let the map learn it (in the order ``SearchConfig.update_order`` says);
-then move ``x_k`` by the normalised antithetic step (``schedules.antithetic_step``).
+Each iteration ``e`` of ``E`` draws a primitive ``k`` and ``P`` perturbations ``delta ~ N(0,
+sigma(e/E)^2)``, runs the reservoir from ``x_k ± delta``, lets the world turn the commands (B, T,
+n_joints) into images (B, d) (``observe``), scores each image (Kohonen winner, then ``F1`` for goal
+``k``, eqs 4 and 6-10) and lets the map learn it (``SearchConfig.update_order``), then moves ``x_k``
+by the normalised antithetic step (``schedules.antithetic_step``).
 
-Two things make it faster without changing a bit (``tests/test_fast_path.py``
-checks it against a plain loop): the coming iterations' draws are made early,
-in order, and their reservoirs run as one batch of up to :data:`LOOKAHEAD_ROWS`
-rows until a ``k`` repeats; and each filter row's likelihood terms are cached
-(``free_energy.Likelihood``) until the map changes that row.  An ``observe``
-with a ``submit(blocks)`` method (``fep_bullet.experiments.pool.PhysicsPool``)
-gets a batch's blocks at once, to run them elsewhere while the learner scores
-them in order; it returns, per block, a function that waits for its images.
+Bit for bit as a plain loop (``tests/test_fast_path.py``), but faster: the coming iterations are drawn
+early, in order, and their reservoirs run as one batch of up to :data:`LOOKAHEAD_ROWS` rows until a
+``k`` repeats; each filter row's likelihood terms are cached (``free_energy.Likelihood``) until the
+map changes it.  An ``observe`` with ``submit(blocks)`` (``fep_bullet.experiments.pool.PhysicsPool``)
+gets a batch's blocks at once to run elsewhere, and returns per block a function that waits for its images.
 """
 
 from __future__ import annotations
@@ -45,17 +41,15 @@ LOOKAHEAD_ROWS: int = 32
 class SearchConfig:
     """Random search (algorithm 1 of the paper; docs/FAITHFULNESS.md rows 8-10).
 
-    ``primitives``: n, primitives and Kohonen filters (paper: 50); ``iterations``: E (paper:
-    20 000); ``steps``: T, control steps per primitive (row 10: 100); ``pairs``: antithetic pairs
-    per iteration (paper: 1); ``step_size``: lambda of the normalised step ``x -= lambda (f+ -
-    f-)/s * delta/sigma``, and ``step_size_early`` (None: ``step_size``) its value while
-    e/E < kohonen.freeze_at.  ``step_scaling``: the step moves along ``delta / sigma_high``
-    (``"probe"``, so it shrinks with the probe) or ``delta / sigma`` (``"unit"``; docs/RESULTS.md
-    compares them).  ``update_order``: each rollout is scored against the map as it stands, then
-    the map learns it (``"interleaved"``, + before -), or both rollouts update the map (eqs 4-5)
-    before both are scored (``"paper"``, as algorithm 1 is printed).  ``sigma_*``: the search std
-    schedule (``schedules.search_std``); ``x_init_std``: std of the initial ``x_k`` (paper: 1);
-    ``scale_rate``: rate of the running mean ``s`` of ``|f+ - f-|``.
+    ``primitives``: n, primitives and Kohonen filters (paper: 50); ``iterations``: E (paper: 20 000);
+    ``steps``: T, control steps per primitive (row 10: 100); ``pairs``: antithetic pairs per iteration
+    (paper: 1); ``step_size``: lambda of ``x -= lambda (f+ - f-)/s * delta/sigma``, ``step_size_early``
+    (None: ``step_size``) its value while e/E < kohonen.freeze_at; ``step_scaling``: along ``delta /
+    sigma_high`` (``"probe"``) or ``delta / sigma`` (``"unit"``; docs/RESULTS.md compares them);
+    ``update_order``: score each rollout against the map as it stands, then learn it (``"interleaved"``,
+    + before -), or learn both (eqs 4-5) before scoring both (``"paper"``, algorithm 1 as printed);
+    ``sigma_*``: the search std schedule (``schedules.search_std``); ``x_init_std``: std of the initial
+    ``x_k`` (paper: 1); ``scale_rate``: rate of the running mean ``s`` of ``|f+ - f-|``.
     """
 
     primitives: int = 50

@@ -37,9 +37,8 @@ class ReservoirConfig:
     ``p_connect``, probability of a non-null recurrent coefficient, in (0, 1];
     ``sigma_r2``, ``sigma_o2``: variance factors (> 0) of the recurrent and
     readout weights; ``init``, ``readout_init``: ``"laje"`` (variance divided by
-    ``p_connect n_units``, resp. ``n_units``) or ``"literal"`` (as printed; with
-    the literal readout half the commands saturate, docs/RESULTS.md); ``seed``
-    of ``np.random.default_rng`` that draws the weights (>= 0).
+    ``p_connect n_units``, resp. ``n_units``) or ``"literal"`` (as printed;
+    docs/RESULTS.md compares them); ``seed`` of the weights' generator (>= 0).
     """
 
     n_units: int = 100
@@ -62,28 +61,15 @@ class ReservoirConfig:
             if getattr(self, name) not in INITS:
                 raise ParameterError(f"reservoir.{name} must be 'laje' or 'literal', got {getattr(self, name)!r}.")
 
-    @property
-    def readout_variance(self) -> float:
-        """Variance of the readout coefficients under ``readout_init``."""
-        if self.readout_init == "laje":
-            return self.sigma_o2 / self.n_units
-        return self.sigma_o2
-
-    @property
-    def recurrent_variance(self) -> float:
-        """Variance of the non-null recurrent coefficients under ``init`` (dimensionless)."""
-        if self.init == "laje":
-            return self.sigma_r2 / (self.p_connect * self.n_units)
-        return self.sigma_r2 / self.n_units
-
 
 class Reservoir:
     """Leaky-tanh recurrent network with a fixed random readout of ``n_outputs`` command channels.
 
     The weights come from ``np.random.default_rng(config.seed)`` in this order:
     the mask ``rng.random((n, n)) < p_connect``; ``Z = rng.standard_normal((n,
-    n))``, ``W_r = mask * sqrt(var) * Z`` (self-connections allowed); then
-    ``W_o = sqrt(readout_variance) * rng.standard_normal((n_outputs, n))``.  So
+    n))``, ``W_r = mask * sqrt(v_r) * Z`` (self-connections allowed); then
+    ``W_o = sqrt(v_o) * rng.standard_normal((n_outputs, n))``, the variances as
+    :class:`ReservoirConfig` gives them.  So
     ``W_r`` does not depend on ``n_outputs``, and masks are nested as
     ``p_connect`` grows.  ``W_r`` (n, n) and ``W_o`` (n_outputs, n) are
     read-only, since :meth:`run` caches ``W_r.T / tau`` and ``W_o.T``.
@@ -96,8 +82,10 @@ class Reservoir:
         rng = np.random.default_rng(config.seed)
         mask = rng.random((n, n)) < config.p_connect
         z = rng.standard_normal((n, n))
-        W_r = np.where(mask, math.sqrt(config.recurrent_variance) * z, 0.0)
-        W_o = math.sqrt(config.readout_variance) * rng.standard_normal((int(n_outputs), n))
+        recurrent = config.sigma_r2 / (config.p_connect * n if config.init == "laje" else n)
+        readout = config.sigma_o2 / n if config.readout_init == "laje" else config.sigma_o2
+        W_r = np.where(mask, math.sqrt(recurrent) * z, 0.0)
+        W_o = math.sqrt(readout) * rng.standard_normal((int(n_outputs), n))
         self._set(config, W_r, W_o)
 
     @classmethod

@@ -1,20 +1,15 @@
 """The world half of the chaining experiment (paper section III): letter images and the fitted letter filters.
 
-Letters are drawn by the primitives' rasteriser (:mod:`fep_bullet.canvas`) on
-:data:`CHAIN_CANVAS`, the learning canvas (64 x 64 pixels over 2 m, stroke
-width 1, centred on the pen's start).  A sample (cumulative velocity steps,
-data units, :mod:`fep_bullet.letters`) is placed by prepending the origin, so
-the pen starts where the letter starts, and multiplying by ONE global factor
-(m per data unit) that makes the median over the whole data set of
-``max(x extent, y extent)`` equal ``letter_size``; y points up.  The default
-0.7 m is the median reach of 5 randomly chained primitives (docs/RESULTS.md).
+Letters are drawn by the primitives' rasteriser (:mod:`fep_bullet.canvas`) on :data:`CHAIN_CANVAS`, the
+learning canvas.  A sample (cumulative velocity steps in data units, :mod:`fep_bullet.letters`) gets the
+origin prepended, so the pen starts where the letter starts, and is multiplied by ONE global factor (m
+per data unit) that makes the data set's median ``max(x extent, y extent)`` equal ``letter_size``
+(default 0.7 m, docs/INVESTIGATIONS.md); y points up.
 
-:class:`LetterClassifier` fits the model's parts on data: the filters are the
-mean TRAIN image of each letter (eq 7), and the temperature of the posterior
-minimises the mean NLL of the true letter on the TEST split
-(:func:`fit_temperature`); data with only the ``"all"`` split are split per
-letter by alternation.  The model itself (tempered posterior, preferences,
-ambiguity, risk, expected free energy) is in :mod:`controllers.chaining`.
+:class:`LetterClassifier` fits the model's parts on data: each letter's filter is its mean TRAIN image
+(eq 7), and the posterior's temperature minimises the mean NLL of the true letter on the TEST split
+(:func:`fit_temperature`); data with only the ``"all"`` split are split per letter by alternation.  The
+model itself (tempered posterior, preferences, ambiguity, risk, EFE) is in :mod:`controllers.chaining`.
 """
 
 from __future__ import annotations
@@ -35,7 +30,7 @@ from controllers.repertoire import RepertoireFileError, read_npz, save_npz
 
 from .canvas import Canvas, CanvasConfig
 from .errors import ConfigError, DataError, InputError, is_positive
-from .letters import LETTERS, CharacterTrajectories
+from .letters import CharacterTrajectories, check_letter
 
 __all__ = ["AMBIGUITIES", "CHAIN_CANVAS", "DEFAULT_LETTERS", "DEFAULT_LETTER_SIZE", "FORMAT_VERSION",
            "LetterClassifier", "LetterImages", "NONE_STATE", "check_letters", "fit_temperature", "flat_images",
@@ -58,7 +53,6 @@ CHAIN_CANVAS = CanvasConfig(size=64, extent=2.0, stroke_width=1)
 FORMAT_VERSION = 1
 
 _KIND = "fep-bullet letter classifier"
-_LETTER_LIST = " ".join(LETTERS)
 _LOG_T_BOUNDS = (math.log(1e-3), math.log(1e6))
 
 
@@ -71,8 +65,8 @@ def check_letters(letters: Iterable[str]) -> tuple[str, ...]:
         letters = [letters] if len(letters) <= 1 else list(letters)
     out = tuple(letters)
     for letter in out:
-        if not isinstance(letter, str) or (letter not in LETTERS and letter != NONE_STATE):
-            raise DataError(f"unknown letter {letter!r}; the data set has: {_LETTER_LIST}.")
+        if letter != NONE_STATE:
+            check_letter(letter)
     if len(set(out)) != len(out):
         dup = next(letter for letter in out if out.count(letter) > 1)
         raise ConfigError(f"letter {dup!r} appears more than once in the letter set {' '.join(out)}.")
@@ -102,13 +96,8 @@ def flat_images(o: np.ndarray, size: int) -> np.ndarray:
 
 def letter_extents(data: CharacterTrajectories) -> np.ndarray:
     """``max(x extent, y extent)`` of every sample, origin included, shape (N,), data units."""
-    out = np.empty(len(data))
-    for i, sample in enumerate(data):
-        p = sample.path
-        lo = np.minimum(p.min(axis=0), 0.0)
-        hi = np.maximum(p.max(axis=0), 0.0)
-        out[i] = float(np.max(hi - lo))
-    return out
+    return np.array([np.max(np.maximum(s.path.max(axis=0), 0.0) - np.minimum(s.path.min(axis=0), 0.0))
+                     for s in data], dtype=np.float64)
 
 
 def letter_scale(data: CharacterTrajectories, letter_size: float = DEFAULT_LETTER_SIZE) -> float:
@@ -171,9 +160,8 @@ def split_images(data: CharacterTrajectories, letter: str, scale: float,
 
     ``DataError`` for an unknown letter, or one without train or test samples.
     """
+    check_letter(letter)
     names = data.splits()
-    if letter not in LETTERS:
-        raise DataError(f"unknown letter {letter!r}; the data set has: {_LETTER_LIST}.")
     if "train" in names and "test" in names:
         train = [s.path for s in data if s.letter == letter and s.split == "train"]
         test = [s.path for s in data if s.letter == letter and s.split == "test"]
@@ -367,11 +355,6 @@ class LetterClassifier:
         return self.canvas.size * self.canvas.size
 
     @property
-    def filters(self) -> np.ndarray:
-        """The clipped filters, shape (m, d), in [eps, 1 - eps]."""
-        return clip_filters(self.means, self.eps)
-
-    @property
     def entropies(self) -> np.ndarray:
         """``H(p(o | σ_j))``: sum of the per-pixel Bernoulli entropies of each clipped filter, shape (m,), nats."""
         return self._entropy
@@ -379,8 +362,7 @@ class LetterClassifier:
     def index(self, letter: str) -> int:
         """Position of a letter in :attr:`letters`; ``DataError`` if it is not one of them."""
         if letter not in self.letters:
-            if letter not in LETTERS:
-                raise DataError(f"unknown letter {letter!r}; the data set has: {_LETTER_LIST}.")
+            check_letter(letter)
             raise DataError(f"letter {letter!r} is not one of the classifier's letters {' '.join(self.letters)}.")
         return self.letters.index(letter)
 

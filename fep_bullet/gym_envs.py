@@ -1,27 +1,20 @@
 """Gymnasium environments: the drawing arm (``fep_bullet/Draw-v0``) and chaining primitives (``fep_bullet/Chain-v0``).
 
-Importing this module registers both ids, so ``gymnasium.make("fep_bullet.gym_envs:fep_bullet/Chain-v0",
-letter="c")`` works without a separate import.  Needs the ``gym`` extra.
+Importing this module (``gym`` extra) registers both ids, so ``gymnasium.make("fep_bullet.gym_envs:fep_bullet/Chain-v0",
+letter="c")`` works without a separate import.
 
-- :class:`DrawEnv`: a continuous-control arm.  Action: joint velocities in
-  [-1, 1]^n_joints for one control period (clipped there; 1 means the arm's
-  maximum joint speed, as in :meth:`fep_bullet.env.DrawingEnv.run`).
-  Observation: a Dict of ``joints`` (rad, shape (n_joints,)) and ``pen``
-  (canvas metres, shape (2,)), and ``canvas`` with ``canvas_image=True``.
+- :class:`DrawEnv`: action, joint velocities in [-1, 1]^n_joints for one control period (clipped; 1 is
+  the arm's maximum joint speed, as in :meth:`fep_bullet.env.DrawingEnv.run`); observation, a Dict of
+  ``joints`` (rad, (n_joints,)), ``pen`` (canvas metres, (2,)) and, with ``canvas_image=True``, ``canvas``.
 - :class:`ChainEnv`: Discrete(n) actions, each running one primitive of a
-  :class:`controllers.repertoire.Repertoire` (T control steps) from the arm's
-  current state; the observation is the canvas; an episode is M primitives.
+  :class:`controllers.repertoire.Repertoire` (T control steps) from the arm's current state;
+  observation, the canvas; an episode is M primitives.
 
-Canvas observations are images of shape (size, size, 1), uint8, 255 where
-inked.  Rewards come from the letter posterior: with an EFE scorer
-``score(image) -> (G, q)`` (:meth:`fep_bullet.classifier.LetterClassifier.scorer`),
-the reward of a step is the drop in expected free energy,
-``r_m = G(o_{m-1}) - G(o_m)`` with ``o_0`` the blank canvas, so an episode's
-return is ``G(blank) - G(final drawing)``: maximising it is minimising the
-planners' objective (:mod:`controllers.planning`).
-
-The worlds are deterministic: ``reset(seed=...)`` seeds ``self.np_random``
-(Gymnasium's convention) and nothing here draws from a global generator.
+Canvas observations are (size, size, 1) uint8, 255 where inked.  With an EFE scorer ``score(image) ->
+(G, q)`` (:meth:`fep_bullet.classifier.LetterClassifier.scorer`) a step's reward is the drop ``r_m =
+G(o_{m-1}) - G(o_m)`` (``o_0`` blank): maximising the return ``G(blank) - G(final drawing)`` is
+minimising the planners' objective (:mod:`controllers.planning`).  The worlds are deterministic:
+``reset(seed=...)`` seeds ``self.np_random`` and nothing draws from a global generator.
 """
 
 from __future__ import annotations

@@ -39,7 +39,7 @@ from tqdm import tqdm
 from fep_bullet.errors import ChecksumError, DataError, InputError
 
 __all__ = ["LETTERS", "SPLITS", "UCI_URL", "UCI_SHA256", "DATA_ENV_VAR", "MAT_FILENAME", "MAX_BYTES",
-           "LetterSample", "CharacterTrajectories", "read_arff_dimensions", "read_arff_multivariate",
+           "LetterSample", "CharacterTrajectories", "check_letter", "read_arff_dimensions", "read_arff_multivariate",
            "read_uci_mat", "cache_folder", "data_location", "load", "download"]
 
 LETTERS: tuple[str, ...] = tuple("abcdeghlmnopqrsuvwyz")  # the order of UCI's consts.key
@@ -62,7 +62,8 @@ def _check(condition: object, message: str) -> None:
         raise DataError(message)
 
 
-def _check_letter(letter: str) -> None:
+def check_letter(letter: str) -> None:
+    """DataError unless ``letter`` is one of :data:`LETTERS`, the message listing them."""
     _check(letter in LETTERS, f"unknown letter {letter!r}; the data set has: {' '.join(LETTERS)}.")
 
 
@@ -76,7 +77,7 @@ class LetterSample:
     split: str
 
     def __post_init__(self) -> None:
-        _check_letter(self.letter)
+        check_letter(self.letter)
         path = np.array(self.path, dtype=np.float64)
         if self.split not in SPLITS:
             raise InputError(f"split {self.split!r} is not one of: {' '.join(SPLITS)}.")
@@ -121,7 +122,7 @@ class CharacterTrajectories:
 
     def by_letter(self, letter: str) -> list[np.ndarray]:
         """Paths of one letter's samples in data-set order (maybe none); DataError if not in LETTERS."""
-        _check_letter(letter)
+        check_letter(letter)
         return [s.path for s in self.samples if s.letter == letter]
 
     def splits(self) -> tuple[str, ...]:

@@ -200,16 +200,12 @@ class Simulation:
     def reset(self) -> None:
         """Put the arm back in its initial posture, at rest, with a zero command."""
         p = self._p
-        for j, a in zip(self._idx, self.initial_posture):
-            p.resetJointState(self._body, j, float(a), 0.0)
         for j in self._held:
             p.resetJointState(self._body, j, 0.0, 0.0)
         if self._held:
             p.setJointMotorControlArray(self._body, self._held, p.POSITION_CONTROL,
                                         targetPositions=[0.0] * len(self._held), forces=[1e4] * len(self._held))
-        self._command = list(self._zero)
-        self._send(self._command)
-        self._q = self.initial_posture.tolist()
+        self.set_joint_positions(self.initial_posture)
 
     def joint_positions(self) -> np.ndarray:
         """Current joint angles (rad), shape (n_joints,), read from pybullet."""
@@ -270,28 +266,19 @@ class Simulation:
     def step_costs(self, velocities: np.ndarray, repeats: int = 5) -> dict[str, float]:
         """Seconds per control step of each part of :meth:`run` for these (scaled) commands, each timed
         alone from a reset (medians of ``repeats``): ``command`` (the velocity command), ``physics``
-        (``stepSimulation`` under the commands: commands and steps, less the commands), ``joint_reads`` (``getJointStates``) and ``limit_guard`` (every joint with
-        limits guarded, the dearest case)."""
+        (``stepSimulation`` under the commands: commands and steps, less the commands), ``joint_reads``
+        (``getJointStates``) and ``limit_guard`` (every joint with limits guarded, the dearest case)."""
         import time
 
         p, body, idx, forces = self._p, self._body, self._idx, self._forces
-        setm, step, gets, mode = p.setJointMotorControlArray, p.stepSimulation, p.getJointStates, p.VELOCITY_CONTROL
+        setm, gets, mode = p.setJointMotorControlArray, p.getJointStates, p.VELOCITY_CONTROL
         cmds = velocities.tolist()
-        T = len(cmds)
         guarded = [(i, lo, hi) for i, (lo, hi) in self._bounds]
-        inv_dt = 1.0 / self.config.control_period
-        q = self.initial_posture.tolist()
-        substeps = self.config.substeps
+        inv_dt, q = 1.0 / self.config.control_period, self.initial_posture.tolist()
 
         def command():
             for c in cmds:
                 setm(body, idx, mode, targetVelocities=c, forces=forces)
-
-        def physics():  # the commands too, taken off below: the physics runs under them
-            for c in cmds:
-                setm(body, idx, mode, targetVelocities=c, forces=forces)
-                for _ in range(substeps):
-                    step()
 
         def joint_reads():
             for _ in cmds:
@@ -301,25 +288,27 @@ class Simulation:
             for c in cmds:
                 _guard(list(c), q, guarded, inv_dt)
 
-        out = {}
-        for name, fn in (("command", command), ("physics", physics), ("joint_reads", joint_reads),
-                         ("limit_guard", limit_guard)):
-            times = []
-            for _ in range(repeats):
-                self.reset()
-                t0 = time.perf_counter()
-                fn()
-                times.append((time.perf_counter() - t0) / max(T, 1))
-            out[name] = float(np.median(times))
+        def timed(fn) -> float:
+            self.reset()
+            t0 = time.perf_counter()
+            fn()
+            return (time.perf_counter() - t0) / max(len(cmds), 1)
+
+        parts = {"command": command, "physics": functools.partial(self._drive, cmds), "joint_reads": joint_reads,
+                 "limit_guard": limit_guard}
+        out = {name: float(np.median([timed(fn) for _ in range(repeats)])) for name, fn in parts.items()}
         out["physics"] = max(0.0, out["physics"] - out["command"])
         self.reset()
         return out
 
     def step_only(self, velocities: np.ndarray) -> None:
-        """The physics floor of ``fep-bullet bench``: send each command and step, reading nothing back."""
+        """The physics floor of ``fep-bullet bench``: send each command (rad/s) and step, reading nothing back."""
+        self._drive(velocities.tolist())
+
+    def _drive(self, cmds: list[list[float]]) -> None:
         p, body, idx, forces = self._p, self._body, self._idx, self._forces
         setm, step, mode = p.setJointMotorControlArray, p.stepSimulation, p.VELOCITY_CONTROL
-        for cmd in velocities.tolist():
+        for cmd in cmds:
             setm(body, idx, mode, targetVelocities=cmd, forces=forces)
             for _ in range(self.config.substeps):
                 step()
