@@ -1,23 +1,18 @@
 """Repertoires of other makes on the same reservoir: the comparison the paper's conclusion asks for.
 
-A repertoire is n primitives run from the arm's current state
-(:class:`PrimitiveRepertoire`: ``n`` and ``commands(T)``, shape (n, T,
-n_outputs)); :class:`controllers.repertoire.Repertoire` is one whatever made
-its initial states ``x`` (n, n_units).  Besides ``fep`` (algorithm 1,
-``controllers.random_search``) and ``random`` (``x_k ~ N(0, 1)``) two kinds
-are made here, each with the same arm, T, n, canvas and rollout budget
-(E x 2 x pairs rollouts):
+A repertoire is n primitives run from the arm's current state (:class:`PrimitiveRepertoire`: ``n``
+and ``commands(T)``, shape (n, T, n_outputs)); :class:`controllers.repertoire.Repertoire` is one,
+whatever made its initial states ``x`` (n, n_units).  Besides ``fep`` (algorithm 1,
+``controllers.random_search``) and ``random`` (``x_k ~ N(0, 1)``), two kinds are made here with the
+same arm, T, n, canvas and rollout budget (E x 2 x pairs rollouts):
 
-- ``map-elites`` (:func:`map_elites`): MAP-Elites (pyribs) over the reservoir's
-  initial states; the behaviour descriptor is the pen's displacement (dx, dy),
-  metres, i.e. the stroke's direction and length; a CVT archive of n cells;
-  the quality is the stroke's straightness, chord / path length in [0, 1], so
-  each cell keeps its cleanest stroke of that direction and length rather
-  than a scribble that happens to end there.
-- ``diayn-objective`` (:class:`Discriminator`): algorithm 1 unchanged (same
-  draws, schedules, antithetic pairs) minimising ``-(log q_phi(k | o) - log
-  p(k))``, DIAYN's skill-discriminability reward with ``p(k) = 1/n``, instead
-  of the free energy.
+- ``map-elites`` (:func:`map_elites`): MAP-Elites (pyribs) over the initial states, on a CVT archive
+  of n cells; the descriptor is the pen's displacement (dx, dy), metres, and the quality the stroke's
+  straightness (chord / path length in [0, 1]), so each cell keeps its cleanest stroke of that
+  direction and length rather than a scribble that happens to end there.
+- ``diayn-objective`` (:class:`Discriminator`): algorithm 1 unchanged (draws, schedules, antithetic
+  pairs) minimising ``-(log q_phi(k | o) - log p(k))``, DIAYN's skill-discriminability reward with
+  ``p(k) = 1/n``, instead of the free energy.
 """
 
 from __future__ import annotations

@@ -49,9 +49,7 @@ class CanvasConfig:
             raise ParameterError(f"canvas.stroke_width must be an integer in [1, size], got {self.stroke_width!r}.")
 
 def _brush(width: int) -> tuple[np.ndarray, np.ndarray]:
-    """Pixel offsets of a round brush of the given width."""
-    if width == 1:
-        return np.zeros(1, dtype=np.intp), np.zeros(1, dtype=np.intp)
+    """Pixel offsets (rows, cols) of a round brush of the given width, (0, 0) alone for width 1."""
     r = (width - 1) / 2.0
     lo, hi = -math.floor(r), math.ceil(r)
     dr, dc = np.mgrid[lo:hi + 1, lo:hi + 1]
@@ -83,8 +81,8 @@ def draw_numpy(flat: np.ndarray, path: np.ndarray, size: int, extent: float, dr:
                dc: np.ndarray) -> bool:
     """Ink the pixels of a pen path (canvas metres, shape (T, 2)) in ``flat`` (size * size,), in place.
 
-    ``dr``, ``dc``: the brush's pixel offsets.  Always True (the compiled twin
-    returns False for paths it leaves to this one).
+    ``dr``, ``dc``: the brush's pixel offsets.  Always True, where the compiled
+    twin returns False for the paths it leaves to this one.
     """
     xs, ys = _pixels(path, size, extent)
     col = np.floor(xs).astype(np.intp)

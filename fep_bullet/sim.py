@@ -158,13 +158,10 @@ class Simulation:
                         for n in joint_names]
         self.initial_posture = np.asarray(initial_posture, dtype=float).copy()
         self._n = len(self._idx)
-        self._zero = [0.0] * self._n
-        self._command: list[float] = list(self._zero)
         self._states: list[int] = []
-        # Finite joint limits, as (joint position in our order, (lower, upper)).
-        self._bounds = [(i, (limits[n][0], limits[n][1])) for i, n in enumerate(joint_names)
+        # Finite joint limits, as (joint position in our order, lower, upper).
+        self._bounds = [(i, limits[n][0], limits[n][1]) for i, n in enumerate(joint_names)
                         if limits[n][0] < limits[n][1]]
-        self._q = self.initial_posture.tolist()
         self.reset()
 
     def _load(self, urdf: str | Path) -> int:
@@ -236,7 +233,7 @@ class Simulation:
         # Only joints that could reach a limit within this run need the per-step
         # guard (travel bounded by the summed commands, plus a margin for tracking).
         travel = (np.abs(velocities).sum(axis=0) * dt + 0.01).tolist()
-        guarded = [(i, lo, hi) for i, (lo, hi) in self._bounds
+        guarded = [(i, lo, hi) for i, lo, hi in self._bounds
                    if q0[i] + travel[i] >= hi or q0[i] - travel[i] <= lo]
         states: list = [None] * T
         if not guarded:
@@ -273,7 +270,7 @@ class Simulation:
         p, body, idx, forces = self._p, self._body, self._idx, self._forces
         setm, gets, mode = p.setJointMotorControlArray, p.getJointStates, p.VELOCITY_CONTROL
         cmds = velocities.tolist()
-        guarded = [(i, lo, hi) for i, (lo, hi) in self._bounds]
+        guarded = self._bounds
         inv_dt, q = 1.0 / self.config.control_period, self.initial_posture.tolist()
 
         def command():
@@ -362,7 +359,7 @@ class Simulation:
         :mod:`fep_bullet.testing`); joints off the chain stay where :meth:`reset` put them."""
         for j, a in zip(self._idx, q):
             self._p.resetJointState(self._body, j, float(a), 0.0)
-        self._command = list(self._zero)
+        self._command = [0.0] * self._n
         self._send(self._command)
         self._q = [float(a) for a in q]
 
