@@ -64,24 +64,25 @@ class RepertoireFileError(ValueError):
     """A repertoire file is missing, damaged, or of another format version."""
 
 
-def read_npz(path: str | os.PathLike, what: str) -> dict[str, np.ndarray]:
+def read_npz(path: str | os.PathLike, what: str,
+             error: type[Exception] = RepertoireFileError) -> dict[str, np.ndarray]:
     """Every member of an ``.npz`` as an array, never unpickling anything.
 
     ``what`` names the kind of file in the messages ("repertoire",
     "classifier", "checkpoint").  A missing or damaged file raises
-    :class:`RepertoireFileError` with one sentence naming the file.
+    ``error`` with one sentence naming the file.
     """
     path = Path(path)
     if not os.path.isfile(path):  # False, not OSError, for a name too long for the file system
-        raise RepertoireFileError(f"{what} file {path} does not exist.")
+        raise error(f"{what} file {path} does not exist.")
     try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
     except NPZ_ERRORS as exc:
-        raise RepertoireFileError(f"{path} is not a readable {what} file ({type(exc).__name__}: {exc}).") from None
+        raise error(f"{path} is not a readable {what} file ({type(exc).__name__}: {exc}).") from None
     for key, value in data.items():
         if not isinstance(value, np.ndarray):  # numpy returns the raw bytes of a member that is not .npy
-            raise RepertoireFileError(f"{path}: member {key!r} is not a .npy array.")
+            raise error(f"{path}: member {key!r} is not a .npy array.")
     return data
 
 

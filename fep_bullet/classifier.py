@@ -26,7 +26,7 @@ import numpy as np
 from controllers.chaining import (AMBIGUITIES, EFEScorer, ambiguity, bernoulli_entropy, preferences, risk,
                                   tempered_posterior)
 from controllers.free_energy import DEFAULT_EPS, Likelihood, clip_filters
-from controllers.repertoire import RepertoireFileError, read_npz, save_npz
+from controllers.repertoire import read_npz, save_npz
 
 from .canvas import Canvas, CanvasConfig
 from .errors import ConfigError, DataError, InputError, is_positive
@@ -115,10 +115,9 @@ def letter_scale(data: CharacterTrajectories, letter_size: float = DEFAULT_LETTE
 
 
 def place_letter(path: np.ndarray, scale: float) -> np.ndarray:
-    """Canvas coordinates (T + 1, 2), metres, of a path (T, 2) in data units: origin prepended, scaled, y up."""
+    """Canvas coordinates (T + 1, 2), metres, of a path (T, 2) in data units (a :class:`fep_bullet.letters.LetterSample`'s):
+    origin prepended, scaled, y up."""
     p = np.asarray(path, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != 2:
-        raise InputError(f"a letter path must have shape (T, 2), got {p.shape}.")
     out = np.zeros((p.shape[0] + 1, 2))
     out[1:] = p * float(scale)
     return out
@@ -217,7 +216,7 @@ def tempered_nll(loglik: np.ndarray, labels: np.ndarray, temperature: float) -> 
 
 
 def fit_temperature(loglik: np.ndarray, labels: np.ndarray, grid: int = 91) -> tuple[float, float, bool]:
-    """The temperature minimising :func:`tempered_nll` on held-out ``loglik`` (N, m), ``labels`` (N,).
+    """The temperature minimising :func:`tempered_nll` on held-out ``loglik`` (N, m), ``labels`` (N,), N >= 1.
 
     A grid of ``grid`` (>= 3) points over ``log T`` in [log 1e-3, log 1e6], then a bounded Brent
     search between the best point's neighbours.  Returns ``(temperature, nll, at_bound)``; at a
@@ -227,9 +226,6 @@ def fit_temperature(loglik: np.ndarray, labels: np.ndarray, grid: int = 91) -> t
 
     ll = np.asarray(loglik, dtype=np.float64)
     labels = np.asarray(labels, dtype=np.intp)
-    if ll.ndim != 2 or ll.shape[0] < 1 or labels.shape != (ll.shape[0],):
-        raise ConfigError(f"fit_temperature needs loglik (N, m) and labels (N,) with N >= 1, "
-                          f"got {ll.shape} and {labels.shape}.")
     lo, hi = _LOG_T_BOUNDS
     xs = np.linspace(lo, hi, max(3, int(grid)))
     fs = np.array([tempered_nll(ll, labels, math.exp(x)) for x in xs])
@@ -436,10 +432,7 @@ class LetterClassifier:
         A missing, damaged or foreign file raises ``DataError``.
         """
         path = Path(path)
-        try:
-            data = read_npz(path, "classifier")
-        except RepertoireFileError as exc:
-            raise DataError(str(exc)) from None
+        data = read_npz(path, "classifier", DataError)
         kind = data.get("kind")
         if kind is None or kind.dtype.kind != "U" or str(kind) != _KIND:
             raise DataError(f"{path} is not a fep-bullet letter classifier file.")

@@ -1,21 +1,17 @@
 """How much a drawing looks like its letter: a measure the planner never sees.
 
-The classifier's posterior (:mod:`fep_bullet.classifier`) is relative to the
-letters it knows; this module judges the drawing itself against the data
-set's handwritten letters, rendered as the classifier renders them.
+The classifier's posterior (:mod:`fep_bullet.classifier`) is relative to the letters it knows; this
+module judges the drawing itself against the data set's handwritten letters, rendered alike.
 
-*Distance*: the symmetric chamfer distance in pixels, the mean of two directed
-means (drawing ink to the nearest letter ink, and back); an empty image's
-distances count as the canvas diagonal (:data:`EMPTY_PX`).  A drawing's
-distance to a letter is its smallest to any TRAIN-split sample of it.
+*Distance*: the symmetric chamfer distance in pixels, the mean of the two directed means (drawing ink
+to the nearest letter ink, and back); an empty image's distances count as the canvas diagonal
+(:data:`EMPTY_PX`).  A drawing's distance to a letter is its smallest to any TRAIN sample of it.
 
-*Scale*, per letter: ``quality = (d_scribble - d) / (d_scribble - d_human)``,
-with ``d_human`` the median distance of the letter's TEST-split samples and
-``d_scribble`` that of random chains
-(:func:`fep_bullet.experiments.drawing.scribble_images`), so a typical human
-letter scores 1 and a typical scribble 0 (not clipped).  A drawing *looks
-like its letter* from the :data:`HUMAN_PERCENTILE` of the TEST samples'
-qualities on; the threshold comes from the calibration alone.
+*Scale*, per letter: ``quality = (d_scribble - d) / (d_scribble - d_human)``, ``d_human`` the median
+distance of the letter's TEST samples and ``d_scribble`` that of random chains
+(:func:`fep_bullet.experiments.drawing.scribble_images`): a typical human letter scores 1, a typical
+scribble 0 (not clipped).  A drawing *looks like its letter* from the :data:`HUMAN_PERCENTILE` of
+the TEST samples' qualities on, a threshold fixed by the calibration alone.
 """
 
 from __future__ import annotations
@@ -29,7 +25,7 @@ from pathlib import Path
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
-from controllers.repertoire import RepertoireFileError, read_npz, save_npz
+from controllers.repertoire import read_npz, save_npz
 
 from .canvas import CanvasConfig
 from .classifier import CHAIN_CANVAS, DEFAULT_LETTER_SIZE, flat_images, letter_scale, split_images
@@ -218,10 +214,7 @@ class DrawingQuality:
     def load(cls, path: str | os.PathLike) -> "DrawingQuality":
         """Read a file written by :meth:`save`; DataError if it is missing, damaged or of another kind."""
         path = Path(path)
-        try:
-            a = read_npz(path, "drawing-quality")
-        except RepertoireFileError as exc:
-            raise DataError(str(exc)) from None
+        a = read_npz(path, "drawing-quality", DataError)
         if "kind" not in a or str(a["kind"]) != _KIND:
             raise DataError(f"{path} is not a fep-bullet drawing-quality file.")
         try:
