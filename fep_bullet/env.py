@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-
 from .arm import Arm
 from .canvas import Canvas, CanvasConfig
 from .errors import InputError, ParameterError, is_positive
@@ -78,8 +77,7 @@ class DrawingEnv:
         self.canvas = Canvas(config.canvas)
         self.n_joints = arm.n_joints
         self.speed = np.minimum(config.max_joint_speed, arm.velocity_limits)
-        self._start = np.zeros(2)
-        self._pen = self._start.copy()
+        self._pen = np.zeros(2)  # canvas metres; the canvas origin is the pen's start
 
     @classmethod
     def from_urdf(cls, path: str | os.PathLike | None = None, pen_frame: str | None = None,
@@ -92,7 +90,7 @@ class DrawingEnv:
         """Reset the arm to its initial posture and blank the canvas."""
         self.sim.reset()
         self.canvas.clear()
-        self._pen = self._start.copy()
+        self._pen = np.zeros(2)
 
     def check_commands(self, velocities: np.ndarray) -> np.ndarray:
         """Validate commands: shape (T, n_joints), finite, within [-1, 1]."""
@@ -112,15 +110,13 @@ class DrawingEnv:
         accumulating until :meth:`reset`; the joint angles are pybullet's and the
         pen path comes from Pinocchio FK (:meth:`~fep_bullet.arm.Arm.project`).
         """
-        v = self.check_commands(velocities)
-        return self._run(v)
+        return self._run(self.check_commands(velocities))
 
     def _run(self, v: np.ndarray) -> Rollout:
         q = self.sim.run(v * self.speed)
-        pts = self.arm.project(self.arm._rollout_pen_positions(q))
         path = np.empty((q.shape[0] + 1, 2))
         path[0] = self._pen
-        path[1:] = pts
+        path[1:] = self.arm.project(self.arm._rollout_pen_positions(q))
         self.canvas.draw(path)
         self._pen = path[-1].copy()
         return Rollout(self.canvas.image.copy(), q, path)

@@ -193,8 +193,6 @@ class ChainEnv(gym.Env):
             self.world.close()
             raise InputError(f"the repertoire's reservoir has {self.commands.shape[2]} outputs but the arm has "
                              f"{self.world.n_joints} joints.")
-        for k in range(repertoire.n):
-            self.world.check_commands(self.commands[k])
         self.render_mode = render_mode
         self.action_space = spaces.Discrete(repertoire.n)
         self.observation_space = _canvas_space(classifier.canvas.size)
