@@ -215,10 +215,10 @@ def tempered_nll(loglik: np.ndarray, labels: np.ndarray, temperature: float) -> 
     return float(np.mean(dmax + np.log1p(e.sum(axis=1))))
 
 
-def fit_temperature(loglik: np.ndarray, labels: np.ndarray, grid: int = 91) -> tuple[float, float, bool]:
+def fit_temperature(loglik: np.ndarray, labels: np.ndarray) -> tuple[float, float, bool]:
     """The temperature minimising :func:`tempered_nll` on held-out ``loglik`` (N, m), ``labels`` (N,), N >= 1.
 
-    A grid of ``grid`` (>= 3) points over ``log T`` in [log 1e-3, log 1e6], then a bounded Brent
+    A grid of 91 points over ``log T`` in [log 1e-3, log 1e6], then a bounded Brent
     search between the best point's neighbours.  Returns ``(temperature, nll, at_bound)``; at a
     bound the optimum is returned unrefined (a perfectly separated test set drives T to 0).
     """
@@ -227,7 +227,7 @@ def fit_temperature(loglik: np.ndarray, labels: np.ndarray, grid: int = 91) -> t
     ll = np.asarray(loglik, dtype=np.float64)
     labels = np.asarray(labels, dtype=np.intp)
     lo, hi = _LOG_T_BOUNDS
-    xs = np.linspace(lo, hi, max(3, int(grid)))
+    xs = np.linspace(lo, hi, 91)
     fs = np.array([tempered_nll(ll, labels, math.exp(x)) for x in xs])
     i = int(np.argmin(fs))
     if i in (0, len(xs) - 1):
