@@ -404,22 +404,15 @@ class LetterClassifier:
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         """Plain numeric and unicode arrays (what :meth:`save` writes)."""
-        arrays = {
-            "kind": np.array(_KIND),
-            "format_version": np.array(FORMAT_VERSION, dtype=np.int64),
-            "letters": np.array(self.letters),
-            "means": self.means,
-            "temperature": np.array(self.temperature),
-            "eps": np.array(self.eps),
-            "canvas_size": np.array(self.canvas.size, dtype=np.int64),
-            "canvas_extent": np.array(float(self.canvas.extent)),
-            "canvas_stroke_width": np.array(self.canvas.stroke_width, dtype=np.int64),
-            "letter_size": np.array(self.letter_size),
-            "scale": np.array(self.scale),
-        }
-        arrays.update({f"info_{key}": np.array(value) for key, value in self.info.items()
-                       if isinstance(value, (int, float, str))})
-        return arrays
+        c = self.canvas
+        return {"kind": np.array(_KIND), "format_version": np.array(FORMAT_VERSION, dtype=np.int64),
+                "letters": np.array(self.letters), "means": self.means, "temperature": np.array(self.temperature),
+                "eps": np.array(self.eps), "canvas_size": np.array(c.size, dtype=np.int64),
+                "canvas_extent": np.array(float(c.extent)),
+                "canvas_stroke_width": np.array(c.stroke_width, dtype=np.int64),
+                "letter_size": np.array(self.letter_size), "scale": np.array(self.scale),
+                **{f"info_{key}": np.array(value) for key, value in self.info.items()
+                   if isinstance(value, (int, float, str))}}
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the classifier as ``.npz`` atomically (no pickled objects)."""
