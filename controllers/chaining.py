@@ -29,8 +29,9 @@ import numpy as np
 
 from controllers.errors import ParameterError
 
-__all__ = ["AMBIGUITIES", "ChainWorld", "ChainResult", "EFEScorer", "Score", "tempered_posterior", "risk",
-           "bernoulli_entropy", "ambiguity", "expected_free_energy", "preferences", "trial_images", "greedy_chain"]
+__all__ = ["AMBIGUITIES", "ChainWorld", "ChainResult", "EFEScorer", "Score", "checked_score", "tempered_posterior",
+           "risk", "bernoulli_entropy", "ambiguity", "expected_free_energy", "preferences", "trial_images",
+           "greedy_chain"]
 
 #: The ambiguity terms understood by :func:`ambiguity`.
 AMBIGUITIES: tuple[str, ...] = ("tempered", "raw", "none")
@@ -188,7 +189,9 @@ class ChainResult:
                    rewind_exact, seconds_per_step)
 
 
-def _score(score: Score, image: np.ndarray, step: int, k: int | None) -> tuple[float, np.ndarray]:
+def checked_score(score: Score, image: np.ndarray, step: int, k: int | None) -> tuple[float, np.ndarray]:
+    """``score(image)`` as (float, float64 array); ``ParameterError`` naming candidate ``k`` (None: the
+    executed primitive) and the step when ``G`` is NaN."""
     g, q = score(image)
     if math.isnan(g):
         where = f"candidate {k}" if k is not None else "the executed primitive"
@@ -219,7 +222,7 @@ def greedy_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: i
         try:
             best_k, best_g, best_image = -1, math.inf, None
             for k, image in enumerate(trial_images(world, snap, A)):
-                g, _ = _score(score, image, m, k)
+                g, _ = checked_score(score, image, m, k)
                 efe[m, k] = g
                 if best_image is None or g < best_g:  # strict: ties keep the lowest k
                     best_k, best_g, best_image = k, g, image.copy()
@@ -230,6 +233,6 @@ def greedy_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: i
         ks[m] = best_k
         exact[m] = bool(np.array_equal(image, best_image))
         images.append(image)
-        qs.append(_score(score, image, m, None)[1])
+        qs.append(checked_score(score, image, m, None)[1])
     return ChainResult.of(ks, efe, np.stack(qs), np.stack(images), exact, (time.perf_counter() - t0) / steps,
                           log_pref)

@@ -28,7 +28,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from controllers.chaining import ChainResult, ChainWorld, Score, _score, greedy_chain, trial_images
+from controllers.chaining import ChainResult, ChainWorld, Score, checked_score, greedy_chain, trial_images
 from controllers.errors import ParameterError, is_int
 
 __all__ = ["PLANNERS", "Planner", "beam_chain", "beam_rollouts", "planner"]
@@ -106,7 +106,7 @@ def beam_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: int
                 node.efe = np.empty(n)
                 for k, image in enumerate(trial_images(world, node.snap, A)):
                     image = np.array(image, dtype=np.float64, copy=True)
-                    node.efe[k] = _score(score, image, m, k)[0]
+                    node.efe[k] = checked_score(score, image, m, k)[0]
                     cands.append((node.efe[k], rank, k, image))
             cands.sort(key=lambda c: c[:3])
             last = m == steps - 1
@@ -136,7 +136,7 @@ def beam_chain(world: ChainWorld, commands: np.ndarray, score: Score, steps: int
         path.append(path[-1].parent)
     path.reverse()
     images = np.stack([node.image for node in path])
-    q_steps = np.stack([_score(score, image, m, path[m].ks[-1])[1] for m, image in enumerate(images)])
+    q_steps = np.stack([checked_score(score, image, m, path[m].ks[-1])[1] for m, image in enumerate(images)])
     return ChainResult.of(np.array(path[-1].ks, dtype=np.int64), np.stack([p.parent.efe for p in path]), q_steps,
                           images, np.array([np.array_equal(p.image, p.trial_image) for p in path]),
                           (time.perf_counter() - t0) / steps, log_pref)

@@ -355,7 +355,7 @@ class Simulation:
 
     # ------------------------------------------------------ kinematics checks
     def set_joint_positions(self, q) -> None:
-        """Put the actuated joints at angles ``q`` (rad), at rest, with a zero command (for
+        """Put the actuated joints at angles ``q`` (rad), at rest, with a zero command (:meth:`reset`,
         :mod:`fep_bullet.testing`); joints off the chain stay where :meth:`reset` put them."""
         for j, a in zip(self._idx, q):
             self._p.resetJointState(self._body, j, float(a), 0.0)
