@@ -115,8 +115,8 @@ def letter_scale(data: CharacterTrajectories, letter_size: float = DEFAULT_LETTE
 
 
 def place_letter(path: np.ndarray, scale: float) -> np.ndarray:
-    """Canvas coordinates (T + 1, 2), metres, of a path (T, 2) in data units (a :class:`fep_bullet.letters.LetterSample`'s):
-    origin prepended, scaled, y up."""
+    """Canvas coordinates (T + 1, 2), metres, of a path (T, 2) in data units (a
+    :class:`fep_bullet.letters.LetterSample`'s, already checked): origin prepended, scaled, y up."""
     p = np.asarray(path, dtype=np.float64)
     out = np.zeros((p.shape[0] + 1, 2))
     out[1:] = p * float(scale)
