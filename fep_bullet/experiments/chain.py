@@ -1,18 +1,12 @@
 """``fep-bullet chain``: draw a letter by chaining learned primitives (paper section III).
 
-The repertoire's arm draws on the chaining canvas
-(:data:`fep_bullet.classifier.CHAIN_CANVAS`).  At each of ``M`` steps every
-primitive is tried from the current arm and canvas state, the world is
-rewound (:meth:`DrawingEnv.snapshot`), and the primitive of lowest expected
-free energy is executed (:func:`controllers.chaining.greedy_chain`); the arm
-state and the canvas carry over, the reservoir restarts from ``x_k``
-(docs/FAITHFULNESS.md row 16).  ``T`` is the repertoire's ``search.steps``.
-
-Writes ``chain_<letter>.json`` (:func:`summarise`, plus the drawing quality
-of :mod:`fep_bullet.quality`, computed after the chain and never seen by it),
-``chain_<letter>.png`` (paper's fig. 8) and, with ``--gif``, an animation.
-``--classes`` picks the planner's hidden states (:data:`CLASS_SETS`); the
-default was chosen by the criterion of docs/results-drawing.md.
+On the chaining canvas (:data:`fep_bullet.classifier.CHAIN_CANVAS`), each of ``M`` steps tries every primitive
+from the current arm and canvas state, rewinds (:meth:`DrawingEnv.snapshot`) and executes the one of lowest
+expected free energy (:func:`controllers.chaining.greedy_chain`); arm and canvas carry over, the reservoir
+restarts from ``x_k`` (docs/FAITHFULNESS.md row 16), ``T`` is the repertoire's ``search.steps``.  Writes
+``chain_<letter>.json`` (:func:`summarise` and the drawing quality of :mod:`fep_bullet.quality`, judged after
+the chain), ``chain_<letter>.png`` (fig. 8) and, with ``--gif``, an animation.  ``--classes`` picks the
+planner's hidden states (:data:`CLASS_SETS`; default by the criterion of docs/results-drawing.md).
 """
 
 from __future__ import annotations
@@ -54,9 +48,8 @@ def build_classifier(letters: tuple[str, ...] | list[str] = DEFAULT_LETTERS,
                      data: str | Path | CharacterTrajectories | None = None,
                      canvas_config: CanvasConfig = CHAIN_CANVAS, letter_size: float = DEFAULT_LETTER_SIZE,
                      temperature: float | str = "auto") -> LetterClassifier:
-    """Fit the classifier on the letters of ``data`` (a folder or file for
-    :func:`fep_bullet.letters.load`, None for the default search, or loaded data).
-    """
+    """Fit the classifier on the letters of ``data`` (a folder or file for :func:`fep_bullet.letters.load`,
+    None for the default search, or loaded data)."""
     ds = data if isinstance(data, CharacterTrajectories) else load(data)
     return LetterClassifier.fit(ds, letters, canvas_config, letter_size, temperature)
 
@@ -65,18 +58,23 @@ def _same_canvas(a: CanvasConfig, b: CanvasConfig) -> bool:
     return a.size == b.size and float(a.extent) == float(b.extent) and a.stroke_width == b.stroke_width
 
 
-def _commands(repertoire: Repertoire, env: DrawingEnv, T: int | None) -> tuple[np.ndarray, int]:
-    if T is None:
-        T = repertoire_config(repertoire).search.steps
-    if isinstance(T, bool) or not isinstance(T, (int, np.integer)) or T < 1:
-        raise ConfigError(f"T (control steps per primitive) must be an integer >= 1, got {T!r}.")
-    A = repertoire.commands(int(T))
+def _positive_int(name: str, value: Any) -> int:
+    """``value`` as an int; ConfigError naming ``name`` unless it is an integer >= 1."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ConfigError(f"{name} must be an integer >= 1, got {value!r}.")
+    return int(value)
+
+
+def _commands(repertoire: Repertoire, env: DrawingEnv, T: int | None) -> np.ndarray:
+    """The commands (n, T, n_joints) of every primitive, checked against ``env``'s arm."""
+    T = _positive_int("T (control steps per primitive)", repertoire_config(repertoire).search.steps if T is None else T)
+    A = repertoire.commands(T)
     if A.shape[2] != env.n_joints:
         raise InputError(f"the repertoire's reservoir has {A.shape[2]} outputs but the arm has "
                          f"{env.n_joints} joints.")
     for k in range(A.shape[0]):
         env.check_commands(A[k])
-    return A, int(T)
+    return A
 
 
 def run_chain(repertoire: Repertoire, letter: str, classifier: LetterClassifier, env: DrawingEnv,
@@ -84,32 +82,26 @@ def run_chain(repertoire: Repertoire, letter: str, classifier: LetterClassifier,
               low: float = 0.01, plan: Planner = greedy_chain, workers: int = 1) -> tuple[ChainResult, np.ndarray]:
     """Reset ``env`` and chain ``steps`` primitives towards ``letter`` with ``plan`` (controllers.planning).
 
-    Returns the :class:`controllers.chaining.ChainResult` and the commands of
-    all primitives (n, T, n_joints).  DataError for a letter the classifier does
-    not know; ConfigError when the env's canvas is not the classifier's.
-    With ``workers`` > 1 each step's candidates run in that many processes
-    (:class:`fep_bullet.experiments.pool.ChainPool`, worlds built as
-    ``chain_env(repertoire's config, classifier's canvas)``, as ``env`` must be)
-    and are scored here in the same order: the result is the same, bit for bit.
-    """
+    Returns the :class:`controllers.chaining.ChainResult` and the commands (n, T, n_joints).  DataError for
+    a letter the classifier does not know; ConfigError when the env's canvas is not the classifier's.
+    ``workers`` > 1 tries each step's candidates in that many processes
+    (:class:`fep_bullet.experiments.pool.ChainPool`, worlds ``chain_env(repertoire's config, classifier's
+    canvas)``, as ``env`` must be), scored here in the same order: the same result, bit for bit."""
     if not _same_canvas(env.canvas.config, classifier.canvas):
         e, c = env.canvas.config, classifier.canvas
         raise ConfigError(f"the env's canvas ({e.size} px over {e.extent} m, stroke {e.stroke_width}) is not the "
                           f"classifier's ({c.size} px over {c.extent} m, stroke {c.stroke_width}).")
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
-        raise ConfigError(f"steps must be an integer >= 1, got {steps!r}.")
+    steps = _positive_int("steps", steps)
     scorer = classifier.scorer(letter, ambiguity, high, low)
-    A, _ = _commands(repertoire, env, T)
-    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
-        raise ConfigError(f"workers must be an integer >= 1, got {workers!r}.")
-    if workers == 1:
+    A = _commands(repertoire, env, T)
+    if _positive_int("workers", workers) == 1:
         env.reset()
-        return plan(EnvWorld(env), A, scorer, int(steps), log_pref=scorer.log_pref), A
+        return plan(EnvWorld(env), A, scorer, steps, log_pref=scorer.log_pref), A
     from .pool import ChainPool
 
     with ChainPool(env, repertoire_config(repertoire), classifier.canvas, int(workers)) as pool:
         pool.reset()
-        return plan(pool, A, scorer, int(steps), log_pref=scorer.log_pref), A
+        return plan(pool, A, scorer, steps, log_pref=scorer.log_pref), A
 
 
 def summarise(result: ChainResult, letter: str, classifier: LetterClassifier, ambiguity: str,
@@ -119,44 +111,31 @@ def summarise(result: ChainResult, letter: str, classifier: LetterClassifier, am
     j = int(np.argmax(result.q))
     t = classifier.index(letter)
     efe = result.efe
+    def per_letter(values) -> dict[str, float]:
+        return {a: float(v) for a, v in zip(letters, values)}
+
+    c = classifier.canvas
     return {
-        "letter": letter,
-        "letters": list(letters),
-        "hit": bool(j == t),
-        "argmax": letters[j],
-        "q": {a: float(v) for a, v in zip(letters, result.q)},
-        "complexity": float(result.risk),
-        "steps": int(efe.shape[0]),
-        "n": int(efe.shape[1]),
-        "T": int(T),
-        "ks": [int(k) for k in result.ks],
-        "efe_chosen": [float(efe[m, k]) for m, k in enumerate(result.ks)],
-        "efe": efe.tolist(),
+        "letter": letter, "letters": list(letters), "hit": bool(j == t), "argmax": letters[j],
+        "q": per_letter(result.q), "complexity": float(result.risk),
+        "steps": int(efe.shape[0]), "n": int(efe.shape[1]), "T": int(T), "ks": [int(k) for k in result.ks],
+        "efe_chosen": [float(efe[m, k]) for m, k in enumerate(result.ks)], "efe": efe.tolist(),
         "complexity_steps": [float(v) for v in result.risk_steps],
         "q_target_steps": [float(v) for v in result.q_steps[:, t]],
-        "temperature": classifier.temperature,
-        "temperature_source": classifier.info.get("temperature_source", ""),
-        "ambiguity": ambiguity,
-        "ambiguity_nats": {a: float(v) for a, v in zip(letters, classifier.ambiguity(ambiguity))},
-        "preferences": {a: float(v) for a, v in zip(letters, classifier.preferences(letter, high, low))},
-        "rewind_exact": bool(np.all(result.rewind_exact)),
-        "ms_per_step": 1e3 * result.seconds_per_step,
-        "canvas": {"size": classifier.canvas.size, "extent": float(classifier.canvas.extent),
-                   "stroke_width": classifier.canvas.stroke_width},
-        "letter_size": classifier.letter_size,
-        "metres_per_data_unit": classifier.scale,
+        "temperature": classifier.temperature, "temperature_source": classifier.info.get("temperature_source", ""),
+        "ambiguity": ambiguity, "ambiguity_nats": per_letter(classifier.ambiguity(ambiguity)),
+        "preferences": per_letter(classifier.preferences(letter, high, low)),
+        "rewind_exact": bool(np.all(result.rewind_exact)), "ms_per_step": 1e3 * result.seconds_per_step,
+        "canvas": {"size": c.size, "extent": float(c.extent), "stroke_width": c.stroke_width},
+        "letter_size": classifier.letter_size, "metres_per_data_unit": classifier.scale,
     }
 
 
 def chain_letter(repertoire: Repertoire, letter: str, classifier: LetterClassifier, env: DrawingEnv,
                  steps: int = 5, ambiguity: str = "tempered", T: int | None = None) -> dict[str, Any]:
-    """Chain ``steps`` (M) primitives towards ``letter`` and return :func:`summarise`'s record.
-
-    ``classifier``'s canvas must be ``env``'s; ``ambiguity`` is one of
-    :data:`fep_bullet.classifier.AMBIGUITIES`; ``T`` defaults to the repertoire's
-    ``search.steps``.  The record holds ``ks``, ``efe`` (M x n, nats), ``q``,
-    ``complexity`` (final KL(q || p), nats), ``hit`` and more.
-    """
+    """:func:`run_chain` (greedy, one process) and :func:`summarise`'s record: ``ks``, ``efe`` (M x n, nats),
+    ``q``, ``complexity`` (final KL(q || p), nats), ``hit`` and more.  ``ambiguity``: one of
+    :data:`fep_bullet.classifier.AMBIGUITIES`; ``T`` defaults to the repertoire's ``search.steps``."""
     result, A = run_chain(repertoire, letter, classifier, env, steps, ambiguity, T)
     return summarise(result, letter, classifier, ambiguity, A.shape[1])
 
@@ -170,9 +149,8 @@ def drawing_quality(quality: DrawingQuality, image: np.ndarray, letter: str) -> 
 
 
 def replay_chain(env: DrawingEnv, commands: np.ndarray, ks: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
-    """Reset and execute the chosen primitives again: each one's pen path ((T + 1, 2), canvas
-    metres) and the final image (size, size).
-    """
+    """Reset and execute the chosen primitives again: each one's pen path ((T + 1, 2), canvas metres) and
+    the final image (size, size)."""
     env.reset()
     paths = []
     image = env.canvas.image.copy()
@@ -185,12 +163,9 @@ def replay_chain(env: DrawingEnv, commands: np.ndarray, ks: np.ndarray) -> tuple
 
 def render_gif(env: DrawingEnv, commands: np.ndarray, ks: np.ndarray, filt: np.ndarray, out: Path,
                every: int = 10, pixels: int = 320, ms_per_frame: int = 80) -> int:
-    """Replay the chain from a reset into an animated GIF; returns the number of frames.
-
-    Each frame (one every ``every`` control steps) is the TinyRenderer view
-    down the canvas normal of exactly the canvas square, the letter's filter
-    tinted red and the ink so far in blue.
-    """
+    """Replay the chain from a reset into an animated GIF; returns the number of frames.  A frame every
+    ``every`` control steps: the TinyRenderer view down the canvas normal of the canvas square, the letter's
+    filter tinted red and the ink so far blue."""
     size = env.canvas.config.size
     up = max(1, pixels // size)
     pixels = up * size
@@ -231,7 +206,7 @@ def _temperature(text: str) -> float | str:
     try:
         t = float(text)
     except ValueError:
-        raise ConfigError(f"--temperature must be 'auto' or a positive number, got {text!r}.") from None
+        t = math.nan
     if not (math.isfinite(t) and t > 0):
         raise ConfigError(f"--temperature must be 'auto' or a positive number, got {text!r}.")
     return t
@@ -239,10 +214,8 @@ def _temperature(text: str) -> float | str:
 
 def _cmd_chain(args: argparse.Namespace) -> int:
     temperature = _temperature(args.temperature)
-    if args.steps < 1:
-        raise ConfigError(f"--steps must be an integer >= 1, got {args.steps}.")
-    if args.workers < 1:
-        raise ConfigError(f"--workers must be an integer >= 1, got {args.workers}.")
+    _positive_int("--steps", args.steps)
+    _positive_int("--workers", args.workers)
     plan = make_planner(args.planner, args.beam_width)
     out = out_folder(args.out)
     repertoire = load_repertoire(args.repertoire)

@@ -219,18 +219,18 @@ def compare_classes(paper: dict[str, Any], other: dict[str, Any]) -> dict[str, A
 
     a, b = by_repertoire(paper), by_repertoire(other)
     letters = paper["letters"]
+
+    def both(field: str, total) -> dict[str, Any]:
+        return {side: total([c[k][L][field] for k in c for L in letters]) for side, c in (("paper", a), ("other", b))}
+
     diffs = np.array([np.mean([b[key][L]["quality"] - a[key][L]["quality"] for L in letters]) for key in sorted(a)])
-    count_a = int(sum(a[key][L]["looks_like"] for key in a for L in letters))
-    count_b = int(sum(b[key][L]["looks_like"] for key in b for L in letters))
+    counts = both("looks_like", lambda v: int(sum(v)))
     sem = float(diffs.std(ddof=1) / np.sqrt(diffs.size)) if diffs.size > 1 else float("inf")
     low, high = float(diffs.mean() - 1.96 * sem), float(diffs.mean() + 1.96 * sem)
-    switch = count_b > count_a and low > 0
+    switch = counts["other"] > counts["paper"] and low > 0
     return {"paper": paper.get("classes", "paper"), "other": other.get("classes", "?"),
-            "looks_like": {"paper": count_a, "other": count_b}, "chains": len(a) * len(letters),
-            "mean_quality": {"paper": float(np.mean([a[k][L]["quality"] for k in a for L in letters])),
-                             "other": float(np.mean([b[k][L]["quality"] for k in b for L in letters]))},
-            "hits": {"paper": int(sum(a[k][L]["hit"] for k in a for L in letters)),
-                     "other": int(sum(b[k][L]["hit"] for k in b for L in letters))},
+            "looks_like": counts, "chains": len(a) * len(letters),
+            "mean_quality": both("quality", lambda v: float(np.mean(v))), "hits": both("hit", lambda v: int(sum(v))),
             "paired_difference": {"mean": float(diffs.mean()), "ci95_low": low, "ci95_high": high,
                                   "repertoires": int(diffs.size)},
             "default": other.get("classes", "?") if switch else paper.get("classes", "paper")}

@@ -1,22 +1,13 @@
 """``fep-bullet evaluate-chaining``: learned against random repertoires (the paper's fig. 10).
 
-For each size n and each of R repertoires it learns one (seed drawn from the
-evaluation's seed and n, :func:`size_seeds`) and makes a random one on the
-same reservoir (x_k ~ N(0, 1)); every letter is chained with both.  The
-classifier (``OUT/classifier.npz``) and the drawing quality
-(``OUT/quality.npz``) are built once, before any chaining, so no setting is
-ever chosen from chaining results.  Learning and chaining go to a process
-pool, one pybullet client per worker; finished runs of the same config are
-kept, so an interrupted evaluation resumes.  ``OUT/chaining.json`` holds
-every chain and, for each measure of :data:`CHAIN_METRICS`, the paired
-statistics of :func:`paired_statistics`; ``OUT/drawings.png`` shows the
-drawings.
-
-With ``--methods`` (controllers/baselines.py: ``fep``, ``random``,
-``map-elites``, ``diayn-objective``) every listed kind is made on the same
-reservoir seeds (the learned ones in ``learned/`` for ``fep`` and
-``learned/METHOD/`` for the others), and :func:`method_statistics` pairs each
-with ``fep`` on its reservoir; ``OUT/comparison.png`` shows the table.
+For each size n, R repertoires are learned (seeds: :func:`size_seeds`) and each gets a random twin on its
+reservoir (x_k ~ N(0, 1)); every letter is chained with both.  ``OUT/classifier.npz`` and ``OUT/quality.npz``
+are built before any chain, so no setting is chosen from chaining results; finished runs of the same config
+are kept, so an interrupted evaluation resumes.  ``OUT/chaining.json`` holds every chain and the paired
+statistics (:func:`paired_statistics`) of each :data:`CHAIN_METRICS` measure; ``OUT/drawings.png`` the drawings.
+With ``--methods`` (controllers/baselines.py) each kind is made on the same reservoir seeds (``learned/`` for
+``fep``, ``learned/METHOD/`` for the others) and paired with ``fep`` (:func:`method_statistics`,
+``OUT/comparison.png``).
 """
 
 from __future__ import annotations
@@ -80,9 +71,8 @@ CHAIN_METRICS: dict[str, int] = {"complexity": -1, "hit": +1, "quality": +1}
 
 
 def size_seeds(seed: int, n: int, count: int) -> list[int]:
-    """The run (and reservoir) seeds of the ``count`` repertoires of size ``n``: a stream per size, so
-    the repertoires of different sizes are independent units.
-    """
+    """The run (and reservoir) seeds of the ``count`` repertoires of size ``n``: a stream per size, so that
+    the repertoires of different sizes are independent units."""
     return [int(s) for s in np.random.SeedSequence([seed, n]).generate_state(count, dtype=np.uint32)]
 
 
@@ -108,54 +98,46 @@ def repertoire_means(records: list[dict[str, Any]], metric: str, size: int, kind
 
 def paired_statistics(records: list[dict[str, Any]], metric: str, sizes: list[int], repertoires: int,
                       rng: np.random.Generator) -> dict[str, Any]:
-    """Learned minus random for ``metric``, the repertoire (its letters' mean) being the unit.
-
-    Per size and pooled over every (size, repertoire) unit:
-    :func:`stats.paired_summary` of the differences between each learned
-    repertoire and the random one on its reservoir (mean, bootstrap interval
-    over repertoires, exact sign-flip p, effect size, units for power 0.8).
-    """
+    """Learned minus random for ``metric``, the unit being the repertoire (its letters' mean): per size and
+    pooled over every (size, repertoire), :func:`stats.paired_summary` of each learned repertoire minus the
+    random one on its reservoir, and each kind's mean with its bootstrap interval."""
     per_size, pooled = {}, []
     for n in sizes:
         lm = repertoire_means(records, metric, n, "learned", repertoires)
         rm = repertoire_means(records, metric, n, "random", repertoires)
         entry = paired_summary(lm - rm, rng)
-        for kind, v in (("learned", lm), ("random", rm)):
-            lo, hi = bootstrap_interval(v, rng)
-            entry[kind] = {"mean": float(v.mean()), "bootstrap95_low": lo, "bootstrap95_high": hi,
-                           "per_repertoire": v.tolist()}
-        per_size[str(n)] = entry
+        per_size[str(n)] = entry | {kind: _means(v, rng) for kind, v in (("learned", lm), ("random", rm))}
         pooled.extend(lm - rm)
+    return _header(metric) | {"per_size": per_size, "pooled": paired_summary(np.array(pooled), rng)}
+
+
+def _means(v: np.ndarray, rng: np.random.Generator) -> dict[str, Any]:
+    """The mean of per-repertoire values (R,), its bootstrap 95% interval, and the values."""
+    lo, hi = bootstrap_interval(v, rng)
+    return {"mean": float(v.mean()), "bootstrap95_low": lo, "bootstrap95_high": hi, "per_repertoire": v.tolist()}
+
+
+def _header(metric: str) -> dict[str, str]:
+    """The head of a statistics entry: the measure, which way is better, the unit."""
     return {"metric": metric, "better": "lower" if CHAIN_METRICS.get(metric, -1) < 0 else "higher",
-            "unit": "repertoire (mean over letters)", "per_size": per_size,
-            "pooled": paired_summary(np.array(pooled), rng)}
+            "unit": "repertoire (mean over letters)"}
 
 
 def method_statistics(records: list[dict[str, Any]], metric: str, sizes: list[int], repertoires: int,
                       methods: list[str], rng: np.random.Generator) -> dict[str, Any]:
-    """Each method's mean of ``metric`` per size, and its paired difference with ``fep`` (method - fep).
-
-    The unit is the repertoire (its letters' mean); every method's repertoire
-    ``r`` of size ``n`` is on the reservoir of ``fep``'s, so the differences
-    are paired.  Per size and pooled over every (size, repertoire) unit:
-    :func:`stats.paired_summary` (mean, bootstrap interval over repertoires,
-    exact sign-flip p, effect size, units for power 0.8).
-    """
+    """Each method's mean of ``metric`` per size, and its paired difference with ``fep`` (method - fep): every
+    method's repertoire ``r`` of size ``n`` is on the reservoir of ``fep``'s.  The unit is the repertoire (its
+    letters' mean); :func:`stats.paired_summary` per size and pooled over every (size, repertoire)."""
     per_size, pooled = {}, {m: [] for m in methods[1:]}
     for n in sizes:
         means = {m: repertoire_means(records, metric, n, m, repertoires) for m in methods}
-        entry: dict[str, Any] = {}
-        for m, v in means.items():
-            lo, hi = bootstrap_interval(v, rng)
-            entry[m] = {"mean": float(v.mean()), "bootstrap95_low": lo, "bootstrap95_high": hi,
-                        "per_repertoire": v.tolist()}
+        entry: dict[str, Any] = {m: _means(v, rng) for m, v in means.items()}
         entry["minus_fep"] = {m: paired_summary(means[m] - means["fep"], rng) for m in methods[1:]}
         for m in methods[1:]:
             pooled[m].extend(means[m] - means["fep"])
         per_size[str(n)] = entry
-    return {"metric": metric, "better": "lower" if CHAIN_METRICS.get(metric, -1) < 0 else "higher",
-            "unit": "repertoire (mean over letters)", "per_size": per_size,
-            "pooled_minus_fep": {m: paired_summary(np.array(v), rng) for m, v in pooled.items()}}
+    return _header(metric) | {"per_size": per_size,
+                              "pooled_minus_fep": {m: paired_summary(np.array(v), rng) for m, v in pooled.items()}}
 
 
 def check_methods(text: str | None) -> list[str] | None:
@@ -182,12 +164,10 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
                       planner: str = "greedy", beam_width: int | None = None) -> dict[str, Any]:
     """Learn the repertoires (or reuse finished ones of the same config), chain every letter, write the report.
 
-    ``learned_dir`` (default ``out/learned``) holds the learning runs, so several
-    evaluations can share them.  Finished runs of another config, and a saved
-    classifier of other hidden states or letter size, are refused unless
-    ``rerun``.  ``methods`` (``fep`` first) compares those kinds instead of
-    learned against random; ``planner`` and ``beam_width`` choose the chaining
-    planner (controllers.planning).
+    ``learned_dir`` (default ``out/learned``) holds the learning runs, which evaluations may share.  Finished
+    runs of another config, and a saved classifier of other hidden states or letter size, are refused unless
+    ``rerun``.  ``methods`` (``fep`` first) compares those kinds instead of learned against random;
+    ``planner`` and ``beam_width`` choose the chaining planner (controllers.planning).
     """
     make_planner(planner, beam_width)  # refuse a bad planner before any work
     letter_size = DEFAULT_LETTER_SIZE if letter_size is None else float(letter_size)
@@ -258,21 +238,18 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
                       design=report["design"].replace("a random one (x_k ~ N(0, 1))", "each other method's"),
                       statistics={m: method_statistics(records, m, sizes, repertoires, kinds, rng)
                                   for m in CHAIN_METRICS})
+    finals = {(n, method): [] for n in sizes for method in made}
+    for (n, _, _, method), m in zip(keys, learn_metrics):
+        finals[n, method].append(m["final"])
+    diversity = {method: {str(n): {k: float(np.mean([f[k] for f in finals[n, method]])) for k in
+                                   ("mean_index_error", "distinct_winners", "mean_pairwise_iou", "direction_spread")}
+                          for n in sizes} for method in made}
     report.update({
         "per_letter": {str(n): {L: {kind: [rec["complexity"] for rec in records if rec["size"] == n
                                            and rec["letter"] == L and rec["kind"] == kind]
                                     for kind in kinds} for L in letters} for n in sizes},
-        "diversity": {}, "drawing": drawing_summary(records, sizes, letters, kinds), "chains": records})
-    for method in made:
-        div = {}
-        for n in sizes:
-            ms = [m["final"] for (nn, _, _, mm), m in zip(keys, learn_metrics) if nn == n and mm == method]
-            div[str(n)] = {k: float(np.mean([m[k] for m in ms])) for k in
-                           ("mean_index_error", "distinct_winners", "mean_pairwise_iou", "direction_spread")}
-        if methods is None:
-            report["diversity"] = div
-        else:
-            report["diversity"][method] = div
+        "diversity": diversity["fep"] if methods is None else diversity,
+        "drawing": drawing_summary(records, sizes, letters, kinds), "chains": records})
     fio.write_json(out / "chaining.json", report)
     if methods is None:
         plot_chaining(report, out / "chaining.png")

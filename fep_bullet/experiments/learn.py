@@ -81,11 +81,8 @@ class StopFlag:
     def catch(cls) -> tuple["StopFlag", dict]:
         """SIGINT/SIGTERM set a new flag instead of killing the run; returns it and the old handlers."""
         stop = cls()
-
-        def handler(signum, frame):  # noqa: ARG001
-            stop.signum = signum
-
-        return stop, {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+        return stop, {sig: signal.signal(sig, lambda signum, frame: setattr(stop, "signum", signum))
+                      for sig in (signal.SIGINT, signal.SIGTERM)}
 
 
 def save_checkpoint(path: Path, learner: Learner, initial: dict[str, Any], wall: float) -> None:
@@ -110,9 +107,8 @@ def run_learning(cfg: RunConfig, out: Path, quiet: bool = True, resume: bool = F
 
     ``workers`` > 1 runs the physics in a :class:`~fep_bullet.experiments.pool.PhysicsPool` (same bits).  A
     checkpoint is written every ``checkpoint_every`` iterations (None: about every ``checkpoint_seconds``)
-    and when ``stop`` is set (then :class:`Interrupted`); ``resume`` continues from it, bit for bit.  The
-    other methods are not checkpointed: they start again from the beginning, and map-elites runs in one process.
-    """
+    and when ``stop`` is set (then :class:`Interrupted`); ``resume`` continues from it, bit for bit.  Other
+    methods than ``fep`` start again from the beginning; map-elites runs in one process."""
     with one_blas_thread():
         return _run_learning(cfg, out, quiet, resume, checkpoint_every, checkpoint_seconds, stop, workers, method)
 
@@ -192,8 +188,7 @@ def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoi
         plot_training_curves(out, out / "training_curves.png")
     plot_primitives(detail, learner.kohonen.filters, cfg.canvas.size, final, out / "primitives.png")
     fio.write_json(out / "metrics.json", metrics)  # last: its presence marks a finished run
-    if ckpt.exists():
-        ckpt.unlink()
+    ckpt.unlink(missing_ok=True)
     return metrics
 
 

@@ -50,8 +50,7 @@ def ring_alignment(angles: np.ndarray) -> tuple[float, int]:
 
     ``R`` is the mean resultant length of ``theta_k - s * 2 pi k / n`` over the ``n`` primitives, for the
     better turning direction ``s = +1`` (with k; ties) or ``-1``.  A perfect ring scores 1 at any offset;
-    directions unrelated to k score about ``1.29 sqrt(pi / (4 n))``, the larger of two Rayleigh lengths.
-    """
+    directions unrelated to k score about ``1.29 sqrt(pi / (4 n))``, the larger of two Rayleigh lengths."""
     plus, minus = _turning(np.asarray(angles, dtype=float).reshape(-1))
     return (float(plus), 1) if plus >= minus else (float(minus), -1)
 
@@ -61,8 +60,7 @@ def ring_alignment_test(angles: np.ndarray, rng: np.random.Generator, permutatio
     ``p_value`` and ``null_mean`` (the chance level).
 
     Each of ``permutations`` shuffles of the ring positions is scored like the data, the better direction
-    included; ``p = (1 + #{R_perm >= R}) / (1 + permutations)``.
-    """
+    included; ``p = (1 + #{R_perm >= R}) / (1 + permutations)``."""
     theta = np.asarray(angles, dtype=float).reshape(-1)
     R, s = ring_alignment(theta)
     null = np.maximum(*_turning(np.stack([theta[rng.permutation(theta.size)] for _ in range(permutations)])))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 import math
 import shutil
@@ -117,21 +118,13 @@ SCALES: dict[str, Scale] = {
 }
 
 
-# -------------------------------------------------------------- Progress
 
+def _progress(stages: int):
+    """``stage(text)``: one line per stage on stderr, ``[i/stages]`` and the elapsed time."""
+    t0, count = time.perf_counter(), itertools.count(1)
+    return lambda text: print(f"[{next(count)}/{stages}] {time.perf_counter() - t0:7.0f} s  {text}",
+                              file=sys.stderr, flush=True)
 
-class Progress:
-    """One line per stage on stderr, with the elapsed time."""
-
-    def __init__(self, stages: int) -> None:
-        self.stages, self.i, self.t0 = stages, 0, time.perf_counter()
-
-    def stage(self, text: str) -> None:
-        self.i += 1
-        print(f"[{self.i}/{self.stages}] {time.perf_counter() - self.t0:7.0f} s  {text}", file=sys.stderr, flush=True)
-
-
-# --------------------------------------------------- Measures of one run
 
 
 def _measure(world, reservoir, x: np.ndarray, T: int, rng: np.random.Generator, permutations: int) -> dict[str, float]:
@@ -195,8 +188,6 @@ def history_summary(folder: Path, bins: int = 50) -> dict[str, Any]:
             "binned_complexity": binned_comp.tolist()}
 
 
-# ------------------------------------------------------------ The stages
-
 
 def _seed_runs(out: Path, scale: Scale, rerun: bool) -> tuple[list, list]:
     tasks, keys = [], []
@@ -239,13 +230,13 @@ def run_study(out: Path, scale: Scale, workers: int, backend: str = "process", a
     plan = [("paper_letters", PAPER_LETTERS, "tempered", None), ("other_letters", _other_letters(), "tempered", None),
             ("ambiguity_none", PAPER_LETTERS, "none", None)]
     plan += [(f"letter_size_{s:g}", PAPER_LETTERS, "tempered", s) for s in LETTER_SIZES]
-    progress = Progress(5 + len(plan) + (methods is not None))
+    stage = _progress(5 + len(plan) + (methods is not None))
     tasks, keys = _seed_runs(out, scale, rerun)
-    progress.stage(f"learning: {len(tasks)} runs ({len(VARIANTS)} variants x {scale.seeds} seeds, "
-                   f"n = {scale.primitives}, E = {scale.iterations})")
+    stage(f"learning: {len(tasks)} runs ({len(VARIANTS)} variants x {scale.seeds} seeds, "
+          f"n = {scale.primitives}, E = {scale.iterations})")
     metrics = map_runs(tasks, workers, backend, address, "learning runs")
-    progress.stage(f"measures: diversity, stroke length and R3 of {len(tasks)} repertoires and "
-                   f"{scale.random_draws} random ones each")
+    stage(f"measures: diversity, stroke length and R3 of {len(tasks)} repertoires and "
+          f"{scale.random_draws} random ones each")
     measures = parallel_map(measure_run, [(t[1], scale.random_draws, scale.permutations) for t in tasks], workers,
                             backend, address, "repertoires measured")
     learning = {}
@@ -255,25 +246,20 @@ def run_study(out: Path, scale: Scale, workers: int, backend: str = "process", a
                                                  "measures": ms, "history": history_summary(Path(folder))})
     sweeps = {}
     for form in ("goal", "winner"):
-        progress.stage(f"beta sweep, {form}: {len(scale.betas)} betas x {scale.sweep_seeds} seeds, "
-                       f"E = {scale.sweep_iterations}")
+        stage(f"beta sweep, {form}: {len(scale.betas)} betas x {scale.sweep_seeds} seeds, E = {scale.sweep_iterations}")
         base = RunConfig().replace(search={"primitives": scale.primitives, "iterations": scale.sweep_iterations},
                                    free_energy={"inaccuracy": form})
         sweeps[form] = sweep_beta(base, scale.betas, scale.sweep_seeds, out / f"sweep_{form}", workers, 0, backend,
                                   address, rerun, "runs")
     chaining = {}
-    for name, letters, ambiguity, size in plan:
-        progress.stage(f"chaining, {name}: sizes {' '.join(map(str, scale.sizes))} x {scale.repertoires} "
-                       f"repertoires, letters {' '.join(letters)}")
+    sizes = f"sizes {' '.join(map(str, scale.sizes))} x {scale.repertoires} repertoires"
+    for name, letters, ambiguity, size in plan + ([("comparison", PAPER_LETTERS, "tempered", None)] if methods else []):
+        what = f"comparison of {','.join(methods)}" if name == "comparison" else f"chaining, {name}"
+        stage(f"{what}: {sizes}, letters {' '.join(letters)}")
         chaining[name] = _evaluation(out, name, scale, letters, workers, backend, address, data, rerun, ambiguity,
-                                     size)
-    comparison = None
-    if methods is not None:
-        progress.stage(f"comparison of {','.join(methods)}: sizes {' '.join(map(str, scale.sizes))} x "
-                       f"{scale.repertoires} repertoires, letters {' '.join(PAPER_LETTERS)}")
-        comparison = _evaluation(out, "comparison", scale, PAPER_LETTERS, workers, backend, address, data, rerun,
-                                 methods=methods)
-    progress.stage("report")
+                                     size, methods if name == "comparison" else None)
+    comparison = chaining.pop("comparison", None)
+    stage("report")
     report = build_report(scale, learning, sweeps, chaining, command)
     if comparison is not None:
         report["comparison"] = {"methods": comparison["methods"], "table": comparison_table(comparison),
@@ -281,8 +267,6 @@ def run_study(out: Path, scale: Scale, workers: int, backend: str = "process", a
     write_report(out, report, sweeps)
     return report
 
-
-# -------------------------------------------------------------- Verdicts
 
 
 def _check(name: str, values: list[float], threshold: float, below: bool) -> dict[str, Any]:
@@ -458,8 +442,6 @@ def _commit() -> str:
     return f"{sha} (with uncommitted changes)" if dirty and sha != "unknown" else sha
 
 
-# ---------------------------------------------------------- Report files
-
 
 def _f(x: Any, digits: int = 3) -> str:
     if x is None:
@@ -610,19 +592,16 @@ def write_report(out: Path, report: dict[str, Any], sweeps: dict[str, dict]) -> 
     fio.write_text(out / "report.md", text)
 
 
-# ------------------------------------------------------------------- CLI
-
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     scale = SCALES["quick" if args.quick else args.scale]
     least = {"seeds": 2, "sweep_seeds": 1, "sweep_iterations": 1, "repertoires": 2, "chain_iterations": 1}
-    at_least(**{key: (getattr(args, key), n) for key, n in least.items()})
+    at_least(**{key: (getattr(args, key), n) for key, n in least.items()}, workers=(args.workers, 1))
     changes: dict[str, Any] = {key: getattr(args, key) for key in least if getattr(args, key) is not None}
     if args.sizes is not None:
         if min(args.sizes) < 2:
             raise ConfigError(f"--sizes must all be >= 2, got {args.sizes}.")
         changes["sizes"] = tuple(args.sizes)
-    at_least(workers=(args.workers, 1))
     if changes:
         scale = dataclasses.replace(scale, name=f"{scale.name}, changed: {', '.join(sorted(changes))}", **changes)
     out = out_folder(args.out)

@@ -32,8 +32,7 @@ def sign_flip_test(values: np.ndarray, rng: np.random.Generator, draws: int = 99
     """Two-sided p-value of "the mean of ``values`` is 0", by flipping the sign of each unit.
 
     Up to :data:`EXACT_UNITS` units every sign pattern is enumerated (the exact p, at least ``2 / 2^m``);
-    beyond, ``draws`` patterns are drawn and ``p = (1 + #{>=}) / (1 + draws)``.
-    """
+    beyond, ``draws`` patterns are drawn and ``p = (1 + #{>=}) / (1 + draws)``."""
     v = np.asarray(values, dtype=float).reshape(-1)
     m = v.size
     if m == 0:

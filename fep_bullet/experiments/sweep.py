@@ -136,10 +136,6 @@ def map_runs(tasks: list[tuple[str, str]], workers: int, backend: str = "process
     return parallel_map(_run_one, tasks, workers, backend, address, progress)
 
 
-def beta_key(beta: float) -> str:
-    return f"{beta:g}"
-
-
 def sweep_beta(base: RunConfig, betas: Sequence[float], seeds: int, out: Path, workers: int,
                sweep_seed: int = 0, backend: str = "process", address: str | None = None,
                rerun: bool = False, progress: str | None = None) -> dict[str, Any]:
@@ -152,12 +148,12 @@ def sweep_beta(base: RunConfig, betas: Sequence[float], seeds: int, out: Path, w
     for beta in betas:
         for s in seed_list:
             cfg = base.replace(seed=s, free_energy={"beta": float(beta)}, reservoir={"seed": s})
-            tasks.append(prepare_run(runs_dir / f"beta_{beta_key(beta)}_seed_{s}", cfg, rerun))
+            tasks.append(prepare_run(runs_dir / f"beta_{beta:g}_seed_{s}", cfg, rerun))
             keys.append((beta, s))
     results = map_runs(tasks, workers, backend, address, progress)
     table: dict[str, Any] = {}
     for (beta, s), m in zip(keys, results):
-        entry = table.setdefault(beta_key(beta), {"beta": beta, "runs": []})
+        entry = table.setdefault(f"{beta:g}", {"beta": beta, "runs": []})
         entry["runs"].append({"seed": s, **{k: m["final"][k] for k in NUMERIC},
                               "wall_seconds": m["wall_seconds"]})
     for entry in table.values():
@@ -165,7 +161,7 @@ def sweep_beta(base: RunConfig, betas: Sequence[float], seeds: int, out: Path, w
         entry["sem"] = {k: float(np.std([r[k] for r in entry["runs"]], ddof=1) / math.sqrt(len(entry["runs"])))
                         if len(entry["runs"]) > 1 else 0.0 for k in NUMERIC}
     low = [b for b in betas if b <= 1.0]
-    rho = spearman_rho(low, [table[beta_key(b)]["mean"]["mean_index_error"] for b in low])
+    rho = spearman_rho(low, [table[f"{b:g}"]["mean"]["mean_index_error"] for b in low])
     summary = {"inaccuracy": base.free_energy.inaccuracy, "iterations": base.search.iterations,
                "primitives": base.search.primitives, "pairs": base.search.pairs, "seeds": seed_list,
                "sweep_seed": sweep_seed, "spearman_rho_beta_le_1": rho, "betas": table}
@@ -180,8 +176,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise ConfigError(f"--betas must all be positive, got {args.betas}.")
     at_least(seeds=(args.seeds, 1), workers=(args.workers, 1))
     out = Path(args.out)
-    resuming = (out / "runs").is_dir()
-    if not resuming:
+    if not (out / "runs").is_dir():  # else the sweep resumes
         out = prepare_out(out, args.overwrite)
     s = sweep_beta(cfg, args.betas, args.seeds, out, args.workers, args.sweep_seed, args.backend, args.address,
                    args.rerun)
