@@ -42,8 +42,7 @@ def main() -> None:
     repertoires = {"learned": learned}
     if args.random_seed is not None:
         repertoires["random"] = random_repertoire(learned, args.random_seed)
-    env = chain_env(repertoire_config(learned), classifier.canvas)
-    try:
+    with chain_env(repertoire_config(learned), classifier.canvas) as env:
         for name, rep in repertoires.items():
             complexities = []
             for letter in args.letters:
@@ -53,8 +52,6 @@ def main() -> None:
                       f"{'hit ' if s['hit'] else 'miss'} (argmax '{s['argmax']}'), "
                       f"complexity {s['complexity']:.3f} nats")
             print(f"{name:8s} mean complexity {np.mean(complexities):.3f} nats")
-    finally:
-        env.close()
 
 
 if __name__ == "__main__":

@@ -37,22 +37,21 @@ def main() -> None:
     clf = none_classifier(repertoire_config(last), load(None), DEFAULT_LETTERS, args.steps, CHAIN_CANVAS)
     for name, rep in reps.items():
         cfg = repertoire_config(rep)
-        env = chain_env(cfg, clf.canvas)
         commands = rep.commands(cfg.search.steps)
-        for letter in args.letters:
-            score = clf.scorer(letter)
-            for kind, width in [("greedy", 1)] + [("beam", w) for w in args.widths]:
-                env.reset()
-                t0 = time.perf_counter()
-                res = planner(kind, None if kind == "greedy" else width)(EnvWorld(env), commands, score, args.steps,
-                                                                         log_pref=score.log_pref)
-                print(json.dumps({"repertoire": name, "n": rep.n, "letter": letter, "planner": kind, "B": width,
-                                  "seconds": round(time.perf_counter() - t0, 3),
-                                  "runs": beam_rollouts(rep.n, args.steps, width),
-                                  "G": round(float(score(res.images[-1])[0]), 4), "complexity": round(res.risk, 4),
-                                  "hit": int(np.argmax(res.q)) == clf.index(letter), "ks": res.ks.tolist()}),
-                      flush=True)
-        env.close()
+        with chain_env(cfg, clf.canvas) as env:
+            for letter in args.letters:
+                score = clf.scorer(letter)
+                for kind, width in [("greedy", 1)] + [("beam", w) for w in args.widths]:
+                    env.reset()
+                    t0 = time.perf_counter()
+                    res = planner(kind, None if kind == "greedy" else width)(EnvWorld(env), commands, score, args.steps,
+                                                                             log_pref=score.log_pref)
+                    print(json.dumps({"repertoire": name, "n": rep.n, "letter": letter, "planner": kind, "B": width,
+                                      "seconds": round(time.perf_counter() - t0, 3),
+                                      "runs": beam_rollouts(rep.n, args.steps, width),
+                                      "G": round(float(score(res.images[-1])[0]), 4), "complexity": round(res.risk, 4),
+                                      "hit": int(np.argmax(res.q)) == clf.index(letter), "ks": res.ks.tolist()}),
+                          flush=True)
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ from fep_bullet.canvas import CanvasConfig
 from fep_bullet.classifier import CHAIN_CANVAS, DEFAULT_LETTER_SIZE
 from fep_bullet.config import RunConfig
 from fep_bullet.errors import USER_ERRORS
-from fep_bullet.experiments.chain import build_classifier, render_gif, replay_chain, run_chain, summarise
+from fep_bullet.experiments.chain import build_classifier, render_gif, run_chain, summarise
 from fep_bullet.experiments.common import chain_env, load_repertoire
 from fep_bullet.experiments.learn import run_learning
 from fep_bullet.experiments.world import resolve
@@ -56,15 +56,11 @@ def main() -> int:
                               stroke_width=CHAIN_CANVAS.stroke_width)
         classifier = build_classifier(data=args.data, canvas_config=canvas, letter_size=DEFAULT_LETTER_SIZE * scale)
         repertoire = load_repertoire(out / "learned" / "repertoire.npz")
-        env = chain_env(cfg, classifier.canvas)
-        try:
+        with chain_env(cfg, classifier.canvas) as env:
             result, A = run_chain(repertoire, args.letter, classifier, env, steps=5)
             summary = summarise(result, args.letter, classifier, "tempered", A.shape[1])
-            replay_chain(env, A, result.ks)
             filt = classifier.means[classifier.index(args.letter)]
             frames = render_gif(env, A, result.ks, filt, out / f"chain_{args.letter}.gif")
-        finally:
-            env.close()
     except USER_ERRORS as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

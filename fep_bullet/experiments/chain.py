@@ -32,6 +32,7 @@ from ..errors import PARAMETER_ERRORS, ConfigError, DataError, InputError
 from ..letters import LETTERS, CharacterTrajectories, load
 from ..quality import DrawingQuality
 from .common import chain_env, load_repertoire, out_folder, repertoire_config
+from .pool import ChainPool
 from .world import EnvWorld
 from .drawing import build_quality, none_classifier
 from .figures import plot_chain
@@ -54,27 +55,11 @@ def build_classifier(letters: tuple[str, ...] | list[str] = DEFAULT_LETTERS,
     return LetterClassifier.fit(ds, letters, canvas_config, letter_size, temperature)
 
 
-def _same_canvas(a: CanvasConfig, b: CanvasConfig) -> bool:
-    return a.size == b.size and float(a.extent) == float(b.extent) and a.stroke_width == b.stroke_width
-
-
 def _positive_int(name: str, value: Any) -> int:
     """``value`` as an int; ConfigError naming ``name`` unless it is an integer >= 1."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
         raise ConfigError(f"{name} must be an integer >= 1, got {value!r}.")
     return int(value)
-
-
-def _commands(repertoire: Repertoire, env: DrawingEnv, T: int | None) -> np.ndarray:
-    """The commands (n, T, n_joints) of every primitive, checked against ``env``'s arm."""
-    T = _positive_int("T (control steps per primitive)", repertoire_config(repertoire).search.steps if T is None else T)
-    A = repertoire.commands(T)
-    if A.shape[2] != env.n_joints:
-        raise InputError(f"the repertoire's reservoir has {A.shape[2]} outputs but the arm has "
-                         f"{env.n_joints} joints.")
-    for k in range(A.shape[0]):
-        env.check_commands(A[k])
-    return A
 
 
 def run_chain(repertoire: Repertoire, letter: str, classifier: LetterClassifier, env: DrawingEnv,
@@ -87,18 +72,21 @@ def run_chain(repertoire: Repertoire, letter: str, classifier: LetterClassifier,
     ``workers`` > 1 tries each step's candidates in that many processes
     (:class:`fep_bullet.experiments.pool.ChainPool`, worlds ``chain_env(repertoire's config, classifier's
     canvas)``, as ``env`` must be), scored here in the same order: the same result, bit for bit."""
-    if not _same_canvas(env.canvas.config, classifier.canvas):
-        e, c = env.canvas.config, classifier.canvas
+    e, c = env.canvas.config, classifier.canvas
+    if e != c:
         raise ConfigError(f"the env's canvas ({e.size} px over {e.extent} m, stroke {e.stroke_width}) is not the "
                           f"classifier's ({c.size} px over {c.extent} m, stroke {c.stroke_width}).")
     steps = _positive_int("steps", steps)
     scorer = classifier.scorer(letter, ambiguity, high, low)
-    A = _commands(repertoire, env, T)
+    T = repertoire_config(repertoire).search.steps if T is None else T
+    A = repertoire.commands(_positive_int("T (control steps per primitive)", T))
+    if A.shape[2] != env.n_joints:
+        raise InputError(f"the repertoire's reservoir has {A.shape[2]} outputs but the arm has {env.n_joints} joints.")
+    for k in range(A.shape[0]):
+        env.check_commands(A[k])
     if _positive_int("workers", workers) == 1:
         env.reset()
         return plan(EnvWorld(env), A, scorer, steps, log_pref=scorer.log_pref), A
-    from .pool import ChainPool
-
     with ChainPool(env, repertoire_config(repertoire), classifier.canvas, int(workers)) as pool:
         pool.reset()
         return plan(pool, A, scorer, steps, log_pref=scorer.log_pref), A
@@ -239,8 +227,7 @@ def _cmd_chain(args: argparse.Namespace) -> int:
         else:
             classifier = build_classifier(letters, data, canvas, args.letter_size, temperature)
     classifier.index(args.letter)  # an unknown target fails before the arm is built
-    env = chain_env(cfg, classifier.canvas)
-    try:
+    with chain_env(cfg, classifier.canvas) as env:
         result, A = run_chain(repertoire, args.letter, classifier, env, args.steps, args.ambiguity, plan=plan,
                               workers=args.workers)
         summary = summarise(result, args.letter, classifier, args.ambiguity, A.shape[1])
@@ -259,8 +246,6 @@ def _cmd_chain(args: argparse.Namespace) -> int:
         quality = build_quality(cfg, env, data, [args.letter], args.steps, classifier.canvas, classifier.letter_size)
         summary.update(drawing_quality(quality, image, args.letter))
         summary["classes"] = "file" if args.classifier else args.classes
-    finally:
-        env.close()
     fio.write_json(out / f"{stem}.json", summary)
     q = summary["q"][args.letter]
     print(f"chained {summary['steps']} of {summary['n']} primitives towards '{args.letter}': k = {summary['ks']}, "

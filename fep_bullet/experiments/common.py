@@ -115,15 +115,15 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
                                           PRESETS.get(getattr(args, "preset", None), {}).items()}
     if args.urdf is not None:
         changes.setdefault("arm", {})["urdf"] = str(Path(args.urdf).resolve())
-    for opt, key in (("posture", "initial_posture"), ("canvas_normal", "canvas_normal")):
-        if getattr(args, opt, None) is not None:
-            changes.setdefault("arm", {})[key] = numbers(getattr(args, opt), opt)
-    for opt, section, key in (("pen_frame", "arm", "pen_frame"), ("max_joint_speed", "arm", "max_joint_speed"),
+    for opt, section, key in (("posture", "arm", "initial_posture"), ("canvas_normal", "arm", "canvas_normal"),
+                              ("pen_frame", "arm", "pen_frame"), ("max_joint_speed", "arm", "max_joint_speed"),
                               ("extent", "canvas", "extent"), ("primitives", "search", "primitives"),
                               ("iterations", "search", "iterations"), ("pairs", "search", "pairs"),
                               ("beta", "free_energy", "beta"), ("inaccuracy", "free_energy", "inaccuracy")):
-        if getattr(args, opt, None) is not None:
-            changes.setdefault(section, {})[key] = getattr(args, opt)
+        value = getattr(args, opt, None)
+        if value is not None:
+            is_vector = opt in ("posture", "canvas_normal")
+            changes.setdefault(section, {})[key] = numbers(value, opt) if is_vector else value
     seed = cfg.seed if args.seed is None else args.seed
     # The reservoir's weights follow the run seed unless the config file fixes them.
     if "seed" not in raw.get("reservoir", {}):

@@ -100,12 +100,9 @@ def none_classifier(cfg: RunConfig, data: CharacterTrajectories, letters, steps:
     ``CALIBRATION_CHAINS`` scribbles of each length 1..``steps`` on ``cfg``'s arm (alternately train, test)."""
     obs = letter_observations(data, letters, canvas, letter_size)
     rng = np.random.default_rng(NONE_SEED)
-    env = chain_env(cfg, canvas)
-    try:
+    with chain_env(cfg, canvas) as env:
         scribbles = np.concatenate([scribble_images(cfg, env, m, CALIBRATION_CHAINS, rng)[0]
                                     for m in range(1, steps + 1)])
-    finally:
-        env.close()
     blank = np.zeros((1, canvas.size * canvas.size))
     train = np.concatenate([blank, scribbles[0::2]])
     test = np.concatenate([blank, scribbles[1::2]])
@@ -163,13 +160,9 @@ def _ceiling_task(task: dict[str, Any]) -> dict[str, Any]:
         rep = random_repertoire(rep, task["random_seed"])
     quality = DrawingQuality.load(task["quality"])
     cfg = repertoire_config(rep)
-    env = chain_env(cfg, quality.canvas)
-    try:
-        with one_blas_thread():
-            _, images, reach = repertoire_chains(rep, env, cfg.search.steps, task["steps"], task["chains"],
-                                                 np.random.default_rng(task["chain_seed"]))
-    finally:
-        env.close()
+    with chain_env(cfg, quality.canvas) as env, one_blas_thread():
+        _, images, reach = repertoire_chains(rep, env, cfg.search.steps, task["steps"], task["chains"],
+                                             np.random.default_rng(task["chain_seed"]))
     letters = {}
     for L in task["letters"]:
         q = np.array([quality.quality(im, L) for im in images])

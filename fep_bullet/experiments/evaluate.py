@@ -49,19 +49,14 @@ def _chain_task(task: dict[str, Any]) -> dict[str, Any]:
         rep = random_repertoire(rep, task["random_seed"])
     clf = LetterClassifier.load(task["classifier"])
     quality = DrawingQuality.load(task["quality"])
-    env = chain_env(repertoire_config(rep), clf.canvas)
-    try:
-        out = {}
-        with one_blas_thread():
-            for letter in task["letters"]:
-                result, A = run_chain(rep, letter, clf, env, task["steps"], task["ambiguity"], plan=plan)
-                s = summarise(result, letter, clf, task["ambiguity"], A.shape[1])
-                image = result.images[-1]
-                out[letter] = {"complexity": s["complexity"], "hit": s["hit"], "ks": s["ks"],
-                               **drawing_quality(quality, image, letter),
-                               "ink": np.flatnonzero(image > 0.5).tolist()}
-    finally:
-        env.close()
+    out = {}
+    with chain_env(repertoire_config(rep), clf.canvas) as env, one_blas_thread():
+        for letter in task["letters"]:
+            result, A = run_chain(rep, letter, clf, env, task["steps"], task["ambiguity"], plan=plan)
+            s = summarise(result, letter, clf, task["ambiguity"], A.shape[1])
+            image = result.images[-1]
+            out[letter] = {"complexity": s["complexity"], "hit": s["hit"], "ks": s["ks"],
+                           **drawing_quality(quality, image, letter), "ink": np.flatnonzero(image > 0.5).tolist()}
     return {"size": task["size"], "index": task["index"], "kind": task["kind"], "letters": out}
 
 
@@ -269,11 +264,8 @@ def _quality_file(path: Path, base: RunConfig, clf, letters: list[str], steps: i
     """Calibrate the drawing quality of the letters once (``OUT/quality.npz``); it never sees a chain."""
     if path.is_file():
         return path
-    env = chain_env(base, clf.canvas)
-    try:
+    with chain_env(base, clf.canvas) as env:
         build_quality(base, env, load(data), letters, steps, clf.canvas, clf.letter_size).save(path)
-    finally:
-        env.close()
     return path
 
 
@@ -368,15 +360,12 @@ def comparison_table(rep: dict[str, Any]) -> str:
     for n in rep["sizes"]:
         for m in rep["methods"]:
             row = f"{n:>4} {m:<16}"
-            for metric, width in (("complexity", 34), ("hit", 30)):
+            for metric, mean, width in (("complexity", ">10.3f", 34), ("hit", ">5.2f", 30)):
                 e = st[metric]["per_size"][str(n)]
-                row += f" {e[m]['mean']:>10.3f}" if metric == "complexity" else f" {e[m]['mean']:>5.2f}"
-                if m == "fep":
-                    row += " " + "".ljust(width)
-                else:
-                    d = e["minus_fep"][m]
-                    row += " " + (f"{d['mean_difference']:+.3f} [{d['bootstrap95_low']:+.3f}, "
-                                  f"{d['bootstrap95_high']:+.3f}], p={d['sign_flip_p']:.2g}").ljust(width)
+                d = e["minus_fep"].get(m)  # none for fep itself
+                row += f" {e[m]['mean']:{mean}} " + ("" if d is None else (
+                    f"{d['mean_difference']:+.3f} [{d['bootstrap95_low']:+.3f}, {d['bootstrap95_high']:+.3f}], "
+                    f"p={d['sign_flip_p']:.2g}")).ljust(width)
             lines.append(row.rstrip())
     for m in rep["methods"][1:]:
         c, h = st["complexity"]["pooled_minus_fep"][m], st["hit"]["pooled_minus_fep"][m]

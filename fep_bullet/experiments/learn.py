@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from controllers.baselines import Discriminator, map_elites
 from controllers.kohonen import KohonenRing
@@ -195,13 +196,9 @@ def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoi
 def _train(learner: Learner, quiet: bool, ckpt: Path, initial: dict[str, Any], wall: float,
            every: int | None, seconds: float, stop: StopFlag | None) -> float:
     """The training loop with checkpoints; returns the accumulated wall time (s)."""
-    show = not quiet and sys.stdout.isatty()
-    bar = None
     E = learner.search.iterations
-    if show:
-        from tqdm import tqdm
-
-        bar = tqdm(total=E, initial=learner.e, unit="it", mininterval=0.5, dynamic_ncols=True)
+    bar = (tqdm(total=E, initial=learner.e, unit="it", mininterval=0.5, dynamic_ncols=True)
+           if not quiet and sys.stdout.isatty() else None)
     refresh = max(1, E // 200)
     t0 = last = time.perf_counter()
     try:

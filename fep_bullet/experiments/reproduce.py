@@ -147,18 +147,14 @@ def measure_run(task: tuple[str, int, int]) -> dict[str, Any]:
             return old
     rep = load_repertoire(folder / "repertoire.npz")
     cfg = repertoire_config(rep)
-    env = make_env(cfg)
-    try:
+    T = cfg.search.steps
+    with make_env(cfg) as env, one_blas_thread():
         world = PrimitiveWorld(env)
-        T = cfg.search.steps
-        with one_blas_thread():
-            learned = _measure(world, rep.reservoir, rep.x, T, np.random.default_rng([cfg.seed, 12]), permutations)
-            draw_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 11]))
-            perm_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 13]))
-            random = [_measure(world, rep.reservoir, draw_rng.normal(0.0, 1.0, size=rep.x.shape), T, perm_rng,
-                               permutations) for _ in range(draws)]
-    finally:
-        env.close()
+        learned = _measure(world, rep.reservoir, rep.x, T, np.random.default_rng([cfg.seed, 12]), permutations)
+        draw_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 11]))
+        perm_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 13]))
+        random = [_measure(world, rep.reservoir, draw_rng.normal(0.0, 1.0, size=rep.x.shape), T, perm_rng,
+                           permutations) for _ in range(draws)]
     out = {"settings": settings, "learned": learned, "random_draws": random,
            "random_mean": {k: float(np.mean([r[k] for r in random])) for k in learned},
            "random_sd": {k: float(np.std([r[k] for r in random], ddof=1)) if draws > 1 else math.nan for k in learned}}
