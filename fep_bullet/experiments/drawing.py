@@ -2,9 +2,9 @@
 
 A *random chain* is ``M`` primitives run one after another from the start posture on a blank canvas:
 :func:`scribble_images` (random reservoirs and activations: the quality's calibration and the "none of
-these letters" state) or :func:`repertoire_chains` (a repertoire's ``k`` drawn uniformly: the ceiling of
-any planner, ``fep-bullet reachable``).  A chain's *reach* is ``max(x extent, y extent)`` of its pen path
-(m), as :func:`fep_bullet.classifier.letter_extents` measures letters.
+these letters" state) or a repertoire's ``k`` drawn uniformly (the ceiling of any planner, ``fep-bullet
+reachable``).  A chain's *reach* is ``max(x extent, y extent)`` of its pen path (m), as
+:func:`fep_bullet.classifier.letter_extents` measures letters.
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ from typing import Any
 
 import numpy as np
 
-from controllers.repertoire import Repertoire
 from controllers.reservoir import Reservoir
 
 from .. import io as fio
@@ -75,15 +74,6 @@ def scribble_images(cfg: RunConfig, env: DrawingEnv, steps: int = 5, count: int 
         x = rng.normal(0.0, 1.0, size=(g.size * steps, n_units))
         chains[g] = res.run(x, T).reshape(g.size, steps, T, J)
     return execute_chains(env, chains)
-
-
-def repertoire_chains(repertoire: Repertoire, env: DrawingEnv, T: int, steps: int, count: int,
-                      rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``count`` chains of ``steps`` primitives of a repertoire drawn uniformly: (ks, images, reaches)."""
-    A = repertoire.commands(T)
-    ks = rng.integers(0, A.shape[0], size=(count, steps))
-    images, reach = execute_chains(env, A[ks])
-    return ks, images, reach
 
 
 def build_quality(cfg: RunConfig, env: DrawingEnv, data: CharacterTrajectories, letters, steps: int = 5,
@@ -160,9 +150,10 @@ def _ceiling_task(task: dict[str, Any]) -> dict[str, Any]:
         rep = random_repertoire(rep, task["random_seed"])
     quality = DrawingQuality.load(task["quality"])
     cfg = repertoire_config(rep)
-    with chain_env(cfg, quality.canvas) as env, one_blas_thread():
-        _, images, reach = repertoire_chains(rep, env, cfg.search.steps, task["steps"], task["chains"],
-                                             np.random.default_rng(task["chain_seed"]))
+    with chain_env(cfg, quality.canvas) as env, one_blas_thread():  # chains of k drawn uniformly
+        A = rep.commands(cfg.search.steps)
+        ks = np.random.default_rng(task["chain_seed"]).integers(0, A.shape[0], size=(task["chains"], task["steps"]))
+        images, reach = execute_chains(env, A[ks])
     letters = {}
     for L in task["letters"]:
         q = np.array([quality.quality(im, L) for im in images])

@@ -164,7 +164,8 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
     ``rerun``.  ``methods`` (``fep`` first) compares those kinds instead of learned against random;
     ``planner`` and ``beam_width`` choose the chaining planner (controllers.planning).
     """
-    make_planner(planner, beam_width)  # refuse a bad planner before any work
+    plan = make_planner(planner, beam_width)  # refuse a bad planner before any work
+    width = 1 if planner == "greedy" else plan.keywords["width"]  # prefixes kept per step
     letter_size = DEFAULT_LETTER_SIZE if letter_size is None else float(letter_size)
     out.mkdir(parents=True, exist_ok=True)
     learned_dir = out / "learned" if learned_dir is None else Path(learned_dir)
@@ -198,22 +199,16 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
                 keys.append((n, r, s, method))
     learn_metrics = map_runs(learn_tasks, workers, backend, address, "learning runs" if progress else None)
     folders = {(n, r, method): task[1] for (n, r, _, method), task in zip(keys, learn_tasks)}
-    chain_tasks = []
-    for n, r, s, method in keys:
-        if method != "fep":
-            continue
-        for kind in kinds:
-            folder = folders[(n, r, kind if kind in made else "fep")]
-            chain_tasks.append({"repertoire": str(Path(folder) / "repertoire.npz"), "kind": kind,
-                                "random_seed": int(np.random.SeedSequence([seed, n, r, 1]).generate_state(1)[0]),
-                                "classifier": str(clf_path), "quality": str(quality_path),
-                                "letters": list(letters), "steps": steps, "ambiguity": ambiguity,
-                                "size": n, "index": r, "planner": planner, "beam_width": beam_width})
+    chain_tasks = [{"repertoire": str(Path(folders[n, r, kind if kind in made else "fep"]) / "repertoire.npz"),
+                    "kind": kind, "random_seed": int(np.random.SeedSequence([seed, n, r, 1]).generate_state(1)[0]),
+                    "classifier": str(clf_path), "quality": str(quality_path), "letters": list(letters),
+                    "steps": steps, "ambiguity": ambiguity, "size": n, "index": r, "planner": planner,
+                    "beam_width": beam_width} for n, r, _, method in keys if method == "fep" for kind in kinds]
     t0 = time.perf_counter()
     records = chain_records(parallel_map(_chain_task, chain_tasks, workers, backend, address,
                                          "repertoires chained" if progress else None))
     chaining_time = {"wall_seconds": time.perf_counter() - t0, "workers": workers,
-                     "rollouts": sum(len(t["letters"]) * beam_rollouts(t["size"], steps, _width(planner, beam_width))
+                     "rollouts": sum(len(t["letters"]) * beam_rollouts(t["size"], steps, width)
                                      for t in chain_tasks)}
     rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
     report: dict[str, Any] = {
@@ -253,11 +248,6 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
     plot_drawings(report, clf, out / "drawings.png")
     report["chaining_time"] = chaining_time  # returned, not written: a timing of this machine
     return report
-
-
-def _width(planner: str, beam_width: int | None) -> int:
-    """The beam width a planner keeps (greedy: 1), for :func:`controllers.planning.beam_rollouts`."""
-    return 1 if planner == "greedy" else make_planner(planner, beam_width).keywords["width"]
 
 
 def _quality_file(path: Path, base: RunConfig, clf, letters: list[str], steps: int, data: str | None) -> Path:

@@ -571,10 +571,8 @@ def write_report(out: Path, report: dict[str, Any], sweeps: dict[str, dict]) -> 
     """``report.json``, ``report.md`` and ``figures/``."""
     figs = out / "figures"
     figs.mkdir(exist_ok=True)
-    for run in report["learning"][report["default_variant"]]:
-        src = Path(run["folder"])
-        shutil.copyfile(src / "training_curves.png", figs / f"training_curves_seed{run['seed']}.png")
-        shutil.copyfile(src / "primitives.png", figs / f"primitives_seed{run['seed']}.png")
+    for run, name in itertools.product(report["learning"][report["default_variant"]], ("training_curves", "primitives")):
+        shutil.copyfile(Path(run["folder"]) / f"{name}.png", figs / f"{name}_seed{run['seed']}.png")
     plot_sweep(sweeps["winner"], figs / "beta_sweep.png", others=(sweeps["goal"],))
     for name in report["chaining"]:
         shutil.copyfile(out / "chaining" / name / "chaining.png", figs / f"chaining_{name}.png")
