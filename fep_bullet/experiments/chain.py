@@ -99,6 +99,7 @@ def summarise(result: ChainResult, letter: str, classifier: LetterClassifier, am
     j = int(np.argmax(result.q))
     t = classifier.index(letter)
     efe = result.efe
+
     def per_letter(values) -> dict[str, float]:
         return {a: float(v) for a, v in zip(letters, values)}
 

@@ -8,6 +8,7 @@ Run folder contents: ``config.toml`` (repeats the run), ``repertoire.npz``,
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -124,11 +125,10 @@ def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoi
     fresh = not (resume and ckpt.is_file())
     if fresh:  # first, so that a folder being written always shows which run it holds
         fio.write_text(out / "config.toml", to_toml(cfg))
-    # The pool starts while this process works; map-elites runs its rollouts through `world` itself.
-    pool = PhysicsPool(cfg, workers) if workers > 1 and method != "map-elites" else None
-    env = None
-    try:
-        env = make_env(cfg)
+    with contextlib.ExitStack() as stack:
+        # The pool starts while this process works; map-elites runs its rollouts through `world` itself.
+        pool = stack.enter_context(PhysicsPool(cfg, workers)) if workers > 1 and method != "map-elites" else None
+        env = stack.enter_context(make_env(cfg))
         world = PrimitiveWorld(env)
         reservoir = make_reservoir(cfg, env.n_joints)
         rng, eval_rng = seeds_for(cfg.seed)
@@ -160,11 +160,6 @@ def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoi
 
         final, detail = evaluate(learner, world, learner.x, permutation_rng(cfg.seed, 1))
         random_m, _ = evaluate(learner, world, x_random, permutation_rng(cfg.seed, 2))
-    finally:
-        if pool is not None:
-            pool.close()
-        if env is not None:
-            env.close()
     E = cfg.search.iterations
     rollouts = 2 * cfg.search.pairs * E
     at = int(0.6 * E)

@@ -118,13 +118,11 @@ SCALES: dict[str, Scale] = {
 }
 
 
-
 def _progress(stages: int):
     """``stage(text)``: one line per stage on stderr, ``[i/stages]`` and the elapsed time."""
     t0, count = time.perf_counter(), itertools.count(1)
     return lambda text: print(f"[{next(count)}/{stages}] {time.perf_counter() - t0:7.0f} s  {text}",
                               file=sys.stderr, flush=True)
-
 
 
 def _measure(world, reservoir, x: np.ndarray, T: int, rng: np.random.Generator, permutations: int) -> dict[str, float]:
@@ -184,7 +182,6 @@ def history_summary(folder: Path, bins: int = 50) -> dict[str, Any]:
             "binned_complexity": binned_comp.tolist()}
 
 
-
 def _seed_runs(out: Path, scale: Scale, rerun: bool) -> tuple[list, list]:
     tasks, keys = [], []
     base = RunConfig().replace(search={"primitives": scale.primitives, "iterations": scale.iterations})
@@ -224,9 +221,10 @@ def run_study(out: Path, scale: Scale, workers: int, backend: str = "process", a
     """Every stage, then the report; returns ``report.json``'s content.  ``methods`` adds a stage: the
     comparison of those kinds of repertoire on the paper's letters (``chaining/comparison``)."""
     plan = [("paper_letters", PAPER_LETTERS, "tempered", None), ("other_letters", _other_letters(), "tempered", None),
-            ("ambiguity_none", PAPER_LETTERS, "none", None)]
+            ("ambiguity_none", PAPER_LETTERS, "none", None)]  # (name, letters, ambiguity, letter size)
     plan += [(f"letter_size_{s:g}", PAPER_LETTERS, "tempered", s) for s in LETTER_SIZES]
-    stage = _progress(5 + len(plan) + (methods is not None))
+    plan += [("comparison", PAPER_LETTERS, "tempered", None)] if methods is not None else []
+    stage = _progress(5 + len(plan))
     tasks, keys = _seed_runs(out, scale, rerun)
     stage(f"learning: {len(tasks)} runs ({len(VARIANTS)} variants x {scale.seeds} seeds, "
           f"n = {scale.primitives}, E = {scale.iterations})")
@@ -249,7 +247,7 @@ def run_study(out: Path, scale: Scale, workers: int, backend: str = "process", a
                                   address, rerun, "runs")
     chaining = {}
     sizes = f"sizes {' '.join(map(str, scale.sizes))} x {scale.repertoires} repertoires"
-    for name, letters, ambiguity, size in plan + ([("comparison", PAPER_LETTERS, "tempered", None)] if methods else []):
+    for name, letters, ambiguity, size in plan:
         what = f"comparison of {','.join(methods)}" if name == "comparison" else f"chaining, {name}"
         stage(f"{what}: {sizes}, letters {' '.join(letters)}")
         chaining[name] = _evaluation(out, name, scale, letters, workers, backend, address, data, rerun, ambiguity,
@@ -262,7 +260,6 @@ def run_study(out: Path, scale: Scale, workers: int, backend: str = "process", a
                                 "folder": str(out / "chaining" / "comparison")}
     write_report(out, report, sweeps)
     return report
-
 
 
 def _check(name: str, values: list[float], threshold: float, below: bool) -> dict[str, Any]:
@@ -438,16 +435,14 @@ def _commit() -> str:
     return f"{sha} (with uncommitted changes)" if dirty and sha != "unknown" else sha
 
 
-
 def _f(x: Any, digits: int = 3) -> str:
-    if x is None:
+    """A number in a table of ``report.md``: a dash when missing or not finite, yes/no, integers whole."""
+    if x is None or isinstance(x, float) and not math.isfinite(x):
         return "—"
     if isinstance(x, (bool, np.bool_)):
         return "yes" if x else "no"
     if isinstance(x, (int, np.integer)):
         return str(int(x))
-    if isinstance(x, float) and not math.isfinite(x):
-        return "—"
     return f"{x:.{digits}g}" if abs(x) >= 1e-3 or x == 0 else f"{x:.2e}"
 
 
@@ -571,7 +566,8 @@ def write_report(out: Path, report: dict[str, Any], sweeps: dict[str, dict]) -> 
     """``report.json``, ``report.md`` and ``figures/``."""
     figs = out / "figures"
     figs.mkdir(exist_ok=True)
-    for run, name in itertools.product(report["learning"][report["default_variant"]], ("training_curves", "primitives")):
+    runs = report["learning"][report["default_variant"]]
+    for run, name in itertools.product(runs, ("training_curves", "primitives")):
         shutil.copyfile(Path(run["folder"]) / f"{name}.png", figs / f"{name}_seed{run['seed']}.png")
     plot_sweep(sweeps["winner"], figs / "beta_sweep.png", others=(sweeps["goal"],))
     for name in report["chaining"]:
@@ -584,7 +580,6 @@ def write_report(out: Path, report: dict[str, Any], sweeps: dict[str, dict]) -> 
                  f"reservoirs (figures/comparison.png):\n\n```\n{report['comparison']['table']}\n```\n")
     fio.write_json(out / "report.json", report)
     fio.write_text(out / "report.md", text)
-
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
