@@ -62,9 +62,9 @@ def _positive_int(name: str, value: Any) -> int:
     return int(value)
 
 
-def run_chain(repertoire: Repertoire, letter: str, classifier: LetterClassifier, env: DrawingEnv,
-              steps: int = 5, ambiguity: str = "tempered", T: int | None = None, high: float = 0.96,
-              low: float = 0.01, plan: Planner = greedy_chain, workers: int = 1) -> tuple[ChainResult, np.ndarray]:
+def run_chain(repertoire: Repertoire, letter: str, classifier: LetterClassifier, env: DrawingEnv, steps: int = 5,
+              ambiguity: str = "tempered", T: int | None = None, plan: Planner = greedy_chain,
+              workers: int = 1) -> tuple[ChainResult, np.ndarray]:
     """Reset ``env`` and chain ``steps`` primitives towards ``letter`` with ``plan`` (controllers.planning).
 
     Returns the :class:`controllers.chaining.ChainResult` and the commands (n, T, n_joints).  DataError for
@@ -77,7 +77,7 @@ def run_chain(repertoire: Repertoire, letter: str, classifier: LetterClassifier,
         raise ConfigError(f"the env's canvas ({e.size} px over {e.extent} m, stroke {e.stroke_width}) is not the "
                           f"classifier's ({c.size} px over {c.extent} m, stroke {c.stroke_width}).")
     steps = _positive_int("steps", steps)
-    scorer = classifier.scorer(letter, ambiguity, high, low)
+    scorer = classifier.scorer(letter, ambiguity)
     T = repertoire_config(repertoire).search.steps if T is None else T
     A = repertoire.commands(_positive_int("T (control steps per primitive)", T))
     if A.shape[2] != env.n_joints:
@@ -92,8 +92,7 @@ def run_chain(repertoire: Repertoire, letter: str, classifier: LetterClassifier,
         return plan(pool, A, scorer, steps, log_pref=scorer.log_pref), A
 
 
-def summarise(result: ChainResult, letter: str, classifier: LetterClassifier, ambiguity: str,
-              T: int, high: float = 0.96, low: float = 0.01) -> dict[str, Any]:
+def summarise(result: ChainResult, letter: str, classifier: LetterClassifier, ambiguity: str, T: int) -> dict[str, Any]:
     """The JSON-ready summary of a chain (what :func:`chain_letter` returns)."""
     letters = classifier.letters
     j = int(np.argmax(result.q))
@@ -113,7 +112,7 @@ def summarise(result: ChainResult, letter: str, classifier: LetterClassifier, am
         "q_target_steps": [float(v) for v in result.q_steps[:, t]],
         "temperature": classifier.temperature, "temperature_source": classifier.info.get("temperature_source", ""),
         "ambiguity": ambiguity, "ambiguity_nats": per_letter(classifier.ambiguity(ambiguity)),
-        "preferences": per_letter(classifier.preferences(letter, high, low)),
+        "preferences": per_letter(classifier.preferences(letter)),
         "rewind_exact": bool(np.all(result.rewind_exact)), "ms_per_step": 1e3 * result.seconds_per_step,
         "canvas": {"size": c.size, "extent": float(c.extent), "stroke_width": c.stroke_width},
         "letter_size": classifier.letter_size, "metres_per_data_unit": classifier.scale,

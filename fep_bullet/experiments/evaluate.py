@@ -188,15 +188,10 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
     quality_path = _quality_file(out / "quality.npz", base, clf, letters, steps, data)
     kinds = ["learned", "random"] if methods is None else list(methods)
     made = ["fep"] + [m for m in kinds if m not in ("fep", "random", "learned")]  # methods that learn
-    learn_tasks, keys = [], []
-    for method in made:
-        for n in sizes:
-            for r, s in enumerate(size_seeds(seed, n, repertoires)):
-                cfg = base.replace(seed=s, search={"primitives": n}, reservoir={"seed": s})
-                folder = learned_dir / f"n{n}_r{r}" if method == "fep" else learned_dir / method / f"n{n}_r{r}"
-                task = prepare_run(folder, cfg, rerun)
-                learn_tasks.append(task if method == "fep" else task + (method,))
-                keys.append((n, r, s, method))
+    keys = [(n, r, s, method) for method in made for n in sizes for r, s in enumerate(size_seeds(seed, n, repertoires))]
+    learn_tasks = [prepare_run(learned_dir / f"n{n}_r{r}" if method == "fep" else learned_dir / method / f"n{n}_r{r}",
+                               base.replace(seed=s, search={"primitives": n}, reservoir={"seed": s}), rerun)
+                   + (() if method == "fep" else (method,)) for n, r, s, method in keys]
     learn_metrics = map_runs(learn_tasks, workers, backend, address, "learning runs" if progress else None)
     folders = {(n, r, method): task[1] for (n, r, _, method), task in zip(keys, learn_tasks)}
     chain_tasks = [{"repertoire": str(Path(folders[n, r, kind if kind in made else "fep"]) / "repertoire.npz"),

@@ -107,9 +107,8 @@ def plot_chain(classifier, summary: dict[str, Any], paths: list[np.ndarray],
     ext = (-half, half, -half, half)
     f = classifier.means[classifier.index(letter)].reshape(c.size, c.size)
     fig, axes = plt.subplots(1, 3, figsize=(11.5, 4.0), gridspec_kw={"width_ratios": [1, 1, 0.9]})
-    ax = axes[0]
-    ax.imshow(f, cmap="gray_r", vmin=0, vmax=max(f.max(), 1e-12), extent=ext, interpolation="nearest")
-    ax.set_title(f"filter of '{letter}' (mean train image)", fontsize=9)
+    axes[0].imshow(f, cmap="gray_r", vmin=0, vmax=max(f.max(), 1e-12), extent=ext, interpolation="nearest")
+    axes[0].set_title(f"filter of '{letter}' (mean train image)", fontsize=9)
     ax = axes[1]
     rgb = _red_filter(f, 0.35)
     rgb[np.asarray(image).reshape(c.size, c.size) > 0.5] = (0.72, 0.72, 0.72)
@@ -171,11 +170,11 @@ def _interval(entries: list[dict[str, Any]], key: str = "mean") -> tuple[np.ndar
     return v, np.array([v - [e["bootstrap95_low"] for e in entries], [e["bootstrap95_high"] for e in entries] - v])
 
 
-def plot_chaining(report: dict[str, Any], path: Path, metric: str = "complexity") -> None:
-    """Left: learned and random means per size; right: their paired difference.  Bars: bootstrap 95%
-    intervals over repertoires."""
+def plot_chaining(report: dict[str, Any], path: Path) -> None:
+    """Final complexity, left: learned and random means per size; right: their paired difference.  Bars:
+    bootstrap 95% intervals over repertoires."""
     plt = _pyplot()
-    st = report["statistics"][metric]
+    st = report["statistics"]["complexity"]
     sizes = report["sizes"]
     x = np.arange(len(sizes))
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.6))
@@ -183,8 +182,7 @@ def plot_chaining(report: dict[str, Any], path: Path, metric: str = "complexity"
         m, err = _interval([st["per_size"][str(n)][kind] for n in sizes])
         ax.bar(x + off, m, width=0.38, yerr=err, capsize=3, color=colour, label=kind)
     ax.set_xticks(x, [str(n) for n in sizes])
-    ax.set(xlabel="repertoire size n",
-           ylabel="final complexity KL(q ∥ p) (nats)" if metric == "complexity" else metric)
+    ax.set(xlabel="repertoire size n", ylabel="final complexity KL(q ∥ p) (nats)")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, axis="y")
     d, err = _interval([st["per_size"][str(n)] for n in sizes] + [st["pooled"]], "mean_difference")

@@ -183,14 +183,11 @@ def history_summary(folder: Path, bins: int = 50) -> dict[str, Any]:
 
 
 def _seed_runs(out: Path, scale: Scale, rerun: bool) -> tuple[list, list]:
-    tasks, keys = [], []
     base = RunConfig().replace(search={"primitives": scale.primitives, "iterations": scale.iterations})
-    for variant, change in VARIANTS.items():
-        for s in range(scale.seeds):
-            cfg = base.replace(seed=s, reservoir={"seed": s}, **change)
-            tasks.append(prepare_run(out / "learning" / variant / f"seed_{s}", cfg, rerun))
-            keys.append((variant, s))
-    return tasks, keys
+    keys = [(variant, s) for variant in VARIANTS for s in range(scale.seeds)]
+    return [prepare_run(out / "learning" / variant / f"seed_{s}",
+                        base.replace(seed=s, reservoir={"seed": s}, **VARIANTS[variant]), rerun)
+            for variant, s in keys], keys
 
 
 def _evaluation(out: Path, name: str, scale: Scale, letters: tuple[str, ...], workers: int, backend: str,

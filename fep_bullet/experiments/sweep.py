@@ -143,13 +143,10 @@ def sweep_beta(base: RunConfig, betas: Sequence[float], seeds: int, out: Path, w
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     seed_list = run_seeds(sweep_seed, seeds)
-    tasks: list[tuple[str, str]] = []
-    keys: list[tuple[float, int]] = []
-    for beta in betas:
-        for s in seed_list:
-            cfg = base.replace(seed=s, free_energy={"beta": float(beta)}, reservoir={"seed": s})
-            tasks.append(prepare_run(runs_dir / f"beta_{beta:g}_seed_{s}", cfg, rerun))
-            keys.append((beta, s))
+    keys = [(beta, s) for beta in betas for s in seed_list]
+    tasks = [prepare_run(runs_dir / f"beta_{beta:g}_seed_{s}",
+                         base.replace(seed=s, free_energy={"beta": float(beta)}, reservoir={"seed": s}), rerun)
+             for beta, s in keys]
     results = map_runs(tasks, workers, backend, address, progress)
     table: dict[str, Any] = {}
     for (beta, s), m in zip(keys, results):
