@@ -2,9 +2,9 @@
 
 A *random chain* is ``M`` primitives run one after another from the start posture on a blank canvas:
 :func:`scribble_images` (random reservoirs and activations: the quality's calibration and the "none of
-these letters" state) or :func:`repertoire_chains` (a repertoire's ``k`` drawn uniformly: the ceiling of
-any planner, ``fep-bullet reachable``).  A chain's *reach* is ``max(x extent, y extent)`` of its pen path
-(m), as :func:`fep_bullet.classifier.letter_extents` measures letters.
+these letters" state) or a repertoire's ``k`` drawn uniformly (the ceiling of any planner, ``fep-bullet
+reachable``).  A chain's *reach* is ``max(x extent, y extent)`` of its pen path (m), as
+:func:`fep_bullet.classifier.letter_extents` measures letters.
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ from typing import Any
 
 import numpy as np
 
-from controllers.repertoire import Repertoire
 from controllers.reservoir import Reservoir
 
 from .. import io as fio
@@ -77,15 +76,6 @@ def scribble_images(cfg: RunConfig, env: DrawingEnv, steps: int = 5, count: int 
     return execute_chains(env, chains)
 
 
-def repertoire_chains(repertoire: Repertoire, env: DrawingEnv, T: int, steps: int, count: int,
-                      rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``count`` chains of ``steps`` primitives of a repertoire drawn uniformly: (ks, images, reaches)."""
-    A = repertoire.commands(T)
-    ks = rng.integers(0, A.shape[0], size=(count, steps))
-    images, reach = execute_chains(env, A[ks])
-    return ks, images, reach
-
-
 def build_quality(cfg: RunConfig, env: DrawingEnv, data: CharacterTrajectories, letters, steps: int = 5,
                   canvas: CanvasConfig = CHAIN_CANVAS, letter_size: float = DEFAULT_LETTER_SIZE) -> DrawingQuality:
     """The drawing quality of some letters, calibrated on scribbles of ``steps`` primitives drawn in ``env``."""
@@ -100,12 +90,9 @@ def none_classifier(cfg: RunConfig, data: CharacterTrajectories, letters, steps:
     ``CALIBRATION_CHAINS`` scribbles of each length 1..``steps`` on ``cfg``'s arm (alternately train, test)."""
     obs = letter_observations(data, letters, canvas, letter_size)
     rng = np.random.default_rng(NONE_SEED)
-    env = chain_env(cfg, canvas)
-    try:
+    with chain_env(cfg, canvas) as env:
         scribbles = np.concatenate([scribble_images(cfg, env, m, CALIBRATION_CHAINS, rng)[0]
                                     for m in range(1, steps + 1)])
-    finally:
-        env.close()
     blank = np.zeros((1, canvas.size * canvas.size))
     train = np.concatenate([blank, scribbles[0::2]])
     test = np.concatenate([blank, scribbles[1::2]])
@@ -163,13 +150,10 @@ def _ceiling_task(task: dict[str, Any]) -> dict[str, Any]:
         rep = random_repertoire(rep, task["random_seed"])
     quality = DrawingQuality.load(task["quality"])
     cfg = repertoire_config(rep)
-    env = chain_env(cfg, quality.canvas)
-    try:
-        with one_blas_thread():
-            _, images, reach = repertoire_chains(rep, env, cfg.search.steps, task["steps"], task["chains"],
-                                                 np.random.default_rng(task["chain_seed"]))
-    finally:
-        env.close()
+    with chain_env(cfg, quality.canvas) as env, one_blas_thread():  # chains of k drawn uniformly
+        A = rep.commands(cfg.search.steps)
+        ks = np.random.default_rng(task["chain_seed"]).integers(0, A.shape[0], size=(task["chains"], task["steps"]))
+        images, reach = execute_chains(env, A[ks])
     letters = {}
     for L in task["letters"]:
         q = np.array([quality.quality(im, L) for im in images])
@@ -219,18 +203,18 @@ def compare_classes(paper: dict[str, Any], other: dict[str, Any]) -> dict[str, A
 
     a, b = by_repertoire(paper), by_repertoire(other)
     letters = paper["letters"]
+
+    def both(field: str, total) -> dict[str, Any]:
+        return {side: total([c[k][L][field] for k in c for L in letters]) for side, c in (("paper", a), ("other", b))}
+
     diffs = np.array([np.mean([b[key][L]["quality"] - a[key][L]["quality"] for L in letters]) for key in sorted(a)])
-    count_a = int(sum(a[key][L]["looks_like"] for key in a for L in letters))
-    count_b = int(sum(b[key][L]["looks_like"] for key in b for L in letters))
+    counts = both("looks_like", lambda v: int(sum(v)))
     sem = float(diffs.std(ddof=1) / np.sqrt(diffs.size)) if diffs.size > 1 else float("inf")
     low, high = float(diffs.mean() - 1.96 * sem), float(diffs.mean() + 1.96 * sem)
-    switch = count_b > count_a and low > 0
+    switch = counts["other"] > counts["paper"] and low > 0
     return {"paper": paper.get("classes", "paper"), "other": other.get("classes", "?"),
-            "looks_like": {"paper": count_a, "other": count_b}, "chains": len(a) * len(letters),
-            "mean_quality": {"paper": float(np.mean([a[k][L]["quality"] for k in a for L in letters])),
-                             "other": float(np.mean([b[k][L]["quality"] for k in b for L in letters]))},
-            "hits": {"paper": int(sum(a[k][L]["hit"] for k in a for L in letters)),
-                     "other": int(sum(b[k][L]["hit"] for k in b for L in letters))},
+            "looks_like": counts, "chains": len(a) * len(letters),
+            "mean_quality": both("quality", lambda v: float(np.mean(v))), "hits": both("hit", lambda v: int(sum(v))),
             "paired_difference": {"mean": float(diffs.mean()), "ci95_low": low, "ci95_high": high,
                                   "repertoires": int(diffs.size)},
             "default": other.get("classes", "?") if switch else paper.get("classes", "paper")}

@@ -1,22 +1,13 @@
 """``fep-bullet evaluate-chaining``: learned against random repertoires (the paper's fig. 10).
 
-For each size n and each of R repertoires it learns one (seed drawn from the
-evaluation's seed and n, :func:`size_seeds`) and makes a random one on the
-same reservoir (x_k ~ N(0, 1)); every letter is chained with both.  The
-classifier (``OUT/classifier.npz``) and the drawing quality
-(``OUT/quality.npz``) are built once, before any chaining, so no setting is
-ever chosen from chaining results.  Learning and chaining go to a process
-pool, one pybullet client per worker; finished runs of the same config are
-kept, so an interrupted evaluation resumes.  ``OUT/chaining.json`` holds
-every chain and, for each measure of :data:`CHAIN_METRICS`, the paired
-statistics of :func:`paired_statistics`; ``OUT/drawings.png`` shows the
-drawings.
-
-With ``--methods`` (controllers/baselines.py: ``fep``, ``random``,
-``map-elites``, ``diayn-objective``) every listed kind is made on the same
-reservoir seeds (the learned ones in ``learned/`` for ``fep`` and
-``learned/METHOD/`` for the others), and :func:`method_statistics` pairs each
-with ``fep`` on its reservoir; ``OUT/comparison.png`` shows the table.
+For each size n, R repertoires are learned (seeds: :func:`size_seeds`) and each gets a random twin on its
+reservoir (x_k ~ N(0, 1)); every letter is chained with both.  ``OUT/classifier.npz`` and ``OUT/quality.npz``
+are built before any chain, so no setting is chosen from chaining results; finished runs of the same config
+are kept, so an interrupted evaluation resumes.  ``OUT/chaining.json`` holds every chain and the paired
+statistics (:func:`paired_statistics`) of each :data:`CHAIN_METRICS` measure; ``OUT/drawings.png`` the drawings.
+With ``--methods`` (controllers/baselines.py) each kind is made on the same reservoir seeds (``learned/`` for
+``fep``, ``learned/METHOD/`` for the others) and paired with ``fep`` (:func:`method_statistics`,
+``OUT/comparison.png``).
 """
 
 from __future__ import annotations
@@ -58,19 +49,14 @@ def _chain_task(task: dict[str, Any]) -> dict[str, Any]:
         rep = random_repertoire(rep, task["random_seed"])
     clf = LetterClassifier.load(task["classifier"])
     quality = DrawingQuality.load(task["quality"])
-    env = chain_env(repertoire_config(rep), clf.canvas)
-    try:
-        out = {}
-        with one_blas_thread():
-            for letter in task["letters"]:
-                result, A = run_chain(rep, letter, clf, env, task["steps"], task["ambiguity"], plan=plan)
-                s = summarise(result, letter, clf, task["ambiguity"], A.shape[1])
-                image = result.images[-1]
-                out[letter] = {"complexity": s["complexity"], "hit": s["hit"], "ks": s["ks"],
-                               **drawing_quality(quality, image, letter),
-                               "ink": np.flatnonzero(image > 0.5).tolist()}
-    finally:
-        env.close()
+    out = {}
+    with chain_env(repertoire_config(rep), clf.canvas) as env, one_blas_thread():
+        for letter in task["letters"]:
+            result, A = run_chain(rep, letter, clf, env, task["steps"], task["ambiguity"], plan=plan)
+            s = summarise(result, letter, clf, task["ambiguity"], A.shape[1])
+            image = result.images[-1]
+            out[letter] = {"complexity": s["complexity"], "hit": s["hit"], "ks": s["ks"],
+                           **drawing_quality(quality, image, letter), "ink": np.flatnonzero(image > 0.5).tolist()}
     return {"size": task["size"], "index": task["index"], "kind": task["kind"], "letters": out}
 
 
@@ -80,9 +66,8 @@ CHAIN_METRICS: dict[str, int] = {"complexity": -1, "hit": +1, "quality": +1}
 
 
 def size_seeds(seed: int, n: int, count: int) -> list[int]:
-    """The run (and reservoir) seeds of the ``count`` repertoires of size ``n``: a stream per size, so
-    the repertoires of different sizes are independent units.
-    """
+    """The run (and reservoir) seeds of the ``count`` repertoires of size ``n``: a stream per size, so that
+    the repertoires of different sizes are independent units."""
     return [int(s) for s in np.random.SeedSequence([seed, n]).generate_state(count, dtype=np.uint32)]
 
 
@@ -108,54 +93,46 @@ def repertoire_means(records: list[dict[str, Any]], metric: str, size: int, kind
 
 def paired_statistics(records: list[dict[str, Any]], metric: str, sizes: list[int], repertoires: int,
                       rng: np.random.Generator) -> dict[str, Any]:
-    """Learned minus random for ``metric``, the repertoire (its letters' mean) being the unit.
-
-    Per size and pooled over every (size, repertoire) unit:
-    :func:`stats.paired_summary` of the differences between each learned
-    repertoire and the random one on its reservoir (mean, bootstrap interval
-    over repertoires, exact sign-flip p, effect size, units for power 0.8).
-    """
+    """Learned minus random for ``metric``, the unit being the repertoire (its letters' mean): per size and
+    pooled over every (size, repertoire), :func:`stats.paired_summary` of each learned repertoire minus the
+    random one on its reservoir, and each kind's mean with its bootstrap interval."""
     per_size, pooled = {}, []
     for n in sizes:
         lm = repertoire_means(records, metric, n, "learned", repertoires)
         rm = repertoire_means(records, metric, n, "random", repertoires)
         entry = paired_summary(lm - rm, rng)
-        for kind, v in (("learned", lm), ("random", rm)):
-            lo, hi = bootstrap_interval(v, rng)
-            entry[kind] = {"mean": float(v.mean()), "bootstrap95_low": lo, "bootstrap95_high": hi,
-                           "per_repertoire": v.tolist()}
-        per_size[str(n)] = entry
+        per_size[str(n)] = entry | {kind: _means(v, rng) for kind, v in (("learned", lm), ("random", rm))}
         pooled.extend(lm - rm)
+    return _header(metric) | {"per_size": per_size, "pooled": paired_summary(np.array(pooled), rng)}
+
+
+def _means(v: np.ndarray, rng: np.random.Generator) -> dict[str, Any]:
+    """The mean of per-repertoire values (R,), its bootstrap 95% interval, and the values."""
+    lo, hi = bootstrap_interval(v, rng)
+    return {"mean": float(v.mean()), "bootstrap95_low": lo, "bootstrap95_high": hi, "per_repertoire": v.tolist()}
+
+
+def _header(metric: str) -> dict[str, str]:
+    """The head of a statistics entry: the measure, which way is better, the unit."""
     return {"metric": metric, "better": "lower" if CHAIN_METRICS.get(metric, -1) < 0 else "higher",
-            "unit": "repertoire (mean over letters)", "per_size": per_size,
-            "pooled": paired_summary(np.array(pooled), rng)}
+            "unit": "repertoire (mean over letters)"}
 
 
 def method_statistics(records: list[dict[str, Any]], metric: str, sizes: list[int], repertoires: int,
                       methods: list[str], rng: np.random.Generator) -> dict[str, Any]:
-    """Each method's mean of ``metric`` per size, and its paired difference with ``fep`` (method - fep).
-
-    The unit is the repertoire (its letters' mean); every method's repertoire
-    ``r`` of size ``n`` is on the reservoir of ``fep``'s, so the differences
-    are paired.  Per size and pooled over every (size, repertoire) unit:
-    :func:`stats.paired_summary` (mean, bootstrap interval over repertoires,
-    exact sign-flip p, effect size, units for power 0.8).
-    """
+    """Each method's mean of ``metric`` per size, and its paired difference with ``fep`` (method - fep): every
+    method's repertoire ``r`` of size ``n`` is on the reservoir of ``fep``'s.  The unit is the repertoire (its
+    letters' mean); :func:`stats.paired_summary` per size and pooled over every (size, repertoire)."""
     per_size, pooled = {}, {m: [] for m in methods[1:]}
     for n in sizes:
         means = {m: repertoire_means(records, metric, n, m, repertoires) for m in methods}
-        entry: dict[str, Any] = {}
-        for m, v in means.items():
-            lo, hi = bootstrap_interval(v, rng)
-            entry[m] = {"mean": float(v.mean()), "bootstrap95_low": lo, "bootstrap95_high": hi,
-                        "per_repertoire": v.tolist()}
+        entry: dict[str, Any] = {m: _means(v, rng) for m, v in means.items()}
         entry["minus_fep"] = {m: paired_summary(means[m] - means["fep"], rng) for m in methods[1:]}
         for m in methods[1:]:
             pooled[m].extend(means[m] - means["fep"])
         per_size[str(n)] = entry
-    return {"metric": metric, "better": "lower" if CHAIN_METRICS.get(metric, -1) < 0 else "higher",
-            "unit": "repertoire (mean over letters)", "per_size": per_size,
-            "pooled_minus_fep": {m: paired_summary(np.array(v), rng) for m, v in pooled.items()}}
+    return _header(metric) | {"per_size": per_size,
+                              "pooled_minus_fep": {m: paired_summary(np.array(v), rng) for m, v in pooled.items()}}
 
 
 def check_methods(text: str | None) -> list[str] | None:
@@ -182,14 +159,13 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
                       planner: str = "greedy", beam_width: int | None = None) -> dict[str, Any]:
     """Learn the repertoires (or reuse finished ones of the same config), chain every letter, write the report.
 
-    ``learned_dir`` (default ``out/learned``) holds the learning runs, so several
-    evaluations can share them.  Finished runs of another config, and a saved
-    classifier of other hidden states or letter size, are refused unless
-    ``rerun``.  ``methods`` (``fep`` first) compares those kinds instead of
-    learned against random; ``planner`` and ``beam_width`` choose the chaining
-    planner (controllers.planning).
+    ``learned_dir`` (default ``out/learned``) holds the learning runs, which evaluations may share.  Finished
+    runs of another config, and a saved classifier of other hidden states or letter size, are refused unless
+    ``rerun``.  ``methods`` (``fep`` first) compares those kinds instead of learned against random;
+    ``planner`` and ``beam_width`` choose the chaining planner (controllers.planning).
     """
-    make_planner(planner, beam_width)  # refuse a bad planner before any work
+    plan = make_planner(planner, beam_width)  # refuse a bad planner before any work
+    width = 1 if planner == "greedy" else plan.keywords["width"]  # prefixes kept per step
     letter_size = DEFAULT_LETTER_SIZE if letter_size is None else float(letter_size)
     out.mkdir(parents=True, exist_ok=True)
     learned_dir = out / "learned" if learned_dir is None else Path(learned_dir)
@@ -212,33 +188,22 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
     quality_path = _quality_file(out / "quality.npz", base, clf, letters, steps, data)
     kinds = ["learned", "random"] if methods is None else list(methods)
     made = ["fep"] + [m for m in kinds if m not in ("fep", "random", "learned")]  # methods that learn
-    learn_tasks, keys = [], []
-    for method in made:
-        for n in sizes:
-            for r, s in enumerate(size_seeds(seed, n, repertoires)):
-                cfg = base.replace(seed=s, search={"primitives": n}, reservoir={"seed": s})
-                folder = learned_dir / f"n{n}_r{r}" if method == "fep" else learned_dir / method / f"n{n}_r{r}"
-                task = prepare_run(folder, cfg, rerun)
-                learn_tasks.append(task if method == "fep" else task + (method,))
-                keys.append((n, r, s, method))
+    keys = [(n, r, s, method) for method in made for n in sizes for r, s in enumerate(size_seeds(seed, n, repertoires))]
+    learn_tasks = [prepare_run(learned_dir / f"n{n}_r{r}" if method == "fep" else learned_dir / method / f"n{n}_r{r}",
+                               base.replace(seed=s, search={"primitives": n}, reservoir={"seed": s}), rerun)
+                   + (() if method == "fep" else (method,)) for n, r, s, method in keys]
     learn_metrics = map_runs(learn_tasks, workers, backend, address, "learning runs" if progress else None)
     folders = {(n, r, method): task[1] for (n, r, _, method), task in zip(keys, learn_tasks)}
-    chain_tasks = []
-    for n, r, s, method in keys:
-        if method != "fep":
-            continue
-        for kind in kinds:
-            folder = folders[(n, r, kind if kind in made else "fep")]
-            chain_tasks.append({"repertoire": str(Path(folder) / "repertoire.npz"), "kind": kind,
-                                "random_seed": int(np.random.SeedSequence([seed, n, r, 1]).generate_state(1)[0]),
-                                "classifier": str(clf_path), "quality": str(quality_path),
-                                "letters": list(letters), "steps": steps, "ambiguity": ambiguity,
-                                "size": n, "index": r, "planner": planner, "beam_width": beam_width})
+    chain_tasks = [{"repertoire": str(Path(folders[n, r, kind if kind in made else "fep"]) / "repertoire.npz"),
+                    "kind": kind, "random_seed": int(np.random.SeedSequence([seed, n, r, 1]).generate_state(1)[0]),
+                    "classifier": str(clf_path), "quality": str(quality_path), "letters": list(letters),
+                    "steps": steps, "ambiguity": ambiguity, "size": n, "index": r, "planner": planner,
+                    "beam_width": beam_width} for n, r, _, method in keys if method == "fep" for kind in kinds]
     t0 = time.perf_counter()
     records = chain_records(parallel_map(_chain_task, chain_tasks, workers, backend, address,
                                          "repertoires chained" if progress else None))
     chaining_time = {"wall_seconds": time.perf_counter() - t0, "workers": workers,
-                     "rollouts": sum(len(t["letters"]) * beam_rollouts(t["size"], steps, _width(planner, beam_width))
+                     "rollouts": sum(len(t["letters"]) * beam_rollouts(t["size"], steps, width)
                                      for t in chain_tasks)}
     rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
     report: dict[str, Any] = {
@@ -258,21 +223,18 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
                       design=report["design"].replace("a random one (x_k ~ N(0, 1))", "each other method's"),
                       statistics={m: method_statistics(records, m, sizes, repertoires, kinds, rng)
                                   for m in CHAIN_METRICS})
+    finals = {(n, method): [] for n in sizes for method in made}
+    for (n, _, _, method), m in zip(keys, learn_metrics):
+        finals[n, method].append(m["final"])
+    diversity = {method: {str(n): {k: float(np.mean([f[k] for f in finals[n, method]])) for k in
+                                   ("mean_index_error", "distinct_winners", "mean_pairwise_iou", "direction_spread")}
+                          for n in sizes} for method in made}
     report.update({
         "per_letter": {str(n): {L: {kind: [rec["complexity"] for rec in records if rec["size"] == n
                                            and rec["letter"] == L and rec["kind"] == kind]
                                     for kind in kinds} for L in letters} for n in sizes},
-        "diversity": {}, "drawing": drawing_summary(records, sizes, letters, kinds), "chains": records})
-    for method in made:
-        div = {}
-        for n in sizes:
-            ms = [m["final"] for (nn, _, _, mm), m in zip(keys, learn_metrics) if nn == n and mm == method]
-            div[str(n)] = {k: float(np.mean([m[k] for m in ms])) for k in
-                           ("mean_index_error", "distinct_winners", "mean_pairwise_iou", "direction_spread")}
-        if methods is None:
-            report["diversity"] = div
-        else:
-            report["diversity"][method] = div
+        "diversity": diversity["fep"] if methods is None else diversity,
+        "drawing": drawing_summary(records, sizes, letters, kinds), "chains": records})
     fio.write_json(out / "chaining.json", report)
     if methods is None:
         plot_chaining(report, out / "chaining.png")
@@ -283,20 +245,12 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
     return report
 
 
-def _width(planner: str, beam_width: int | None) -> int:
-    """The beam width a planner keeps (greedy: 1), for :func:`controllers.planning.beam_rollouts`."""
-    return 1 if planner == "greedy" else make_planner(planner, beam_width).keywords["width"]
-
-
 def _quality_file(path: Path, base: RunConfig, clf, letters: list[str], steps: int, data: str | None) -> Path:
     """Calibrate the drawing quality of the letters once (``OUT/quality.npz``); it never sees a chain."""
     if path.is_file():
         return path
-    env = chain_env(base, clf.canvas)
-    try:
+    with chain_env(base, clf.canvas) as env:
         build_quality(base, env, load(data), letters, steps, clf.canvas, clf.letter_size).save(path)
-    finally:
-        env.close()
     return path
 
 
@@ -391,15 +345,12 @@ def comparison_table(rep: dict[str, Any]) -> str:
     for n in rep["sizes"]:
         for m in rep["methods"]:
             row = f"{n:>4} {m:<16}"
-            for metric, width in (("complexity", 34), ("hit", 30)):
+            for metric, mean, width in (("complexity", ">10.3f", 34), ("hit", ">5.2f", 30)):
                 e = st[metric]["per_size"][str(n)]
-                row += f" {e[m]['mean']:>10.3f}" if metric == "complexity" else f" {e[m]['mean']:>5.2f}"
-                if m == "fep":
-                    row += " " + "".ljust(width)
-                else:
-                    d = e["minus_fep"][m]
-                    row += " " + (f"{d['mean_difference']:+.3f} [{d['bootstrap95_low']:+.3f}, "
-                                  f"{d['bootstrap95_high']:+.3f}], p={d['sign_flip_p']:.2g}").ljust(width)
+                d = e["minus_fep"].get(m)  # none for fep itself
+                row += f" {e[m]['mean']:{mean}} " + ("" if d is None else (
+                    f"{d['mean_difference']:+.3f} [{d['bootstrap95_low']:+.3f}, {d['bootstrap95_high']:+.3f}], "
+                    f"p={d['sign_flip_p']:.2g}")).ljust(width)
             lines.append(row.rstrip())
     for m in rep["methods"][1:]:
         c, h = st["complexity"]["pooled_minus_fep"][m], st["hit"]["pooled_minus_fep"][m]

@@ -8,6 +8,7 @@ Run folder contents: ``config.toml`` (repeats the run), ``repertoire.npz``,
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -18,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from controllers.baselines import Discriminator, map_elites
 from controllers.kohonen import KohonenRing
@@ -81,11 +83,8 @@ class StopFlag:
     def catch(cls) -> tuple["StopFlag", dict]:
         """SIGINT/SIGTERM set a new flag instead of killing the run; returns it and the old handlers."""
         stop = cls()
-
-        def handler(signum, frame):  # noqa: ARG001
-            stop.signum = signum
-
-        return stop, {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+        return stop, {sig: signal.signal(sig, lambda signum, frame: setattr(stop, "signum", signum))
+                      for sig in (signal.SIGINT, signal.SIGTERM)}
 
 
 def save_checkpoint(path: Path, learner: Learner, initial: dict[str, Any], wall: float) -> None:
@@ -110,9 +109,8 @@ def run_learning(cfg: RunConfig, out: Path, quiet: bool = True, resume: bool = F
 
     ``workers`` > 1 runs the physics in a :class:`~fep_bullet.experiments.pool.PhysicsPool` (same bits).  A
     checkpoint is written every ``checkpoint_every`` iterations (None: about every ``checkpoint_seconds``)
-    and when ``stop`` is set (then :class:`Interrupted`); ``resume`` continues from it, bit for bit.  The
-    other methods are not checkpointed: they start again from the beginning, and map-elites runs in one process.
-    """
+    and when ``stop`` is set (then :class:`Interrupted`); ``resume`` continues from it, bit for bit.  Other
+    methods than ``fep`` start again from the beginning; map-elites runs in one process."""
     with one_blas_thread():
         return _run_learning(cfg, out, quiet, resume, checkpoint_every, checkpoint_seconds, stop, workers, method)
 
@@ -127,11 +125,10 @@ def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoi
     fresh = not (resume and ckpt.is_file())
     if fresh:  # first, so that a folder being written always shows which run it holds
         fio.write_text(out / "config.toml", to_toml(cfg))
-    # The pool starts while this process works; map-elites runs its rollouts through `world` itself.
-    pool = PhysicsPool(cfg, workers) if workers > 1 and method != "map-elites" else None
-    env = None
-    try:
-        env = make_env(cfg)
+    with contextlib.ExitStack() as stack:
+        # The pool starts while this process works; map-elites runs its rollouts through `world` itself.
+        pool = stack.enter_context(PhysicsPool(cfg, workers)) if workers > 1 and method != "map-elites" else None
+        env = stack.enter_context(make_env(cfg))
         world = PrimitiveWorld(env)
         reservoir = make_reservoir(cfg, env.n_joints)
         rng, eval_rng = seeds_for(cfg.seed)
@@ -163,11 +160,6 @@ def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoi
 
         final, detail = evaluate(learner, world, learner.x, permutation_rng(cfg.seed, 1))
         random_m, _ = evaluate(learner, world, x_random, permutation_rng(cfg.seed, 2))
-    finally:
-        if pool is not None:
-            pool.close()
-        if env is not None:
-            env.close()
     E = cfg.search.iterations
     rollouts = 2 * cfg.search.pairs * E
     at = int(0.6 * E)
@@ -192,21 +184,16 @@ def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoi
         plot_training_curves(out, out / "training_curves.png")
     plot_primitives(detail, learner.kohonen.filters, cfg.canvas.size, final, out / "primitives.png")
     fio.write_json(out / "metrics.json", metrics)  # last: its presence marks a finished run
-    if ckpt.exists():
-        ckpt.unlink()
+    ckpt.unlink(missing_ok=True)
     return metrics
 
 
 def _train(learner: Learner, quiet: bool, ckpt: Path, initial: dict[str, Any], wall: float,
            every: int | None, seconds: float, stop: StopFlag | None) -> float:
     """The training loop with checkpoints; returns the accumulated wall time (s)."""
-    show = not quiet and sys.stdout.isatty()
-    bar = None
     E = learner.search.iterations
-    if show:
-        from tqdm import tqdm
-
-        bar = tqdm(total=E, initial=learner.e, unit="it", mininterval=0.5, dynamic_ncols=True)
+    bar = (tqdm(total=E, initial=learner.e, unit="it", mininterval=0.5, dynamic_ncols=True)
+           if not quiet and sys.stdout.isatty() else None)
     refresh = max(1, E // 200)
     t0 = last = time.perf_counter()
     try:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 import math
 import shutil
@@ -117,21 +118,11 @@ SCALES: dict[str, Scale] = {
 }
 
 
-# -------------------------------------------------------------- Progress
-
-
-class Progress:
-    """One line per stage on stderr, with the elapsed time."""
-
-    def __init__(self, stages: int) -> None:
-        self.stages, self.i, self.t0 = stages, 0, time.perf_counter()
-
-    def stage(self, text: str) -> None:
-        self.i += 1
-        print(f"[{self.i}/{self.stages}] {time.perf_counter() - self.t0:7.0f} s  {text}", file=sys.stderr, flush=True)
-
-
-# --------------------------------------------------- Measures of one run
+def _progress(stages: int):
+    """``stage(text)``: one line per stage on stderr, ``[i/stages]`` and the elapsed time."""
+    t0, count = time.perf_counter(), itertools.count(1)
+    return lambda text: print(f"[{next(count)}/{stages}] {time.perf_counter() - t0:7.0f} s  {text}",
+                              file=sys.stderr, flush=True)
 
 
 def _measure(world, reservoir, x: np.ndarray, T: int, rng: np.random.Generator, permutations: int) -> dict[str, float]:
@@ -154,18 +145,14 @@ def measure_run(task: tuple[str, int, int]) -> dict[str, Any]:
             return old
     rep = load_repertoire(folder / "repertoire.npz")
     cfg = repertoire_config(rep)
-    env = make_env(cfg)
-    try:
+    T = cfg.search.steps
+    with make_env(cfg) as env, one_blas_thread():
         world = PrimitiveWorld(env)
-        T = cfg.search.steps
-        with one_blas_thread():
-            learned = _measure(world, rep.reservoir, rep.x, T, np.random.default_rng([cfg.seed, 12]), permutations)
-            draw_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 11]))
-            perm_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 13]))
-            random = [_measure(world, rep.reservoir, draw_rng.normal(0.0, 1.0, size=rep.x.shape), T, perm_rng,
-                               permutations) for _ in range(draws)]
-    finally:
-        env.close()
+        learned = _measure(world, rep.reservoir, rep.x, T, np.random.default_rng([cfg.seed, 12]), permutations)
+        draw_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 11]))
+        perm_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 13]))
+        random = [_measure(world, rep.reservoir, draw_rng.normal(0.0, 1.0, size=rep.x.shape), T, perm_rng,
+                           permutations) for _ in range(draws)]
     out = {"settings": settings, "learned": learned, "random_draws": random,
            "random_mean": {k: float(np.mean([r[k] for r in random])) for k in learned},
            "random_sd": {k: float(np.std([r[k] for r in random], ddof=1)) if draws > 1 else math.nan for k in learned}}
@@ -195,18 +182,12 @@ def history_summary(folder: Path, bins: int = 50) -> dict[str, Any]:
             "binned_complexity": binned_comp.tolist()}
 
 
-# ------------------------------------------------------------ The stages
-
-
 def _seed_runs(out: Path, scale: Scale, rerun: bool) -> tuple[list, list]:
-    tasks, keys = [], []
     base = RunConfig().replace(search={"primitives": scale.primitives, "iterations": scale.iterations})
-    for variant, change in VARIANTS.items():
-        for s in range(scale.seeds):
-            cfg = base.replace(seed=s, reservoir={"seed": s}, **change)
-            tasks.append(prepare_run(out / "learning" / variant / f"seed_{s}", cfg, rerun))
-            keys.append((variant, s))
-    return tasks, keys
+    keys = [(variant, s) for variant in VARIANTS for s in range(scale.seeds)]
+    return [prepare_run(out / "learning" / variant / f"seed_{s}",
+                        base.replace(seed=s, reservoir={"seed": s}, **VARIANTS[variant]), rerun)
+            for variant, s in keys], keys
 
 
 def _evaluation(out: Path, name: str, scale: Scale, letters: tuple[str, ...], workers: int, backend: str,
@@ -237,15 +218,16 @@ def run_study(out: Path, scale: Scale, workers: int, backend: str = "process", a
     """Every stage, then the report; returns ``report.json``'s content.  ``methods`` adds a stage: the
     comparison of those kinds of repertoire on the paper's letters (``chaining/comparison``)."""
     plan = [("paper_letters", PAPER_LETTERS, "tempered", None), ("other_letters", _other_letters(), "tempered", None),
-            ("ambiguity_none", PAPER_LETTERS, "none", None)]
+            ("ambiguity_none", PAPER_LETTERS, "none", None)]  # (name, letters, ambiguity, letter size)
     plan += [(f"letter_size_{s:g}", PAPER_LETTERS, "tempered", s) for s in LETTER_SIZES]
-    progress = Progress(5 + len(plan) + (methods is not None))
+    plan += [("comparison", PAPER_LETTERS, "tempered", None)] if methods is not None else []
+    stage = _progress(5 + len(plan))
     tasks, keys = _seed_runs(out, scale, rerun)
-    progress.stage(f"learning: {len(tasks)} runs ({len(VARIANTS)} variants x {scale.seeds} seeds, "
-                   f"n = {scale.primitives}, E = {scale.iterations})")
+    stage(f"learning: {len(tasks)} runs ({len(VARIANTS)} variants x {scale.seeds} seeds, "
+          f"n = {scale.primitives}, E = {scale.iterations})")
     metrics = map_runs(tasks, workers, backend, address, "learning runs")
-    progress.stage(f"measures: diversity, stroke length and R3 of {len(tasks)} repertoires and "
-                   f"{scale.random_draws} random ones each")
+    stage(f"measures: diversity, stroke length and R3 of {len(tasks)} repertoires and "
+          f"{scale.random_draws} random ones each")
     measures = parallel_map(measure_run, [(t[1], scale.random_draws, scale.permutations) for t in tasks], workers,
                             backend, address, "repertoires measured")
     learning = {}
@@ -255,34 +237,26 @@ def run_study(out: Path, scale: Scale, workers: int, backend: str = "process", a
                                                  "measures": ms, "history": history_summary(Path(folder))})
     sweeps = {}
     for form in ("goal", "winner"):
-        progress.stage(f"beta sweep, {form}: {len(scale.betas)} betas x {scale.sweep_seeds} seeds, "
-                       f"E = {scale.sweep_iterations}")
+        stage(f"beta sweep, {form}: {len(scale.betas)} betas x {scale.sweep_seeds} seeds, E = {scale.sweep_iterations}")
         base = RunConfig().replace(search={"primitives": scale.primitives, "iterations": scale.sweep_iterations},
                                    free_energy={"inaccuracy": form})
         sweeps[form] = sweep_beta(base, scale.betas, scale.sweep_seeds, out / f"sweep_{form}", workers, 0, backend,
                                   address, rerun, "runs")
     chaining = {}
+    sizes = f"sizes {' '.join(map(str, scale.sizes))} x {scale.repertoires} repertoires"
     for name, letters, ambiguity, size in plan:
-        progress.stage(f"chaining, {name}: sizes {' '.join(map(str, scale.sizes))} x {scale.repertoires} "
-                       f"repertoires, letters {' '.join(letters)}")
+        what = f"comparison of {','.join(methods)}" if name == "comparison" else f"chaining, {name}"
+        stage(f"{what}: {sizes}, letters {' '.join(letters)}")
         chaining[name] = _evaluation(out, name, scale, letters, workers, backend, address, data, rerun, ambiguity,
-                                     size)
-    comparison = None
-    if methods is not None:
-        progress.stage(f"comparison of {','.join(methods)}: sizes {' '.join(map(str, scale.sizes))} x "
-                       f"{scale.repertoires} repertoires, letters {' '.join(PAPER_LETTERS)}")
-        comparison = _evaluation(out, "comparison", scale, PAPER_LETTERS, workers, backend, address, data, rerun,
-                                 methods=methods)
-    progress.stage("report")
+                                     size, methods if name == "comparison" else None)
+    comparison = chaining.pop("comparison", None)
+    stage("report")
     report = build_report(scale, learning, sweeps, chaining, command)
     if comparison is not None:
         report["comparison"] = {"methods": comparison["methods"], "table": comparison_table(comparison),
                                 "folder": str(out / "chaining" / "comparison")}
     write_report(out, report, sweeps)
     return report
-
-
-# -------------------------------------------------------------- Verdicts
 
 
 def _check(name: str, values: list[float], threshold: float, below: bool) -> dict[str, Any]:
@@ -458,18 +432,14 @@ def _commit() -> str:
     return f"{sha} (with uncommitted changes)" if dirty and sha != "unknown" else sha
 
 
-# ---------------------------------------------------------- Report files
-
-
 def _f(x: Any, digits: int = 3) -> str:
-    if x is None:
+    """A number in a table of ``report.md``: a dash when missing or not finite, yes/no, integers whole."""
+    if x is None or isinstance(x, float) and not math.isfinite(x):
         return "—"
     if isinstance(x, (bool, np.bool_)):
         return "yes" if x else "no"
     if isinstance(x, (int, np.integer)):
         return str(int(x))
-    if isinstance(x, float) and not math.isfinite(x):
-        return "—"
     return f"{x:.{digits}g}" if abs(x) >= 1e-3 or x == 0 else f"{x:.2e}"
 
 
@@ -593,10 +563,9 @@ def write_report(out: Path, report: dict[str, Any], sweeps: dict[str, dict]) -> 
     """``report.json``, ``report.md`` and ``figures/``."""
     figs = out / "figures"
     figs.mkdir(exist_ok=True)
-    for run in report["learning"][report["default_variant"]]:
-        src = Path(run["folder"])
-        shutil.copyfile(src / "training_curves.png", figs / f"training_curves_seed{run['seed']}.png")
-        shutil.copyfile(src / "primitives.png", figs / f"primitives_seed{run['seed']}.png")
+    runs = report["learning"][report["default_variant"]]
+    for run, name in itertools.product(runs, ("training_curves", "primitives")):
+        shutil.copyfile(Path(run["folder"]) / f"{name}.png", figs / f"{name}_seed{run['seed']}.png")
     plot_sweep(sweeps["winner"], figs / "beta_sweep.png", others=(sweeps["goal"],))
     for name in report["chaining"]:
         shutil.copyfile(out / "chaining" / name / "chaining.png", figs / f"chaining_{name}.png")
@@ -610,19 +579,15 @@ def write_report(out: Path, report: dict[str, Any], sweeps: dict[str, dict]) -> 
     fio.write_text(out / "report.md", text)
 
 
-# ------------------------------------------------------------------- CLI
-
-
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     scale = SCALES["quick" if args.quick else args.scale]
     least = {"seeds": 2, "sweep_seeds": 1, "sweep_iterations": 1, "repertoires": 2, "chain_iterations": 1}
-    at_least(**{key: (getattr(args, key), n) for key, n in least.items()})
+    at_least(**{key: (getattr(args, key), n) for key, n in least.items()}, workers=(args.workers, 1))
     changes: dict[str, Any] = {key: getattr(args, key) for key in least if getattr(args, key) is not None}
     if args.sizes is not None:
         if min(args.sizes) < 2:
             raise ConfigError(f"--sizes must all be >= 2, got {args.sizes}.")
         changes["sizes"] = tuple(args.sizes)
-    at_least(workers=(args.workers, 1))
     if changes:
         scale = dataclasses.replace(scale, name=f"{scale.name}, changed: {', '.join(sorted(changes))}", **changes)
     out = out_folder(args.out)
