@@ -130,3 +130,11 @@ def test_a_run_prints_its_summary_and_not_pybullets_build_banner(tmp_path):
     proc = run_cli("learn", "--primitives", "2", "--iterations", "4", "--quiet", "--out", str(tmp_path / "r"))
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("learned 2 primitives") and proc.stderr == ""
+
+
+def test_learn_refuses_bad_workers_or_checkpoint_every_before_making_its_folder(tmp_path):
+    for option in ("--workers", "--checkpoint-every"):
+        out = tmp_path / option.strip("-")
+        proc = run_cli("learn", "--out", str(out), "--preset", "quick", option, "0")
+        assert_user_error(proc, option)
+        assert not out.exists()  # nothing is left behind by a refused command

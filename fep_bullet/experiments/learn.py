@@ -238,6 +238,7 @@ def _map_elites(learner: Learner, world: PrimitiveWorld, cfg: RunConfig,
 
 
 def _cmd_learn(args: argparse.Namespace) -> int:
+    at_least(checkpoint_every=(args.checkpoint_every, 1), workers=(args.workers, 1))  # before any folder is made
     if args.resume:
         out = Path(args.resume)
         cfg_path = out / "config.toml"
@@ -253,7 +254,6 @@ def _cmd_learn(args: argparse.Namespace) -> int:
         cfg = config_from_args(args)
         make_env(cfg).close()  # check the arm before anything is written
         out = prepare_out(args.out, args.overwrite)
-    at_least(checkpoint_every=(args.checkpoint_every, 1), workers=(args.workers, 1))
     stop, old = StopFlag.catch()
     try:
         with fio.RunLock(out):
