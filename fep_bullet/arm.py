@@ -67,117 +67,36 @@ class Arm:
     it, are fixed at their zero position.
     """
 
-    def __init__(self, *, urdf_path: Path, pen_frame: str, joints: list[JointSpec], chain: list[JointSpec],
-                 initial_posture: np.ndarray | None, model, pin_joint_ids: list[int], sim_urdf: str,
-                 canvas_normal: np.ndarray | None = None) -> None:
+    def __init__(self, path: str | os.PathLike | None = None, pen_frame: str | None = None,
+                 initial_posture: np.ndarray | list[float] | None = None,
+                 canvas_normal: np.ndarray | list[float] | None = None) -> None:
         import pinocchio as pin
 
-        self._pin = pin
-        self.urdf_path = urdf_path
-        self.pen_frame = pen_frame
-        self.joints = tuple(joints)
-        self.joint_names = tuple(j.name for j in joints)
-        self.n_joints = len(joints)
-        self.lower = np.array([j.lower for j in joints], dtype=float)
-        self.upper = np.array([j.upper for j in joints], dtype=float)
-        self.velocity_limits = np.array([j.velocity for j in joints], dtype=float)
-        self.effort_limits = np.array([j.effort for j in joints], dtype=float)
-        #: The URDF text pybullet loads: this arm's tree, limits, dynamics and inertials, simple visuals.
-        self.sim_urdf = sim_urdf
-        #: Sum of the joint offsets from the first actuated joint to the pen (m).
-        self.reach = reach(chain)
-        #: Joints on the chain that are not driven (prismatic, planar, floating): fixed at zero.
-        self.held_joints = tuple(j.name for j in chain if j.type not in ACTUATED and j.type != "fixed")
-        self.model = model
-        self.data = model.createData()
-        self._frame_id = model.getFrameId(pen_frame, pin.FrameType.BODY)  # a joint may share the name
-        self._joint_ids = list(pin_joint_ids)
-        self._idx_q = [model.joints[i].idx_q for i in pin_joint_ids]
-        self._idx_v = [model.joints[i].idx_v for i in pin_joint_ids]
-        self._nq = [model.joints[i].nq for i in pin_joint_ids]
-        self._q_full = pin.neutral(model).copy()
-        # The fast path: every configuration coordinate is one of our joint angles.
-        self._direct = (model.nq == self.n_joints and all(n == 1 for n in self._nq)
-                        and self._idx_q == list(range(self.n_joints)))
-        if canvas_normal is None:
-            # The first actuated joint's axis in the world (its frame does not move with q).
-            pin.forwardKinematics(model, self.data, self._q_full)
-            rot = self.data.oMi[self._joint_ids[0]].rotation
-            canvas_normal = rot @ np.asarray(joints[0].axis, dtype=float)
-        n = np.asarray(canvas_normal, dtype=float)
-        n = n / np.linalg.norm(n)
-        u = np.array([1.0, 0.0, 0.0]) - n[0] * n
-        if np.linalg.norm(u) < 1e-6:
-            u = np.array([0.0, 1.0, 0.0]) - n[1] * n
-        u /= np.linalg.norm(u)
-        v = np.cross(n, u)
-        self.canvas_normal, self.canvas_u, self.canvas_v = n, u, v
-        self._basis = np.stack([u, v], axis=1)  # (3, 2)
-        self._chain_fk = self._fk_chain(model)
-        if self._chain_fk is not None:
-            links, pen = self._chain_fk
-            self._chain_arrays = (np.array([-1 if c is None else c for _, _, c, _ in links], dtype=np.int64),
-                                  np.ascontiguousarray([r for r, _, _, _ in links], dtype=np.float64).reshape(-1, 3, 3),
-                                  np.ascontiguousarray([t for _, t, _, _ in links], dtype=np.float64).reshape(-1, 3),
-                                  np.ascontiguousarray([np.zeros(3) if a is None else a for _, _, _, a in links],
-                                                       dtype=np.float64).reshape(-1, 3),
-                                  np.ascontiguousarray(pen, dtype=np.float64))
-        q0 = self._posture_away_from_singularities() if initial_posture is None else initial_posture
-        self.initial_posture = np.asarray(q0, dtype=float)
-        self.pen_start = self.pen_position(self.initial_posture)
-
-    # ------------------------------------------------------------------ build
-    @classmethod
-    def from_urdf(cls, path: str | os.PathLike | None = None, pen_frame: str | None = None,
-                  initial_posture: np.ndarray | list[float] | None = None,
-                  canvas_normal: np.ndarray | list[float] | None = None) -> "Arm":
-        """Load an arm from a URDF (or, with the ``xacro`` extra, a .xacro) file.
-
-        Parameters
-        ----------
-        path
-            URDF file; ``None`` means the default arm (:func:`default_urdf`).
-        pen_frame
-            Name of the link that carries the pen.  By default a link named
-            ``pen``, otherwise the tool frame at the end of the chain (see
-            :func:`fep_bullet.urdf_model.find_pen`).
-        initial_posture
-            Joint angles (rad) of the start posture, shape (n_joints,).  Default:
-            :data:`DEFAULT_POSTURE` for a 2-joint arm, otherwise the posture
-            found by :meth:`_posture_away_from_singularities`.
-        canvas_normal
-            Normal of the canvas plane in world coordinates; default: the first
-            joint's axis.
-        """
         path = default_urdf() if path is None else Path(path)
         parsed = parse(path)
         pen, chain = find_pen(parsed, pen_frame)
-        actuated = [j for j in chain if j.type in ACTUATED]
-        import pinocchio as pin
-
+        joints = [j for j in chain if j.type in ACTUATED]
         try:
             model = pin.buildModelFromXML(generate(parsed, chain, pen, geometry=False))
         except Exception as exc:
             raise URDFError(f"{path} could not be built by Pinocchio ({' '.join(str(exc).split())}).") from None
         if not model.existFrame(pen, pin.FrameType.BODY):
             raise PenFrameError(f"{path}: Pinocchio has no frame named {pen!r}.")
-        ids = []
-        for j in actuated:
+        for j in joints:
             if not model.existJointName(j.name):
                 raise URDFError(f"{path}: Pinocchio did not build joint {j.name!r}.")
-            ids.append(model.getJointId(j.name))
-        n = len(actuated)
+        n = len(joints)
+        self.lower = np.array([j.lower for j in joints], dtype=float)
+        self.upper = np.array([j.upper for j in joints], dtype=float)
         q0 = None
         if initial_posture is None:
             if n == len(DEFAULT_POSTURE):
-                lo = np.array([j.lower for j in actuated])
-                hi = np.array([j.upper for j in actuated])
-                q0 = np.clip(np.array(DEFAULT_POSTURE), lo, hi)
+                q0 = np.clip(np.array(DEFAULT_POSTURE), self.lower, self.upper)
         else:
             q0 = np.asarray(initial_posture, dtype=float)
             if q0.shape != (n,) or not np.all(np.isfinite(q0)):
                 raise InputError(f"initial_posture must be {n} finite angles for {path}, got {q0.tolist()}.")
-            for j, a in zip(actuated, q0):
+            for j, a in zip(joints, q0):
                 if not j.lower <= a <= j.upper:
                     raise InputError(f"initial_posture {a} rad of joint {j.name!r} is outside its limits "
                                      f"[{j.lower}, {j.upper}].")
@@ -187,9 +106,60 @@ class Arm:
                     or not 1e-9 < np.linalg.norm(canvas_normal) < 1e9):
                 raise InputError(f"canvas_normal must be 3 finite numbers, not all zero, got "
                                  f"{canvas_normal.tolist()}.")
-        return cls(urdf_path=path, pen_frame=pen, joints=actuated, chain=chain, initial_posture=q0,
-                   model=model, pin_joint_ids=ids, sim_urdf=generate(parsed, chain, pen, geometry=True),
-                   canvas_normal=canvas_normal)
+        self._pin = pin
+        self.urdf_path = path
+        self.pen_frame = pen
+        self.joints = tuple(joints)
+        self.joint_names = tuple(j.name for j in joints)
+        self.n_joints = n
+        self.velocity_limits = np.array([j.velocity for j in joints], dtype=float)
+        #: The URDF text pybullet loads: this arm's tree, limits, dynamics and inertials, simple visuals.
+        self.sim_urdf = generate(parsed, chain, pen, geometry=True)
+        #: Sum of the joint offsets from the first actuated joint to the pen (m).
+        self.reach = reach(chain)
+        #: Joints on the chain that are not driven (prismatic, planar, floating): fixed at zero.
+        self.held_joints = tuple(j.name for j in chain if j.type not in ACTUATED and j.type != "fixed")
+        self.model = model
+        self.data = model.createData()
+        self._frame_id = model.getFrameId(pen, pin.FrameType.BODY)  # a joint may share the name
+        self._joint_ids = [model.getJointId(j.name) for j in joints]
+        self._idx_q = [model.joints[i].idx_q for i in self._joint_ids]
+        self._idx_v = [model.joints[i].idx_v for i in self._joint_ids]
+        self._nq = [model.joints[i].nq for i in self._joint_ids]
+        self._q_full = pin.neutral(model).copy()
+        # The fast path: every configuration coordinate is one of our joint angles.
+        self._direct = model.nq == n and all(k == 1 for k in self._nq) and self._idx_q == list(range(n))
+        if canvas_normal is None:
+            # The first actuated joint's axis in the world (its frame does not move with q).
+            pin.forwardKinematics(model, self.data, self._q_full)
+            canvas_normal = self.data.oMi[self._joint_ids[0]].rotation @ np.asarray(joints[0].axis, dtype=float)
+        normal = canvas_normal / np.linalg.norm(canvas_normal)
+        u = np.array([1.0, 0.0, 0.0]) - normal[0] * normal
+        if np.linalg.norm(u) < 1e-6:
+            u = np.array([0.0, 1.0, 0.0]) - normal[1] * normal
+        u /= np.linalg.norm(u)
+        self.canvas_normal, self.canvas_u, self.canvas_v = normal, u, np.cross(normal, u)
+        self._basis = np.stack([u, self.canvas_v], axis=1)  # (3, 2)
+        self._chain_fk = self._fk_chain()
+        self.initial_posture = np.asarray(self._posture_away_from_singularities() if q0 is None else q0,
+                                          dtype=float)
+        self.pen_start = self.pen_position(self.initial_posture)
+
+    @classmethod
+    def from_urdf(cls, path: str | os.PathLike | None = None, pen_frame: str | None = None,
+                  initial_posture: np.ndarray | list[float] | None = None,
+                  canvas_normal: np.ndarray | list[float] | None = None) -> "Arm":
+        """Load an arm from a URDF (or, with the ``xacro`` extra, a .xacro) file.
+
+        ``path``: the URDF, ``None`` for the default arm (:func:`default_urdf`).
+        ``pen_frame``: the link that carries the pen; by default a link named
+        ``pen``, else the tool frame at the chain's end (:func:`fep_bullet.urdf_model.find_pen`).
+        ``initial_posture``: start angles (rad), shape (n_joints,); by default
+        :data:`DEFAULT_POSTURE` for a 2-joint arm, else
+        :meth:`_posture_away_from_singularities`.  ``canvas_normal``: the canvas
+        plane's normal in world axes; by default the first joint's axis.
+        """
+        return cls(path, pen_frame, initial_posture, canvas_normal)
 
     # ------------------------------------------------------- derived defaults
     def _jacobian_norm(self, q: np.ndarray) -> float:
@@ -298,72 +268,68 @@ class Arm:
             append(upd(model, data, fid).translation)  # a new array per call, not a view
         return np.array(pts) if pts else np.empty((0, 3))
 
-    def _fk_chain(self, model):
-        """The pen's kinematic chain read from Pinocchio's model, for :meth:`pen_positions_batch`: per joint
-        from the root, (placement rotation (3, 3), placement translation (3,), our column or None, unit axis),
-        and the pen frame's placement in its joint; None when a joint's motion is not a known revolute one.
-
-        Joints that are not ours (held) sit at Pinocchio's neutral configuration, whose motion is the identity.
-        """
-        axes = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
+    def _fk_chain(self):
+        """The pen's chain read from Pinocchio's model, for :meth:`pen_positions_batch`: per joint from the
+        root, its column in ``q`` (-1 for a joint held at neutral, whose motion is the identity), placement
+        rotations (L, 3, 3) and translations (L, 3) and unit axes (L, 3), and the pen frame's translation
+        in its joint (3,); None when one of our joints' motion is not a known revolute one."""
+        model, axes = self.model, {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
         frame = model.frames[self._frame_id]
         column = {jid: i for i, jid in enumerate(self._joint_ids)}
-        links = []
+        cols, rot, trans, axis_rows = [], [], [], []
         for jid in list(model.supports[frame.parentJoint])[1:]:  # the universe (0) first, then root to pen
-            place = model.jointPlacements[jid]
-            axis = None
+            axis = np.zeros(3)
             if jid in column:
                 name = model.joints[jid].shortname()
                 if name in ("JointModelRevoluteUnaligned", "JointModelRevoluteUnboundedUnaligned"):
                     axis = np.array(model.joints[jid].extract().axis, dtype=float)
                 elif name[:-1] in ("JointModelR", "JointModelRUB"):
                     axis = np.array(axes.get(name[-1], (0.0, 0.0, 0.0)))
-                if axis is None or not abs(float(np.linalg.norm(axis)) - 1.0) < 1e-12:
+                if not abs(float(np.linalg.norm(axis)) - 1.0) < 1e-12:
                     return None
-            links.append((place.rotation.copy(), place.translation.copy(), column.get(jid), axis))
-        return links, frame.placement.translation.copy()
+            cols.append(column.get(jid, -1))
+            place = model.jointPlacements[jid]
+            rot.append(place.rotation.copy())
+            trans.append(place.translation.copy())
+            axis_rows.append(axis)
+        f64 = lambda a, *shape: np.ascontiguousarray(a, dtype=np.float64).reshape(*shape)  # noqa: E731
+        return (np.array(cols, dtype=np.int64), f64(rot, -1, 3, 3), f64(trans, -1, 3), f64(axis_rows, -1, 3),
+                f64(frame.placement.translation.copy(), 3))
 
     def pen_positions_batch(self, qs: np.ndarray) -> np.ndarray:
-        """Pen positions (m), shape (T, 3), for joint angles ``qs`` (T, n_joints): Pinocchio's model (joint
-        placements and axes) composed over all T configurations in one compiled loop
+        """Pen positions (m), shape (T, 3), for joint angles ``qs`` (T, n_joints): Pinocchio's joint
+        placements and axes composed over all T configurations in one compiled loop
         (``fep_bullet/_fk_kernel.py``; its numpy twin without numba).
 
-        Equal to :meth:`pen_positions` (one Pinocchio call per configuration)
-        to 1e-12 m (``tests/test_arm.py``); on the default arm, bit for bit.
-        Falls back to Pinocchio's loop for a joint whose motion it does not know.
+        Equal to :meth:`pen_positions` to 1e-12 m, on the default arm bit for bit
+        (``tests/test_fk_batch.py``); Pinocchio's loop for a joint motion it does not know.
         """
         qs = self._check_q(qs, 2)
-        if self._chain_fk is None:
-            return self._pen_positions_unchecked(qs)
-        return self._pen_positions_batch_unchecked(qs)
+        if self._chain_fk is not None and _fk_kernel() is None:
+            return self._pen_positions_batch_numpy(qs)
+        return self._rollout_pen_positions(qs)
 
     def _rollout_pen_positions(self, qs: np.ndarray) -> np.ndarray:
         """The rollouts' FK (:meth:`fep_bullet.env.DrawingEnv.run`): the compiled batch where numba is
         installed and the chain is known, else Pinocchio per configuration.  On the default arm the two
-        agree bit for bit (``tests/test_arm.py``), so recorded results do not depend on which ran."""
-        if self._chain_fk is None or _fk_kernel() is None:
-            return self._pen_positions_unchecked(qs)
-        return self._pen_positions_batch_unchecked(qs)
-
-    def _pen_positions_batch_unchecked(self, qs: np.ndarray) -> np.ndarray:
+        agree bit for bit (``tests/test_fk_batch.py``), so recorded results do not depend on which ran."""
         kernel = _fk_kernel()
-        if kernel is not None:
-            cols, rot, trans, axes, pen = self._chain_arrays
-            out = np.empty((qs.shape[0], 3))
-            kernel(np.ascontiguousarray(qs, dtype=np.float64), cols, rot, trans, axes, pen, out)
-            return out
-        return self._pen_positions_batch_numpy(qs)
+        if self._chain_fk is None or kernel is None:
+            return self._pen_positions_unchecked(qs)
+        out = np.empty((qs.shape[0], 3))
+        kernel(np.ascontiguousarray(qs, dtype=np.float64), *self._chain_fk, out)
+        return out
 
     def _pen_positions_batch_numpy(self, qs: np.ndarray) -> np.ndarray:
         """The numpy twin of ``fep_bullet/_fk_kernel.py`` (the same formula; it is slower than Pinocchio's loop)."""
-        links, pen = self._chain_fk
+        cols, rot, trans, axes, pen = self._chain_fk
         T = qs.shape[0]
         R = np.broadcast_to(np.eye(3), (T, 3, 3))
         p = np.zeros((T, 3))
         cos, sin = np.cos(qs), np.sin(qs)
-        for Rp, pp, col, axis in links:
+        for col, Rp, pp, axis in zip(cols, rot, trans, axes):
             p = p + R @ pp  # the joint's origin: the parent's placement times the constant offset
-            if col is None:
+            if col < 0:
                 R = R @ Rp
                 continue
             # Rodrigues about the unit axis a: c I + s [a]x + (1 - c) a a^T, then the placement's rotation first.

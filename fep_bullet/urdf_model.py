@@ -26,7 +26,7 @@ import os
 import re
 import xml.etree.ElementTree as ET
 from xml.sax.saxutils import quoteattr
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -107,9 +107,9 @@ class URDFModel:
     name: str
     links: dict[str, LinkSpec]
     joints: list[JointSpec]
-    parent_joint: dict[str, JointSpec] = field(default_factory=dict)
-    children: dict[str, list[JointSpec]] = field(default_factory=dict)
-    root: str = ""
+    parent_joint: dict[str, JointSpec]
+    children: dict[str, list[JointSpec]]
+    root: str
 
 
 # ------------------------------------------------------------------ numbers
@@ -130,7 +130,8 @@ def _float(text: str | None, what: str, path: Path, default: float | None = None
 
 
 def _vector(text: str | None, what: str, path: Path, default: tuple[float, ...],
-            bound: bool = False, required: bool = False) -> tuple[float, ...]:
+            required: bool = False) -> tuple[float, ...]:
+    """The numbers of an attribute such as xyz="0 0 1", each at most _MAX_MAGNITUDE in size."""
     if text is None:
         if required:
             raise URDFError(f"{path}: {what} is missing.")
@@ -139,7 +140,7 @@ def _vector(text: str | None, what: str, path: Path, default: tuple[float, ...],
     if len(parts) != len(default):
         raise URDFError(f"{path}: {what} is {text!r}, expected {len(default)} numbers.")
     values = tuple(_float(p, what, path) for p in parts)
-    if bound and any(abs(v) > _MAX_MAGNITUDE for v in values):
+    if any(abs(v) > _MAX_MAGNITUDE for v in values):
         raise URDFError(f"{path}: {what} is {text!r}, beyond the {_MAX_MAGNITUDE:g} that an arm could need.")
     return values
 
@@ -147,8 +148,8 @@ def _vector(text: str | None, what: str, path: Path, default: tuple[float, ...],
 def _origin(el: ET.Element | None, what: str, path: Path) -> tuple[tuple[float, ...], tuple[float, ...]]:
     if el is None:
         return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-    return (_vector(el.get("xyz"), f"{what} origin xyz", path, (0.0, 0.0, 0.0), bound=True),
-            _vector(el.get("rpy"), f"{what} origin rpy", path, (0.0, 0.0, 0.0), bound=True))
+    return (_vector(el.get("xyz"), f"{what} origin xyz", path, (0.0, 0.0, 0.0)),
+            _vector(el.get("rpy"), f"{what} origin rpy", path, (0.0, 0.0, 0.0)))
 
 
 # ---------------------------------------------------------------------- XML
@@ -287,7 +288,7 @@ def _visual(item: ET.Element, materials: dict) -> Visual | None:
         xyz, rpy = _origin(item.find("origin"), "visual", Path())
         values = []
         for attr, n in attrs:
-            v = _vector(shape.get(attr), attr, Path(), (0.0,) * n, bound=True, required=True)
+            v = _vector(shape.get(attr), attr, Path(), (0.0,) * n, required=True)
             if min(v) <= 0:
                 return None
             values.append((attr, " ".join(repr(x) for x in v)))
@@ -344,7 +345,7 @@ def _joint(path: Path, el: ET.Element, links: dict) -> JointSpec:
     xyz, rpy = _origin(el.find("origin"), f"joint {name!r}", path)
     axis_el = el.find("axis")
     axis = _vector(axis_el.get("xyz") if axis_el is not None else None, f"joint {name!r} axis", path,
-                   (1.0, 0.0, 0.0), bound=True, required=axis_el is not None)  # <axis/> is a mistake
+                   (1.0, 0.0, 0.0), required=axis_el is not None)  # <axis/> is a mistake
     damping = friction = None
     dynamics = el.find("dynamics")
     if dynamics is not None:
@@ -404,28 +405,23 @@ def parse(path: Path) -> URDFModel:
         links[name] = _link(path, el, name, materials)
     if not links:
         raise URDFError(f"{path} has no <link>.")
-    joints: list[JointSpec] = []
-    seen: set[str] = set()
+    joints: dict[str, JointSpec] = {}
     for el in joint_els:
         j = _joint(path, el, links)
-        if j.name in seen:
+        if j.name in joints:
             raise URDFError(f"{path}: joint name {j.name!r} is used twice.")
-        seen.add(j.name)
-        joints.append(j)
-    dof = sum(_DOF[j.type] for j in joints)
+        joints[j.name] = j
+    dof = sum(_DOF[j.type] for j in joints.values())
     if dof > _MAX_DOF:
         raise URDFError(f"{path} has {dof} degrees of freedom; fep-bullet handles at most {_MAX_DOF}.")
-    model = URDFModel(path, robot, links, joints)
-    _tree(model)
-    return model
+    return URDFModel(path, robot, links, list(joints.values()), *_tree(path, links, joints.values()))
 
 
-def _tree(model: URDFModel) -> None:
+def _tree(path: Path, links: dict, joints: list[JointSpec]) -> tuple[dict, dict, str]:
     """Parent joint and children of every link, and the one root; refuse cycles and forests."""
-    path, links = model.path, model.links
     parent_joint: dict[str, JointSpec] = {}
     children: dict[str, list[JointSpec]] = {lk: [] for lk in links}
-    for j in model.joints:
+    for j in joints:
         if j.child in parent_joint:
             raise URDFError(f"{path}: link {j.child!r} has two parent joints "
                             f"({parent_joint[j.child].name!r} and {j.name!r}).")
@@ -446,7 +442,7 @@ def _tree(model: URDFModel) -> None:
     if len(reached) != len(links):
         missing = sorted(set(links) - reached)
         raise URDFError(f"{path}: the joints form a cycle through link {missing[0]!r}.")
-    model.parent_joint, model.children, model.root = parent_joint, children, roots[0]
+    return parent_joint, children, roots[0]
 
 
 # ---------------------------------------------------------------- pen frame
@@ -546,10 +542,8 @@ def find_pen(model: URDFModel, pen_frame: str | None) -> tuple[str, list[JointSp
     chain: list[JointSpec] = []
     lk = pen
     while lk in model.parent_joint:
-        j = model.parent_joint[lk]
-        chain.append(j)
-        lk = j.parent
-    chain.reverse()
+        chain.insert(0, model.parent_joint[lk])
+        lk = chain[0].parent
     for j in chain:  # prismatic, planar and floating joints on it are held at zero, as joints off it
         if j.mimic is not None and j.type in ACTUATED:
             raise URDFError(f"{path}: joint {j.name!r} on the chain to the pen mimics joint {j.mimic!r}; "
@@ -583,7 +577,7 @@ def _stick_rpy(d: np.ndarray) -> tuple[float, float, float]:
 
 def _visual_xml(xyz, rpy, shape: str, rgba) -> str:
     name = "rgba " + _num(rgba)  # one material per colour: pybullet keys materials by name
-    return (f"<visual><origin xyz=\"{_num(xyz)}\" rpy=\"{_num(rpy)}\"/><geometry>{shape}</geometry>"
+    return (f"    <visual><origin xyz=\"{_num(xyz)}\" rpy=\"{_num(rpy)}\"/><geometry>{shape}</geometry>"
             f"<material name=\"{name}\"><color rgba=\"{_num(rgba)}\"/></material></visual>")
 
 
@@ -645,38 +639,35 @@ def generate(model: URDFModel, chain: list[JointSpec], pen: str, geometry: bool)
                     group.append((model.links[j.child], T @ _transform(j.xyz, j.rpy)))
                 else:
                     placement[j.child] = (link.name, T)
-        parts = [f"  <link name={_attr(link.name)}>"]
+        lines.append(f"  <link name={_attr(link.name)}>")
         inertial = link.inertial if len(group) == 1 else _combined_inertial(
             [(lk.inertial, T) for lk, T in group if lk.inertial is not None])
         if inertial is not None:
             xyz, rpy, mass, terms = inertial
             inertia = " ".join(f"{key}=\"{float(v)!r}\"" for key, v in zip(_INERTIA, terms))
-            parts.append(f"    <inertial><origin xyz=\"{_num(xyz)}\" rpy=\"{_num(rpy)}\"/>"
+            lines.append(f"    <inertial><origin xyz=\"{_num(xyz)}\" rpy=\"{_num(rpy)}\"/>"
                          f"<mass value=\"{float(mass)!r}\"/><inertia {inertia}/></inertial>")
         elif geometry:
             # No inertial means massless; pybullet would give the link 1 kg and 1 kg m^2 instead.
-            parts.append("    <inertial><mass value=\"1e-06\"/><inertia ixx=\"1e-12\" ixy=\"0\" ixz=\"0\" "
+            lines.append("    <inertial><mass value=\"1e-06\"/><inertia ixx=\"1e-12\" ixy=\"0\" ixz=\"0\" "
                          "iyy=\"1e-12\" iyz=\"0\" izz=\"1e-12\"/></inertial>")
         if geometry:
             for lk, T in group:
                 for v in lk.visuals:
                     shape = f"<{v.tag} " + " ".join(f"{a}=\"{val}\"" for a, val in v.attrs) + "/>"
-                    parts.append("    " + _visual_xml(*_placed(T, v.xyz, v.rpy), shape, v.rgba))
+                    lines.append(_visual_xml(*_placed(T, v.xyz, v.rpy), shape, v.rgba))
                 if lk.meshes and not lk.visuals:
-                    parts.append("    " + _visual_xml(*_placed(T, (0, 0, 0), (0, 0, 0)),
-                                                      f"<sphere radius=\"{1.4 * radius!r}\"/>", _GREY))
+                    lines.append(_visual_xml(*_placed(T, (0, 0, 0), (0, 0, 0)),
+                                             f"<sphere radius=\"{1.4 * radius!r}\"/>", _GREY))
                     for j in model.children[lk.name]:
                         d = np.asarray(j.xyz, dtype=float)
                         length = float(np.linalg.norm(d))
                         if length > 1e-4:
-                            parts.append("    " + _visual_xml(*_placed(T, d / 2, _stick_rpy(d)),
-                                                              f"<cylinder radius=\"{radius!r}\" "
-                                                              f"length=\"{length!r}\"/>", _GREY))
+                            lines.append(_visual_xml(*_placed(T, d / 2, _stick_rpy(d)),
+                                                     f"<cylinder radius=\"{radius!r}\" length=\"{length!r}\"/>", _GREY))
             if link.name == pen and not link.visuals:
-                parts.append("    " + _visual_xml((0, 0, 0), (0, 0, 0), f"<sphere radius=\"{1.6 * radius!r}\"/>",
-                                                  _RED))
-        parts.append("  </link>")
-        lines.extend(parts)
+                lines.append(_visual_xml((0, 0, 0), (0, 0, 0), f"<sphere radius=\"{1.6 * radius!r}\"/>", _RED))
+        lines.append("  </link>")
     for j in model.joints:
         if j.child in merged:
             continue
