@@ -213,11 +213,13 @@ def _parse_bounded(path: Path, raw: bytes) -> ET.Element:
     return root
 
 
-def _name(el: ET.Element, what: str, path: Path) -> str | None:
+def _name(el: ET.Element, what: str, path: Path, required: bool = True) -> str | None:
     name = el.get("name")
     if name and len(name.encode()) > _MAX_NAME_BYTES:
         raise URDFError(f"{path}: a {what} name is {len(name.encode())} bytes long, more than the "
                         f"{_MAX_NAME_BYTES} that pybullet can hold.")
+    if required and not name:
+        raise URDFError(f"{path}: a <{what}> has no name.")
     return name
 
 
@@ -328,10 +330,7 @@ def _link(path: Path, el: ET.Element, name: str, materials: dict) -> LinkSpec:
 
 # ------------------------------------------------------------------- joints
 def _joint(path: Path, el: ET.Element, links: dict) -> JointSpec:
-    name = _name(el, "joint", path)
-    jtype = el.get("type")
-    if not name:
-        raise URDFError(f"{path}: a <joint> has no name.")
+    name, jtype = _name(el, "joint", path), el.get("type")
     if jtype not in _DOF:
         raise URDFError(f"{path}: joint {name!r} has unknown type {jtype!r}.")
     parent_el, child_el = el.find("parent"), el.find("child")
@@ -389,7 +388,7 @@ def parse(path: Path) -> URDFModel:
     root = _read_xml(path, raw)
     if root.tag != "robot":
         raise URDFError(f"{path} is not a URDF: its root element is <{root.tag}>, not <robot>.")
-    robot = _name(root, "robot", path) or "arm"
+    robot = _name(root, "robot", path, required=False) or "arm"
     link_els, joint_els = root.findall("link"), root.findall("joint")
     if len(joint_els) > _MAX_JOINTS or len(link_els) > _MAX_JOINTS + 1:
         raise URDFError(f"{path} has {len(link_els)} links and {len(joint_els)} joints; pybullet "
@@ -398,8 +397,6 @@ def parse(path: Path) -> URDFModel:
     links: dict[str, LinkSpec] = {}
     for el in link_els:
         name = _name(el, "link", path)
-        if not name:
-            raise URDFError(f"{path}: a <link> has no name.")
         if name in links:
             raise URDFError(f"{path}: link name {name!r} is used twice.")
         links[name] = _link(path, el, name, materials)
@@ -433,10 +430,8 @@ def _tree(path: Path, links: dict, joints: list[JointSpec]) -> tuple[dict, dict,
             raise URDFError(f"{path}: the joints form a cycle; a URDF needs one root link.")
         raise URDFError(f"{path} has {len(roots)} root links ({', '.join(roots)}); a URDF needs exactly one.")
     reached, stack = {roots[0]}, [roots[0]]
-    while stack:
+    while stack:  # every link has one parent joint at most, so each is reached once at most
         for j in children[stack.pop()]:
-            if j.child in reached:
-                raise URDFError(f"{path}: the joints form a cycle through link {j.child!r}.")
             reached.add(j.child)
             stack.append(j.child)
     if len(reached) != len(links):
@@ -508,15 +503,12 @@ def _default_pen(model: URDFModel, skip_grippers: bool = True) -> str:
             break
         link = ahead[0].child
     # The rigid subtree below `link`: every link with its position relative to `link`, and its tips.
-    rigid: list[tuple[str, np.ndarray]] = []
-    tips: list[tuple[str, np.ndarray]] = []
-    stack = [(link, np.eye(4))]
+    rigid, tips, stack = [], [], [(link, np.eye(4))]
     while stack:
         lk, T = stack.pop(0)
         fixed = [j for j in children[lk] if j.type == "fixed"]
         rigid.append((lk, T[:3, 3]))
-        if not fixed:
-            tips.append((lk, T[:3, 3]))
+        tips += [] if fixed else [(lk, T[:3, 3])]
         stack.extend((j.child, T @ _transform(j.xyz, j.rpy)) for j in fixed)
     best = min(_tool_rank(t[0]) for t in rigid)
     if best < len(_TOOL_WORDS):
@@ -532,13 +524,10 @@ def _default_pen(model: URDFModel, skip_grippers: bool = True) -> str:
 def find_pen(model: URDFModel, pen_frame: str | None) -> tuple[str, list[JointSpec]]:
     """Return the pen link and the joints from the root to it, in chain order."""
     path = model.path
-    if pen_frame is None:
-        pen = _default_pen(model)
-    else:
-        if pen_frame not in model.links:
-            raise PenFrameError(f"{path} has no link named {pen_frame!r} to use as the pen frame "
-                                f"(links: {', '.join(model.links)}).")
-        pen = pen_frame
+    if pen_frame is not None and pen_frame not in model.links:
+        raise PenFrameError(f"{path} has no link named {pen_frame!r} to use as the pen frame "
+                            f"(links: {', '.join(model.links)}).")
+    pen = _default_pen(model) if pen_frame is None else pen_frame
     chain: list[JointSpec] = []
     lk = pen
     while lk in model.parent_joint:
