@@ -1,11 +1,8 @@
 """The arm: a URDF serial chain, its pen frame, its kinematics and its canvas plane.
 
-``Arm.from_urdf`` reads the user's URDF once (:func:`fep_bullet.urdf_model.parse`),
-finds the chain from the root link to the pen, and generates from that parse
-the URDF text that Pinocchio (here) and pybullet (:mod:`fep_bullet.sim`) load:
-neither ever reads the user's file, its meshes or its other tags.
-
-Units: metres, radians, seconds.
+``Arm.from_urdf`` parses the user's URDF once (:mod:`fep_bullet.urdf_model`) and
+generates from it the text that Pinocchio (here) and pybullet (:mod:`fep_bullet.sim`)
+load.  Units: metres, radians, seconds.
 """
 
 from __future__ import annotations
@@ -34,12 +31,11 @@ DEFAULT_POSTURE = (-math.pi / 12.0, 2.0 * math.pi / 3.0)
 DEFAULT_JOINT_SPEED = 1.2
 
 
-_kernel = None
+_kernel = None  # None until looked up, then the kernel or False
 
 
 def _fk_kernel():
-    """The compiled ``pen_positions`` of ``fep_bullet/_fk_kernel.py``, or None without numba (or with
-    ``FEP_BULLET_NO_NUMBA`` set)."""
+    """The compiled ``fep_bullet/_fk_kernel.py``, or None without numba or with ``FEP_BULLET_NO_NUMBA``."""
     global _kernel
     if _kernel is None:
         _kernel = compiled_twin("fep_bullet._fk_kernel", "pen_positions") or False
@@ -208,14 +204,9 @@ class Arm:
 
     @property
     def default_joint_speed(self) -> float:
-        """Joint speed (rad/s) for a command of 1 when the config gives none.
-
-        The speed at which random commands move this arm's pen, relative to its
-        reach, as fast as :data:`DEFAULT_JOINT_SPEED` moves the default arm's:
-        1.2 rad/s x (reach / default reach) x (|Jp| of the default arm / |Jp|
-        of this one) at the start postures, Jp the Jacobian projected on the
-        canvas.  Exactly 1.2 for the default arm.
-        """
+        """Joint speed (rad/s) for a command of 1 when the config gives none: the one that moves this
+        pen as fast, relative to its reach, as 1.2 rad/s moves the default arm's, that is 1.2 x (reach /
+        default reach) x (|Jp| default / |Jp|) at the start postures, Jp the Jacobian on the canvas."""
         ref_norm, ref_reach = _reference()
         norm = self._jacobian_norm(self.initial_posture)
         if norm <= 0.0 or self.reach <= 0.0:

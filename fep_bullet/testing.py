@@ -17,7 +17,6 @@ import functools
 import math
 import os
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Union
 
 import numpy as np
@@ -41,10 +40,8 @@ PathArg = Union[str, os.PathLike, None]
 
 @dataclass(frozen=True)
 class Check:
-    """The outcome of one check: ``value``, the worst error found (the canvas-plane check: the second
-    singular value), against ``tolerance`` (at most, or ``at_least``), both in ``unit``; ``worst`` says
-    where it happened.
-    """
+    """One check's outcome: ``value``, the worst error (the canvas-plane check: the second singular
+    value), against ``tolerance`` (at most, or ``at_least``), both in ``unit``; ``worst`` says where."""
 
     name: str
     value: float
@@ -67,25 +64,17 @@ class Check:
 
 
 def _arm(urdf, pen_frame: str | None) -> Arm:
-    if isinstance(urdf, Arm):
-        return urdf
-    return Arm.from_urdf(urdf, pen_frame=pen_frame)
+    return urdf if isinstance(urdf, Arm) else Arm.from_urdf(urdf, pen_frame=pen_frame)
 
 
 def _simulation(arm: Arm, bullet_urdf) -> Simulation:
-    """The arm in pybullet, from the URDF the package generates for it or for ``bullet_urdf``, which
-    must hold the arm's joints and pen link.
-    """
-    if bullet_urdf is None:
-        text = arm.sim_urdf
-    else:
-        path = Path(bullet_urdf)
-        other = Arm.from_urdf(path, pen_frame=arm.pen_frame)
-        if other.joint_names != arm.joint_names:
-            raise URDFError(f"{path} has joints {', '.join(other.joint_names)} on the chain to "
-                            f"{arm.pen_frame!r}, not those of {arm.urdf_path} ({', '.join(arm.joint_names)}).")
-        text = other.sim_urdf
-    return Simulation(text, arm.joint_names, arm.initial_posture)
+    """The arm in pybullet, from its generated URDF or that of ``bullet_urdf``, which must hold the same
+    joints on the chain to the same pen link."""
+    other = arm if bullet_urdf is None else Arm.from_urdf(bullet_urdf, pen_frame=arm.pen_frame)
+    if other.joint_names != arm.joint_names:
+        raise URDFError(f"{other.urdf_path} has joints {', '.join(other.joint_names)} on the chain to "
+                        f"{arm.pen_frame!r}, not those of {arm.urdf_path} ({', '.join(arm.joint_names)}).")
+    return Simulation(other.sim_urdf, arm.joint_names, arm.initial_posture)
 
 
 def _q(q: np.ndarray) -> str:

@@ -1,20 +1,14 @@
 """One parse of a user's URDF, and the URDF text generated from it for Pinocchio and pybullet.
 
-``parse`` reads the user's file once with ``xml.etree`` (a ``.xacro`` file is
-first compiled with the optional ``xacro`` package) and checks what drawing
-needs: the kinematic tree, joint limits, dynamics and inertials.  Every problem
-gets one sentence that names the file and the element at fault.
-
-``find_pen`` picks the pen frame and the chain of joints from the root to it.
-
-``generate`` writes a new URDF from that parse.  Pinocchio and pybullet read
-only this text, never the user's file: meshes (of any format, found or not),
-materials, ``<gazebo>``, ``<transmission>``, ``<ros2_control>`` and every other
-tag are left out, so none of them can block a load or reach native code.
-Movable joints off the chain to the pen become fixed joints at their zero
-position.  For rendering, the text for pybullet keeps the user's box, sphere
-and cylinder visuals, and draws a link whose visuals were meshes as sticks from
-its origin to its child joints.
+``parse`` reads the file once with ``xml.etree`` (a ``.xacro`` file is first
+compiled by the optional ``xacro`` package) and checks the kinematic tree,
+limits, dynamics and inertials; every problem gets one sentence naming the file
+and the element.  ``find_pen`` picks the pen frame and the chain to it.
+``generate`` writes the only text Pinocchio and pybullet read: meshes,
+materials, ``<gazebo>``, ``<transmission>`` and every other tag are left out,
+movable joints off the chain are fixed at zero, and for pybullet the box,
+sphere and cylinder visuals stay while a link drawn with meshes becomes sticks
+from its origin to its child joints.
 
 Units: metres, radians, kilograms.
 """
