@@ -1,4 +1,4 @@
-"""The numba twin of :meth:`fep_bullet.arm.Arm.pen_positions_batch` (imported only when numba is installed)."""
+"""The compiled loop of :meth:`fep_bullet.arm.Arm.pen_positions_batch` (imported only when numba is installed)."""
 
 import numba
 import numpy as np

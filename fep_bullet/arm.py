@@ -290,45 +290,20 @@ class Arm:
     def pen_positions_batch(self, qs: np.ndarray) -> np.ndarray:
         """Pen positions (m), shape (T, 3), for joint angles ``qs`` (T, n_joints): Pinocchio's joint
         placements and axes composed over all T configurations in one compiled loop
-        (``fep_bullet/_fk_kernel.py``; its numpy twin without numba).
-
-        Equal to :meth:`pen_positions` to 1e-12 m, on the default arm bit for bit
-        (``tests/test_fk_batch.py``); Pinocchio's loop for a joint motion it does not know.
-        """
-        qs = self._check_q(qs, 2)
-        if self._chain_fk is not None and _fk_kernel() is None:
-            return self._pen_positions_batch_numpy(qs)
-        return self._rollout_pen_positions(qs)
+        (``fep_bullet/_fk_kernel.py``), or Pinocchio per configuration without numba or for a joint
+        motion the loop does not know.  Equal to :meth:`pen_positions` to 1e-12 m, on the default arm
+        bit for bit (``tests/test_fk_batch.py``), so recorded results do not depend on which ran."""
+        return self._rollout_pen_positions(self._check_q(qs, 2))
 
     def _rollout_pen_positions(self, qs: np.ndarray) -> np.ndarray:
-        """The rollouts' FK (:meth:`fep_bullet.env.DrawingEnv.run`): the compiled batch where numba is
-        installed and the chain is known, else Pinocchio per configuration.  On the default arm the two
-        agree bit for bit (``tests/test_fk_batch.py``), so recorded results do not depend on which ran."""
+        """:meth:`pen_positions_batch` without the check of ``qs``, for the rollouts
+        (:meth:`fep_bullet.env.DrawingEnv.run`)."""
         kernel = _fk_kernel()
         if self._chain_fk is None or kernel is None:
             return self._pen_positions_unchecked(qs)
         out = np.empty((qs.shape[0], 3))
         kernel(np.ascontiguousarray(qs, dtype=np.float64), *self._chain_fk, out)
         return out
-
-    def _pen_positions_batch_numpy(self, qs: np.ndarray) -> np.ndarray:
-        """The numpy twin of ``fep_bullet/_fk_kernel.py`` (the same formula; it is slower than Pinocchio's loop)."""
-        cols, rot, trans, axes, pen = self._chain_fk
-        T = qs.shape[0]
-        R = np.broadcast_to(np.eye(3), (T, 3, 3))
-        p = np.zeros((T, 3))
-        cos, sin = np.cos(qs), np.sin(qs)
-        for col, Rp, pp, axis in zip(cols, rot, trans, axes):
-            p = p + R @ pp  # the joint's origin: the parent's placement times the constant offset
-            if col < 0:
-                R = R @ Rp
-                continue
-            # Rodrigues about the unit axis a: c I + s [a]x + (1 - c) a a^T, then the placement's rotation first.
-            c, s_ = cos[:, col, None, None], sin[:, col, None, None]
-            K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-            Rj = c * np.eye(3) + s_ * K + (1.0 - c) * np.outer(axis, axis)
-            R = (R @ Rp) @ Rj
-        return p + R @ pen
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Jacobian of the pen's linear velocity in world axes (m/rad), shape (3, n_joints)."""

@@ -54,7 +54,6 @@ def test_batch_fk_equals_pinocchio_per_configuration(which, write_urdf):
     want = arm.pen_positions(qs)
     got = arm.pen_positions_batch(qs)
     assert np.max(np.abs(got - want)) <= 1e-12
-    np.testing.assert_allclose(arm._pen_positions_batch_numpy(qs), want, rtol=0, atol=1e-12)  # the numpy twin
     assert arm.pen_positions_batch(qs[:0]).shape == (0, 3)
 
 
