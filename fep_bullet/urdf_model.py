@@ -42,7 +42,7 @@ _MAX_PATH_BYTES = 1023    # longer paths do not fit the file-name buffers of the
 _MAX_MAGNITUDE = 1e6      # m, kg, kg m^2 or rad: larger origins, axes, masses or inertias are absurd
 _DOF = {"revolute": 1, "continuous": 1, "prismatic": 1, "fixed": 0, "planar": 3, "floating": 6}
 _NUMBER = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")  # a plain decimal number
-_SHAPES = {"box": ("size", 3), "sphere": ("radius", 1), "cylinder": ("radius", 1)}
+_SHAPES = {"box": (("size", 3),), "sphere": (("radius", 1),), "cylinder": (("radius", 1), ("length", 1))}
 #: Words that mark a tool frame in a link name, best first (UR's tool0, Franka's grasptarget, ee_link ...).
 _TOOL_WORDS = (("pen", "nib"), ("tcp", "grasp"), ("tool", "flange", "ee", "eef", "effector", "endeffector"), ("tip",))
 #: Words that mark a joint of a gripper, whose jaws the pen does not ride on.
@@ -279,11 +279,10 @@ def _visual(item: ET.Element, materials: dict) -> Visual | None:
     if len(shapes) != 1 or shapes[0].tag not in _SHAPES:
         return None
     shape = shapes[0]
-    attrs = [_SHAPES[shape.tag]] + ([("length", 1)] if shape.tag == "cylinder" else [])
     try:
         xyz, rpy = _origin(item.find("origin"), "visual", Path())
         values = []
-        for attr, n in attrs:
+        for attr, n in _SHAPES[shape.tag]:
             v = _vector(shape.get(attr), attr, Path(), (0.0,) * n, required=True)
             if min(v) <= 0:
                 return None
@@ -327,9 +326,7 @@ def _joint(path: Path, el: ET.Element, links: dict) -> JointSpec:
     name, jtype = _name(el, "joint", path), el.get("type")
     if jtype not in _DOF:
         raise URDFError(f"{path}: joint {name!r} has unknown type {jtype!r}.")
-    parent_el, child_el = el.find("parent"), el.find("child")
-    parent = parent_el.get("link") if parent_el is not None else None
-    child = child_el.get("link") if child_el is not None else None
+    parent, child = (None if (sub := el.find(tag)) is None else sub.get("link") for tag in ("parent", "child"))
     if not parent or not child:
         raise URDFError(f"{path}: joint {name!r} needs a <parent link=...> and a <child link=...>.")
     for role, lk in (("parent", parent), ("child", child)):
@@ -660,12 +657,9 @@ def generate(model: URDFModel, chain: list[JointSpec], pen: str, geometry: bool)
                 f"<origin xyz=\"{_num(xyz)}\" rpy=\"{_num(rpy)}\"/>"]
         if kind[j.name] != "fixed":
             body.append(f"<axis xyz=\"{_num(j.axis)}\"/>")
-            limit = []
-            if kind[j.name] == "revolute":
-                limit.append(f"lower=\"{j.lower!r}\" upper=\"{j.upper!r}\"")
-            limit.append(f"effort=\"{(j.effort if math.isfinite(j.effort) else 0.0)!r}\"")
-            limit.append(f"velocity=\"{(j.velocity if math.isfinite(j.velocity) else 0.0)!r}\"")
-            body.append(f"<limit {' '.join(limit)}/>")
+            bounds = f"lower=\"{j.lower!r}\" upper=\"{j.upper!r}\" " if kind[j.name] == "revolute" else ""
+            effort, velocity = (v if math.isfinite(v) else 0.0 for v in (j.effort, j.velocity))
+            body.append(f"<limit {bounds}effort=\"{effort!r}\" velocity=\"{velocity!r}\"/>")
             if j.damping is not None:
                 body.append(f"<dynamics damping=\"{j.damping!r}\" friction=\"{j.friction!r}\"/>")
         lines.append(f"  <joint name={_attr(j.name)} type=\"{kind[j.name]}\">{''.join(body)}</joint>")
