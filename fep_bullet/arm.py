@@ -239,15 +239,11 @@ class Arm:
 
     def pen_position(self, q: np.ndarray) -> np.ndarray:
         """Pen position in world coordinates (m), shape (3,), for joint angles ``q`` (rad)."""
-        q = self._check_q(q, 1)
-        pin = self._pin
-        pin.forwardKinematics(self.model, self.data, self._full(q))
-        return pin.updateFramePlacement(self.model, self.data, self._frame_id).translation.copy()
+        return self._pen_positions_unchecked(self._check_q(q, 1)[None])[0]
 
     def pen_positions(self, qs: np.ndarray) -> np.ndarray:
         """Pen positions (m), shape (T, 3), for a joint trajectory ``qs`` of shape (T, n_joints)."""
-        qs = self._check_q(qs, 2)
-        return self._pen_positions_unchecked(qs)
+        return self._pen_positions_unchecked(self._check_q(qs, 2))
 
     def _pen_positions_unchecked(self, qs: np.ndarray) -> np.ndarray:
         pin, model, data, fid = self._pin, self.model, self.data, self._frame_id

@@ -151,8 +151,7 @@ def _read_xml(path: Path, raw: bytes) -> ET.Element:
     """Parse the bytes of a URDF; refuse what would blow up a parser."""
     if b"<!ENTITY" in raw or b"<!entity" in raw:
         raise URDFError(f"{path} declares XML entities, which a URDF never needs; refusing to expand them.")
-    nul = raw.find(b"\x00")
-    if nul >= 0:
+    if (nul := raw.find(b"\x00")) >= 0:
         raise URDFError(f"{path} holds a NUL byte at offset {nul}; a URDF is UTF-8 text.")
     try:
         raw.decode("utf-8")
