@@ -15,6 +15,7 @@ Units: metres, radians, kilograms.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import re
@@ -472,13 +473,11 @@ def _default_pen(model: URDFModel, skip_grippers: bool = True) -> str:
     path, children = model.path, model.children
     if "pen" in model.links:
         return "pen"
-    moves: dict[str, bool] = {}
 
+    @functools.cache
     def moving(j: JointSpec) -> bool:
-        if j.name not in moves:
-            gripper = skip_grippers and (j.mimic is not None or any(w in _GRIPPER_WORDS for w in _words(j.name)))
-            moves[j.name] = not gripper and (j.type in ACTUATED or any(moving(c) for c in children[j.child]))
-        return moves[j.name]
+        gripper = skip_grippers and (j.mimic is not None or any(w in _GRIPPER_WORDS for w in _words(j.name)))
+        return not gripper and (j.type in ACTUATED or any(moving(c) for c in children[j.child]))
 
     link = model.root
     if skip_grippers and not any(moving(j) for j in children[link]):
@@ -500,10 +499,9 @@ def _default_pen(model: URDFModel, skip_grippers: bool = True) -> str:
         rigid.append((lk, T[:3, 3]))
         tips += [] if fixed else [(lk, T[:3, 3])]
         stack.extend((j.child, T @ _transform(j.xyz, j.rpy)) for j in fixed)
-    best = min(_tool_rank(t[0]) for t in rigid)
-    if best < len(_TOOL_WORDS):
-        tools = [t for t in rigid if _tool_rank(t[0]) == best]
-        return max(tools, key=lambda t: float(np.linalg.norm(t[1])))[0]  # the first of the farthest
+    tool = min(rigid, key=lambda t: (_tool_rank(t[0]), -float(np.linalg.norm(t[1]))))[0]  # the first of the farthest
+    if _tool_rank(tool) < len(_TOOL_WORDS):
+        return tool
     if all(np.allclose(t[1], tips[0][1], rtol=0, atol=1e-9) for t in tips):
         return tips[0][0]
     names = ", ".join(repr(t[0]) for t in tips)
