@@ -1,32 +1,27 @@
 """One parse of a user's URDF, and the URDF text generated from it for Pinocchio and pybullet.
 
-``parse`` reads the user's file once with ``xml.etree`` (a ``.xacro`` file is
-first compiled with the optional ``xacro`` package) and checks what drawing
-needs: the kinematic tree, joint limits, dynamics and inertials.  Every problem
-gets one sentence that names the file and the element at fault.
-
-``find_pen`` picks the pen frame and the chain of joints from the root to it.
-
-``generate`` writes a new URDF from that parse.  Pinocchio and pybullet read
-only this text, never the user's file: meshes (of any format, found or not),
-materials, ``<gazebo>``, ``<transmission>``, ``<ros2_control>`` and every other
-tag are left out, so none of them can block a load or reach native code.
-Movable joints off the chain to the pen become fixed joints at their zero
-position.  For rendering, the text for pybullet keeps the user's box, sphere
-and cylinder visuals, and draws a link whose visuals were meshes as sticks from
-its origin to its child joints.
+``parse`` reads the file once with ``xml.etree`` (a ``.xacro`` file is first
+compiled by the optional ``xacro`` package) and checks the kinematic tree,
+limits, dynamics and inertials; every problem gets one sentence naming the file
+and the element.  ``find_pen`` picks the pen frame and the chain to it.
+``generate`` writes the only text Pinocchio and pybullet read: meshes,
+materials, ``<gazebo>``, ``<transmission>`` and every other tag are left out,
+movable joints off the chain are fixed at zero, and for pybullet the box,
+sphere and cylinder visuals stay while a link drawn with meshes becomes sticks
+from its origin to its child joints.
 
 Units: metres, radians, kilograms.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import re
 import xml.etree.ElementTree as ET
 from xml.sax.saxutils import quoteattr
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +43,7 @@ _MAX_PATH_BYTES = 1023    # longer paths do not fit the file-name buffers of the
 _MAX_MAGNITUDE = 1e6      # m, kg, kg m^2 or rad: larger origins, axes, masses or inertias are absurd
 _DOF = {"revolute": 1, "continuous": 1, "prismatic": 1, "fixed": 0, "planar": 3, "floating": 6}
 _NUMBER = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")  # a plain decimal number
-_SHAPES = {"box": ("size", 3), "sphere": ("radius", 1), "cylinder": ("radius", 1)}
+_SHAPES = {"box": (("size", 3),), "sphere": (("radius", 1),), "cylinder": (("radius", 1), ("length", 1))}
 #: Words that mark a tool frame in a link name, best first (UR's tool0, Franka's grasptarget, ee_link ...).
 _TOOL_WORDS = (("pen", "nib"), ("tcp", "grasp"), ("tool", "flange", "ee", "eef", "effector", "endeffector"), ("tip",))
 #: Words that mark a joint of a gripper, whose jaws the pen does not ride on.
@@ -107,9 +102,9 @@ class URDFModel:
     name: str
     links: dict[str, LinkSpec]
     joints: list[JointSpec]
-    parent_joint: dict[str, JointSpec] = field(default_factory=dict)
-    children: dict[str, list[JointSpec]] = field(default_factory=dict)
-    root: str = ""
+    parent_joint: dict[str, JointSpec]
+    children: dict[str, list[JointSpec]]
+    root: str
 
 
 # ------------------------------------------------------------------ numbers
@@ -130,7 +125,8 @@ def _float(text: str | None, what: str, path: Path, default: float | None = None
 
 
 def _vector(text: str | None, what: str, path: Path, default: tuple[float, ...],
-            bound: bool = False, required: bool = False) -> tuple[float, ...]:
+            required: bool = False) -> tuple[float, ...]:
+    """The numbers of an attribute such as xyz="0 0 1", each at most _MAX_MAGNITUDE in size."""
     if text is None:
         if required:
             raise URDFError(f"{path}: {what} is missing.")
@@ -139,7 +135,7 @@ def _vector(text: str | None, what: str, path: Path, default: tuple[float, ...],
     if len(parts) != len(default):
         raise URDFError(f"{path}: {what} is {text!r}, expected {len(default)} numbers.")
     values = tuple(_float(p, what, path) for p in parts)
-    if bound and any(abs(v) > _MAX_MAGNITUDE for v in values):
+    if any(abs(v) > _MAX_MAGNITUDE for v in values):
         raise URDFError(f"{path}: {what} is {text!r}, beyond the {_MAX_MAGNITUDE:g} that an arm could need.")
     return values
 
@@ -147,8 +143,8 @@ def _vector(text: str | None, what: str, path: Path, default: tuple[float, ...],
 def _origin(el: ET.Element | None, what: str, path: Path) -> tuple[tuple[float, ...], tuple[float, ...]]:
     if el is None:
         return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-    return (_vector(el.get("xyz"), f"{what} origin xyz", path, (0.0, 0.0, 0.0), bound=True),
-            _vector(el.get("rpy"), f"{what} origin rpy", path, (0.0, 0.0, 0.0), bound=True))
+    return (_vector(el.get("xyz"), f"{what} origin xyz", path, (0.0, 0.0, 0.0)),
+            _vector(el.get("rpy"), f"{what} origin rpy", path, (0.0, 0.0, 0.0)))
 
 
 # ---------------------------------------------------------------------- XML
@@ -156,8 +152,7 @@ def _read_xml(path: Path, raw: bytes) -> ET.Element:
     """Parse the bytes of a URDF; refuse what would blow up a parser."""
     if b"<!ENTITY" in raw or b"<!entity" in raw:
         raise URDFError(f"{path} declares XML entities, which a URDF never needs; refusing to expand them.")
-    nul = raw.find(b"\x00")
-    if nul >= 0:
+    if (nul := raw.find(b"\x00")) >= 0:
         raise URDFError(f"{path} holds a NUL byte at offset {nul}; a URDF is UTF-8 text.")
     try:
         raw.decode("utf-8")
@@ -212,11 +207,13 @@ def _parse_bounded(path: Path, raw: bytes) -> ET.Element:
     return root
 
 
-def _name(el: ET.Element, what: str, path: Path) -> str | None:
+def _name(el: ET.Element, what: str, path: Path, required: bool = True) -> str | None:
     name = el.get("name")
     if name and len(name.encode()) > _MAX_NAME_BYTES:
         raise URDFError(f"{path}: a {what} name is {len(name.encode())} bytes long, more than the "
                         f"{_MAX_NAME_BYTES} that pybullet can hold.")
+    if required and not name:
+        raise URDFError(f"{path}: a <{what}> has no name.")
     return name
 
 
@@ -282,12 +279,11 @@ def _visual(item: ET.Element, materials: dict) -> Visual | None:
     if len(shapes) != 1 or shapes[0].tag not in _SHAPES:
         return None
     shape = shapes[0]
-    attrs = [_SHAPES[shape.tag]] + ([("length", 1)] if shape.tag == "cylinder" else [])
     try:
         xyz, rpy = _origin(item.find("origin"), "visual", Path())
         values = []
-        for attr, n in attrs:
-            v = _vector(shape.get(attr), attr, Path(), (0.0,) * n, bound=True, required=True)
+        for attr, n in _SHAPES[shape.tag]:
+            v = _vector(shape.get(attr), attr, Path(), (0.0,) * n, required=True)
             if min(v) <= 0:
                 return None
             values.append((attr, " ".join(repr(x) for x in v)))
@@ -327,15 +323,10 @@ def _link(path: Path, el: ET.Element, name: str, materials: dict) -> LinkSpec:
 
 # ------------------------------------------------------------------- joints
 def _joint(path: Path, el: ET.Element, links: dict) -> JointSpec:
-    name = _name(el, "joint", path)
-    jtype = el.get("type")
-    if not name:
-        raise URDFError(f"{path}: a <joint> has no name.")
+    name, jtype = _name(el, "joint", path), el.get("type")
     if jtype not in _DOF:
         raise URDFError(f"{path}: joint {name!r} has unknown type {jtype!r}.")
-    parent_el, child_el = el.find("parent"), el.find("child")
-    parent = parent_el.get("link") if parent_el is not None else None
-    child = child_el.get("link") if child_el is not None else None
+    parent, child = (None if (sub := el.find(tag)) is None else sub.get("link") for tag in ("parent", "child"))
     if not parent or not child:
         raise URDFError(f"{path}: joint {name!r} needs a <parent link=...> and a <child link=...>.")
     for role, lk in (("parent", parent), ("child", child)):
@@ -344,7 +335,7 @@ def _joint(path: Path, el: ET.Element, links: dict) -> JointSpec:
     xyz, rpy = _origin(el.find("origin"), f"joint {name!r}", path)
     axis_el = el.find("axis")
     axis = _vector(axis_el.get("xyz") if axis_el is not None else None, f"joint {name!r} axis", path,
-                   (1.0, 0.0, 0.0), bound=True, required=axis_el is not None)  # <axis/> is a mistake
+                   (1.0, 0.0, 0.0), required=axis_el is not None)  # <axis/> is a mistake
     damping = friction = None
     dynamics = el.find("dynamics")
     if dynamics is not None:
@@ -388,7 +379,7 @@ def parse(path: Path) -> URDFModel:
     root = _read_xml(path, raw)
     if root.tag != "robot":
         raise URDFError(f"{path} is not a URDF: its root element is <{root.tag}>, not <robot>.")
-    robot = _name(root, "robot", path) or "arm"
+    robot = _name(root, "robot", path, required=False) or "arm"
     link_els, joint_els = root.findall("link"), root.findall("joint")
     if len(joint_els) > _MAX_JOINTS or len(link_els) > _MAX_JOINTS + 1:
         raise URDFError(f"{path} has {len(link_els)} links and {len(joint_els)} joints; pybullet "
@@ -397,35 +388,28 @@ def parse(path: Path) -> URDFModel:
     links: dict[str, LinkSpec] = {}
     for el in link_els:
         name = _name(el, "link", path)
-        if not name:
-            raise URDFError(f"{path}: a <link> has no name.")
         if name in links:
             raise URDFError(f"{path}: link name {name!r} is used twice.")
         links[name] = _link(path, el, name, materials)
     if not links:
         raise URDFError(f"{path} has no <link>.")
-    joints: list[JointSpec] = []
-    seen: set[str] = set()
+    joints: dict[str, JointSpec] = {}
     for el in joint_els:
         j = _joint(path, el, links)
-        if j.name in seen:
+        if j.name in joints:
             raise URDFError(f"{path}: joint name {j.name!r} is used twice.")
-        seen.add(j.name)
-        joints.append(j)
-    dof = sum(_DOF[j.type] for j in joints)
+        joints[j.name] = j
+    dof = sum(_DOF[j.type] for j in joints.values())
     if dof > _MAX_DOF:
         raise URDFError(f"{path} has {dof} degrees of freedom; fep-bullet handles at most {_MAX_DOF}.")
-    model = URDFModel(path, robot, links, joints)
-    _tree(model)
-    return model
+    return URDFModel(path, robot, links, list(joints.values()), *_tree(path, links, joints.values()))
 
 
-def _tree(model: URDFModel) -> None:
+def _tree(path: Path, links: dict, joints: list[JointSpec]) -> tuple[dict, dict, str]:
     """Parent joint and children of every link, and the one root; refuse cycles and forests."""
-    path, links = model.path, model.links
     parent_joint: dict[str, JointSpec] = {}
     children: dict[str, list[JointSpec]] = {lk: [] for lk in links}
-    for j in model.joints:
+    for j in joints:
         if j.child in parent_joint:
             raise URDFError(f"{path}: link {j.child!r} has two parent joints "
                             f"({parent_joint[j.child].name!r} and {j.name!r}).")
@@ -437,16 +421,14 @@ def _tree(model: URDFModel) -> None:
             raise URDFError(f"{path}: the joints form a cycle; a URDF needs one root link.")
         raise URDFError(f"{path} has {len(roots)} root links ({', '.join(roots)}); a URDF needs exactly one.")
     reached, stack = {roots[0]}, [roots[0]]
-    while stack:
+    while stack:  # every link has one parent joint at most, so each is reached once at most
         for j in children[stack.pop()]:
-            if j.child in reached:
-                raise URDFError(f"{path}: the joints form a cycle through link {j.child!r}.")
             reached.add(j.child)
             stack.append(j.child)
     if len(reached) != len(links):
         missing = sorted(set(links) - reached)
         raise URDFError(f"{path}: the joints form a cycle through link {missing[0]!r}.")
-    model.parent_joint, model.children, model.root = parent_joint, children, roots[0]
+    return parent_joint, children, roots[0]
 
 
 # ---------------------------------------------------------------- pen frame
@@ -491,13 +473,11 @@ def _default_pen(model: URDFModel, skip_grippers: bool = True) -> str:
     path, children = model.path, model.children
     if "pen" in model.links:
         return "pen"
-    moves: dict[str, bool] = {}
 
+    @functools.cache
     def moving(j: JointSpec) -> bool:
-        if j.name not in moves:
-            gripper = skip_grippers and (j.mimic is not None or any(w in _GRIPPER_WORDS for w in _words(j.name)))
-            moves[j.name] = not gripper and (j.type in ACTUATED or any(moving(c) for c in children[j.child]))
-        return moves[j.name]
+        gripper = skip_grippers and (j.mimic is not None or any(w in _GRIPPER_WORDS for w in _words(j.name)))
+        return not gripper and (j.type in ACTUATED or any(moving(c) for c in children[j.child]))
 
     link = model.root
     if skip_grippers and not any(moving(j) for j in children[link]):
@@ -512,20 +492,16 @@ def _default_pen(model: URDFModel, skip_grippers: bool = True) -> str:
             break
         link = ahead[0].child
     # The rigid subtree below `link`: every link with its position relative to `link`, and its tips.
-    rigid: list[tuple[str, np.ndarray]] = []
-    tips: list[tuple[str, np.ndarray]] = []
-    stack = [(link, np.eye(4))]
+    rigid, tips, stack = [], [], [(link, np.eye(4))]
     while stack:
         lk, T = stack.pop(0)
         fixed = [j for j in children[lk] if j.type == "fixed"]
         rigid.append((lk, T[:3, 3]))
-        if not fixed:
-            tips.append((lk, T[:3, 3]))
+        tips += [] if fixed else [(lk, T[:3, 3])]
         stack.extend((j.child, T @ _transform(j.xyz, j.rpy)) for j in fixed)
-    best = min(_tool_rank(t[0]) for t in rigid)
-    if best < len(_TOOL_WORDS):
-        tools = [t for t in rigid if _tool_rank(t[0]) == best]
-        return max(tools, key=lambda t: float(np.linalg.norm(t[1])))[0]  # the first of the farthest
+    tool = min(rigid, key=lambda t: (_tool_rank(t[0]), -float(np.linalg.norm(t[1]))))[0]  # the first of the farthest
+    if _tool_rank(tool) < len(_TOOL_WORDS):
+        return tool
     if all(np.allclose(t[1], tips[0][1], rtol=0, atol=1e-9) for t in tips):
         return tips[0][0]
     names = ", ".join(repr(t[0]) for t in tips)
@@ -536,20 +512,15 @@ def _default_pen(model: URDFModel, skip_grippers: bool = True) -> str:
 def find_pen(model: URDFModel, pen_frame: str | None) -> tuple[str, list[JointSpec]]:
     """Return the pen link and the joints from the root to it, in chain order."""
     path = model.path
-    if pen_frame is None:
-        pen = _default_pen(model)
-    else:
-        if pen_frame not in model.links:
-            raise PenFrameError(f"{path} has no link named {pen_frame!r} to use as the pen frame "
-                                f"(links: {', '.join(model.links)}).")
-        pen = pen_frame
+    if pen_frame is not None and pen_frame not in model.links:
+        raise PenFrameError(f"{path} has no link named {pen_frame!r} to use as the pen frame "
+                            f"(links: {', '.join(model.links)}).")
+    pen = _default_pen(model) if pen_frame is None else pen_frame
     chain: list[JointSpec] = []
     lk = pen
     while lk in model.parent_joint:
-        j = model.parent_joint[lk]
-        chain.append(j)
-        lk = j.parent
-    chain.reverse()
+        chain.insert(0, model.parent_joint[lk])
+        lk = chain[0].parent
     for j in chain:  # prismatic, planar and floating joints on it are held at zero, as joints off it
         if j.mimic is not None and j.type in ACTUATED:
             raise URDFError(f"{path}: joint {j.name!r} on the chain to the pen mimics joint {j.mimic!r}; "
@@ -583,7 +554,7 @@ def _stick_rpy(d: np.ndarray) -> tuple[float, float, float]:
 
 def _visual_xml(xyz, rpy, shape: str, rgba) -> str:
     name = "rgba " + _num(rgba)  # one material per colour: pybullet keys materials by name
-    return (f"<visual><origin xyz=\"{_num(xyz)}\" rpy=\"{_num(rpy)}\"/><geometry>{shape}</geometry>"
+    return (f"    <visual><origin xyz=\"{_num(xyz)}\" rpy=\"{_num(rpy)}\"/><geometry>{shape}</geometry>"
             f"<material name=\"{name}\"><color rgba=\"{_num(rgba)}\"/></material></visual>")
 
 
@@ -645,38 +616,35 @@ def generate(model: URDFModel, chain: list[JointSpec], pen: str, geometry: bool)
                     group.append((model.links[j.child], T @ _transform(j.xyz, j.rpy)))
                 else:
                     placement[j.child] = (link.name, T)
-        parts = [f"  <link name={_attr(link.name)}>"]
+        lines.append(f"  <link name={_attr(link.name)}>")
         inertial = link.inertial if len(group) == 1 else _combined_inertial(
             [(lk.inertial, T) for lk, T in group if lk.inertial is not None])
         if inertial is not None:
             xyz, rpy, mass, terms = inertial
             inertia = " ".join(f"{key}=\"{float(v)!r}\"" for key, v in zip(_INERTIA, terms))
-            parts.append(f"    <inertial><origin xyz=\"{_num(xyz)}\" rpy=\"{_num(rpy)}\"/>"
+            lines.append(f"    <inertial><origin xyz=\"{_num(xyz)}\" rpy=\"{_num(rpy)}\"/>"
                          f"<mass value=\"{float(mass)!r}\"/><inertia {inertia}/></inertial>")
         elif geometry:
             # No inertial means massless; pybullet would give the link 1 kg and 1 kg m^2 instead.
-            parts.append("    <inertial><mass value=\"1e-06\"/><inertia ixx=\"1e-12\" ixy=\"0\" ixz=\"0\" "
+            lines.append("    <inertial><mass value=\"1e-06\"/><inertia ixx=\"1e-12\" ixy=\"0\" ixz=\"0\" "
                          "iyy=\"1e-12\" iyz=\"0\" izz=\"1e-12\"/></inertial>")
         if geometry:
             for lk, T in group:
                 for v in lk.visuals:
                     shape = f"<{v.tag} " + " ".join(f"{a}=\"{val}\"" for a, val in v.attrs) + "/>"
-                    parts.append("    " + _visual_xml(*_placed(T, v.xyz, v.rpy), shape, v.rgba))
+                    lines.append(_visual_xml(*_placed(T, v.xyz, v.rpy), shape, v.rgba))
                 if lk.meshes and not lk.visuals:
-                    parts.append("    " + _visual_xml(*_placed(T, (0, 0, 0), (0, 0, 0)),
-                                                      f"<sphere radius=\"{1.4 * radius!r}\"/>", _GREY))
+                    lines.append(_visual_xml(*_placed(T, (0, 0, 0), (0, 0, 0)),
+                                             f"<sphere radius=\"{1.4 * radius!r}\"/>", _GREY))
                     for j in model.children[lk.name]:
                         d = np.asarray(j.xyz, dtype=float)
                         length = float(np.linalg.norm(d))
                         if length > 1e-4:
-                            parts.append("    " + _visual_xml(*_placed(T, d / 2, _stick_rpy(d)),
-                                                              f"<cylinder radius=\"{radius!r}\" "
-                                                              f"length=\"{length!r}\"/>", _GREY))
+                            lines.append(_visual_xml(*_placed(T, d / 2, _stick_rpy(d)),
+                                                     f"<cylinder radius=\"{radius!r}\" length=\"{length!r}\"/>", _GREY))
             if link.name == pen and not link.visuals:
-                parts.append("    " + _visual_xml((0, 0, 0), (0, 0, 0), f"<sphere radius=\"{1.6 * radius!r}\"/>",
-                                                  _RED))
-        parts.append("  </link>")
-        lines.extend(parts)
+                lines.append(_visual_xml((0, 0, 0), (0, 0, 0), f"<sphere radius=\"{1.6 * radius!r}\"/>", _RED))
+        lines.append("  </link>")
     for j in model.joints:
         if j.child in merged:
             continue
@@ -686,12 +654,9 @@ def generate(model: URDFModel, chain: list[JointSpec], pen: str, geometry: bool)
                 f"<origin xyz=\"{_num(xyz)}\" rpy=\"{_num(rpy)}\"/>"]
         if kind[j.name] != "fixed":
             body.append(f"<axis xyz=\"{_num(j.axis)}\"/>")
-            limit = []
-            if kind[j.name] == "revolute":
-                limit.append(f"lower=\"{j.lower!r}\" upper=\"{j.upper!r}\"")
-            limit.append(f"effort=\"{(j.effort if math.isfinite(j.effort) else 0.0)!r}\"")
-            limit.append(f"velocity=\"{(j.velocity if math.isfinite(j.velocity) else 0.0)!r}\"")
-            body.append(f"<limit {' '.join(limit)}/>")
+            bounds = f"lower=\"{j.lower!r}\" upper=\"{j.upper!r}\" " if kind[j.name] == "revolute" else ""
+            effort, velocity = (v if math.isfinite(v) else 0.0 for v in (j.effort, j.velocity))
+            body.append(f"<limit {bounds}effort=\"{effort!r}\" velocity=\"{velocity!r}\"/>")
             if j.damping is not None:
                 body.append(f"<dynamics damping=\"{j.damping!r}\" friction=\"{j.friction!r}\"/>")
         lines.append(f"  <joint name={_attr(j.name)} type=\"{kind[j.name]}\">{''.join(body)}</joint>")
