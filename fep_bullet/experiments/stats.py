@@ -10,7 +10,6 @@ import itertools
 import math
 
 import numpy as np
-from scipy import stats
 
 #: Sign-flip tests enumerate all 2^m sign patterns up to this many units, and draw patterns beyond.
 EXACT_UNITS = 16
@@ -51,6 +50,8 @@ def paired_t_power(effect: float, units: int, alpha: float = 0.05) -> float:
     """Power of the two-sided one-sample (paired) t-test at standardised effect ``effect`` with ``units`` units."""
     if units < 2:
         return math.nan
+    from scipy import stats  # imported here: scipy.stats costs every command, learn included, about 50 MiB
+
     df = units - 1
     t = stats.t.ppf(1.0 - alpha / 2.0, df)
     nc = abs(effect) * math.sqrt(units)
@@ -80,6 +81,8 @@ def spearman_rho(x, y) -> float:
     """Spearman's rho of ``y`` against ``x``; NaN where it is undefined (fewer than 3 points, or a flat ``y``)."""
     if len(x) < 3 or np.ptp(y) == 0:
         return math.nan
+    from scipy import stats  # imported here, as in paired_t_power
+
     return float(stats.spearmanr(x, y).statistic)
 
 
