@@ -247,3 +247,13 @@ def test_first_step_moves_x_k_by_lambda_delta_over_the_step_scaling(scaling, ear
     assert abs(np.sign(moved * delta).sum()) == 30  # along +delta or -delta, every coordinate alike
     others = [i for i in range(4) if i != k]
     np.testing.assert_array_equal(learner.x[others], x0[others])
+
+
+def test_read_history_gives_each_column_of_history_csv(tmp_path):
+    from fep_bullet.experiments.common import read_history
+
+    (tmp_path / "history.csv").write_text("e,k,complexity,sigma\n0,3,1.25,0.1\n1,7,nan,1e-3\n")
+    h = read_history(tmp_path)
+    assert list(h) == ["e", "k", "complexity", "sigma"]
+    assert h["k"].tolist() == [3.0, 7.0] and h["sigma"].tolist() == [0.1, 1e-3]
+    assert h["complexity"][0] == 1.25 and np.isnan(h["complexity"][1])

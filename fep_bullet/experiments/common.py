@@ -167,3 +167,12 @@ def chain_env(cfg: RunConfig, canvas: CanvasConfig = CHAIN_CANVAS) -> DrawingEnv
     """The world of a run (arm, simulation, maximum joint speed) with the chaining canvas (a checked config)."""
     return make_env(cfg.replace(canvas={"size": canvas.size, "extent": float(canvas.extent),
                                         "stroke_width": canvas.stroke_width}))
+
+
+def read_history(run: Path) -> dict[str, np.ndarray]:
+    """A run folder's ``history.csv`` as one array (E,) per column (``np.loadtxt``: about a tenth of the
+    memory ``np.genfromtxt`` takes over the full protocol's 20 000 rows)."""
+    path = Path(run) / "history.csv"
+    with open(path, encoding="utf-8") as fh:
+        names = fh.readline().strip().split(",")
+    return dict(zip(names, np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).T))

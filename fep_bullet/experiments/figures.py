@@ -12,6 +12,7 @@ import numpy as np
 
 from ..config import load_config
 from ..plots import _pyplot, save_figure
+from .common import read_history
 from .metrics import chance_index_error
 
 
@@ -30,8 +31,8 @@ def plot_training_curves(run: Path, path: Path, bins: int = 100) -> None:
     against the iteration, binned with 95% bands, the search std and Kohonen width on twin axes."""
     plt = _pyplot()
     cfg = load_config(Path(run) / "config.toml")
-    h = np.genfromtxt(Path(run) / "history.csv", delimiter=",", names=True, ndmin=1)
-    E, n = h.shape[0], cfg.search.primitives
+    h = read_history(run)
+    E, n = h["e"].size, cfg.search.primitives
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
     for ax, key, colour in ((axes[0], "inaccuracy", "tab:blue"), (axes[1], "complexity", "tab:red")):
         c, m, w = binned(h[key], bins)

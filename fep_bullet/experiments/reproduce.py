@@ -27,7 +27,7 @@ from ..classifier import DEFAULT_LETTER_SIZE
 from ..config import RunConfig
 from ..errors import ConfigError
 from ..letters import LETTERS
-from .common import add_pool_options, at_least, load_repertoire, out_folder, repertoire_config
+from .common import add_pool_options, at_least, load_repertoire, out_folder, read_history, repertoire_config
 from .evaluate import DEFAULT_SIZES, check_methods, comparison_table, evaluate_chaining
 from .figures import plot_late_climb, plot_sweep
 from .metrics import direction_spread, mean_pairwise_iou, mean_stroke_length, ring_alignment_test, stroke_angles
@@ -162,7 +162,7 @@ def measure_run(task: tuple[str, int, int]) -> dict[str, Any]:
 
 def history_summary(folder: Path, bins: int = 50) -> dict[str, Any]:
     """R1's numbers from a run's ``history.csv``: binned curves, the fall and the late climb."""
-    data = np.genfromtxt(folder / "history.csv", delimiter=",", names=True)
+    data = read_history(folder)
     inacc, comp, sigma = data["inaccuracy"], data["complexity"], data["sigma"]
     E = inacc.size
     w = max(1, E // 25)  # 4% of E
