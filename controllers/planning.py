@@ -1,23 +1,12 @@
 """Planners that chain primitives by expected free energy: greedy (the paper's) and beam search.
 
-Both drive the same :class:`controllers.chaining.ChainWorld` protocol (run,
-look, rewind through ``snapshot``/``restore``/``release``) with the same
-``score(image) -> (G, q)`` callable, and return a
-:class:`controllers.chaining.ChainResult`, so every consumer of a chain takes
-either.  :func:`planner` picks one by name, for a ``--planner greedy|beam``
-option.
-
-Greedy (:func:`controllers.chaining.greedy_chain`) executes, at each of the
-``M`` steps, the primitive whose own image has the lowest ``G`` (the expected
-free energy of eq 11 with the ambiguity added, nats; docs/FAITHFULNESS.md row 13).
-:func:`beam_chain` minimises ``G`` of the drawing after all ``M`` primitives:
-it keeps the ``B`` best prefixes of each length (ranked by ``G`` of their
-image, greedy's prefix always among them), extends each by every primitive,
-and finally executes the sequence of lowest final ``G``, which is never above
-greedy's.  Width 1 is greedy, call for call; width ``n`` with
-``M = 2`` tries all ``n**2`` sequences.  The world is deterministic and rewinds
-exactly (docs/FAITHFULNESS.md row 16), so the plan is made once, from the
-state at the call, and not revised while it is executed.
+Both drive a :class:`controllers.chaining.ChainWorld` (run, look, rewind) with a ``score(image) -> (G,
+q)`` callable and return a :class:`controllers.chaining.ChainResult`; :func:`planner` picks one by name
+(``--planner greedy|beam``).  Greedy (:func:`controllers.chaining.greedy_chain`) executes, at each of the
+``M`` steps, the primitive whose own image has the lowest ``G`` (eq 11 with the ambiguity added, nats;
+docs/FAITHFULNESS.md row 13); :func:`beam_chain` minimises ``G`` of the drawing after all ``M``
+primitives, never above greedy's.  The world is deterministic and rewinds exactly (row 16), so the plan
+is made once, from the state at the call, and not revised while it is executed.
 """
 
 from __future__ import annotations
@@ -43,11 +32,9 @@ Planner = Callable[..., ChainResult]
 def beam_rollouts(n: int, steps: int, width: int) -> int:
     """Number of ``world.run`` calls :func:`beam_chain` makes: ``n * sum_m b_m + sum_{m>=1} b_m + 1``.
 
-    ``b_0 = 1`` and ``b_m = min(width, n * b_{m-1})`` prefixes are kept at
-    depths ``m = 1 .. steps - 1``; each is extended by all ``n`` primitives
-    (trials), and each kept prefix is entered once more to snapshot it (one
-    run), as is the final sequence's last primitive.  Width 1 gives greedy's
-    ``steps * (n + 1)``.
+    ``b_0 = 1`` and ``b_m = min(width, n * b_{m-1})`` prefixes are kept at depths ``m = 1 .. steps - 1``;
+    each is extended by all ``n`` primitives (trials), and each kept prefix is entered once more to
+    snapshot it (one run), as is the final sequence's last primitive.  Width 1 gives greedy's ``steps * (n + 1)``.
     """
     kept, total, beam = 0, 0, 1
     for m in range(steps):

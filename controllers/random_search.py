@@ -10,7 +10,7 @@ Bit for bit as a plain loop (``tests/test_fast_path.py``), but faster: the comin
 early, in order, and their reservoirs run as one batch of up to :data:`LOOKAHEAD_ROWS` rows until a
 ``k`` repeats; each filter row's likelihood terms are cached (``free_energy.Likelihood``) until the
 map changes it.  An ``observe`` with ``submit(blocks)`` (``fep_bullet.experiments.pool.PhysicsPool``)
-gets a batch's blocks at once to run elsewhere, and returns per block a function that waits for its images.
+runs a batch's blocks elsewhere and returns per block a function that waits for its images.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from __future__ import annotations
 import functools
 import json
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -117,12 +117,9 @@ class History:
 
 @dataclass
 class Learner:
-    """State and loop of the random search.
-
-    Build it with :meth:`create`; call :meth:`step` E times (or :meth:`run`).
-    ``x``, the Kohonen filters, ``e``, ``scale``, the generator and the history
-    decide the rest of the run (see :meth:`state_arrays`).
-    """
+    """State and loop of the random search: build it with :meth:`create`, call :meth:`step` E times (or
+    :meth:`run`).  ``x``, the Kohonen filters, ``e``, ``scale``, the generator and the history decide the
+    rest of the run (see :meth:`state_arrays`)."""
 
     reservoir: Reservoir
     observe: Observe
@@ -265,13 +262,11 @@ class Learner:
         h.complexity[e], h.inaccuracy[e] = comp.mean(), inacc.mean()
         self.e = e + 1
 
-    def run(self, until: int | None = None, callback: Callable[["Learner"], None] | None = None) -> None:
-        """Step until iteration ``until`` (default: E), calling ``callback`` after each step."""
+    def run(self, until: int | None = None) -> None:
+        """Step until iteration ``until`` (default: E)."""
         stop = self.search.iterations if until is None else min(until, self.search.iterations)
         while self.e < stop:
             self.step()
-            if callback is not None:
-                callback(self)
 
     def evaluate(self, x: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """One noise-free rollout of each ``x_k`` (default: ``self.x``), scored by :meth:`score`.
@@ -283,7 +278,7 @@ class Learner:
         iw, comp, inacc = self.score(O, np.arange(x.shape[0]))
         return {"images": O, "winners": iw, "complexity": comp, "inaccuracy": inacc}
 
-    _HISTORY = ("k", "winners", "complexity", "inaccuracy", "sigma", "sigma_k")
+    _HISTORY = tuple(f.name for f in fields(History))
 
     def state_arrays(self) -> dict[str, np.ndarray]:
         """Every array that decides the rest of the run (for checkpoints); the generator state as JSON text."""

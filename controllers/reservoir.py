@@ -146,13 +146,8 @@ class Reservoir:
         u = U0.copy()
         tmp = np.empty_like(u)
         dot, tanh, multiply, add = np.dot, np.tanh, np.multiply, np.add
-        if first == 0:
-            r = tanh(u, out=R[0])
-            j0 = 1
-        else:
-            r = tanh(u)
-            j0 = 0
-        for j in range(j0, T + 1 - first):
+        r = tanh(u) if first else tanh(u, out=R[0])
+        for j in range(1 - first, T + 1 - first):
             dot(r, W, out=tmp)  # (1/tau) W_r r(t-1), one row per batch element
             multiply(u, leak, out=u)
             add(u, tmp, out=u)

@@ -186,18 +186,16 @@ def letter_observations(data: CharacterTrajectories, letters: Iterable[str] = DE
     """
     letters = check_letters(letters)
     scale = letter_scale(data, letter_size)
-    tr_img, tr_lab, te_img, te_lab = [], [], [], []
-    split = ""
-    for j, letter in enumerate(letters):
-        train, test, split = split_images(data, letter, scale, canvas)
-        tr_img.append(train)
-        te_img.append(test)
-        tr_lab.append(np.full(len(train), j, dtype=np.int64))
-        te_lab.append(np.full(len(test), j, dtype=np.int64))
+    train, test, splits = zip(*(split_images(data, letter, scale, canvas) for letter in letters))
     return LetterImages(letters=letters, scale=scale, letter_size=float(letter_size), canvas=canvas,
-                        train_images=np.concatenate(tr_img), train_labels=np.concatenate(tr_lab),
-                        test_images=np.concatenate(te_img), test_labels=np.concatenate(te_lab),
-                        split=split, source=str(data.source))
+                        train_images=np.concatenate(train), train_labels=_labels(train),
+                        test_images=np.concatenate(test), test_labels=_labels(test),
+                        split=splits[0], source=str(data.source))
+
+
+def _labels(groups: Sequence[np.ndarray]) -> np.ndarray:
+    """Label ``j`` for every row of ``groups[j]``, concatenated, int64."""
+    return np.concatenate([np.full(len(g), j, dtype=np.int64) for j, g in enumerate(groups)])
 
 
 def tempered_nll(loglik: np.ndarray, labels: np.ndarray, temperature: float) -> float:

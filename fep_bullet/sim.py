@@ -1,10 +1,9 @@
 """Headless pybullet simulation of an arm under joint-velocity control, the camera included.
 
-Only this module imports pybullet.  Each :class:`Simulation` owns one
-client (DIRECT, or GUI where a display exists), so several
-simulations live in one process without sharing state.  One velocity command
-is sent per *control period* (default 0.01 s), over ``substeps`` physics steps
-of ``control_period / substeps`` seconds each.
+Only this module imports pybullet.  Each :class:`Simulation` owns one client (DIRECT, or GUI where a
+display exists), so several simulations live in one process without sharing state.  One velocity
+command is sent per *control period* (default 0.01 s), over ``substeps`` physics steps of
+``control_period / substeps`` seconds each.
 """
 
 from __future__ import annotations
@@ -23,10 +22,9 @@ import numpy as np
 
 from .errors import ParameterError, is_count, is_positive
 
-_first = itemgetter(0)
-
-
 __all__ = ["SimConfig", "Simulation", "Snapshot"]
+
+_first = itemgetter(0)
 
 
 class _BulletClient:
@@ -116,12 +114,9 @@ class Snapshot:
 
 
 class Simulation:
-    """One pybullet world holding one fixed-base arm.
-
-    ``urdf``: URDF text (:attr:`fep_bullet.arm.Arm.sim_urdf`) or a file path;
-    ``joint_names``: the actuated joints in chain order; ``initial_posture``:
-    their start angles (rad).
-    """
+    """One pybullet world holding one fixed-base arm: ``urdf``, URDF text (:attr:`fep_bullet.arm.Arm.sim_urdf`)
+    or a file path; ``joint_names``, the actuated joints in chain order; ``initial_posture``, their start
+    angles (rad)."""
 
     def __init__(self, urdf: str | Path, joint_names: tuple[str, ...],
                  initial_posture: np.ndarray, config: SimConfig | None = None) -> None:
@@ -215,10 +210,9 @@ class Simulation:
     def run(self, velocities: np.ndarray) -> np.ndarray:
         """Apply one velocity command (rad/s) per control period; joint angles (rad) after each, (T, n_joints).
 
-        ``velocities`` (T, n_joints) is already validated and scaled.  A command
-        that would carry a joint past its limit within the coming period is
-        reduced so that the joint stops at the limit (pybullet's own limit
-        constraint lets it overshoot).
+        ``velocities`` (T, n_joints) is already validated and scaled.  A command that would carry a joint
+        past its limit within the coming period is reduced so that the joint stops at the limit
+        (pybullet's own limit constraint lets it overshoot).
         """
         p, body, idx, forces = self._p, self._body, self._idx, self._forces
         setm, step, gets = p.setJointMotorControlArray, p.stepSimulation, p.getJointStates
@@ -334,7 +328,7 @@ class Simulation:
 
     def close(self) -> None:
         """Disconnect the pybullet client."""
-        if self._cid is not None and self._cid >= 0:
+        if self._cid >= 0:
             try:
                 self._p.disconnect()
             except Exception:  # already disconnected
