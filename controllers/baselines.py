@@ -42,9 +42,8 @@ class PrimitiveRepertoire(Protocol):
 class Discriminator:
     """q_phi(k | o) = softmax(W o + b), a softmax regression on the flat image o (d,), learned online.
 
-    Each :meth:`learn` stores the rollouts (image, k) in a ring memory of
-    ``memory`` rows and takes ``steps`` SGD steps of the cross-entropy on
-    minibatches of ``batch`` rows drawn from it with ``rng``.  W and b start
+    Each :meth:`learn` stores the rollouts (image, k) in a ring memory of ``memory`` rows and takes ``steps``
+    SGD steps of the cross-entropy on minibatches of ``batch`` rows drawn from it with ``rng``.  W and b start
     at 0, where every reward is 0.
     """
 
@@ -91,13 +90,11 @@ def map_elites(run: Callable[[np.ndarray], np.ndarray], n: int, n_units: int, ro
                x_init_std: float = 1.0) -> tuple[np.ndarray, dict]:
     """MAP-Elites over initial states x (n_units,): ``rollouts`` evaluations in batches of ``batch``.
 
-    ``run(X)`` maps states (B, n_units) to pen paths (B, T + 1, 2), metres.
-    The archive is a CVT of ``n`` cells over displacements in [-reach,
-    reach]^2; the emitter adds N(0, sigma^2) to elites, starting from
-    ``x ~ N(0, x_init_std^2)``.  Returns x (n, n_units), the elites by cell
-    (a cell left empty takes the unarchived start state of its index, so that
-    there are always n), and ``{"filled": cells with an elite, "rollouts":
-    evaluations made}``.
+    ``run(X)`` maps states (B, n_units) to pen paths (B, T + 1, 2), metres.  The archive is a CVT of ``n``
+    cells over displacements in [-reach, reach]^2; the emitter adds N(0, sigma^2) to elites, starting from ``x
+    ~ N(0, x_init_std^2)``.  Returns x (n, n_units), the elites by cell (a cell left empty takes the
+    unarchived start state of its index, so that there are always n), and ``{"filled": cells with an elite,
+    "rollouts": evaluations made}``.
     """
     from ribs.archives import CVTArchive
     from ribs.emitters import GaussianEmitter

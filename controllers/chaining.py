@@ -10,11 +10,9 @@ Hidden states ``σ`` are letters.  The agent's model, numpy only, logs in nats:
 * expected free energy (eq 11, sign of the ambiguity corrected; row 13)
   ``G(k) = risk + ambiguity = KL(q_k || p) + sum_i q_k(σ_i) A(σ_i)``.
 
-:func:`greedy_chain` tries every primitive ``k`` from the current state of a
-rewindable world (run, look, rewind; row 16), executes the argmin of ``G`` and
-repeats.  It knows nothing of pybullet or images: the world is any
-:class:`ChainWorld` and the scorer any ``image -> (G, q)`` callable, such as
-:class:`EFEScorer`.
+:func:`greedy_chain` tries every primitive ``k`` from the current state of a rewindable world (run, look,
+rewind; row 16), executes the argmin of ``G`` and repeats.  It knows nothing of pybullet or images: the world
+is any :class:`ChainWorld` and the scorer any ``image -> (G, q)`` callable, such as :class:`EFEScorer`.
 """
 
 from __future__ import annotations
@@ -72,9 +70,8 @@ def ambiguity(entropy: np.ndarray, temperature: float, kind: str = "tempered") -
     """``A(σ)``, shape (m,), nats: ``entropy / temperature`` (``"tempered"``), ``entropy`` (``"raw"``)
     or 0 (``"none"``); ``entropy`` from :func:`bernoulli_entropy`.
 
-    Raw, the letters' entropies differ by tens of nats while the preferences
-    are worth at most ``ln(0.96 / 0.01) = 4.56``, so the raw term alone would
-    decide (docs/RESULTS.md).
+    Raw, the letters' entropies differ by tens of nats while the preferences are worth at most ``ln(0.96 /
+    0.01) = 4.56``, so the raw term alone would decide (docs/RESULTS.md).
     """
     if kind == "tempered":
         return entropy / temperature

@@ -8,10 +8,9 @@ Generative model for primitive ``k`` on a ring of ``n`` states:
   filters clipped into ``[eps, 1 - eps]`` (row 6);
 * posterior ``q(s)`` one-hot at the Kohonen winner ``i_w``.
 
-``F1 = KL(q || p) - E_q[log p(o | s)]`` (eqs 8-10) is the :func:`complexity`
-``-log p(s_{i_w})`` plus an :func:`inaccuracy`: under the winner's filter as
-eq 10 prints it (``"winner"``), or under the goal's filter ``k`` as the
-authors' notebook scores it (``"goal"``, the default; row 7).
+``F1 = KL(q || p) - E_q[log p(o | s)]`` (eqs 8-10) is the :func:`complexity` ``-log p(s_{i_w})`` plus an
+:func:`inaccuracy`: under the winner's filter as eq 10 prints it (``"winner"``), or under the goal's filter
+``k`` as the authors' notebook scores it (``"goal"``, the default; row 7).
 
 Preconditions (checked once, in :class:`FreeEnergyConfig`): ``0 <= k, i_w < n``,
 ``beta > 0`` finite, ``0 < eps < 0.5``, images of ``d`` pixels in [0, 1].
@@ -96,11 +95,10 @@ def clip_filters(filters: np.ndarray, eps: float = DEFAULT_EPS) -> np.ndarray:
 def bernoulli_terms(w: np.ndarray, eps: float = DEFAULT_EPS, log1p: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """The terms of eq 7 as ``log p(o | s) = o . a + b``, for filter row(s) ``w`` of shape (d,) or (n, d).
 
-    With ``w`` clipped into ``[eps, 1 - eps]``: ``a = log w - log(1 - w)`` (same
-    shape as ``w``) and ``b = sum_l log(1 - w_l)`` (shape () or (n,)), nats.
-    ``log(1 - w)`` is ``np.log1p(-w)`` (training's history) or, with
-    ``log1p=False``, ``np.log(1 - w)`` (the end-of-run metrics and the letter
-    classifier); the two differ in the last bits, and each output keeps its own.
+    With ``w`` clipped into ``[eps, 1 - eps]``: ``a = log w - log(1 - w)`` (same shape as ``w``) and ``b =
+    sum_l log(1 - w_l)`` (shape () or (n,)), nats.  ``log(1 - w)`` is ``np.log1p(-w)`` (training's history)
+    or, with ``log1p=False``, ``np.log(1 - w)`` (the end-of-run metrics and the letter classifier); the two
+    differ in the last bits, and each output keeps its own.
     """
     w = clip_filters(w, eps)
     l1 = np.log1p(-w) if log1p else np.log(1.0 - w)
@@ -115,9 +113,8 @@ def inaccuracy(o: np.ndarray, a: np.ndarray, b: float) -> float:
 class Likelihood:
     """Eq 7 over the rows of some filters (n, d), with each row's :func:`bernoulli_terms` cached.
 
-    The filters are held by reference (e.g. the read-only view of a learning
-    Kohonen ring): after rows change, :meth:`stale` marks them and their terms
-    are recomputed on next use.
+    The filters are held by reference (e.g. the read-only view of a learning Kohonen ring): after rows change,
+    :meth:`stale` marks them and their terms are recomputed on next use.
     """
 
     def __init__(self, filters: np.ndarray, eps: float = DEFAULT_EPS, log1p: bool = True) -> None:

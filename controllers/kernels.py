@@ -1,10 +1,9 @@
 """The Kohonen move, compiled when numba is installed (``pip install 'fep-bullet[fast]'``).
 
-The numba kernel and its numpy twin perform the same IEEE operations in the
-same order on every element, so both give bit-identical results
-(``tests/test_fast_path.py`` checks it).  Without numba, or with the environment
-variable ``FEP_BULLET_NO_NUMBA=1``, the numpy twin runs; :func:`compiled_twin`
-makes that choice here and for the rasteriser (``fep_bullet/canvas.py``).
+The numba kernel and its numpy twin perform the same IEEE operations in the same order on every element, so
+both give bit-identical results (``tests/test_fast_path.py`` checks it).  Without numba, or with the
+environment variable ``FEP_BULLET_NO_NUMBA=1``, the numpy twin runs; :func:`compiled_twin` makes that choice
+here and for the rasteriser (``fep_bullet/canvas.py``).
 """
 
 from __future__ import annotations

@@ -163,10 +163,9 @@ class KohonenRing:
     def update(self, o: np.ndarray, i_w: int, width_sq: float, lr: float) -> np.ndarray:
         """Move the filters towards image ``o`` (d,) in place: ``W_i += lr N(i, i_w) (o - W_i)``.
 
-        Returns the indices (int64) of the rows changed (empty when ``lr == 0``),
-        e.g. to mark cached likelihood rows stale.  Rows whose coefficient is
-        below :data:`UPDATE_SKIP_BELOW` are skipped, so the changed rows form one
-        arc of the ring, moved through at most two slices by
+        Returns the indices (int64) of the rows changed (empty when ``lr == 0``), e.g. to mark cached
+        likelihood rows stale.  Rows whose coefficient is below :data:`UPDATE_SKIP_BELOW` are skipped, so the
+        changed rows form one arc of the ring, moved through at most two slices by
         ``controllers.kernels.kohonen_move`` (numba or its bit-identical numpy twin).
         """
         W = self._W

@@ -68,9 +68,8 @@ def read_npz(path: str | os.PathLike, what: str,
              error: type[Exception] = RepertoireFileError) -> dict[str, np.ndarray]:
     """Every member of an ``.npz`` as an array, never unpickling anything.
 
-    ``what`` names the kind of file in the messages ("repertoire",
-    "classifier", "checkpoint").  A missing or damaged file raises
-    ``error`` with one sentence naming the file.
+    ``what`` names the kind of file in the messages ("repertoire", "classifier", "checkpoint").  A missing or
+    damaged file raises ``error`` with one sentence naming the file.
     """
     path = Path(path)
     if not os.path.isfile(path):  # False, not OSError, for a name too long for the file system

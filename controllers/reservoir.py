@@ -33,12 +33,11 @@ INITS: frozenset[str] = frozenset({"laje", "literal"})
 class ReservoirConfig:
     """Hyper-parameters of the reservoir; the defaults are the paper's.  Checked at construction.
 
-    ``n_units`` (>= 1); ``tau``, leak time constant in control steps (>= 1);
-    ``p_connect``, probability of a non-null recurrent coefficient, in (0, 1];
-    ``sigma_r2``, ``sigma_o2``: variance factors (> 0) of the recurrent and
-    readout weights; ``init``, ``readout_init``: ``"laje"`` (variance divided by
-    ``p_connect n_units``, resp. ``n_units``) or ``"literal"`` (as printed;
-    docs/RESULTS.md compares them); ``seed`` of the weights' generator (>= 0).
+    ``n_units`` (>= 1); ``tau``, leak time constant in control steps (>= 1); ``p_connect``, probability of a
+    non-null recurrent coefficient, in (0, 1]; ``sigma_r2``, ``sigma_o2``: variance factors (> 0) of the
+    recurrent and readout weights; ``init``, ``readout_init``: ``"laje"`` (variance divided by ``p_connect
+    n_units``, resp. ``n_units``) or ``"literal"`` (as printed; docs/RESULTS.md compares them); ``seed`` of
+    the weights' generator (>= 0).
     """
 
     n_units: int = 100
@@ -65,14 +64,12 @@ class ReservoirConfig:
 class Reservoir:
     """Leaky-tanh recurrent network with a fixed random readout of ``n_outputs`` command channels.
 
-    The weights come from ``np.random.default_rng(config.seed)`` in this order:
-    the mask ``rng.random((n, n)) < p_connect``; ``Z = rng.standard_normal((n,
-    n))``, ``W_r = mask * sqrt(v_r) * Z`` (self-connections allowed); then
-    ``W_o = sqrt(v_o) * rng.standard_normal((n_outputs, n))``, the variances as
-    :class:`ReservoirConfig` gives them.  So
-    ``W_r`` does not depend on ``n_outputs``, and masks are nested as
-    ``p_connect`` grows.  ``W_r`` (n, n) and ``W_o`` (n_outputs, n) are
-    read-only, since :meth:`run` caches ``W_r.T / tau`` and ``W_o.T``.
+    The weights come from ``np.random.default_rng(config.seed)`` in this order: the mask ``rng.random((n, n))
+    < p_connect``; ``Z = rng.standard_normal((n, n))``, ``W_r = mask * sqrt(v_r) * Z`` (self-connections
+    allowed); then ``W_o = sqrt(v_o) * rng.standard_normal((n_outputs, n))``, the variances as
+    :class:`ReservoirConfig` gives them.  So ``W_r`` does not depend on ``n_outputs``, and masks are nested as
+    ``p_connect`` grows.  ``W_r`` (n, n) and ``W_o`` (n_outputs, n) are read-only, since :meth:`run` caches
+    ``W_r.T / tau`` and ``W_o.T``.
     """
 
     __slots__ = ("config", "n_outputs", "W_r", "W_o", "_leak", "_WrT_tau", "_WoT", "_scratch")

@@ -1,9 +1,8 @@
 """Training schedules and the normalised random-search step; plain functions of ``f = e / E`` in [0, 1].
 
-Writing every schedule over the training fraction keeps the phases of the
-paper's 20 000-iteration protocol in a short run (docs/FAITHFULNESS.md row 9).
-The shapes are the authors' notebook's; their parameters are checked once, in
-``SearchConfig`` and ``KohonenConfig``.
+Writing every schedule over the training fraction keeps the phases of the paper's 20 000-iteration protocol in
+a short run (docs/FAITHFULNESS.md row 9).  The shapes are the authors' notebook's; their parameters are
+checked once, in ``SearchConfig`` and ``KohonenConfig``.
 """
 
 from __future__ import annotations
@@ -29,9 +28,8 @@ def search_std(f: float, high: float = 1.0, low: float = 0.01, switch: float = 0
 def kohonen_width(f: float, n: int, start_fraction: float = 0.2, decay: float = 6.0) -> float:
     """Neighbourhood width ``sigma_k = start_fraction n exp(-decay f)``, in neurons.
 
-    10 neurons at f = 0 for n = 50, as in the notebook; a fraction of ``n``
-    because 10 neurons on a ring of 10 would make every primitive learn the
-    same stroke.  It never reaches 0 (``0.0005 n`` at f = 1).
+    10 neurons at f = 0 for n = 50, as in the notebook; a fraction of ``n`` because 10 neurons on a ring of 10
+    would make every primitive learn the same stroke.  It never reaches 0 (``0.0005 n`` at f = 1).
     """
     return start_fraction * n * math.exp(-decay * f)
 
@@ -45,12 +43,11 @@ def antithetic_step(x: np.ndarray, delta: np.ndarray, f_plus: float | np.ndarray
                     sigma: float, scale: float, lr: float = 0.05) -> np.ndarray:
     """Normalised antithetic step ``x - lr / (scale sigma) mean_p[(f_plus_p - f_minus_p) delta_p]`` (a new array).
 
-    It replaces the paper's ``x - lambda (f+ - f-) dx`` (docs/FAITHFULNESS.md
-    row 8), whose raw differences of hundreds of nats make it explode.  ``x``
-    (n_units,) is the activation signal; ``delta`` (n_units,) or (P, n_units)
-    the perturbations, ``x + delta`` scored ``f_plus`` and ``x - delta``
-    ``f_minus`` (nats, scalars or (P,)); ``sigma`` (> 0) the step's length unit;
-    ``scale`` the running mean of ``|f_plus - f_minus|`` (<= 0 or NaN counts as 1).
+    It replaces the paper's ``x - lambda (f+ - f-) dx`` (docs/FAITHFULNESS.md row 8), whose raw differences of
+    hundreds of nats make it explode.  ``x`` (n_units,) is the activation signal; ``delta`` (n_units,) or (P,
+    n_units) the perturbations, ``x + delta`` scored ``f_plus`` and ``x - delta`` ``f_minus`` (nats, scalars
+    or (P,)); ``sigma`` (> 0) the step's length unit; ``scale`` the running mean of ``|f_plus - f_minus|`` (<=
+    0 or NaN counts as 1).
     """
     if not scale > 0.0:
         scale = 1.0

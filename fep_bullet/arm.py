@@ -1,8 +1,7 @@
 """The arm: a URDF serial chain, its pen frame, its kinematics and its canvas plane.
 
-``Arm.from_urdf`` parses the user's URDF once (:mod:`fep_bullet.urdf_model`) and
-generates from it the text that Pinocchio (here) and pybullet (:mod:`fep_bullet.sim`)
-load.  Units: metres, radians, seconds.
+``Arm.from_urdf`` parses the user's URDF once (:mod:`fep_bullet.urdf_model`) and generates from it the text
+that Pinocchio (here) and pybullet (:mod:`fep_bullet.sim`) load.  Units: metres, radians, seconds.
 """
 
 from __future__ import annotations
@@ -57,10 +56,9 @@ def _reference() -> tuple[float, float]:
 class Arm:
     """A serial chain of revolute joints ending in a pen, with its canvas plane.
 
-    Build it with :meth:`Arm.from_urdf`.  Joint vectors ``q`` are in radians, in
-    the order of :attr:`joint_names` (chain order, base to pen).  Joints that are
-    not on the chain to the pen, and the prismatic, planar or floating ones on
-    it, are fixed at their zero position.
+    Build it with :meth:`Arm.from_urdf`.  Joint vectors ``q`` are in radians, in the order of
+    :attr:`joint_names` (chain order, base to pen).  Joints that are not on the chain to the pen, and the
+    prismatic, planar or floating ones on it, are fixed at their zero position.
     """
 
     def __init__(self, path: str | os.PathLike | None = None, pen_frame: str | None = None,
@@ -147,13 +145,11 @@ class Arm:
                   canvas_normal: np.ndarray | list[float] | None = None) -> "Arm":
         """Load an arm from a URDF (or, with the ``xacro`` extra, a .xacro) file.
 
-        ``path``: the URDF, ``None`` for the default arm (:func:`default_urdf`).
-        ``pen_frame``: the link that carries the pen; by default a link named
-        ``pen``, else the tool frame at the chain's end (:func:`fep_bullet.urdf_model.find_pen`).
-        ``initial_posture``: start angles (rad), shape (n_joints,); by default
-        :data:`DEFAULT_POSTURE` for a 2-joint arm, else
-        :meth:`_posture_away_from_singularities`.  ``canvas_normal``: the canvas
-        plane's normal in world axes; by default the first joint's axis.
+        ``path``: the URDF, ``None`` for the default arm (:func:`default_urdf`).  ``pen_frame``: the link that
+        carries the pen; by default a link named ``pen``, else the tool frame at the chain's end
+        (:func:`fep_bullet.urdf_model.find_pen`).  ``initial_posture``: start angles (rad), shape (n_joints,);
+        by default :data:`DEFAULT_POSTURE` for a 2-joint arm, else :meth:`_posture_away_from_singularities`.
+        ``canvas_normal``: the canvas plane's normal in world axes; by default the first joint's axis.
         """
         return cls(path, pen_frame, initial_posture, canvas_normal)
 
@@ -165,11 +161,10 @@ class Arm:
     def _posture_away_from_singularities(self) -> np.ndarray:
         """A start posture where the pen can move freely in the canvas plane.
 
-        Coordinate ascent, from the middle of each joint's range (clipped to
-        [-pi, pi]), over 9 evenly spaced angles per joint, of the canvas
-        manipulability sqrt(det(Jp Jp^T)) (Jp: the Jacobian projected on the
-        canvas) times the geometric mean of each joint's distance to its limits,
-        1 in the middle of the range.  Deterministic; a few hundred Jacobians.
+        Coordinate ascent, from the middle of each joint's range (clipped to [-pi, pi]), over 9 evenly spaced
+        angles per joint, of the canvas manipulability sqrt(det(Jp Jp^T)) (Jp: the Jacobian projected on the
+        canvas) times the geometric mean of each joint's distance to its limits, 1 in the middle of the range.
+        Deterministic; a few hundred Jacobians.
         """
         lo = np.maximum(self.lower, -math.pi)
         hi = np.minimum(self.upper, math.pi)

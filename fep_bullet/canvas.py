@@ -1,15 +1,13 @@
 """The virtual canvas: a pen path in canvas coordinates becomes an image (docs/FAITHFULNESS.md row 10).
 
-Canvas coordinates are metres in the canvas plane, with the pen's start
-position at the origin (see :meth:`fep_bullet.arm.Arm.project`).  The image
-is ``size`` x ``size`` pixels covering ``extent`` metres on each side,
-centred on the origin: pixel (row, col) = (0, 0) is the top-left corner, the
-canvas ``u`` axis points right and ``v`` points up.  Strokes are binary
-(0 = blank, 1 = ink), so each pixel is a Bernoulli observation.
+Canvas coordinates are metres in the canvas plane, with the pen's start position at the origin (see
+:meth:`fep_bullet.arm.Arm.project`).  The image is ``size`` x ``size`` pixels covering ``extent`` metres on
+each side, centred on the origin: pixel (row, col) = (0, 0) is the top-left corner, the canvas ``u`` axis
+points right and ``v`` points up.  Strokes are binary (0 = blank, 1 = ink), so each pixel is a Bernoulli
+observation.
 
-The rasteriser has two twins that draw the same pixels: :func:`draw_numpy`
-and, when numba is installed (``pip install 'fep-bullet[fast]'``) and
-``FEP_BULLET_NO_NUMBA`` is unset or 0, the compiled loop of
+The rasteriser has two twins that draw the same pixels: :func:`draw_numpy` and, when numba is installed (``pip
+install 'fep-bullet[fast]'``) and ``FEP_BULLET_NO_NUMBA`` is unset or 0, the compiled loop of
 ``fep_bullet/_raster_kernel.py``.
 """
 

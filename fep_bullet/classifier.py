@@ -247,11 +247,10 @@ def _labelled(images: np.ndarray, labels: np.ndarray, d: int, which: str) -> tup
 class LetterClassifier:
     """Mean-image Bernoulli classifier over a letter set, with a tempered posterior.
 
-    Build one with :meth:`fit` (from the data set) or :meth:`from_images`.  State ``j`` is
-    ``letters[j]``; ``means`` (m, d) is each letter's mean train image in [0, 1] (unclipped);
-    ``temperature`` > 0; ``d = canvas.size ** 2``; ``eps`` the filters' clipping margin;
-    ``letter_size`` (m) and ``scale`` (m per data unit) as rendered (NaN if unknown); ``info``
-    holds numbers about the fit, for the record only.
+    Build one with :meth:`fit` (from the data set) or :meth:`from_images`.  State ``j`` is ``letters[j]``;
+    ``means`` (m, d) is each letter's mean train image in [0, 1] (unclipped); ``temperature`` > 0; ``d =
+    canvas.size ** 2``; ``eps`` the filters' clipping margin; ``letter_size`` (m) and ``scale`` (m per data
+    unit) as rendered (NaN if unknown); ``info`` holds numbers about the fit, for the record only.
     """
 
     letters: tuple[str, ...]

@@ -1,8 +1,7 @@
 """DrawingEnv: the arm, its simulation and its canvas behind one narrow interface.
 
-The agent sees the world only through :meth:`DrawingEnv.reset`,
-:meth:`DrawingEnv.run` (velocity commands in, image out) and
-:meth:`DrawingEnv.snapshot` / :meth:`DrawingEnv.restore`.
+The agent sees the world only through :meth:`DrawingEnv.reset`, :meth:`DrawingEnv.run` (velocity commands in,
+image out) and :meth:`DrawingEnv.snapshot` / :meth:`DrawingEnv.restore`.
 """
 
 from __future__ import annotations
@@ -25,9 +24,8 @@ __all__ = ["EnvConfig", "DrawingEnv", "Rollout", "EnvSnapshot"]
 class EnvConfig:
     """Settings of the drawing world.
 
-    ``max_joint_speed``: the joint speed (rad/s) a command of 1 means, capped by
-    each joint's URDF velocity limit; None: the arm's
-    :attr:`~fep_bullet.arm.Arm.default_joint_speed`.  An unset ``canvas.extent``
+    ``max_joint_speed``: the joint speed (rad/s) a command of 1 means, capped by each joint's URDF velocity
+    limit; None: the arm's :attr:`~fep_bullet.arm.Arm.default_joint_speed`.  An unset ``canvas.extent``
     becomes the arm's :attr:`~fep_bullet.arm.Arm.default_extent`.
     """
 

@@ -1,8 +1,7 @@
 """Errors a user can cause.
 
-Every exception here carries one sentence that names the file, field or value
-at fault.  The command-line interface prints that sentence and exits with
-code 2, without a traceback.
+Every exception here carries one sentence that names the file, field or value at fault.  The command-line
+interface prints that sentence and exits with code 2, without a traceback.
 """
 
 from __future__ import annotations

@@ -53,9 +53,8 @@ def write_json(path: str | os.PathLike, obj: Any) -> None:
 class RunLock:
     """One writer per run folder: a POSIX record lock (``fcntl.lockf``) on ``DIR/.lock``, which holds its pid.
 
-    The kernel drops the lock when its process ends, so the lock file of a
-    killed run is taken over; forked workers do not inherit it.  Use as a
-    context manager; leaving it removes the file.
+    The kernel drops the lock when its process ends, so the lock file of a killed run is taken over; forked
+    workers do not inherit it.  Use as a context manager; leaving it removes the file.
     """
 
     def __init__(self, folder: str | os.PathLike) -> None:

@@ -3,9 +3,8 @@
 2858 single-stroke lowercase letters written on a tablet at 200 Hz (Ben H. Williams, UCI Machine
 Learning Repository, CC BY 4.0): x velocity, y velocity and pen force per step of 0.005 s.  Label
 *k* (1-based) is ``LETTERS[k - 1]``.  Three packagings are read: UEA's per-dimension ARFF files
-(:func:`read_arff_dimensions`; the force file is optional and only checked), UEA's multivariate
-ARFF files (:func:`read_arff_multivariate`) and UCI's ``mixoutALL_shifted.mat``
-(:func:`read_uci_mat`, split ``"all"``).
+(:func:`read_arff_dimensions`; the force file is optional and only checked), UEA's multivariate ARFF files
+(:func:`read_arff_multivariate`) and UCI's ``mixoutALL_shifted.mat`` (:func:`read_uci_mat`, split ``"all"``).
 
 A path is the cumulative sum of the (x, y) velocity steps, float64 ``(T, 2)`` in the data set's
 normalised units: the pen is at ``(0, 0)`` before the first step, which is not stored.  UEA pads

@@ -99,10 +99,9 @@ class _Reference:
 class DrawingQuality:
     """Nearest-human chamfer distance of drawings to letters, on the calibrated scale.
 
-    Built by :meth:`fit`, kept by :meth:`save` / :meth:`load`.  ``scale``: metres
-    per data unit of the rendered letters; ``reference_ink`` (N, d) bool and
-    ``reference_labels`` (N,): the rendered TRAIN samples and their letter index;
-    ``human``, ``scribble`` (m,): ``d_human`` and ``d_scribble`` per letter (px);
+    Built by :meth:`fit`, kept by :meth:`save` / :meth:`load`.  ``scale``: metres per data unit of the
+    rendered letters; ``reference_ink`` (N, d) bool and ``reference_labels`` (N,): the rendered TRAIN samples
+    and their letter index; ``human``, ``scribble`` (m,): ``d_human`` and ``d_scribble`` per letter (px);
     ``human_quality``, ``scribble_quality``: the calibration sets' qualities.
     """
 

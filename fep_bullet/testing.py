@@ -1,14 +1,11 @@
 """Kinematics checks of a URDF arm, for a user's own pytest suite and for ``fep-bullet verify``.
 
-Each ``check_*`` computes one quantity two independent ways, over
-configurations drawn uniformly within the joint limits (unlimited joints:
-[-pi, pi]), and returns a :class:`Check` with the worst case; its
-``assert_*`` twin raises AssertionError with that message when it fails.
-Every function takes ``urdf`` (a path, None for the default arm, or an
-:class:`Arm`) and ``pen_frame``; the sampled ones ``samples`` and ``seed``
-(the same seed gives the same configurations in every check); the pybullet
-ones ``bullet_urdf``, another file for pybullet to load, checked against the
-arm's Pinocchio model.
+Each ``check_*`` computes one quantity two independent ways, over configurations drawn uniformly within the
+joint limits (unlimited joints: [-pi, pi]), and returns a :class:`Check` with the worst case; its ``assert_*``
+twin raises AssertionError with that message when it fails.  Every function takes ``urdf`` (a path, None for
+the default arm, or an :class:`Arm`) and ``pen_frame``; the sampled ones ``samples`` and ``seed`` (the same
+seed gives the same configurations in every check); the pybullet ones ``bullet_urdf``, another file for
+pybullet to load, checked against the arm's Pinocchio model.
 """
 
 from __future__ import annotations
@@ -170,11 +167,10 @@ def check_velocity_control_tracks(urdf: UrdfArg = None, pen_frame: str | None = 
                                   steps: int = 20, speed: float | None = None) -> Check:
     """Joint speeds in pybullet against constant commands (rad/s), from the start posture and ``samples`` others.
 
-    Every joint at once is commanded at ``speed`` (default: what a command of 1
-    means in :class:`fep_bullet.DrawingEnv`) away from its nearer limit, slower
-    where the room left would not last ``steps`` periods.  After ``settle``
-    periods (for motors that accelerate over several), the speed over each
-    period must be within ``atol`` of the command.
+    Every joint at once is commanded at ``speed`` (default: what a command of 1 means in
+    :class:`fep_bullet.DrawingEnv`) away from its nearer limit, slower where the room left would not last
+    ``steps`` periods.  After ``settle`` periods (for motors that accelerate over several), the speed over
+    each period must be within ``atol`` of the command.
     """
     arm = _arm(urdf, pen_frame)
     speed = _full_speed(arm, speed)
@@ -202,10 +198,9 @@ def check_velocity_control_stops_at_limits(urdf: UrdfArg = None, pen_frame: str 
                                            speed: float | None = None) -> Check:
     """How far each limited joint, driven at ``speed`` into each of its limits, ends from it (rad).
 
-    The joint starts ``approach`` rad from the limit (less for a short range),
-    the others at the start posture, and is driven until ``hold`` periods after
-    it should have arrived; the error is the larger of the overshoot and the
-    distance from the limit over those periods.  Continuous joints are skipped.
+    The joint starts ``approach`` rad from the limit (less for a short range), the others at the start
+    posture, and is driven until ``hold`` periods after it should have arrived; the error is the larger of the
+    overshoot and the distance from the limit over those periods.  Continuous joints are skipped.
     """
     arm = _arm(urdf, pen_frame)
     speed = _full_speed(arm, speed)

@@ -1,14 +1,11 @@
 """One parse of a user's URDF, and the URDF text generated from it for Pinocchio and pybullet.
 
-``parse`` reads the file once with ``xml.etree`` (a ``.xacro`` file is first
-compiled by the optional ``xacro`` package) and checks the kinematic tree,
-limits, dynamics and inertials; every problem gets one sentence naming the file
-and the element.  ``find_pen`` picks the pen frame and the chain to it.
-``generate`` writes the only text Pinocchio and pybullet read: meshes,
-materials, ``<gazebo>``, ``<transmission>`` and every other tag are left out,
-movable joints off the chain are fixed at zero, and for pybullet the box,
-sphere and cylinder visuals stay while a link drawn with meshes becomes sticks
-from its origin to its child joints.
+``parse`` reads the file once with ``xml.etree`` (a ``.xacro`` file is first compiled by the optional
+``xacro`` package) and checks the kinematic tree, limits, dynamics and inertials; every problem gets one
+sentence naming the file and the element.  ``find_pen`` picks the pen frame and the chain to it.  ``generate``
+writes the only text Pinocchio and pybullet read: meshes, materials, ``<gazebo>``, ``<transmission>`` and
+every other tag are left out, movable joints off the chain are fixed at zero, and for pybullet the box, sphere
+and cylinder visuals stay while a link drawn with meshes becomes sticks from its origin to its child joints.
 
 Units: metres, radians, kilograms.
 """
@@ -460,15 +457,13 @@ def _transform(xyz, rpy) -> np.ndarray:
 def _default_pen(model: URDFModel, skip_grippers: bool = True) -> str:
     """The pen frame when the user names none: a link named 'pen', else the tool frame at the chain's end.
 
-    From the root, follow the one child joint under which the arm still moves
-    (a revolute or continuous joint, not one of a gripper: one that mimics
-    another, or is named with gripper, finger, jaw, claw, knuckle or thumb,
-    unless every joint is); where two branches move, the pen frame is ambiguous.
-    Where none does, the pen is rigidly attached to that link: of the links
-    fixed to it, the one whose name marks the best tool frame (pen; tcp,
-    grasp...; tool, flange, ee, effector; tip), the farthest one among equals;
-    else the one tip of that rigid subtree, or any tip when all of them are at
-    the same place (the pen's orientation does not matter).
+    From the root, follow the one child joint under which the arm still moves (a revolute or continuous joint,
+    not one of a gripper: one that mimics another, or is named with gripper, finger, jaw, claw, knuckle or
+    thumb, unless every joint is); where two branches move, the pen frame is ambiguous.  Where none does, the
+    pen is rigidly attached to that link: of the links fixed to it, the one whose name marks the best tool
+    frame (pen; tcp, grasp...; tool, flange, ee, effector; tip), the farthest one among equals; else the one
+    tip of that rigid subtree, or any tip when all of them are at the same place (the pen's orientation does
+    not matter).
     """
     path, children = model.path, model.children
     if "pen" in model.links:
@@ -592,13 +587,11 @@ def _placed(T: np.ndarray, xyz, rpy) -> tuple[tuple, tuple]:
 def generate(model: URDFModel, chain: list[JointSpec], pen: str, geometry: bool) -> str:
     """URDF text of the arm: its tree, every joint but the revolute ones of ``chain`` fixed at zero.
 
-    Without ``geometry`` (the text for Pinocchio) every link and joint is
-    there and no link carries a visual.  With it (the text for pybullet) links
-    carry simple visuals for rendering, and a link held by a fixed joint is
-    merged into its parent (inertia, visuals and child joints), so that
-    pybullet steps only the moving bodies; the pen link stays, for pybullet to
-    report its frame.  No text carries a collision shape: the arm is alone in
-    its world.
+    Without ``geometry`` (the text for Pinocchio) every link and joint is there and no link carries a visual.
+    With it (the text for pybullet) links carry simple visuals for rendering, and a link held by a fixed joint
+    is merged into its parent (inertia, visuals and child joints), so that pybullet steps only the moving
+    bodies; the pen link stays, for pybullet to report its frame.  No text carries a collision shape: the arm
+    is alone in its world.
     """
     driven = {j.name for j in chain if j.type in ACTUATED}
     kind = {j.name: j.type if j.name in driven else "fixed" for j in model.joints}
