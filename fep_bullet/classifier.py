@@ -280,8 +280,9 @@ class LetterClassifier:
         self.eps = float(self.eps)
         # log(1 - w) as np.log(1 - w): the chaining outputs have always been computed so.
         self._likelihood = Likelihood(means, self.eps, log1p=False)
-        self._entropy = bernoulli_entropy(clip_filters(means, self.eps))
-        self._entropy.flags.writeable = False
+        #: ``H(p(o | σ_j))``: sum of the per-pixel Bernoulli entropies of each clipped filter, (m,), nats, read-only.
+        self.entropies = bernoulli_entropy(clip_filters(means, self.eps))
+        self.entropies.flags.writeable = False
 
     @classmethod
     def from_images(cls, letters: Iterable[str], train_images: np.ndarray, train_labels: np.ndarray,
@@ -347,11 +348,6 @@ class LetterClassifier:
     def d(self) -> int:
         return self.canvas.size * self.canvas.size
 
-    @property
-    def entropies(self) -> np.ndarray:
-        """``H(p(o | σ_j))``: sum of the per-pixel Bernoulli entropies of each clipped filter, shape (m,), nats."""
-        return self._entropy
-
     def index(self, letter: str) -> int:
         """Position of a letter in :attr:`letters`; ``DataError`` if it is not one of them."""
         if letter not in self.letters:
@@ -384,7 +380,7 @@ class LetterClassifier:
         """``A(σ_j)``, nats, shape (m,): see :func:`controllers.chaining.ambiguity`."""
         if kind not in AMBIGUITIES:
             raise ConfigError(f"ambiguity must be one of {', '.join(AMBIGUITIES)}, got {kind!r}.")
-        return ambiguity(self._entropy, self.temperature, kind)
+        return ambiguity(self.entropies, self.temperature, kind)
 
     def preferences(self, target: str, high: float = 0.96, low: float = 0.01) -> np.ndarray:
         """``p(σ)``: ``high`` on ``target``, ``low`` on the others, normalised; shape (m,)."""
