@@ -13,6 +13,7 @@ Units: metres, radians, kilograms.
 from __future__ import annotations
 
 import functools
+import io
 import math
 import os
 import re
@@ -178,25 +179,18 @@ def _declare_prefixes(raw: bytes) -> bytes:
 
 
 def _parse_bounded(path: Path, raw: bytes) -> ET.Element:
-    parser = ET.XMLPullParser(events=("start", "end"))
     root, depth, count = None, 0, 0
     try:
-        for chunk in [raw[i:i + (1 << 16)] for i in range(0, len(raw), 1 << 16)] + [b""]:
-            if chunk:
-                parser.feed(chunk)
-            else:
-                parser.close()
-            for event, el in parser.read_events():
-                if event == "end":
-                    depth -= 1
-                    continue
-                root = el if root is None else root
-                depth, count = depth + 1, count + 1
-                if depth > _MAX_DEPTH:
-                    raise URDFError(f"{path} nests elements more than {_MAX_DEPTH} deep, "
-                                    f"too deep to be a URDF.")
-                if count > _MAX_ELEMENTS:
-                    raise URDFError(f"{path} has more than {_MAX_ELEMENTS} XML elements, too many for a URDF.")
+        for event, el in ET.iterparse(io.BytesIO(raw), events=("start", "end")):  # refused as they are read
+            if event == "end":
+                depth -= 1
+                continue
+            root = el if root is None else root
+            depth, count = depth + 1, count + 1
+            if depth > _MAX_DEPTH:
+                raise URDFError(f"{path} nests elements more than {_MAX_DEPTH} deep, too deep to be a URDF.")
+            if count > _MAX_ELEMENTS:
+                raise URDFError(f"{path} has more than {_MAX_ELEMENTS} XML elements, too many for a URDF.")
     except ET.ParseError as exc:
         raise URDFError(f"{path} is not well-formed XML ({exc}).") from None
     except RecursionError:
