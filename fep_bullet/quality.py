@@ -134,13 +134,9 @@ class DrawingQuality:
         sc = _ink(scribbles, size)
         if sc.ndim != 2 or sc.shape[0] < 1:
             raise InputError(f"scribbles must be a stack (K, {size * size}) with K >= 1, got {np.shape(scribbles)}.")
-        ink, labels, tests = [], [], []
-        for j, L in enumerate(letters):
-            train, test, _ = split_images(data, L, scale, canvas)
-            ink.append(train > 0.5)
-            labels.append(np.full(len(train), j, dtype=np.int64))
-            tests.append(test > 0.5)
-        obj = cls(letters, canvas, float(scale), np.concatenate(ink), np.concatenate(labels),
+        train, tests, _ = zip(*(split_images(data, L, scale, canvas) for L in letters))
+        labels = np.concatenate([np.full(len(images), j, dtype=np.int64) for j, images in enumerate(train)])
+        obj = cls(letters, canvas, float(scale), np.concatenate(train) > 0.5, labels,
                   np.zeros(len(letters)), np.zeros(len(letters)), {}, {})
         for j, L in enumerate(letters):
             dh = np.array([obj.distance(t, L) for t in tests[j]])
