@@ -147,7 +147,7 @@ def from_dict(data: dict[str, Any], source: str = "config") -> RunConfig:
         except PARAMETER_ERRORS as exc:
             raise ConfigError(f"{source}: {exc}") from None
     try:
-        return RunConfig(**{**{s: getattr(defaults, s) for s in _SECTIONS}, **kwargs})
+        return RunConfig(**kwargs)
     except PARAMETER_ERRORS as exc:
         raise ConfigError(f"{source}: {exc}") from None
 
@@ -198,9 +198,6 @@ def to_toml(cfg: RunConfig) -> str:
             value = getattr(obj, f.name)
             if f.metadata.get("omit_default") and value == f.default:
                 continue
-            if value is None:
-                lines.append(f"# {f.name} is unset (default)")
-                continue
-            lines.append(f"{f.name} = {_toml_value(value)}")
+            lines.append(f"# {f.name} is unset (default)" if value is None else f"{f.name} = {_toml_value(value)}")
         lines.append("")
     return "\n".join(lines)

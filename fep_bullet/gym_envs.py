@@ -142,9 +142,7 @@ class DrawEnv(gym.Env):
                 info)
 
     def render(self):
-        if self.render_mode == "rgb_array":
-            return _rgb(self.world.canvas.image)
-        return None
+        return _rgb(self.world.canvas.image) if self.render_mode == "rgb_array" else None
 
     def close(self) -> None:
         self.world.close()
