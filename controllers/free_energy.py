@@ -82,9 +82,7 @@ def complexity(log_prior: np.ndarray, i_w: int | np.ndarray) -> float | np.ndarr
     ``log_prior`` is :func:`log_ring_prior` of the goal, shape (n,) (or rows of
     several goals, shape (B, n), with ``i_w`` of shape (B,)).
     """
-    if np.ndim(log_prior) == 2:
-        return -log_prior[np.arange(len(i_w)), i_w]
-    return -log_prior[i_w]
+    return -log_prior[np.arange(len(i_w)), i_w] if np.ndim(log_prior) == 2 else -log_prior[i_w]
 
 
 def clip_filters(filters: np.ndarray, eps: float = DEFAULT_EPS) -> np.ndarray:

@@ -166,9 +166,7 @@ class Reservoir:
         self._integrate(U0, T, R, first=1)
         A = np.dot(R.reshape(T * B, n), self._WoT)
         np.tanh(A, out=A)
-        if single:
-            return A
-        return np.ascontiguousarray(A.reshape(T, B, self.n_outputs).transpose(1, 0, 2))
+        return A if single else np.ascontiguousarray(A.reshape(T, B, self.n_outputs).transpose(1, 0, 2))
 
     def states(self, x0: np.ndarray, T: int) -> np.ndarray:
         """Activities r(0..T) (row 0 is tanh(x0)), shape (T + 1, n_units) or (B, T + 1, n_units)."""
