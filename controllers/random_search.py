@@ -202,8 +202,7 @@ class Learner:
             A = self.reservoir.run(U, s.steps)
             self._ready = [functools.partial(self.observe, A[j * rows:(j + 1) * rows]) for j in range(m)]
             return
-        # One iteration per worker first, so that the workers start while the rest of the batch runs
-        # (any even batch gives the same bits).
+        # One iteration per worker first, so the workers start while the rest runs (any even batch: same bits).
         first = min(m, getattr(self.observe, "workers", 1))
         self._ready = []
         for a, b in ((0, first), (first, m)):
