@@ -162,8 +162,7 @@ def split_images(data: CharacterTrajectories, letter: str, scale: float,
     check_letter(letter)
     names = data.splits()
     if "train" in names and "test" in names:
-        train = [s.path for s in data if s.letter == letter and s.split == "train"]
-        test = [s.path for s in data if s.letter == letter and s.split == "test"]
+        train, test = ([s.path for s in data if s.letter == letter and s.split == name] for name in ("train", "test"))
         split = "train/test"
     elif names == ("all",):
         paths = data.by_letter(letter)
