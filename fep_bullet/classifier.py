@@ -162,8 +162,7 @@ def split_images(data: CharacterTrajectories, letter: str, scale: float,
     check_letter(letter)
     names = data.splits()
     if "train" in names and "test" in names:
-        train = [s.path for s in data if s.letter == letter and s.split == "train"]
-        test = [s.path for s in data if s.letter == letter and s.split == "test"]
+        train, test = ([s.path for s in data if s.letter == letter and s.split == name] for name in ("train", "test"))
         split = "train/test"
     elif names == ("all",):
         paths = data.by_letter(letter)
@@ -186,18 +185,16 @@ def letter_observations(data: CharacterTrajectories, letters: Iterable[str] = DE
     """
     letters = check_letters(letters)
     scale = letter_scale(data, letter_size)
-    tr_img, tr_lab, te_img, te_lab = [], [], [], []
-    split = ""
-    for j, letter in enumerate(letters):
-        train, test, split = split_images(data, letter, scale, canvas)
-        tr_img.append(train)
-        te_img.append(test)
-        tr_lab.append(np.full(len(train), j, dtype=np.int64))
-        te_lab.append(np.full(len(test), j, dtype=np.int64))
+    train, test, splits = zip(*(split_images(data, letter, scale, canvas) for letter in letters))
     return LetterImages(letters=letters, scale=scale, letter_size=float(letter_size), canvas=canvas,
-                        train_images=np.concatenate(tr_img), train_labels=np.concatenate(tr_lab),
-                        test_images=np.concatenate(te_img), test_labels=np.concatenate(te_lab),
-                        split=split, source=str(data.source))
+                        train_images=np.concatenate(train), train_labels=_labels(train),
+                        test_images=np.concatenate(test), test_labels=_labels(test),
+                        split=splits[0], source=str(data.source))
+
+
+def _labels(groups: Sequence[np.ndarray]) -> np.ndarray:
+    """Label ``j`` for every row of ``groups[j]``, concatenated, int64."""
+    return np.concatenate([np.full(len(g), j, dtype=np.int64) for j, g in enumerate(groups)])
 
 
 def tempered_nll(loglik: np.ndarray, labels: np.ndarray, temperature: float) -> float:
@@ -249,11 +246,10 @@ def _labelled(images: np.ndarray, labels: np.ndarray, d: int, which: str) -> tup
 class LetterClassifier:
     """Mean-image Bernoulli classifier over a letter set, with a tempered posterior.
 
-    Build one with :meth:`fit` (from the data set) or :meth:`from_images`.  State ``j`` is
-    ``letters[j]``; ``means`` (m, d) is each letter's mean train image in [0, 1] (unclipped);
-    ``temperature`` > 0; ``d = canvas.size ** 2``; ``eps`` the filters' clipping margin;
-    ``letter_size`` (m) and ``scale`` (m per data unit) as rendered (NaN if unknown); ``info``
-    holds numbers about the fit, for the record only.
+    Build one with :meth:`fit` (from the data set) or :meth:`from_images`.  State ``j`` is ``letters[j]``;
+    ``means`` (m, d) is each letter's mean train image in [0, 1] (unclipped); ``temperature`` > 0; ``d =
+    canvas.size ** 2``; ``eps`` the filters' clipping margin; ``letter_size`` (m) and ``scale`` (m per data
+    unit) as rendered (NaN if unknown); ``info`` holds numbers about the fit, for the record only.
     """
 
     letters: tuple[str, ...]
@@ -283,8 +279,9 @@ class LetterClassifier:
         self.eps = float(self.eps)
         # log(1 - w) as np.log(1 - w): the chaining outputs have always been computed so.
         self._likelihood = Likelihood(means, self.eps, log1p=False)
-        self._entropy = bernoulli_entropy(clip_filters(means, self.eps))
-        self._entropy.flags.writeable = False
+        #: ``H(p(o | σ_j))``: sum of the per-pixel Bernoulli entropies of each clipped filter, (m,), nats, read-only.
+        self.entropies = bernoulli_entropy(clip_filters(means, self.eps))
+        self.entropies.flags.writeable = False
 
     @classmethod
     def from_images(cls, letters: Iterable[str], train_images: np.ndarray, train_labels: np.ndarray,
@@ -350,11 +347,6 @@ class LetterClassifier:
     def d(self) -> int:
         return self.canvas.size * self.canvas.size
 
-    @property
-    def entropies(self) -> np.ndarray:
-        """``H(p(o | σ_j))``: sum of the per-pixel Bernoulli entropies of each clipped filter, shape (m,), nats."""
-        return self._entropy
-
     def index(self, letter: str) -> int:
         """Position of a letter in :attr:`letters`; ``DataError`` if it is not one of them."""
         if letter not in self.letters:
@@ -387,7 +379,7 @@ class LetterClassifier:
         """``A(σ_j)``, nats, shape (m,): see :func:`controllers.chaining.ambiguity`."""
         if kind not in AMBIGUITIES:
             raise ConfigError(f"ambiguity must be one of {', '.join(AMBIGUITIES)}, got {kind!r}.")
-        return ambiguity(self._entropy, self.temperature, kind)
+        return ambiguity(self.entropies, self.temperature, kind)
 
     def preferences(self, target: str, high: float = 0.96, low: float = 0.01) -> np.ndarray:
         """``p(σ)``: ``high`` on ``target``, ``low`` on the others, normalised; shape (m,)."""

@@ -99,10 +99,9 @@ class _Reference:
 class DrawingQuality:
     """Nearest-human chamfer distance of drawings to letters, on the calibrated scale.
 
-    Built by :meth:`fit`, kept by :meth:`save` / :meth:`load`.  ``scale``: metres
-    per data unit of the rendered letters; ``reference_ink`` (N, d) bool and
-    ``reference_labels`` (N,): the rendered TRAIN samples and their letter index;
-    ``human``, ``scribble`` (m,): ``d_human`` and ``d_scribble`` per letter (px);
+    Built by :meth:`fit`, kept by :meth:`save` / :meth:`load`.  ``scale``: metres per data unit of the
+    rendered letters; ``reference_ink`` (N, d) bool and ``reference_labels`` (N,): the rendered TRAIN samples
+    and their letter index; ``human``, ``scribble`` (m,): ``d_human`` and ``d_scribble`` per letter (px);
     ``human_quality``, ``scribble_quality``: the calibration sets' qualities.
     """
 
@@ -135,13 +134,9 @@ class DrawingQuality:
         sc = _ink(scribbles, size)
         if sc.ndim != 2 or sc.shape[0] < 1:
             raise InputError(f"scribbles must be a stack (K, {size * size}) with K >= 1, got {np.shape(scribbles)}.")
-        ink, labels, tests = [], [], []
-        for j, L in enumerate(letters):
-            train, test, _ = split_images(data, L, scale, canvas)
-            ink.append(train > 0.5)
-            labels.append(np.full(len(train), j, dtype=np.int64))
-            tests.append(test > 0.5)
-        obj = cls(letters, canvas, float(scale), np.concatenate(ink), np.concatenate(labels),
+        train, tests, _ = zip(*(split_images(data, L, scale, canvas) for L in letters))
+        labels = np.concatenate([np.full(len(images), j, dtype=np.int64) for j, images in enumerate(train)])
+        obj = cls(letters, canvas, float(scale), np.concatenate(train) > 0.5, labels,
                   np.zeros(len(letters)), np.zeros(len(letters)), {}, {})
         for j, L in enumerate(letters):
             dh = np.array([obj.distance(t, L) for t in tests[j]])
