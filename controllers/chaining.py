@@ -71,7 +71,7 @@ def ambiguity(entropy: np.ndarray, temperature: float, kind: str = "tempered") -
     or 0 (``"none"``); ``entropy`` from :func:`bernoulli_entropy`.
 
     Raw, the letters' entropies differ by tens of nats while the preferences are worth at most ``ln(0.96 /
-    0.01) = 4.56``, so the raw term alone would decide (docs/RESULTS.md).
+    0.01) = 4.56``, so the raw term alone would decide (docs/INVESTIGATIONS.md, "Ambiguity").
     """
     if kind == "tempered":
         return entropy / temperature

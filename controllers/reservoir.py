@@ -11,7 +11,7 @@ no input enters afterwards.  Non-null recurrent coefficients are drawn with
 variance ``sigma_r2 / (p_connect n_units)`` (``init="laje"``, the scaling of
 Laje & Buonomano 2013: self-sustained activity) or ``sigma_r2 / n_units`` as
 printed (``"literal"``: the activity dies out within an episode);
-docs/FAITHFULNESS.md rows 1 and 1b, measured values in docs/RESULTS.md.
+docs/FAITHFULNESS.md rows 1 and 1b, measured values in docs/INVESTIGATIONS.md.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ class ReservoirConfig:
     ``n_units`` (>= 1); ``tau``, leak time constant in control steps (>= 1); ``p_connect``, probability of a
     non-null recurrent coefficient, in (0, 1]; ``sigma_r2``, ``sigma_o2``: variance factors (> 0) of the
     recurrent and readout weights; ``init``, ``readout_init``: ``"laje"`` (variance divided by ``p_connect
-    n_units``, resp. ``n_units``) or ``"literal"`` (as printed; docs/RESULTS.md compares them); ``seed`` of
+    n_units``, resp. ``n_units``) or ``"literal"`` (as printed; docs/INVESTIGATIONS.md compares them); ``seed`` of
     the weights' generator (>= 0).
     """
 
