@@ -1,16 +1,13 @@
 """``fep-bullet bench``: speed as ratios against the physics floor, measured in one process and one run.
 
-(a) floor: rollouts/s of bare pybullet stepping on one core; (b) rollout:
-rollouts/s of reservoir -> sim -> FK -> canvas, in batches of 2 as in
-learning; (c) learning: rollouts/s of the real learner over one whole short
-protocol (n = 50, E = ``--iterations``), in one process and (c2) with
-``--workers`` physics processes; (d) chaining: seconds per greedy step over n
-candidates, rewinds included, in one process and (d2) with ``--workers``
-chaining workers.  (a)-(c2) run in interleaved rounds, so that a
-slow spell of a shared machine hits all alike; every figure is a median or
-total over rounds after a warm-up.  Peak RSS comes from ``learn`` runs in
-child processes (default arm and pybullet_data's kuka_iiwa).  ``--scaling``
-instead measures seconds per iteration against n and against DoF.
+(a) floor: rollouts/s of bare pybullet stepping on one core; (b) rollout: rollouts/s of reservoir -> sim ->
+FK -> canvas, in batches of 2 as in learning; (c) learning: rollouts/s of the real learner over one whole
+short protocol (n = 50, E = ``--iterations``), in one process and (c2) with ``--workers`` physics processes;
+(d) chaining: seconds per greedy step over n candidates, rewinds included, in one process and (d2) with
+``--workers`` chaining workers.  (a)-(c2) run in interleaved rounds, so that a slow spell of a shared machine
+hits all alike; every figure is a median or total over rounds after a warm-up.  Peak RSS comes from ``learn``
+runs in child processes (default arm and pybullet_data's kuka_iiwa).  ``--scaling`` instead measures seconds
+per iteration against n and against DoF.
 """
 
 from __future__ import annotations
@@ -37,7 +34,7 @@ from controllers.random_search import Learner
 from ..classifier import CHAIN_CANVAS, LetterClassifier
 from ..config import RunConfig
 from ..errors import ConfigError
-from .common import chain_env, seeds_for
+from .common import at_least, chain_env, seeds_for
 from .pool import ChainPool, PhysicsPool, available_cores
 from .world import EnvWorld, PrimitiveWorld, make_env, make_reservoir
 
@@ -99,21 +96,23 @@ class _CPU:
         self.main, self.workers = self.main + m1 - m0, self.workers + w1 - w0
 
 
+def _floor(env, V: np.ndarray) -> Callable[[], int]:
+    """One rollout of the physics floor: bare pybullet stepping under the velocities ``V`` (T, n_joints),
+    reading nothing back; returns the rollouts done (1)."""
+    def floor() -> int:
+        env.sim.reset()
+        env.sim.step_only(V)
+        return 1
+    return floor
+
+
 def floor_seconds(cfg: RunConfig, repeats: int = 5) -> float:
-    """The single-core physics floor, seconds per rollout of ``cfg.search.steps`` control steps: bare
-    pybullet stepping of the run's arm under reservoir commands, reading nothing back (median of repeats)."""
-    env = make_env(cfg)
-    try:
+    """The single-core physics floor, seconds per rollout of ``cfg.search.steps`` control steps of the run's
+    arm under reservoir commands (median of repeats)."""
+    with make_env(cfg) as env:
         reservoir = make_reservoir(cfg, env.n_joints)
         V = reservoir.run(np.random.default_rng(0).normal(size=(1, reservoir.n_units)), cfg.search.steps)[0] * env.speed
-
-        def floor() -> None:
-            env.sim.reset()
-            env.sim.step_only(V)
-
-        return 1.0 / _median_rate(floor, 1, repeats)
-    finally:
-        env.close()
+        return 1.0 / _median_rate(_floor(env, V), 1, repeats)
 
 
 def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool = True,
@@ -126,11 +125,7 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
     x2 = rng.normal(size=(2, reservoir.n_units))
     A2 = reservoir.run(x2, T)
     V = A2[0] * env.speed
-
-    def floor() -> int:
-        env.sim.reset()
-        env.sim.step_only(V)
-        return 1
+    floor = _floor(env, V)
 
     def rollout() -> int:
         world.observe(reservoir.run(x2, T))
@@ -146,12 +141,10 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
     chunk = -(-iterations // rounds)  # the rounds together run the protocol once
     pool = PhysicsPool(cfg, workers) if workers > 1 else None
     try:
-        learners = {"learning": new_learner(world.observe)}
-        if pool is not None:
-            learners["learning_workers"] = new_learner(pool)
-        for observe in (world.observe, pool):
-            if observe is not None:
-                new_learner(observe).run(until=20)  # warm-up (and the workers' start)
+        observers = {"learning": world.observe} | ({} if pool is None else {"learning_workers": pool})
+        learners = {name: new_learner(observe) for name, observe in observers.items()}
+        for observe in observers.values():
+            new_learner(observe).run(until=20)  # warm-up (and the workers' start)
         floor(), rollout()
 
         def learning(name: str) -> Callable[[], int]:
@@ -165,7 +158,7 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
 
         stages = [("floor", floor, 0.25), ("rollout", rollout, 0.25)] + [(k, learning(k), 0.0) for k in learners]
         totals = {name: [0, 0.0] for name, _, _ in stages}
-        cpu = {name: _CPU([p.pid for p in pool._procs] if name == "learning_workers" else []) for name in learners}
+        cpu = {name: _CPU(pool.pids if name == "learning_workers" else []) for name in learners}
         round_ratios: dict[str, list[float]] = {name: [] for name, _, _ in stages[1:]}
         for _ in range(rounds):
             rates = {}
@@ -187,11 +180,9 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
 
     out: dict[str, Any] = {"urdf": str(env.arm.urdf_path), "steps_per_rollout": T,
                            "control_period_s": cfg.sim.control_period, "substeps": cfg.sim.substeps,
-                           "rounds": rounds, "kernels": kernels.backend()}
-    out["floor_rollouts_per_s"] = rate["floor"]
-    out["rollout_rollouts_per_s"] = rate["rollout"]
-    out["ratio"] = rate["rollout"] / rate["floor"]
-    out["ratio_by_round"] = round_ratios["rollout"]
+                           "rounds": rounds, "kernels": kernels.backend(), "floor_rollouts_per_s": rate["floor"],
+                           "rollout_rollouts_per_s": rate["rollout"], "ratio": rate["rollout"] / rate["floor"],
+                           "ratio_by_round": round_ratios["rollout"]}
 
     # Stage shares of (b), each stage timed alone on the same inputs.
     qs = env.sim.run(V)
@@ -224,24 +215,21 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
     out["rollout_stage_share"] = {k: v / total for k, v in per_rollout.items()}
     out["step_us"] = _step_costs(env, V, qs, repeats)
 
-    out["learning_protocol_iterations"] = iterations
-    out["learning_primitives"] = search.primitives
-    out["learning_rollouts_per_s"] = rate["learning"]
-    out["learning_iterations_per_s"] = rate["learning"] / (2 * search.pairs)
-    out["learning_ratio"] = rate["learning"] / rate["floor"]
-    out["learning_ratio_by_round"] = round_ratios["learning"]
+    out.update(learning_protocol_iterations=iterations, learning_primitives=search.primitives,
+               learning_rollouts_per_s=rate["learning"],
+               learning_iterations_per_s=rate["learning"] / (2 * search.pairs),
+               learning_ratio=rate["learning"] / rate["floor"], learning_ratio_by_round=round_ratios["learning"],
+               cores=available_cores())
     floor_s = 1.0 / rate["floor"]
-    out["cores"] = available_cores()
     for name in learners:  # CPU per rollout in floor rollouts: what the cores can give at most
         main_cpu, workers_cpu = (c / totals[name][0] / floor_s for c in (cpu[name].main, cpu[name].workers))
         out[f"{name}_cpu_floor_rollouts"] = {"main": main_cpu, "workers": workers_cpu}
         out[f"{name}_ceiling"] = min(out["cores"] / (main_cpu + workers_cpu), 1.0 / main_cpu)
     if "learning_workers" in rate:
-        out["workers"] = workers
-        out["learning_workers_rollouts_per_s"] = rate["learning_workers"]
-        out["learning_workers_ratio"] = rate["learning_workers"] / rate["floor"]
-        out["learning_workers_ratio_by_round"] = round_ratios["learning_workers"]
-        out["learning_workers_speedup"] = rate["learning_workers"] / rate["learning"]
+        out.update(workers=workers, learning_workers_rollouts_per_s=rate["learning_workers"],
+                   learning_workers_ratio=rate["learning_workers"] / rate["floor"],
+                   learning_workers_ratio_by_round=round_ratios["learning_workers"],
+                   learning_workers_speedup=rate["learning_workers"] / rate["learning"])
 
     if chaining:
         out.update(_bench_chaining(cfg, reservoir, repeats, workers=workers))
@@ -292,7 +280,7 @@ def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50, worker
     try:
         worlds = {"one": EnvWorld(env)} if pool is None else {"one": EnvWorld(env), "pool": pool}
 
-        pids = [p.pid for p in pool._procs] if pool is not None else []
+        pids = pool.pids if pool is not None else []
         cpu = {"one": _CPU(), "pool": _CPU(pids)}
 
         def step(name: str) -> float:
@@ -431,12 +419,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     cfg = RunConfig()
     if args.urdf:
         cfg = cfg.replace(arm={"urdf": str(Path(args.urdf).resolve())})
-    if args.repeats < 1:
-        raise ConfigError(f"--repeats must be >= 1, got {args.repeats}.")
+    at_least(repeats=(args.repeats, 1), workers=(args.workers, 1))
     if args.iterations < args.repeats:
         raise ConfigError(f"--iterations must be at least --repeats ({args.repeats}), got {args.iterations}.")
-    if args.workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {args.workers}.")
     if args.scaling:
         from .scaling import run_scaling
 

@@ -111,12 +111,6 @@ def run_learning(cfg: RunConfig, out: Path, quiet: bool = True, resume: bool = F
     checkpoint is written every ``checkpoint_every`` iterations (None: about every ``checkpoint_seconds``)
     and when ``stop`` is set (then :class:`Interrupted`); ``resume`` continues from it, bit for bit.  Other
     methods than ``fep`` start again from the beginning; map-elites runs in one process."""
-    with one_blas_thread():
-        return _run_learning(cfg, out, quiet, resume, checkpoint_every, checkpoint_seconds, stop, workers, method)
-
-
-def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoint_every: int | None,
-                  checkpoint_seconds: float, stop: StopFlag | None, workers: int, method: str) -> dict[str, Any]:
     cfg = resolve(cfg)  # the numbers the arm derives, so that config.toml states them
     ckpt = out / CHECKPOINT
     if method != "fep":
@@ -126,6 +120,7 @@ def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoi
     if fresh:  # first, so that a folder being written always shows which run it holds
         fio.write_text(out / "config.toml", to_toml(cfg))
     with contextlib.ExitStack() as stack:
+        stack.enter_context(one_blas_thread())  # the rollouts and scores; what follows the block uses no BLAS
         # The pool starts while this process works; map-elites runs its rollouts through `world` itself.
         pool = stack.enter_context(PhysicsPool(cfg, workers)) if workers > 1 and method != "map-elites" else None
         env = stack.enter_context(make_env(cfg))

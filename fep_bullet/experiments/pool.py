@@ -1,21 +1,13 @@
 """Rollouts' physics in worker processes, each with its own pybullet world, the results used in order.
 
-:class:`PhysicsPool` (learning): commands (B, T, n_joints) in, images (B, d)
-out.  Each worker builds its world from the run's config and runs
-:meth:`PrimitiveWorld.observe` on the blocks it is sent; every rollout starts
-from a reset arm on a blank canvas, so an image does not depend on which
-worker drew it or what it drew before (``tests/test_learn_workers.py``).
+:class:`PhysicsPool` (learning): commands (B, T, n_joints) in, images (B, d) out, each rollout from a reset
+arm on a blank canvas, so an image does not depend on which worker drew it (``tests/test_learn_workers.py``).
+:class:`ChainPool` (chaining): a :class:`controllers.chaining.ChainWorld` whose candidate trials run in the
+workers; every worker repeats the planner's snapshots, restores and executed runs, so it holds the main
+world's state (its executed images are checked against the main one's; ``tests/test_chain_workers.py``).
 
-:class:`ChainPool` (chaining): a :class:`controllers.chaining.ChainWorld`
-whose candidate trials run in the workers.  Every worker repeats the
-planner's snapshots, restores and executed runs, so it holds the same state
-as the main process's world (which executes them too, and whose image each
-worker's is checked against); only the trials are split between them
-(``tests/test_chain_workers.py``).
-
-Images travel as uint8 when they are 0 or 1, exactly.  Workers ignore SIGINT
-and SIGTERM (the main process checkpoints and stops them) and quit when the
-main process's end of their pipe closes.
+Images travel as uint8 when they are 0 or 1, exactly.  Workers ignore SIGINT and SIGTERM (the main process
+checkpoints and stops them) and quit when the main process's end of their pipe closes.
 """
 
 from __future__ import annotations
@@ -31,6 +23,7 @@ import numpy as np
 
 from ..canvas import CanvasConfig
 from ..config import RunConfig
+from .threads import one_blas_thread
 from .world import EnvWorld, PrimitiveWorld, make_env
 
 
@@ -46,8 +39,6 @@ def _loop(conn, build: Callable[[], Any], handle: Callable[[Any, tuple], None]) 
     """A worker's life: ``world = build()``, then ``handle(world, msg)`` for every message until None or a
     closed pipe, with one BLAS thread; an error goes back as (None, traceback text), for the main process
     to raise."""
-    from .threads import one_blas_thread
-
     try:
         with one_blas_thread():
             world = build()
@@ -75,51 +66,48 @@ def _serve(conn, cfg: RunConfig) -> None:
     _loop(conn, lambda: PrimitiveWorld(make_env(cfg)), observe)
 
 
-def _start(pool, target, args: tuple, workers: int) -> None:
-    """Start ``workers`` spawned processes ``target(conn, *args)``, filling ``pool._conns`` and ``pool._procs``."""
-    ctx = mp.get_context("spawn")
-    # Children inherit ignored signals across exec, so that Ctrl-C reaches only the main process.
-    saved = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        for _ in range(workers):
-            here, there = ctx.Pipe()
-            proc = ctx.Process(target=target, args=(there, *args), daemon=True)
-            proc.start()
-            there.close()
-            pool._conns.append(here)
-            pool._procs.append(proc)
-    except BaseException:
-        pool.close()
-        raise
-    finally:
-        for s, h in saved.items():
-            signal.signal(s, h)
-
-
-def _close(conns: list, procs: list) -> None:
-    """Stop workers (politely, then by force) and close their pipes."""
-    for conn in conns:
-        try:
-            conn.send(None)
-        except OSError:
-            pass
-    for proc in procs:
-        proc.join(timeout=2.0)
-        if proc.is_alive():
-            proc.terminate()
-            proc.join(timeout=2.0)
-    for conn in conns:
-        conn.close()
-
-
 class _Workers:
-    """What both pools share: their worker processes and pipes, stopped by :meth:`close` or on leaving a
-    ``with`` block, on errors too."""
+    """What both pools share: ``workers`` spawned processes ``target(conn, *args)`` and their pipes, stopped by
+    :meth:`close` or on leaving a ``with`` block, on errors too."""
 
-    _conns: list
-    _procs: list
-    _early: dict  # results received before they were asked for, by task id
     _kind = "physics"  # the workers' name in errors
+
+    def __init__(self, target, args: tuple, workers: int) -> None:
+        self._conns: list = []
+        self._procs: list = []
+        self._next = 0  # task ids (and the chaining pool's snapshot ids), increasing
+        self._early: dict[int, np.ndarray] = {}  # results received before they were asked for, by task id
+        ctx = mp.get_context("spawn")
+        # Children inherit ignored signals across exec, so that Ctrl-C reaches only the main process.
+        saved = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            for _ in range(workers):
+                here, there = ctx.Pipe()
+                proc = ctx.Process(target=target, args=(there, *args), daemon=True)
+                proc.start()
+                there.close()
+                self._conns.append(here)
+                self._procs.append(proc)
+        except BaseException:
+            self.close()
+            raise
+        finally:
+            for s, h in saved.items():
+                signal.signal(s, h)
+
+    @property
+    def workers(self) -> int:
+        return len(self._procs)
+
+    @property
+    def pids(self) -> list[int]:
+        return [p.pid for p in self._procs]
+
+    def _send(self, w: int, msg: tuple) -> None:
+        try:
+            self._conns[w].send(msg)
+        except OSError:
+            raise RuntimeError(f"{self._kind} worker {w} stopped unexpectedly.") from None
 
     def _wait(self, w: int, tid: int) -> np.ndarray:
         """The images of task ``tid`` from worker ``w``, float64 (results come in task order per worker)."""
@@ -136,7 +124,18 @@ class _Workers:
 
     def close(self) -> None:
         """Stop the workers (politely, then by force) and close the pipes."""
-        _close(self._conns, self._procs)
+        for conn in self._conns:
+            try:
+                conn.send(None)
+            except OSError:
+                pass
+        for proc in self._procs:
+            proc.join(timeout=2.0)
+            if proc.is_alive():
+                proc.terminate()
+                proc.join(timeout=2.0)
+        for conn in self._conns:
+            conn.close()
         self._conns, self._procs = [], []
 
     def __enter__(self):
@@ -157,38 +156,24 @@ class PhysicsPool(_Workers):
 
     def __init__(self, cfg: RunConfig, workers: int) -> None:
         self.d = cfg.canvas.size ** 2
-        self._conns, self._procs = [], []
-        self._next = 0  # task ids, increasing
-        self._early: dict[int, np.ndarray] = {}  # results received before they were asked for
         self._turn = 0  # the worker the next block goes to
-        _start(self, _serve, (cfg,), workers)
+        super().__init__(_serve, (cfg,), workers)
 
-    @property
-    def workers(self) -> int:
-        return len(self._procs)
-
-    def _send(self, A: np.ndarray) -> tuple[int, int]:
-        w = self._turn
-        self._turn = (w + 1) % len(self._conns)
-        tid = self._next
-        self._next += 1
-        try:
-            self._conns[w].send((tid, np.ascontiguousarray(A)))
-        except OSError:
-            raise RuntimeError(f"physics worker {w} stopped unexpectedly.") from None
-        return w, tid
+    def _submit(self, A: np.ndarray) -> Callable[[], np.ndarray]:
+        w, tid = self._turn, self._next
+        self._turn, self._next = (w + 1) % len(self._conns), tid + 1
+        self._send(w, (tid, np.ascontiguousarray(A)))
+        return lambda: self._wait(w, tid)
 
     def submit(self, blocks: list[np.ndarray]) -> list[Callable[[], np.ndarray]]:
         """Send each block (B_j, T, n_joints) to the next worker in turn; returns, per block, a function
         that waits for its images (B_j, d)."""
-        tasks = [self._send(A) for A in blocks]
-        return [lambda w=w, tid=tid: self._wait(w, tid) for w, tid in tasks]
+        return [self._submit(A) for A in blocks]
 
     def __call__(self, A: np.ndarray) -> np.ndarray:
         """Images (B, d) of commands (B, T, n_joints), the rows split evenly across the workers."""
         parts = [p for p in np.array_split(A, len(self._conns)) if p.shape[0]]
         return np.concatenate([wait() for wait in self.submit(parts)]) if parts else np.empty((0, self.d))
-
 
 
 def _pack(images: np.ndarray) -> np.ndarray:
@@ -254,11 +239,8 @@ class ChainPool(_Workers):
 
     def __init__(self, env, cfg: RunConfig, canvas: CanvasConfig, workers: int) -> None:
         self.local = EnvWorld(env)
-        self._conns, self._procs = [], []
-        self._next = 0  # task ids and snapshot ids, increasing
-        self._early: dict[int, np.ndarray] = {}
         self._commands: np.ndarray | None = None  # the rows the workers hold
-        _start(self, _serve_chain, (cfg, canvas), workers)
+        super().__init__(_serve_chain, (cfg, canvas), workers)
         try:
             for w in range(workers):  # each world is built before the chain's clock starts
                 self._wait(w, 0)
@@ -266,19 +248,9 @@ class ChainPool(_Workers):
             self.close()
             raise
 
-    @property
-    def workers(self) -> int:
-        return len(self._procs)
-
     def _id(self) -> int:
         self._next += 1
         return self._next
-
-    def _send(self, w: int, msg: tuple) -> None:
-        try:
-            self._conns[w].send(msg)
-        except OSError:
-            raise RuntimeError(f"chaining worker {w} stopped unexpectedly.") from None
 
     def _all(self, msg: tuple) -> None:
         for w in range(len(self._conns)):
