@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
+from scipy.signal import lfilter
 
 from fep_bullet import DrawingEnv
 from fep_bullet.plots import save_image
@@ -17,14 +18,10 @@ from fep_bullet.plots import save_image
 
 def smooth_random_commands(rng: np.random.Generator, steps: int, n_joints: int,
                            smoothness: float = 0.95) -> np.ndarray:
-    """Low-pass filtered Gaussian noise squashed into (-1, 1): shape (steps, n_joints)."""
+    """Low-pass filtered Gaussian noise, ``s_t = smoothness s_(t-1) + 4 (1 - smoothness) noise_t`` from
+    ``s_(-1) = 0``, squashed by tanh into (-1, 1): shape (steps, n_joints)."""
     noise = rng.normal(size=(steps, n_joints))
-    out = np.empty_like(noise)
-    state = np.zeros(n_joints)
-    for t in range(steps):
-        state = smoothness * state + (1 - smoothness) * 4.0 * noise[t]
-        out[t] = np.tanh(state)
-    return out
+    return np.tanh(lfilter([(1 - smoothness) * 4.0], [1.0, -smoothness], noise, axis=0))
 
 
 def main() -> None:

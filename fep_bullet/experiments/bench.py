@@ -20,6 +20,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import timeit
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -40,21 +41,13 @@ from .world import EnvWorld, PrimitiveWorld, make_env, make_reservoir
 
 
 def _median_rate(fn: Callable[[], None], per_call: int, repeats: int = 7, min_time: float = 0.3) -> float:
-    """Median over repeats of (units per second) for ``fn`` doing ``per_call`` units."""
+    """Median over repeats of (units per second) for ``fn`` doing ``per_call`` units; each repeat makes enough
+    calls to last about ``min_time / 5`` s, with garbage collection on, as in a run."""
     fn()  # warm-up
-    calls = 1
-    t0 = time.perf_counter()
-    fn()
-    dt = time.perf_counter() - t0
-    if dt < min_time / 5:
-        calls = max(1, int(min_time / 5 / max(dt, 1e-9)))
-    rates = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        rates.append(calls * per_call / (time.perf_counter() - t0))
-    return float(np.median(rates))
+    dt = timeit.timeit(fn, setup="gc.enable()", number=1)
+    calls = max(1, int(min_time / 5 / max(dt, 1e-9))) if dt < min_time / 5 else 1
+    times = timeit.repeat(fn, setup="gc.enable()", number=calls, repeat=repeats)
+    return float(np.median([calls * per_call / t for t in times]))
 
 
 def _burst(fn: Callable[[], int], seconds: float) -> tuple[int, float]:
@@ -189,9 +182,6 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
     pts = env.arm._rollout_pen_positions(qs)
     path = np.vstack([[0.0, 0.0], env.arm.project(pts)])
 
-    def stage_reservoir() -> None:
-        reservoir.run(x2, T)
-
     def stage_sim() -> None:
         env.sim.reset()
         env.sim.run(V)
@@ -204,7 +194,7 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
         env.canvas.draw(path)
 
     per_rollout = {
-        "reservoir": 1.0 / _median_rate(stage_reservoir, 2, repeats),
+        "reservoir": 1.0 / _median_rate(lambda: reservoir.run(x2, T), 2, repeats),
         "physics_and_joint_reads": 1.0 / _median_rate(stage_sim, 1, repeats),
         "forward_kinematics": 1.0 / _median_rate(stage_fk, 1, repeats),
         "rasterising": 1.0 / _median_rate(stage_canvas, 1, repeats),
@@ -279,7 +269,6 @@ def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50, worker
     pool = ChainPool(env, cfg, CHAIN_CANVAS, workers) if workers > 1 else None
     try:
         worlds = {"one": EnvWorld(env)} if pool is None else {"one": EnvWorld(env), "pool": pool}
-
         pids = pool.pids if pool is not None else []
         cpu = {"one": _CPU(), "pool": _CPU(pids)}
 

@@ -29,7 +29,7 @@ from ..classifier import (AMBIGUITIES, CHAIN_CANVAS, DEFAULT_LETTER_SIZE, DEFAUL
                           check_letters)
 from ..env import DrawingEnv
 from ..errors import PARAMETER_ERRORS, ConfigError, DataError, InputError
-from ..letters import LETTERS, CharacterTrajectories, load
+from ..letters import LETTERS, CharacterTrajectories, check_letter, load
 from ..quality import DrawingQuality
 from .common import chain_env, load_repertoire, out_folder, repertoire_config
 from .pool import ChainPool
@@ -214,8 +214,7 @@ def _cmd_chain(args: argparse.Namespace) -> int:
     else:
         letters = check_letters(LETTERS if args.classes == "all" else args.letters)
         if args.letter not in letters:  # fail before the data are read
-            if args.letter not in LETTERS:
-                raise DataError(f"unknown letter {args.letter!r}; the data set has: {' '.join(LETTERS)}.")
+            check_letter(args.letter)
             raise DataError(f"letter {args.letter!r} is not one of the classifier's letters {' '.join(letters)}.")
         try:
             canvas = CanvasConfig(size=args.canvas_size, extent=args.extent, stroke_width=args.stroke_width)

@@ -71,24 +71,15 @@ def size_seeds(seed: int, n: int, count: int) -> list[int]:
     return [int(s) for s in np.random.SeedSequence([seed, n]).generate_state(count, dtype=np.uint32)]
 
 
-def chain_records(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One flat record per chain: size, repertoire index, kind, letter and every per-chain field."""
-    return [{"size": res["size"], "repertoire": res["index"], "kind": res["kind"], "letter": L, **fields}
-            for res in results for L, fields in res["letters"].items()]
-
-
 def repertoire_means(records: list[dict[str, Any]], metric: str, size: int, kind: str,
                      repertoires: int) -> np.ndarray:
     """The mean of ``metric`` over letters for each repertoire of one size and kind, shape (repertoires,)."""
-    out = np.zeros(repertoires)
-    counts = np.zeros(repertoires)
-    for rec in records:
-        if rec["size"] == size and rec["kind"] == kind:
-            out[rec["repertoire"]] += float(rec[metric])
-            counts[rec["repertoire"]] += 1
+    chosen = [rec for rec in records if rec["size"] == size and rec["kind"] == kind]
+    index = [rec["repertoire"] for rec in chosen]
+    counts = np.bincount(index, minlength=repertoires)
     if np.any(counts == 0):
         raise ValueError(f"no chains of kind {kind!r} for some repertoire of size {size}.")
-    return out / counts
+    return np.bincount(index, [float(rec[metric]) for rec in chosen], repertoires) / counts
 
 
 def paired_statistics(records: list[dict[str, Any]], metric: str, sizes: list[int], repertoires: int,
@@ -169,7 +160,7 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
     letter_size = DEFAULT_LETTER_SIZE if letter_size is None else float(letter_size)
     out.mkdir(parents=True, exist_ok=True)
     learned_dir = out / "learned" if learned_dir is None else Path(learned_dir)
-    clf_path = out / "classifier.npz"
+    clf_path, quality_path = out / "classifier.npz", out / "quality.npz"
     states = list(LETTERS) if classes == "all" else list(letters) + ([NONE_STATE] if classes == "none" else [])
     clf = LetterClassifier.load(clf_path) if clf_path.is_file() else None
     if clf is not None and (list(clf.letters) != states or float(clf.letter_size) != letter_size):
@@ -178,14 +169,16 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
                               f"{clf.letter_size:g} m, not {' '.join(states)} (--classes {classes}) at "
                               f"{letter_size:g} m; pass --rerun to rebuild it, or choose another --out.")
         clf = None
-        (out / "quality.npz").unlink(missing_ok=True)
+        quality_path.unlink(missing_ok=True)
     if clf is None:
         if classes == "none":
             clf = none_classifier(base, load(data), letters, steps, letter_size=letter_size)
         else:
             clf = build_classifier(states, data, letter_size=letter_size)
         clf.save(clf_path)
-    quality_path = _quality_file(out / "quality.npz", base, clf, letters, steps, data)
+    if not quality_path.is_file():  # the drawing quality of the letters, calibrated once: it never sees a chain
+        with chain_env(base, clf.canvas) as env:
+            build_quality(base, env, load(data), letters, steps, clf.canvas, clf.letter_size).save(quality_path)
     kinds = ["learned", "random"] if methods is None else list(methods)
     made = ["fep"] + [m for m in kinds if m not in ("fep", "random", "learned")]  # methods that learn
     keys = [(n, r, s, method) for method in made for n in sizes for r, s in enumerate(size_seeds(seed, n, repertoires))]
@@ -200,8 +193,11 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
                     "steps": steps, "ambiguity": ambiguity, "size": n, "index": r, "planner": planner,
                     "beam_width": beam_width} for n, r, _, method in keys if method == "fep" for kind in kinds]
     t0 = time.perf_counter()
-    records = chain_records(parallel_map(_chain_task, chain_tasks, workers, backend, address,
-                                         "repertoires chained" if progress else None))
+    results = parallel_map(_chain_task, chain_tasks, workers, backend, address,
+                           "repertoires chained" if progress else None)
+    # One flat record per chain: size, repertoire index, kind, letter and every per-chain field.
+    records = [{"size": res["size"], "repertoire": res["index"], "kind": res["kind"], "letter": L, **fields}
+               for res in results for L, fields in res["letters"].items()]
     chaining_time = {"wall_seconds": time.perf_counter() - t0, "workers": workers,
                      "rollouts": sum(len(t["letters"]) * beam_rollouts(t["size"], steps, width)
                                      for t in chain_tasks)}
@@ -243,15 +239,6 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
     plot_drawings(report, clf, out / "drawings.png")
     report["chaining_time"] = chaining_time  # returned, not written: a timing of this machine
     return report
-
-
-def _quality_file(path: Path, base: RunConfig, clf, letters: list[str], steps: int, data: str | None) -> Path:
-    """Calibrate the drawing quality of the letters once (``OUT/quality.npz``); it never sees a chain."""
-    if path.is_file():
-        return path
-    with chain_env(base, clf.canvas) as env:
-        build_quality(base, env, load(data), letters, steps, clf.canvas, clf.letter_size).save(path)
-    return path
 
 
 def drawing_summary(records: list[dict[str, Any]], sizes: list[int], letters: list[str],

@@ -22,8 +22,7 @@ def mean_pairwise_iou(images: np.ndarray) -> float:
     area = B.sum(axis=1)
     union = area[:, None] + area[None, :] - inter
     iu = np.triu_indices(n, 1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        iou = np.where(union[iu] > 0, inter[iu] / np.maximum(union[iu], 1e-300), 1.0)
+    iou = np.where(union[iu] > 0, inter[iu] / np.maximum(union[iu], 1e-300), 1.0)  # two blank images: IoU 1
     return float(iou.mean())
 
 

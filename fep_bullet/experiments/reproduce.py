@@ -443,13 +443,10 @@ def _f(x: Any, digits: int = 3) -> str:
     return f"{x:.{digits}g}" if abs(x) >= 1e-3 or x == 0 else f"{x:.2e}"
 
 
-def _row(*cells: str) -> str:
-    return "| " + " | ".join(cells) + " |"
-
-
 def _table(header: tuple[str, ...], rows: list) -> list[str]:
     """The lines of a markdown table."""
-    return [_row(*header), "|" + "---|" * len(header)] + [_row(*r) for r in rows]
+    lines = ["| " + " | ".join(cells) + " |" for cells in (header, *rows)]
+    return lines[:1] + ["|" + "---|" * len(header)] + lines[1:]
 
 
 def _check_rows(checks: list[dict[str, Any]]) -> list[str]:

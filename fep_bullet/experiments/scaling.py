@@ -35,8 +35,7 @@ def _arms() -> dict[int, str]:
 def _point(cfg: RunConfig, iterations: int, warm: int = 5) -> dict[str, Any]:
     """Seconds per iteration of the learner and the floor's seconds per rollout, for one config."""
     cfg = resolve(cfg)
-    env = make_env(cfg)
-    try:
+    with make_env(cfg) as env:
         world = PrimitiveWorld(env)
         reservoir = make_reservoir(cfg, env.n_joints)
         search = replace(cfg.search, iterations=20_000)
@@ -53,8 +52,6 @@ def _point(cfg: RunConfig, iterations: int, warm: int = 5) -> dict[str, Any]:
             env.sim.reset()
             env.sim.step_only(V)
         floor = (time.perf_counter() - t0) / rollouts
-    finally:
-        env.close()
     rollouts_per_iteration = 2 * search.pairs
     return {"n": search.primitives, "dof": env.n_joints, "urdf": str(env.arm.urdf_path),
             "seconds_per_iteration": per_iteration, "floor_seconds_per_rollout": floor,
