@@ -253,10 +253,8 @@ def _step_costs(env, V: np.ndarray, qs: np.ndarray, repeats: int) -> dict[str, f
 
 def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50, workers: int = 2) -> dict[str, Any]:
     """(d): one greedy step over ``n`` candidates: batched reservoir, n trials with rewinds, execution; in one
-    process and with ``workers`` chaining workers (:class:`ChainPool`), in interleaved rounds.
-
-    The classifier has synthetic filters (the scoring cost does not depend on
-    their values), so the bench needs no data set.
+    process and with ``workers`` chaining workers (:class:`ChainPool`), in interleaved rounds.  The classifier
+    has synthetic filters (the scoring cost does not depend on their values), so the bench needs no data set.
     """
     env = chain_env(cfg, CHAIN_CANVAS)
     rng = np.random.default_rng(1)

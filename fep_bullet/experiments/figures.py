@@ -246,10 +246,8 @@ def plot_drawings(report: dict[str, Any], clf, path: Path, crop: int = 8) -> Non
         axes[i, 0].set_ylabel(f"'{L}'", rotation=0, labelpad=12, fontsize=10)
         for j, (n, kind, r) in enumerate(cols, start=1):
             rec = by[(n, r, kind, L)]
-            img = np.zeros(s * s)
-            img[rec["ink"]] = 1.0
             rgb = np.ones((s, s, 3)) - 0.25 * f[..., None]
-            rgb[img.reshape(s, s) > 0.5] = 0.0
+            rgb.reshape(s * s, 3)[rec["ink"]] = 0.0  # the inked pixels (flat indices) in black
             ax = axes[i, j]
             ax.imshow(rgb[view, view], interpolation="nearest")
             ax.set_title(f"{rec['quality']:.2f}", fontsize=7, pad=2)

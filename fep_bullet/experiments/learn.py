@@ -1,8 +1,7 @@
 """``fep-bullet learn``: the protocol of section II, writing a run folder.
 
-Run folder contents: ``config.toml`` (repeats the run), ``repertoire.npz``,
-``history.csv``, ``metrics.json``, ``training_curves.png`` (paper's fig. 5) and
-``primitives.png`` (paper's fig. 7).
+Run folder contents: ``config.toml`` (repeats the run), ``repertoire.npz``, ``history.csv``, ``metrics.json``,
+``training_curves.png`` (paper's fig. 5) and ``primitives.png`` (paper's fig. 7).
 """
 
 from __future__ import annotations
@@ -27,7 +26,7 @@ from controllers.random_search import Learner
 from controllers.repertoire import Repertoire, RepertoireFileError, read_npz, save_npz
 
 from .. import io as fio
-from ..config import RunConfig, from_dict, read_toml, to_toml
+from ..config import RunConfig, load_config, to_toml
 from ..errors import ConfigError
 from .common import PRESETS, add_run_options, at_least, config_from_args, permutation_rng, prepare_out, seeds_for
 from .figures import plot_primitives, plot_training_curves
@@ -242,7 +241,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
         if (out / "metrics.json").is_file() and not (out / CHECKPOINT).is_file():
             print(f"{out} holds a finished run; nothing to resume.")
             return 0
-        cfg = from_dict(read_toml(cfg_path), str(cfg_path))
+        cfg = load_config(cfg_path)
     else:
         if not args.out:
             raise ConfigError("learn needs --out DIR (or --resume DIR).")

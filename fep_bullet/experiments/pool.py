@@ -148,10 +148,9 @@ class _Workers:
 class PhysicsPool(_Workers):
     """``workers`` processes, each with its own pybullet client built from ``cfg``.
 
-    Call it as a learner's ``observe`` (``pool(A)``: images of every row,
-    split across the workers) or :meth:`submit` the look-ahead's blocks, one
-    per iteration, and call each returned function for that block's images.
-    Use as a context manager: :meth:`close` stops the workers, on errors too.
+    Call it as a learner's ``observe`` (``pool(A)``: images of every row, split across the workers) or
+    :meth:`submit` the look-ahead's blocks, one per iteration, and call each returned function for that
+    block's images.
     """
 
     def __init__(self, cfg: RunConfig, workers: int) -> None:
@@ -227,12 +226,10 @@ class ChainPool(_Workers):
     processes, each with its own world built as ``chain_env(cfg, canvas)`` (which must be how ``env`` was
     built: the executed runs check it, bit for bit).
 
-    ``snapshot``, ``restore``, ``release`` and ``run`` act on ``env`` and are
-    repeated in every worker, so all hold the same state; :meth:`trials`
-    splits one step's candidates into chunks dealt to the workers in turn and
-    yields their images in row order, as they arrive.  :meth:`reset` resets
-    ``env`` and the workers (a chain starts from it).  Use as a context
-    manager: :meth:`close` stops the workers and leaves ``env`` open.
+    ``snapshot``, ``restore``, ``release`` and ``run`` act on ``env`` and are repeated in every worker, so all
+    hold the same state; :meth:`trials` splits one step's candidates into chunks dealt to the workers in turn
+    and yields their images in row order, as they arrive.  :meth:`reset` resets ``env`` and the workers (a
+    chain starts from it); :meth:`close` stops the workers and leaves ``env`` open.
     """
 
     _kind = "chaining"

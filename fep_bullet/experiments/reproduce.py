@@ -423,13 +423,11 @@ def _commit() -> str:
     """The git commit of this source tree, marked when it has uncommitted changes, or ``unknown``."""
     here = Path(__file__).resolve().parents[2]
     try:
-        proc = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
-        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10).stdout.strip()
+        proc = subprocess.run(["git", "-C", str(here), "describe", "--always", "--abbrev=40", "--exclude=*",
+                               "--dirty= (with uncommitted changes)"], capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return "unknown"
-    sha = proc.stdout.strip() if proc.returncode == 0 else "unknown"
-    return f"{sha} (with uncommitted changes)" if dirty and sha != "unknown" else sha
+    return proc.stdout.strip() if proc.returncode == 0 else "unknown"
 
 
 def _f(x: Any, digits: int = 3) -> str:

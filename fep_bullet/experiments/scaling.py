@@ -1,9 +1,8 @@
 """``fep-bullet bench --scaling``: seconds per learning iteration against n and against the arm's DoF.
 
-Each point is a short in-process run (early phase, E = 20 000, so the
-schedules sit at their start) timed after a warm-up, next to the single-core
-physics floor of the same arm measured in the same run; ``scaling.json``
-holds the figures and ``scaling.png`` draws them.
+Each point is a short in-process run (early phase, E = 20 000, so the schedules sit at their start) timed
+after a warm-up, next to the single-core physics floor of the same arm measured in the same run;
+``scaling.json`` holds the figures and ``scaling.png`` draws them.
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from .. import io as fio
-from ..config import RunConfig, from_dict, load_config, read_toml, to_toml
+from ..config import RunConfig, load_config, to_toml
 from ..errors import ConfigError
 from .common import add_pool_options, add_run_options, at_least, config_from_args, prepare_out
 from .figures import plot_sweep
@@ -44,8 +44,8 @@ def _run_one(task: tuple[str, ...]) -> dict[str, Any]:
     done = Path(folder) / "metrics.json"
     if done.is_file():
         return json.loads(done.read_text())
-    cfg = from_dict(read_toml(toml_path), toml_path)
-    return run_learning(cfg, Path(folder), quiet=True, resume=True, method=method[0] if method else "fep")
+    return run_learning(load_config(toml_path), Path(folder), quiet=True, resume=True,
+                        method=method[0] if method else "fep")
 
 
 def config_difference(old: RunConfig, new: RunConfig) -> str | None:

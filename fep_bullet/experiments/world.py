@@ -20,9 +20,8 @@ def make_arm(cfg: RunConfig) -> Arm:
 
 
 def resolve(cfg: RunConfig) -> RunConfig:
-    """The config with the canvas extent and joint speed the arm derives filled in, as run folders
-    store it (for the default arm: 2.0 m and 1.2 rad/s).
-    """
+    """The config with the canvas extent and joint speed the arm derives filled in, as run folders store it
+    (for the default arm: 2.0 m and 1.2 rad/s)."""
     if cfg.canvas.extent is not None and cfg.arm.max_joint_speed is not None:
         return cfg
     arm = make_arm(cfg)
@@ -43,9 +42,8 @@ def make_reservoir(cfg: RunConfig, n_outputs: int) -> Reservoir:
 
 
 class PrimitiveWorld:
-    """Runs primitives from the start posture on a blank canvas, one after another: ``observe(A)``
-    maps commands (B, T, n_joints) in (-1, 1) to flat images (B, d), as the learner calls it.
-    """
+    """Runs primitives from the start posture on a blank canvas, one after another: ``observe(A)`` maps
+    commands (B, T, n_joints) in (-1, 1) to flat images (B, d), as the learner calls it."""
 
     def __init__(self, env: DrawingEnv) -> None:
         self.env = env
@@ -69,8 +67,7 @@ class PrimitiveWorld:
 
 class EnvWorld:
     """A :class:`DrawingEnv` as a :class:`controllers.chaining.ChainWorld`: ``run`` continues from the
-    current state and returns the flat canvas (size * size,).
-    """
+    current state and returns the flat canvas (size * size,)."""
 
     def __init__(self, env: DrawingEnv) -> None:
         self.env = env
