@@ -55,35 +55,33 @@ def main() -> None:
     args = parser.parse_args()
 
     rep = args.repertoire or random_repertoire(args.n, np.random.default_rng(args.seed))
-    env = ChainEnv(repertoire=rep, letter=args.letter, steps=args.steps, data=args.data)
-    print(f"letter '{args.letter}', {env.action_space.n} primitives, M = {args.steps}, T = {env.T}")
+    with ChainEnv(repertoire=rep, letter=args.letter, steps=args.steps, data=args.data) as env:
+        print(f"letter '{args.letter}', {env.action_space.n} primitives, M = {args.steps}, T = {env.T}")
 
-    t = time.perf_counter()
-    env.action_space.seed(args.seed)
-    rows = [episode(env, [int(env.action_space.sample()) for _ in range(args.steps)], args.seed + e)
-            for e in range(args.episodes)]
-    show(f"random ({args.episodes} episodes)", rows, time.perf_counter() - t)
-
-    for name, width in (("greedy", None), ("beam", args.width)):
         t = time.perf_counter()
-        env.reset(seed=args.seed)
-        ks = env.plan(planner(name, width))
-        row = episode(env, ks, args.seed)
-        show(f"{name}" + (f" (B = {width})" if width else ""), [row], time.perf_counter() - t)
-        print(f"{'':<22} k = {ks}")
+        env.action_space.seed(args.seed)
+        rows = [episode(env, [int(env.action_space.sample()) for _ in range(args.steps)], args.seed + e)
+                for e in range(args.episodes)]
+        show(f"random ({args.episodes} episodes)", rows, time.perf_counter() - t)
 
-    try:
-        from stable_baselines3 import PPO
-    except ImportError:
-        print("stable-baselines3 is not installed: no RL agent trained.")
-        env.close()
-        return
-    t = time.perf_counter()
-    model = PPO("CnnPolicy", env, n_steps=128, batch_size=64, seed=args.seed, verbose=0)
-    model.learn(total_timesteps=args.rl_steps)
-    row = episode(env, lambda obs: int(model.predict(obs, deterministic=True)[0]), args.seed)
-    show(f"PPO ({args.rl_steps} steps)", [row], time.perf_counter() - t)
-    env.close()
+        for name, width in (("greedy", None), ("beam", args.width)):
+            t = time.perf_counter()
+            env.reset(seed=args.seed)
+            ks = env.plan(planner(name, width))
+            row = episode(env, ks, args.seed)
+            show(f"{name}" + (f" (B = {width})" if width else ""), [row], time.perf_counter() - t)
+            print(f"{'':<22} k = {ks}")
+
+        try:
+            from stable_baselines3 import PPO
+        except ImportError:
+            print("stable-baselines3 is not installed: no RL agent trained.")
+            return
+        t = time.perf_counter()
+        model = PPO("CnnPolicy", env, n_steps=128, batch_size=64, seed=args.seed, verbose=0)
+        model.learn(total_timesteps=args.rl_steps)
+        row = episode(env, lambda obs: int(model.predict(obs, deterministic=True)[0]), args.seed)
+        show(f"PPO ({args.rl_steps} steps)", [row], time.perf_counter() - t)
 
 
 if __name__ == "__main__":

@@ -11,11 +11,11 @@ the URDF generated from the user's file (sticks where the file had meshes), seen
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib.metadata
 import sys
 from pathlib import Path
 
-from fep_bullet.canvas import CanvasConfig
 from fep_bullet.classifier import CHAIN_CANVAS, DEFAULT_LETTER_SIZE
 from fep_bullet.config import RunConfig
 from fep_bullet.errors import USER_ERRORS
@@ -52,8 +52,7 @@ def main() -> int:
               f"{cfg.canvas.extent:.3f} m canvas, {m['rollouts_per_second']:.0f} rollouts/s")
         # The chaining canvas and the letters, scaled from the default arm's to this arm's canvas.
         scale = cfg.canvas.extent / 2.0
-        canvas = CanvasConfig(size=CHAIN_CANVAS.size, extent=CHAIN_CANVAS.extent * scale,
-                              stroke_width=CHAIN_CANVAS.stroke_width)
+        canvas = dataclasses.replace(CHAIN_CANVAS, extent=CHAIN_CANVAS.extent * scale)
         classifier = build_classifier(data=args.data, canvas_config=canvas, letter_size=DEFAULT_LETTER_SIZE * scale)
         repertoire = load_repertoire(out / "learned" / "repertoire.npz")
         with chain_env(cfg, classifier.canvas) as env:

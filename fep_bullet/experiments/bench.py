@@ -89,9 +89,9 @@ class _CPU:
         self.main, self.workers = self.main + m1 - m0, self.workers + w1 - w0
 
 
-def _floor(env, V: np.ndarray) -> Callable[[], int]:
-    """One rollout of the physics floor: bare pybullet stepping under the velocities ``V`` (T, n_joints),
-    reading nothing back; returns the rollouts done (1)."""
+def floor_rollout(env, V: np.ndarray) -> Callable[[], int]:
+    """A function that runs one rollout of the physics floor, bare pybullet stepping of ``env`` under the
+    velocities ``V`` (T, n_joints) reading nothing back, and returns the rollouts done (1)."""
     def floor() -> int:
         env.sim.reset()
         env.sim.step_only(V)
@@ -105,7 +105,7 @@ def floor_seconds(cfg: RunConfig, repeats: int = 5) -> float:
     with make_env(cfg) as env:
         reservoir = make_reservoir(cfg, env.n_joints)
         V = reservoir.run(np.random.default_rng(0).normal(size=(1, reservoir.n_units)), cfg.search.steps)[0] * env.speed
-        return 1.0 / _median_rate(_floor(env, V), 1, repeats)
+        return 1.0 / _median_rate(floor_rollout(env, V), 1, repeats)
 
 
 def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool = True,
@@ -116,9 +116,8 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
     T = cfg.search.steps
     rng = np.random.default_rng(0)
     x2 = rng.normal(size=(2, reservoir.n_units))
-    A2 = reservoir.run(x2, T)
-    V = A2[0] * env.speed
-    floor = _floor(env, V)
+    V = reservoir.run(x2, T)[0] * env.speed
+    floor = floor_rollout(env, V)
 
     def rollout() -> int:
         world.observe(reservoir.run(x2, T))
@@ -127,8 +126,7 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
     search = replace(cfg.search, iterations=iterations)
 
     def new_learner(observe) -> Learner:
-        return Learner.create(reservoir, observe, world.d, search, cfg.kohonen, cfg.free_energy,
-                              seeds_for(0)[0])
+        return Learner.create(reservoir, observe, world.d, search, cfg.kohonen, cfg.free_energy, seeds_for(0)[0])
 
     rounds = max(1, repeats)
     chunk = -(-iterations // rounds)  # the rounds together run the protocol once
@@ -179,15 +177,15 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
 
     # Stage shares of (b), each stage timed alone on the same inputs.
     qs = env.sim.run(V)
-    pts = env.arm._rollout_pen_positions(qs)
-    path = np.vstack([[0.0, 0.0], env.arm.project(pts)])
 
     def stage_sim() -> None:
         env.sim.reset()
         env.sim.run(V)
 
-    def stage_fk() -> None:
-        env.arm.project(env.arm._rollout_pen_positions(qs))
+    def stage_fk() -> np.ndarray:
+        return env.arm.project(env.arm._rollout_pen_positions(qs))
+
+    path = np.vstack([[0.0, 0.0], stage_fk()])
 
     def stage_canvas() -> None:
         env.canvas.clear()
@@ -267,23 +265,21 @@ def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50, worker
     pool = ChainPool(env, cfg, CHAIN_CANVAS, workers) if workers > 1 else None
     try:
         worlds = {"one": EnvWorld(env)} if pool is None else {"one": EnvWorld(env), "pool": pool}
-        pids = pool.pids if pool is not None else []
-        cpu = {"one": _CPU(), "pool": _CPU(pids)}
 
-        def step(name: str) -> float:
+        def step(name: str, cpu: _CPU) -> float:
             t0 = time.perf_counter()
-            with cpu[name]:
+            with cpu:
                 env.reset() if name == "one" else pool.reset()
                 greedy_chain(worlds[name], reservoir.run(x, T), score, steps=1)
             return time.perf_counter() - t0
 
         for name in worlds:
-            step(name), step(name)  # warm-up (and the workers' start)
-        cpu = {"one": _CPU(), "pool": _CPU(pids)}  # counted from here
+            step(name, _CPU()), step(name, _CPU())  # warm-up (and the workers' start)
+        cpu = {name: _CPU(pool.pids if name == "pool" else []) for name in worlds}  # counted from here
         times: dict[str, list[float]] = {name: [] for name in worlds}
         for _ in range(max(3, repeats)):
             for name in worlds:
-                times[name].append(step(name))
+                times[name].append(step(name, cpu[name]))
     finally:
         if pool is not None:
             pool.close()
@@ -293,9 +289,8 @@ def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50, worker
     out = {"chaining_seconds_per_step": float(np.median(times["one"])), "chaining_candidates": n,
            "chaining_cpu_seconds_per_step": per_step["one"]}
     if pool is not None:
-        out["chaining_workers_cpu_seconds_per_step"] = per_step["pool"]
-        out["chaining_workers"] = workers
-        out["chaining_workers_seconds_per_step"] = float(np.median(times["pool"]))
+        out.update(chaining_workers_cpu_seconds_per_step=per_step["pool"], chaining_workers=workers,
+                   chaining_workers_seconds_per_step=float(np.median(times["pool"])))
     return out
 
 

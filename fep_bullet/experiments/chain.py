@@ -140,13 +140,8 @@ def replay_chain(env: DrawingEnv, commands: np.ndarray, ks: np.ndarray) -> tuple
     """Reset and execute the chosen primitives again: each one's pen path ((T + 1, 2), canvas metres) and
     the final image (size, size)."""
     env.reset()
-    paths = []
-    image = env.canvas.image.copy()
-    for k in ks:
-        r = env.run(commands[int(k)])
-        paths.append(r.pen_path)
-        image = r.image
-    return paths, image
+    runs = [env.run(commands[int(k)]) for k in ks]
+    return [r.pen_path for r in runs], runs[-1].image if runs else env.canvas.image.copy()
 
 
 def render_gif(env: DrawingEnv, commands: np.ndarray, ks: np.ndarray, filt: np.ndarray, out: Path,

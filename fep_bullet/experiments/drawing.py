@@ -50,13 +50,9 @@ def execute_chains(env: DrawingEnv, chains: np.ndarray) -> tuple[np.ndarray, np.
     reach = np.empty(chains.shape[0])
     for i, chain in enumerate(chains):
         env.reset()
-        lo = hi = np.zeros(2)
-        for commands in chain:
-            r = env.run(commands)
-            lo = np.minimum(lo, r.pen_path.min(axis=0))
-            hi = np.maximum(hi, r.pen_path.max(axis=0))
-        images[i] = r.image.reshape(-1)
-        reach[i] = float(np.max(hi - lo))
+        runs = [env.run(commands) for commands in chain]
+        images[i] = runs[-1].image.reshape(-1)
+        reach[i] = float(np.ptp(np.vstack([np.zeros((1, 2))] + [r.pen_path for r in runs]), axis=0).max())
     return images, reach
 
 

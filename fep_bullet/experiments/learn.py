@@ -186,11 +186,10 @@ def _train(learner: Learner, quiet: bool, ckpt: Path, initial: dict[str, Any], w
            every: int | None, seconds: float, stop: StopFlag | None) -> float:
     """The training loop with checkpoints; returns the accumulated wall time (s)."""
     E = learner.search.iterations
-    bar = (tqdm(total=E, initial=learner.e, unit="it", mininterval=0.5, dynamic_ncols=True)
-           if not quiet and sys.stdout.isatty() else None)
     refresh = max(1, E // 200)
     t0 = last = time.perf_counter()
-    try:
+    with tqdm(total=E, initial=learner.e, unit="it", mininterval=0.5, dynamic_ncols=True,
+              disable=quiet or not sys.stdout.isatty()) as bar:
         while not learner.done:
             learner.step()
             e, now = learner.e, time.perf_counter()
@@ -201,15 +200,12 @@ def _train(learner: Learner, quiet: bool, ckpt: Path, initial: dict[str, Any], w
             if due and e < E:
                 save_checkpoint(ckpt, learner, initial, wall + now - t0)
                 last = now
-            if bar is not None and (e % refresh == 0 or e == E):
+            if not bar.disable and (e % refresh == 0 or e == E):
                 h = learner.history
                 lo = max(0, e - 200)
                 bar.set_postfix(complexity=f"{np.mean(h.complexity[lo:e]):.2f}",
                                 inaccuracy=f"{np.mean(h.inaccuracy[lo:e]):.1f}", refresh=False)
                 bar.update(e - bar.n)
-    finally:
-        if bar is not None:
-            bar.close()
     return wall + time.perf_counter() - t0
 
 

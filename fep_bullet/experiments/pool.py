@@ -275,10 +275,9 @@ class ChainPool(_Workers):
     def run(self, commands: np.ndarray) -> np.ndarray:
         """Execute ``commands`` here and in every worker; the image here, after checking the workers' are it."""
         c = np.ascontiguousarray(commands, dtype=np.float64)
-        tids = []
-        for w in range(len(self._conns)):
-            tids.append(self._id())
-            self._send(w, ("run", tids[-1], c))
+        tids = [self._id() for _ in self._conns]
+        for w, tid in enumerate(tids):
+            self._send(w, ("run", tid, c))
         image = self.local.run(c)
         for w, tid in enumerate(tids):
             if not np.array_equal(self._wait(w, tid)[0], image):

@@ -8,6 +8,7 @@ after a warm-up, next to the single-core physics floor of the same arm measured 
 from __future__ import annotations
 
 import time
+import timeit
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,7 @@ from controllers.random_search import Learner
 from .. import io as fio
 from ..config import RunConfig
 from ..plots import _pyplot, save_figure
+from .bench import floor_rollout
 from .common import seeds_for
 from .world import PrimitiveWorld, make_env, make_reservoir, resolve
 
@@ -46,11 +48,7 @@ def _point(cfg: RunConfig, iterations: int, warm: int = 5) -> dict[str, Any]:
         per_iteration = (time.perf_counter() - t0) / iterations
         V = reservoir.run(np.random.default_rng(0).normal(size=(1, reservoir.n_units)), search.steps)[0] * env.speed
         rollouts = max(4, iterations // 2)
-        t0 = time.perf_counter()
-        for _ in range(rollouts):
-            env.sim.reset()
-            env.sim.step_only(V)
-        floor = (time.perf_counter() - t0) / rollouts
+        floor = timeit.timeit(floor_rollout(env, V), setup="gc.enable()", number=rollouts) / rollouts
     rollouts_per_iteration = 2 * search.pairs
     return {"n": search.primitives, "dof": env.n_joints, "urdf": str(env.arm.urdf_path),
             "seconds_per_iteration": per_iteration, "floor_seconds_per_rollout": floor,
