@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from controllers import baselines
 from controllers.baselines import Discriminator, map_elites
 from controllers.kohonen import KohonenRing
 from controllers.random_search import Learner
@@ -97,8 +98,8 @@ def save_checkpoint(path: Path, learner: Learner, initial: dict[str, Any], wall:
         time.sleep(float(delay))
 
 
-#: ``learn --method``: what makes the repertoire (controllers/baselines.py); ``fep`` is algorithm 1.
-METHODS = ("fep", "map-elites", "diayn-objective")
+#: ``learn --method``: the methods of controllers/baselines.py that learn (not ``random``); ``fep`` is algorithm 1.
+METHODS = tuple(m for m in baselines.METHODS if m != "random")
 
 
 def run_learning(cfg: RunConfig, out: Path, quiet: bool = True, resume: bool = False,
