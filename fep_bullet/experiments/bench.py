@@ -302,10 +302,8 @@ def _kuka() -> str:
 
 def _bench_rss(urdf: str | None, iterations: int, workers: int) -> dict[str, Any]:
     """Peak RSS (MiB) of a real ``learn`` run (n = 50) in a child process, at 25% and 100% of the run, and
-    its physics workers' largest peak.
-
-    Linux's VmHWM where it exists: ``ru_maxrss`` of a child also counts the pages it shared with this
-    (larger) process between fork and exec.
+    its physics workers' largest peak.  Linux's VmHWM where it exists: ``ru_maxrss`` of a child also counts
+    the pages it shared with this (larger) process between fork and exec.
     """
     with tempfile.TemporaryDirectory() as tmp:
         code = (

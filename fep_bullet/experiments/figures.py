@@ -1,6 +1,5 @@
-"""Every figure the commands draw: from a run's saved files (history.csv, config.toml, the json
-summaries) or, for a chain's and a repertoire's drawings, from the arrays passed in.
-"""
+"""Every figure the commands draw: from a run's saved files (history.csv, config.toml, the json summaries)
+or, for a chain's and a repertoire's drawings, from the arrays passed in."""
 
 from __future__ import annotations
 

@@ -37,8 +37,7 @@ def available_cores() -> int:
 
 def _loop(conn, build: Callable[[], Any], handle: Callable[[Any, tuple], None]) -> None:
     """A worker's life: ``world = build()``, then ``handle(world, msg)`` for every message until None or a
-    closed pipe, with one BLAS thread; an error goes back as (None, traceback text), for the main process
-    to raise."""
+    closed pipe, with one BLAS thread; an error goes back as (None, traceback text), for the main to raise."""
     try:
         with one_blas_thread():
             world = build()
