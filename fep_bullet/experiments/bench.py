@@ -1,16 +1,13 @@
 """``fep-bullet bench``: speed as ratios against the physics floor, measured in one process and one run.
 
-(a) floor: rollouts/s of bare pybullet stepping on one core; (b) rollout:
-rollouts/s of reservoir -> sim -> FK -> canvas, in batches of 2 as in
-learning; (c) learning: rollouts/s of the real learner over one whole short
-protocol (n = 50, E = ``--iterations``), in one process and (c2) with
-``--workers`` physics processes; (d) chaining: seconds per greedy step over n
-candidates, rewinds included, in one process and (d2) with ``--workers``
-chaining workers.  (a)-(c2) run in interleaved rounds, so that a
-slow spell of a shared machine hits all alike; every figure is a median or
-total over rounds after a warm-up.  Peak RSS comes from ``learn`` runs in
-child processes (default arm and pybullet_data's kuka_iiwa).  ``--scaling``
-instead measures seconds per iteration against n and against DoF.
+(a) floor: rollouts/s of bare pybullet stepping on one core; (b) rollout: rollouts/s of reservoir -> sim ->
+FK -> canvas, in batches of 2 as in learning; (c) learning: rollouts/s of the real learner over one whole
+short protocol (n = 50, E = ``--iterations``), in one process and (c2) with ``--workers`` physics processes;
+(d) chaining: seconds per greedy step over n candidates, rewinds included, in one process and (d2) with
+``--workers`` chaining workers.  (a)-(c2) run in interleaved rounds, so that a slow spell of a shared machine
+hits all alike; every figure is a median or total over rounds after a warm-up.  Peak RSS comes from ``learn``
+runs in child processes (default arm and pybullet_data's kuka_iiwa).  ``--scaling`` instead measures seconds
+per iteration against n and against DoF.
 """
 
 from __future__ import annotations
@@ -23,6 +20,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import timeit
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -37,27 +35,19 @@ from controllers.random_search import Learner
 from ..classifier import CHAIN_CANVAS, LetterClassifier
 from ..config import RunConfig
 from ..errors import ConfigError
-from .common import chain_env, seeds_for
+from .common import at_least, chain_env, seeds_for
 from .pool import ChainPool, PhysicsPool, available_cores
 from .world import EnvWorld, PrimitiveWorld, make_env, make_reservoir
 
 
 def _median_rate(fn: Callable[[], None], per_call: int, repeats: int = 7, min_time: float = 0.3) -> float:
-    """Median over repeats of (units per second) for ``fn`` doing ``per_call`` units."""
+    """Median over repeats of (units per second) for ``fn`` doing ``per_call`` units; each repeat makes enough
+    calls to last about ``min_time / 5`` s, with garbage collection on, as in a run."""
     fn()  # warm-up
-    calls = 1
-    t0 = time.perf_counter()
-    fn()
-    dt = time.perf_counter() - t0
-    if dt < min_time / 5:
-        calls = max(1, int(min_time / 5 / max(dt, 1e-9)))
-    rates = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        rates.append(calls * per_call / (time.perf_counter() - t0))
-    return float(np.median(rates))
+    dt = timeit.timeit(fn, setup="gc.enable()", number=1)
+    calls = max(1, int(min_time / 5 / max(dt, 1e-9))) if dt < min_time / 5 else 1
+    times = timeit.repeat(fn, setup="gc.enable()", number=calls, repeat=repeats)
+    return float(np.median([calls * per_call / t for t in times]))
 
 
 def _burst(fn: Callable[[], int], seconds: float) -> tuple[int, float]:
@@ -99,21 +89,23 @@ class _CPU:
         self.main, self.workers = self.main + m1 - m0, self.workers + w1 - w0
 
 
+def floor_rollout(env, V: np.ndarray) -> Callable[[], int]:
+    """A function that runs one rollout of the physics floor, bare pybullet stepping of ``env`` under the
+    velocities ``V`` (T, n_joints) reading nothing back, and returns the rollouts done (1)."""
+    def floor() -> int:
+        env.sim.reset()
+        env.sim.step_only(V)
+        return 1
+    return floor
+
+
 def floor_seconds(cfg: RunConfig, repeats: int = 5) -> float:
-    """The single-core physics floor, seconds per rollout of ``cfg.search.steps`` control steps: bare
-    pybullet stepping of the run's arm under reservoir commands, reading nothing back (median of repeats)."""
-    env = make_env(cfg)
-    try:
+    """The single-core physics floor, seconds per rollout of ``cfg.search.steps`` control steps of the run's
+    arm under reservoir commands (median of repeats)."""
+    with make_env(cfg) as env:
         reservoir = make_reservoir(cfg, env.n_joints)
         V = reservoir.run(np.random.default_rng(0).normal(size=(1, reservoir.n_units)), cfg.search.steps)[0] * env.speed
-
-        def floor() -> None:
-            env.sim.reset()
-            env.sim.step_only(V)
-
-        return 1.0 / _median_rate(floor, 1, repeats)
-    finally:
-        env.close()
+        return 1.0 / _median_rate(floor_rollout(env, V), 1, repeats)
 
 
 def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool = True,
@@ -124,13 +116,8 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
     T = cfg.search.steps
     rng = np.random.default_rng(0)
     x2 = rng.normal(size=(2, reservoir.n_units))
-    A2 = reservoir.run(x2, T)
-    V = A2[0] * env.speed
-
-    def floor() -> int:
-        env.sim.reset()
-        env.sim.step_only(V)
-        return 1
+    V = reservoir.run(x2, T)[0] * env.speed
+    floor = floor_rollout(env, V)
 
     def rollout() -> int:
         world.observe(reservoir.run(x2, T))
@@ -139,19 +126,16 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
     search = replace(cfg.search, iterations=iterations)
 
     def new_learner(observe) -> Learner:
-        return Learner.create(reservoir, observe, world.d, search, cfg.kohonen, cfg.free_energy,
-                              seeds_for(0)[0])
+        return Learner.create(reservoir, observe, world.d, search, cfg.kohonen, cfg.free_energy, seeds_for(0)[0])
 
     rounds = max(1, repeats)
     chunk = -(-iterations // rounds)  # the rounds together run the protocol once
     pool = PhysicsPool(cfg, workers) if workers > 1 else None
     try:
-        learners = {"learning": new_learner(world.observe)}
-        if pool is not None:
-            learners["learning_workers"] = new_learner(pool)
-        for observe in (world.observe, pool):
-            if observe is not None:
-                new_learner(observe).run(until=20)  # warm-up (and the workers' start)
+        observers = {"learning": world.observe} | ({} if pool is None else {"learning_workers": pool})
+        learners = {name: new_learner(observe) for name, observe in observers.items()}
+        for observe in observers.values():
+            new_learner(observe).run(until=20)  # warm-up (and the workers' start)
         floor(), rollout()
 
         def learning(name: str) -> Callable[[], int]:
@@ -165,7 +149,7 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
 
         stages = [("floor", floor, 0.25), ("rollout", rollout, 0.25)] + [(k, learning(k), 0.0) for k in learners]
         totals = {name: [0, 0.0] for name, _, _ in stages}
-        cpu = {name: _CPU([p.pid for p in pool._procs] if name == "learning_workers" else []) for name in learners}
+        cpu = {name: _CPU(pool.pids if name == "learning_workers" else []) for name in learners}
         round_ratios: dict[str, list[float]] = {name: [] for name, _, _ in stages[1:]}
         for _ in range(rounds):
             rates = {}
@@ -187,33 +171,28 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
 
     out: dict[str, Any] = {"urdf": str(env.arm.urdf_path), "steps_per_rollout": T,
                            "control_period_s": cfg.sim.control_period, "substeps": cfg.sim.substeps,
-                           "rounds": rounds, "kernels": kernels.backend()}
-    out["floor_rollouts_per_s"] = rate["floor"]
-    out["rollout_rollouts_per_s"] = rate["rollout"]
-    out["ratio"] = rate["rollout"] / rate["floor"]
-    out["ratio_by_round"] = round_ratios["rollout"]
+                           "rounds": rounds, "kernels": kernels.backend(), "floor_rollouts_per_s": rate["floor"],
+                           "rollout_rollouts_per_s": rate["rollout"], "ratio": rate["rollout"] / rate["floor"],
+                           "ratio_by_round": round_ratios["rollout"]}
 
     # Stage shares of (b), each stage timed alone on the same inputs.
     qs = env.sim.run(V)
-    pts = env.arm._rollout_pen_positions(qs)
-    path = np.vstack([[0.0, 0.0], env.arm.project(pts)])
-
-    def stage_reservoir() -> None:
-        reservoir.run(x2, T)
 
     def stage_sim() -> None:
         env.sim.reset()
         env.sim.run(V)
 
-    def stage_fk() -> None:
-        env.arm.project(env.arm._rollout_pen_positions(qs))
+    def stage_fk() -> np.ndarray:
+        return env.arm.project(env.arm._rollout_pen_positions(qs))
+
+    path = np.vstack([[0.0, 0.0], stage_fk()])
 
     def stage_canvas() -> None:
         env.canvas.clear()
         env.canvas.draw(path)
 
     per_rollout = {
-        "reservoir": 1.0 / _median_rate(stage_reservoir, 2, repeats),
+        "reservoir": 1.0 / _median_rate(lambda: reservoir.run(x2, T), 2, repeats),
         "physics_and_joint_reads": 1.0 / _median_rate(stage_sim, 1, repeats),
         "forward_kinematics": 1.0 / _median_rate(stage_fk, 1, repeats),
         "rasterising": 1.0 / _median_rate(stage_canvas, 1, repeats),
@@ -224,24 +203,21 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
     out["rollout_stage_share"] = {k: v / total for k, v in per_rollout.items()}
     out["step_us"] = _step_costs(env, V, qs, repeats)
 
-    out["learning_protocol_iterations"] = iterations
-    out["learning_primitives"] = search.primitives
-    out["learning_rollouts_per_s"] = rate["learning"]
-    out["learning_iterations_per_s"] = rate["learning"] / (2 * search.pairs)
-    out["learning_ratio"] = rate["learning"] / rate["floor"]
-    out["learning_ratio_by_round"] = round_ratios["learning"]
+    out.update(learning_protocol_iterations=iterations, learning_primitives=search.primitives,
+               learning_rollouts_per_s=rate["learning"],
+               learning_iterations_per_s=rate["learning"] / (2 * search.pairs),
+               learning_ratio=rate["learning"] / rate["floor"], learning_ratio_by_round=round_ratios["learning"],
+               cores=available_cores())
     floor_s = 1.0 / rate["floor"]
-    out["cores"] = available_cores()
     for name in learners:  # CPU per rollout in floor rollouts: what the cores can give at most
         main_cpu, workers_cpu = (c / totals[name][0] / floor_s for c in (cpu[name].main, cpu[name].workers))
         out[f"{name}_cpu_floor_rollouts"] = {"main": main_cpu, "workers": workers_cpu}
         out[f"{name}_ceiling"] = min(out["cores"] / (main_cpu + workers_cpu), 1.0 / main_cpu)
     if "learning_workers" in rate:
-        out["workers"] = workers
-        out["learning_workers_rollouts_per_s"] = rate["learning_workers"]
-        out["learning_workers_ratio"] = rate["learning_workers"] / rate["floor"]
-        out["learning_workers_ratio_by_round"] = round_ratios["learning_workers"]
-        out["learning_workers_speedup"] = rate["learning_workers"] / rate["learning"]
+        out.update(workers=workers, learning_workers_rollouts_per_s=rate["learning_workers"],
+                   learning_workers_ratio=rate["learning_workers"] / rate["floor"],
+                   learning_workers_ratio_by_round=round_ratios["learning_workers"],
+                   learning_workers_speedup=rate["learning_workers"] / rate["learning"])
 
     if chaining:
         out.update(_bench_chaining(cfg, reservoir, repeats, workers=workers))
@@ -275,10 +251,8 @@ def _step_costs(env, V: np.ndarray, qs: np.ndarray, repeats: int) -> dict[str, f
 
 def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50, workers: int = 2) -> dict[str, Any]:
     """(d): one greedy step over ``n`` candidates: batched reservoir, n trials with rewinds, execution; in one
-    process and with ``workers`` chaining workers (:class:`ChainPool`), in interleaved rounds.
-
-    The classifier has synthetic filters (the scoring cost does not depend on
-    their values), so the bench needs no data set.
+    process and with ``workers`` chaining workers (:class:`ChainPool`), in interleaved rounds.  The classifier
+    has synthetic filters (the scoring cost does not depend on their values), so the bench needs no data set.
     """
     env = chain_env(cfg, CHAIN_CANVAS)
     rng = np.random.default_rng(1)
@@ -292,23 +266,20 @@ def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50, worker
     try:
         worlds = {"one": EnvWorld(env)} if pool is None else {"one": EnvWorld(env), "pool": pool}
 
-        pids = [p.pid for p in pool._procs] if pool is not None else []
-        cpu = {"one": _CPU(), "pool": _CPU(pids)}
-
-        def step(name: str) -> float:
+        def step(name: str, cpu: _CPU) -> float:
             t0 = time.perf_counter()
-            with cpu[name]:
+            with cpu:
                 env.reset() if name == "one" else pool.reset()
                 greedy_chain(worlds[name], reservoir.run(x, T), score, steps=1)
             return time.perf_counter() - t0
 
         for name in worlds:
-            step(name), step(name)  # warm-up (and the workers' start)
-        cpu = {"one": _CPU(), "pool": _CPU(pids)}  # counted from here
+            step(name, _CPU()), step(name, _CPU())  # warm-up (and the workers' start)
+        cpu = {name: _CPU(pool.pids if name == "pool" else []) for name in worlds}  # counted from here
         times: dict[str, list[float]] = {name: [] for name in worlds}
         for _ in range(max(3, repeats)):
             for name in worlds:
-                times[name].append(step(name))
+                times[name].append(step(name, cpu[name]))
     finally:
         if pool is not None:
             pool.close()
@@ -318,9 +289,8 @@ def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50, worker
     out = {"chaining_seconds_per_step": float(np.median(times["one"])), "chaining_candidates": n,
            "chaining_cpu_seconds_per_step": per_step["one"]}
     if pool is not None:
-        out["chaining_workers_cpu_seconds_per_step"] = per_step["pool"]
-        out["chaining_workers"] = workers
-        out["chaining_workers_seconds_per_step"] = float(np.median(times["pool"]))
+        out.update(chaining_workers_cpu_seconds_per_step=per_step["pool"], chaining_workers=workers,
+                   chaining_workers_seconds_per_step=float(np.median(times["pool"])))
     return out
 
 
@@ -332,10 +302,8 @@ def _kuka() -> str:
 
 def _bench_rss(urdf: str | None, iterations: int, workers: int) -> dict[str, Any]:
     """Peak RSS (MiB) of a real ``learn`` run (n = 50) in a child process, at 25% and 100% of the run, and
-    its physics workers' largest peak.
-
-    Linux's VmHWM where it exists: ``ru_maxrss`` of a child also counts the pages it shared with this
-    (larger) process between fork and exec.
+    its physics workers' largest peak.  Linux's VmHWM where it exists: ``ru_maxrss`` of a child also counts
+    the pages it shared with this (larger) process between fork and exec.
     """
     with tempfile.TemporaryDirectory() as tmp:
         code = (
@@ -431,12 +399,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     cfg = RunConfig()
     if args.urdf:
         cfg = cfg.replace(arm={"urdf": str(Path(args.urdf).resolve())})
-    if args.repeats < 1:
-        raise ConfigError(f"--repeats must be >= 1, got {args.repeats}.")
+    at_least(repeats=(args.repeats, 1), workers=(args.workers, 1))
     if args.iterations < args.repeats:
         raise ConfigError(f"--iterations must be at least --repeats ({args.repeats}), got {args.iterations}.")
-    if args.workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {args.workers}.")
     if args.scaling:
         from .scaling import run_scaling
 

@@ -29,7 +29,7 @@ from ..classifier import (AMBIGUITIES, CHAIN_CANVAS, DEFAULT_LETTER_SIZE, DEFAUL
                           check_letters)
 from ..env import DrawingEnv
 from ..errors import PARAMETER_ERRORS, ConfigError, DataError, InputError
-from ..letters import LETTERS, CharacterTrajectories, load
+from ..letters import LETTERS, CharacterTrajectories, check_letter, load
 from ..quality import DrawingQuality
 from .common import chain_env, load_repertoire, out_folder, repertoire_config
 from .pool import ChainPool
@@ -140,13 +140,8 @@ def replay_chain(env: DrawingEnv, commands: np.ndarray, ks: np.ndarray) -> tuple
     """Reset and execute the chosen primitives again: each one's pen path ((T + 1, 2), canvas metres) and
     the final image (size, size)."""
     env.reset()
-    paths = []
-    image = env.canvas.image.copy()
-    for k in ks:
-        r = env.run(commands[int(k)])
-        paths.append(r.pen_path)
-        image = r.image
-    return paths, image
+    runs = [env.run(commands[int(k)]) for k in ks]
+    return [r.pen_path for r in runs], runs[-1].image if runs else env.canvas.image.copy()
 
 
 def render_gif(env: DrawingEnv, commands: np.ndarray, ks: np.ndarray, filt: np.ndarray, out: Path,
@@ -214,8 +209,7 @@ def _cmd_chain(args: argparse.Namespace) -> int:
     else:
         letters = check_letters(LETTERS if args.classes == "all" else args.letters)
         if args.letter not in letters:  # fail before the data are read
-            if args.letter not in LETTERS:
-                raise DataError(f"unknown letter {args.letter!r}; the data set has: {' '.join(LETTERS)}.")
+            check_letter(args.letter)
             raise DataError(f"letter {args.letter!r} is not one of the classifier's letters {' '.join(letters)}.")
         try:
             canvas = CanvasConfig(size=args.canvas_size, extent=args.extent, stroke_width=args.stroke_width)

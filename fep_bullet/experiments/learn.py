@@ -1,8 +1,7 @@
 """``fep-bullet learn``: the protocol of section II, writing a run folder.
 
-Run folder contents: ``config.toml`` (repeats the run), ``repertoire.npz``,
-``history.csv``, ``metrics.json``, ``training_curves.png`` (paper's fig. 5) and
-``primitives.png`` (paper's fig. 7).
+Run folder contents: ``config.toml`` (repeats the run), ``repertoire.npz``, ``history.csv``, ``metrics.json``,
+``training_curves.png`` (paper's fig. 5) and ``primitives.png`` (paper's fig. 7).
 """
 
 from __future__ import annotations
@@ -21,13 +20,14 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from controllers import baselines
 from controllers.baselines import Discriminator, map_elites
 from controllers.kohonen import KohonenRing
 from controllers.random_search import Learner
 from controllers.repertoire import Repertoire, RepertoireFileError, read_npz, save_npz
 
 from .. import io as fio
-from ..config import RunConfig, from_dict, read_toml, to_toml
+from ..config import RunConfig, load_config, to_toml
 from ..errors import ConfigError
 from .common import PRESETS, add_run_options, at_least, config_from_args, permutation_rng, prepare_out, seeds_for
 from .figures import plot_primitives, plot_training_curves
@@ -98,8 +98,8 @@ def save_checkpoint(path: Path, learner: Learner, initial: dict[str, Any], wall:
         time.sleep(float(delay))
 
 
-#: ``learn --method``: what makes the repertoire (controllers/baselines.py); ``fep`` is algorithm 1.
-METHODS = ("fep", "map-elites", "diayn-objective")
+#: ``learn --method``: the methods of controllers/baselines.py that learn (not ``random``); ``fep`` is algorithm 1.
+METHODS = tuple(m for m in baselines.METHODS if m != "random")
 
 
 def run_learning(cfg: RunConfig, out: Path, quiet: bool = True, resume: bool = False,
@@ -111,12 +111,6 @@ def run_learning(cfg: RunConfig, out: Path, quiet: bool = True, resume: bool = F
     checkpoint is written every ``checkpoint_every`` iterations (None: about every ``checkpoint_seconds``)
     and when ``stop`` is set (then :class:`Interrupted`); ``resume`` continues from it, bit for bit.  Other
     methods than ``fep`` start again from the beginning; map-elites runs in one process."""
-    with one_blas_thread():
-        return _run_learning(cfg, out, quiet, resume, checkpoint_every, checkpoint_seconds, stop, workers, method)
-
-
-def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoint_every: int | None,
-                  checkpoint_seconds: float, stop: StopFlag | None, workers: int, method: str) -> dict[str, Any]:
     cfg = resolve(cfg)  # the numbers the arm derives, so that config.toml states them
     ckpt = out / CHECKPOINT
     if method != "fep":
@@ -126,6 +120,7 @@ def _run_learning(cfg: RunConfig, out: Path, quiet: bool, resume: bool, checkpoi
     if fresh:  # first, so that a folder being written always shows which run it holds
         fio.write_text(out / "config.toml", to_toml(cfg))
     with contextlib.ExitStack() as stack:
+        stack.enter_context(one_blas_thread())  # the rollouts and scores; what follows the block uses no BLAS
         # The pool starts while this process works; map-elites runs its rollouts through `world` itself.
         pool = stack.enter_context(PhysicsPool(cfg, workers)) if workers > 1 and method != "map-elites" else None
         env = stack.enter_context(make_env(cfg))
@@ -192,11 +187,10 @@ def _train(learner: Learner, quiet: bool, ckpt: Path, initial: dict[str, Any], w
            every: int | None, seconds: float, stop: StopFlag | None) -> float:
     """The training loop with checkpoints; returns the accumulated wall time (s)."""
     E = learner.search.iterations
-    bar = (tqdm(total=E, initial=learner.e, unit="it", mininterval=0.5, dynamic_ncols=True)
-           if not quiet and sys.stdout.isatty() else None)
     refresh = max(1, E // 200)
     t0 = last = time.perf_counter()
-    try:
+    with tqdm(total=E, initial=learner.e, unit="it", mininterval=0.5, dynamic_ncols=True,
+              disable=quiet or not sys.stdout.isatty()) as bar:
         while not learner.done:
             learner.step()
             e, now = learner.e, time.perf_counter()
@@ -207,15 +201,12 @@ def _train(learner: Learner, quiet: bool, ckpt: Path, initial: dict[str, Any], w
             if due and e < E:
                 save_checkpoint(ckpt, learner, initial, wall + now - t0)
                 last = now
-            if bar is not None and (e % refresh == 0 or e == E):
+            if not bar.disable and (e % refresh == 0 or e == E):
                 h = learner.history
                 lo = max(0, e - 200)
                 bar.set_postfix(complexity=f"{np.mean(h.complexity[lo:e]):.2f}",
                                 inaccuracy=f"{np.mean(h.inaccuracy[lo:e]):.1f}", refresh=False)
                 bar.update(e - bar.n)
-    finally:
-        if bar is not None:
-            bar.close()
     return wall + time.perf_counter() - t0
 
 
@@ -247,7 +238,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
         if (out / "metrics.json").is_file() and not (out / CHECKPOINT).is_file():
             print(f"{out} holds a finished run; nothing to resume.")
             return 0
-        cfg = from_dict(read_toml(cfg_path), str(cfg_path))
+        cfg = load_config(cfg_path)
     else:
         if not args.out:
             raise ConfigError("learn needs --out DIR (or --resume DIR).")

@@ -423,13 +423,11 @@ def _commit() -> str:
     """The git commit of this source tree, marked when it has uncommitted changes, or ``unknown``."""
     here = Path(__file__).resolve().parents[2]
     try:
-        proc = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
-        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10).stdout.strip()
+        proc = subprocess.run(["git", "-C", str(here), "describe", "--always", "--abbrev=40", "--exclude=*",
+                               "--dirty= (with uncommitted changes)"], capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return "unknown"
-    sha = proc.stdout.strip() if proc.returncode == 0 else "unknown"
-    return f"{sha} (with uncommitted changes)" if dirty and sha != "unknown" else sha
+    return proc.stdout.strip() if proc.returncode == 0 else "unknown"
 
 
 def _f(x: Any, digits: int = 3) -> str:
@@ -443,13 +441,10 @@ def _f(x: Any, digits: int = 3) -> str:
     return f"{x:.{digits}g}" if abs(x) >= 1e-3 or x == 0 else f"{x:.2e}"
 
 
-def _row(*cells: str) -> str:
-    return "| " + " | ".join(cells) + " |"
-
-
 def _table(header: tuple[str, ...], rows: list) -> list[str]:
     """The lines of a markdown table."""
-    return [_row(*header), "|" + "---|" * len(header)] + [_row(*r) for r in rows]
+    lines = ["| " + " | ".join(cells) + " |" for cells in (header, *rows)]
+    return lines[:1] + ["|" + "---|" * len(header)] + lines[1:]
 
 
 def _check_rows(checks: list[dict[str, Any]]) -> list[str]:

@@ -1,14 +1,14 @@
 """``fep-bullet bench --scaling``: seconds per learning iteration against n and against the arm's DoF.
 
-Each point is a short in-process run (early phase, E = 20 000, so the
-schedules sit at their start) timed after a warm-up, next to the single-core
-physics floor of the same arm measured in the same run; ``scaling.json``
-holds the figures and ``scaling.png`` draws them.
+Each point is a short in-process run (early phase, E = 20 000, so the schedules sit at their start) timed
+after a warm-up, next to the single-core physics floor of the same arm measured in the same run;
+``scaling.json`` holds the figures and ``scaling.png`` draws them.
 """
 
 from __future__ import annotations
 
 import time
+import timeit
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -20,6 +20,7 @@ from controllers.random_search import Learner
 from .. import io as fio
 from ..config import RunConfig
 from ..plots import _pyplot, save_figure
+from .bench import floor_rollout
 from .common import seeds_for
 from .world import PrimitiveWorld, make_env, make_reservoir, resolve
 
@@ -35,8 +36,7 @@ def _arms() -> dict[int, str]:
 def _point(cfg: RunConfig, iterations: int, warm: int = 5) -> dict[str, Any]:
     """Seconds per iteration of the learner and the floor's seconds per rollout, for one config."""
     cfg = resolve(cfg)
-    env = make_env(cfg)
-    try:
+    with make_env(cfg) as env:
         world = PrimitiveWorld(env)
         reservoir = make_reservoir(cfg, env.n_joints)
         search = replace(cfg.search, iterations=20_000)
@@ -48,13 +48,7 @@ def _point(cfg: RunConfig, iterations: int, warm: int = 5) -> dict[str, Any]:
         per_iteration = (time.perf_counter() - t0) / iterations
         V = reservoir.run(np.random.default_rng(0).normal(size=(1, reservoir.n_units)), search.steps)[0] * env.speed
         rollouts = max(4, iterations // 2)
-        t0 = time.perf_counter()
-        for _ in range(rollouts):
-            env.sim.reset()
-            env.sim.step_only(V)
-        floor = (time.perf_counter() - t0) / rollouts
-    finally:
-        env.close()
+        floor = timeit.timeit(floor_rollout(env, V), setup="gc.enable()", number=rollouts) / rollouts
     rollouts_per_iteration = 2 * search.pairs
     return {"n": search.primitives, "dof": env.n_joints, "urdf": str(env.arm.urdf_path),
             "seconds_per_iteration": per_iteration, "floor_seconds_per_rollout": floor,
