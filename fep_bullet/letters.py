@@ -101,7 +101,7 @@ class LetterSample:
 
 @dataclass(frozen=True)
 class CharacterTrajectories:
-    """Samples (train before test) and the folder or file they were read from."""
+    """Samples (train before test; any iterable, kept as a tuple) and the folder or file they were read from."""
 
     samples: tuple[LetterSample, ...]
     source: str
@@ -260,7 +260,7 @@ def read_arff_dimensions(folder: str | os.PathLike[str]) -> CharacterTrajectorie
     """Read UEA's per-dimension ARFF files of `folder`, train then test."""
     folder = _folder(folder)
     samples = [s for split in ("train", "test") for s in _read_dimension_split(folder, split)]
-    return CharacterTrajectories(tuple(samples), str(folder))
+    return CharacterTrajectories(samples, str(folder))
 
 
 def _read_multivariate_file(path: Path, split: str) -> list[LetterSample]:
@@ -293,13 +293,13 @@ def read_arff_multivariate(location: str | os.PathLike[str]) -> CharacterTraject
     if location.is_file():
         stem = location.stem.upper()
         split = "train" if stem.endswith("_TRAIN") else "test" if stem.endswith("_TEST") else "all"
-        return CharacterTrajectories(tuple(_read_multivariate_file(location, split)), str(location))
+        return CharacterTrajectories(_read_multivariate_file(location, split), str(location))
     folder, samples = _folder(location), []
     for split in ("train", "test"):
         path = folder / _MULTIVARIATE_NAME.format(split=split.upper())
         _check(path.is_file(), f"{path} is missing; the multivariate layout needs the TRAIN and the TEST file.")
         samples += _read_multivariate_file(path, split)
-    return CharacterTrajectories(tuple(samples), str(folder))
+    return CharacterTrajectories(samples, str(folder))
 
 
 _MAT_MEMORY = 128 * 2**20  # bytes scipy may allocate for a MAT file (UCI's needs about 15 MB)
@@ -387,7 +387,7 @@ def read_uci_mat(path: str | os.PathLike[str]) -> CharacterTrajectories:
         used = np.flatnonzero(np.any(data != 0.0, axis=0))
         _check(used.size, f"{path} is corrupt: {name} is all zeros.")
         samples.append(_sample(path, index, data[:2, used[0]:used[-1] + 1].T, key[int(labels[index]) - 1], "all"))
-    return CharacterTrajectories(tuple(samples), str(path))
+    return CharacterTrajectories(samples, str(path))
 
 
 def cache_folder() -> Path:
@@ -429,8 +429,7 @@ def load(data: str | os.PathLike[str] | None = None) -> CharacterTrajectories:
     match = _DIMENSION_RE.fullmatch(location.name)
     _check(match, f"{location} is neither a multivariate ARFF file (no relational attribute) nor named like a "
                   "per-dimension file CharacterTrajectoriesDimension<k>_<TRAIN|TEST>.arff.")
-    return CharacterTrajectories(tuple(_read_dimension_split(location.parent, match.group(2).lower())),
-                                 str(location.parent))
+    return CharacterTrajectories(_read_dimension_split(location.parent, match.group(2).lower()), str(location.parent))
 
 
 def download(dest_folder: str | os.PathLike[str] | None = None, url: str = UCI_URL,

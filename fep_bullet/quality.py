@@ -66,12 +66,11 @@ def chamfer(a: np.ndarray, b: np.ndarray, size: int = CHAIN_CANVAS.size) -> floa
     ia, ib = _ink(a, size), _ink(b, size)
     if ia.ndim != 1 or ib.ndim != 1:
         raise InputError("chamfer compares two single images.")
-    diag = size * math.sqrt(2.0)
-    if not ia.any() and not ib.any():
+    if ia.any() != ib.any():
+        return size * math.sqrt(2.0)
+    if not ia.any():
         return 0.0
-    ab = float(distance_map(ib, size)[ia].mean()) if ia.any() else diag
-    ba = float(distance_map(ia, size)[ib].mean()) if ib.any() else diag
-    return 0.5 * (ab + ba)
+    return 0.5 * (float(distance_map(ib, size)[ia].mean()) + float(distance_map(ia, size)[ib].mean()))
 
 
 class _Reference:

@@ -285,7 +285,7 @@ class Simulation:
             fn()
             return (time.perf_counter() - t0) / max(len(cmds), 1)
 
-        parts = {"command": command, "physics": functools.partial(self._drive, cmds), "joint_reads": joint_reads,
+        parts = {"command": command, "physics": functools.partial(self.step_only, velocities), "joint_reads": joint_reads,
                  "limit_guard": limit_guard}
         out = {name: float(np.median([timed(fn) for _ in range(repeats)])) for name, fn in parts.items()}
         out["physics"] = max(0.0, out["physics"] - out["command"])
@@ -294,12 +294,9 @@ class Simulation:
 
     def step_only(self, velocities: np.ndarray) -> None:
         """The physics floor of ``fep-bullet bench``: send each command (rad/s) and step, reading nothing back."""
-        self._drive(velocities.tolist())
-
-    def _drive(self, cmds: list[list[float]]) -> None:
         p, body, idx, forces = self._p, self._body, self._idx, self._forces
         setm, step, mode = p.setJointMotorControlArray, p.stepSimulation, p.VELOCITY_CONTROL
-        for cmd in cmds:
+        for cmd in velocities.tolist():
             setm(body, idx, mode, targetVelocities=cmd, forces=forces)
             for _ in range(self.config.substeps):
                 step()
