@@ -22,7 +22,7 @@ from controllers.random_search import SearchConfig
 from controllers.reservoir import ReservoirConfig
 
 from .canvas import CanvasConfig
-from .errors import PARAMETER_ERRORS, ConfigError, ParameterError
+from .errors import PARAMETER_ERRORS, ConfigError, ParameterError, is_count
 from .sim import SimConfig
 
 if sys.version_info >= (3, 11):
@@ -64,7 +64,7 @@ class RunConfig:
     free_energy: FreeEnergyConfig = field(default_factory=FreeEnergyConfig)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+        if not is_count(self.seed, 0):
             raise ParameterError(f"seed must be an integer >= 0, got {self.seed!r}.")
 
     def replace(self, **sections: dict[str, Any]) -> "RunConfig":
@@ -111,10 +111,8 @@ def _coerce(section: str, key: str, default: Any, value: Any, annotation: str) -
         if not _finite(value):
             raise ConfigError(f"config key {where} must be finite, got {_show(value)}.")
         return float(value)
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise ConfigError(f"config key {where} must be a string, got {_show(value)}.")
-        return value
+    if not isinstance(value, str):  # every other default is a string
+        raise ConfigError(f"config key {where} must be a string, got {_show(value)}.")
     return value
 
 

@@ -3,13 +3,6 @@
 Importing this module (``gym`` extra) registers both ids, so ``gymnasium.make("fep_bullet.gym_envs:fep_bullet/Chain-v0",
 letter="c")`` works without a separate import.
 
-- :class:`DrawEnv`: action, joint velocities in [-1, 1]^n_joints for one control period (clipped; 1 is
-  the arm's maximum joint speed, as in :meth:`fep_bullet.env.DrawingEnv.run`); observation, a Dict of
-  ``joints`` (rad, (n_joints,)), ``pen`` (canvas metres, (2,)) and, with ``canvas_image=True``, ``canvas``.
-- :class:`ChainEnv`: Discrete(n) actions, each running one primitive of a
-  :class:`controllers.repertoire.Repertoire` (T control steps) from the arm's current state;
-  observation, the canvas; an episode is M primitives.
-
 Canvas observations are (size, size, 1) uint8, 255 where inked.  With an EFE scorer ``score(image) ->
 (G, q)`` (:meth:`fep_bullet.classifier.LetterClassifier.scorer`) a step's reward is the drop ``r_m =
 G(o_{m-1}) - G(o_m)`` (``o_0`` blank): maximising the return ``G(blank) - G(final drawing)`` is
@@ -83,11 +76,13 @@ def random_repertoire(n: int, rng: np.random.Generator, config: RunConfig | None
 
 
 class DrawEnv(gym.Env):
-    """An arm drawing on a canvas, one joint-velocity command per control period.
+    """An arm drawing on a canvas: an action is joint velocities in [-1, 1]^n_joints for one control period
+    (clipped; 1 is the arm's maximum joint speed, as in :meth:`fep_bullet.env.DrawingEnv.run`), an
+    observation a Dict of ``joints`` (rad, (n_joints,)) and ``pen`` (canvas metres, (2,)).
 
     ``urdf``, ``pen_frame`` and ``config`` (:class:`fep_bullet.env.EnvConfig`) are those of
-    :meth:`fep_bullet.env.DrawingEnv.from_urdf`.  ``canvas_image`` adds the canvas (size, size, 1)
-    to the observation; an episode is truncated after ``max_steps`` control steps (500: 5 s); with
+    :meth:`fep_bullet.env.DrawingEnv.from_urdf`.  ``canvas_image`` adds the ``canvas`` to the
+    observation; an episode is truncated after ``max_steps`` control steps (500: 5 s); with
     ``score(flat image) -> (G, q)`` the reward is the drop in ``G`` (else 0); ``render_mode``
     ``"rgb_array"`` makes ``render()`` return the canvas as RGB, (size, size, 3) uint8.
     """
@@ -149,7 +144,8 @@ class DrawEnv(gym.Env):
 
 
 class ChainEnv(gym.Env):
-    """Chaining primitives towards a letter: action k runs primitive k from the arm's current state.
+    """Chaining primitives towards a letter: action k (Discrete(n)) runs primitive k from the arm's current
+    state, and the observation is the canvas.
 
     ``repertoire``: a :class:`Repertoire`, a ``repertoire.npz`` or its run folder, or None for a
     :func:`random_repertoire` of ``n`` primitives from ``default_rng(repertoire_seed)``.  ``letter``:

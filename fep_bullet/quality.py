@@ -28,7 +28,7 @@ from scipy.ndimage import distance_transform_edt
 from controllers.repertoire import read_npz, save_npz
 
 from .canvas import CanvasConfig
-from .classifier import CHAIN_CANVAS, DEFAULT_LETTER_SIZE, flat_images, letter_scale, split_images
+from .classifier import CHAIN_CANVAS, DEFAULT_LETTER_SIZE, _labels, flat_images, letter_scale, split_images
 from .errors import DataError, InputError
 from .letters import CharacterTrajectories
 
@@ -134,8 +134,7 @@ class DrawingQuality:
         if sc.ndim != 2 or sc.shape[0] < 1:
             raise InputError(f"scribbles must be a stack (K, {size * size}) with K >= 1, got {np.shape(scribbles)}.")
         train, tests, _ = zip(*(split_images(data, L, scale, canvas) for L in letters))
-        labels = np.concatenate([np.full(len(images), j, dtype=np.int64) for j, images in enumerate(train)])
-        obj = cls(letters, canvas, float(scale), np.concatenate(train) > 0.5, labels,
+        obj = cls(letters, canvas, float(scale), np.concatenate(train) > 0.5, _labels(train),
                   np.zeros(len(letters)), np.zeros(len(letters)), {}, {})
         for j, L in enumerate(letters):
             dh = np.array([obj.distance(t, L) for t in tests[j]])
