@@ -285,8 +285,8 @@ class Simulation:
             fn()
             return (time.perf_counter() - t0) / max(len(cmds), 1)
 
-        parts = {"command": command, "physics": functools.partial(self.step_only, velocities), "joint_reads": joint_reads,
-                 "limit_guard": limit_guard}
+        parts = {"command": command, "physics": functools.partial(self.step_only, velocities),
+                 "joint_reads": joint_reads, "limit_guard": limit_guard}
         out = {name: float(np.median([timed(fn) for _ in range(repeats)])) for name, fn in parts.items()}
         out["physics"] = max(0.0, out["physics"] - out["command"])
         self.reset()
