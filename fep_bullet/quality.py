@@ -66,11 +66,9 @@ def chamfer(a: np.ndarray, b: np.ndarray, size: int = CHAIN_CANVAS.size) -> floa
     ia, ib = _ink(a, size), _ink(b, size)
     if ia.ndim != 1 or ib.ndim != 1:
         raise InputError("chamfer compares two single images.")
-    if ia.any() != ib.any():
-        return size * math.sqrt(2.0)
-    if not ia.any():
-        return 0.0
-    return 0.5 * (float(distance_map(ib, size)[ia].mean()) + float(distance_map(ia, size)[ib].mean()))
+    if not ib.any():
+        return size * math.sqrt(2.0) if ia.any() else 0.0
+    return float(_Reference(ib[None], size).distances(ia)[0])
 
 
 class _Reference:
