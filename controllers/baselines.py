@@ -35,8 +35,8 @@ class PrimitiveRepertoire(Protocol):
     @property
     def n(self) -> int: ...
 
-    def commands(self, T: int, which: np.ndarray | None = None) -> np.ndarray:
-        """Commands (n, T, n_outputs) in (-1, 1) of every primitive (or of the indices ``which``)."""
+    def commands(self, T: int) -> np.ndarray:
+        """Commands (n, T, n_outputs) in (-1, 1) of every primitive."""
 
 
 class Discriminator:

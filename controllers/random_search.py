@@ -267,14 +267,13 @@ class Learner:
         while self.e < stop:
             self.step()
 
-    def evaluate(self, x: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """One noise-free rollout of each ``x_k`` (default: ``self.x``), scored by :meth:`score`.
+    def evaluate(self) -> dict[str, np.ndarray]:
+        """One noise-free rollout of each ``x_k``, scored by :meth:`score`.
 
         Returns arrays ``images`` (n, d), ``winners``, ``complexity``, ``inaccuracy`` (n,).
         """
-        x = self.x if x is None else x
-        O = self.observe(self.reservoir.run(x, self.search.steps))
-        iw, comp, inacc = self.score(O, np.arange(x.shape[0]))
+        O = self.observe(self.reservoir.run(self.x, self.search.steps))
+        iw, comp, inacc = self.score(O, np.arange(self.x.shape[0]))
         return {"images": O, "winners": iw, "complexity": comp, "inaccuracy": inacc}
 
     _HISTORY = tuple(f.name for f in fields(History))

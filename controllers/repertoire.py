@@ -100,10 +100,9 @@ class Repertoire:
     def n(self) -> int:
         return int(self.x.shape[0])
 
-    def commands(self, T: int, which: np.ndarray | None = None) -> np.ndarray:
-        """Commands (n, T, n_outputs) of every primitive (or of the indices ``which``)."""
-        x = self.x if which is None else self.x[which]
-        return self.reservoir.run(x, T)
+    def commands(self, T: int) -> np.ndarray:
+        """Commands (n, T, n_outputs) of every primitive."""
+        return self.reservoir.run(self.x, T)
 
     # ------------------------------------------------------------------ I/O
     def to_arrays(self) -> dict[str, np.ndarray]:

@@ -381,18 +381,17 @@ class LetterClassifier:
             raise ConfigError(f"ambiguity must be one of {', '.join(AMBIGUITIES)}, got {kind!r}.")
         return ambiguity(self.entropies, self.temperature, kind)
 
-    def preferences(self, target: str, high: float = 0.96, low: float = 0.01) -> np.ndarray:
-        """``p(σ)``: ``high`` on ``target``, ``low`` on the others, normalised; shape (m,)."""
-        return preferences(self.index(target), self.m, high, low)
+    def preferences(self, target: str) -> np.ndarray:
+        """``p(σ)`` for a target letter (:func:`controllers.chaining.preferences`), shape (m,)."""
+        return preferences(self.index(target), self.m)
 
-    def risk(self, o: np.ndarray, target: str, high: float = 0.96, low: float = 0.01) -> float | np.ndarray:
+    def risk(self, o: np.ndarray, target: str) -> float | np.ndarray:
         """``KL(q(σ | o) || p(σ))`` of image(s) for a target letter, nats."""
-        return risk(self.posterior(o), np.log(self.preferences(target, high, low)))
+        return risk(self.posterior(o), np.log(self.preferences(target)))
 
-    def scorer(self, target: str, ambiguity: str = "tempered", high: float = 0.96, low: float = 0.01) -> EFEScorer:
+    def scorer(self, target: str, ambiguity: str = "tempered") -> EFEScorer:
         """``score(image(s)) -> (G, q)`` for a target letter (:func:`controllers.chaining.greedy_chain` uses it)."""
-        return EFEScorer(self.log_likelihood, self.temperature, self.preferences(target, high, low),
-                         self.ambiguity(ambiguity))
+        return EFEScorer(self.log_likelihood, self.temperature, self.preferences(target), self.ambiguity(ambiguity))
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         """Plain numeric and unicode arrays (what :meth:`save` writes)."""
