@@ -8,6 +8,7 @@ command is sent per *control period* (default 0.01 s), over ``substeps`` physics
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import os
@@ -326,10 +327,8 @@ class Simulation:
     def close(self) -> None:
         """Disconnect the pybullet client."""
         if self._cid >= 0:
-            try:
+            with contextlib.suppress(Exception):  # already disconnected
                 self._p.disconnect()
-            except Exception:  # already disconnected
-                pass
             self._cid = -1
 
     def __enter__(self) -> "Simulation":
@@ -339,10 +338,8 @@ class Simulation:
         self.close()
 
     def __del__(self) -> None:  # pragma: no cover - best effort at interpreter exit
-        try:
+        with contextlib.suppress(Exception):
             self.close()
-        except Exception:
-            pass
 
     # ------------------------------------------------------ kinematics checks
     def set_joint_positions(self, q) -> None:
