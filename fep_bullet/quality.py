@@ -28,7 +28,7 @@ from scipy.ndimage import distance_transform_edt
 from controllers.repertoire import read_npz, save_npz
 
 from .canvas import CanvasConfig
-from .classifier import CHAIN_CANVAS, DEFAULT_LETTER_SIZE, flat_images, letter_scale, split_images
+from .classifier import CHAIN_CANVAS, DEFAULT_LETTER_SIZE, _labels, flat_images, letter_scale, split_images
 from .errors import DataError, InputError
 from .letters import CharacterTrajectories
 
@@ -66,12 +66,9 @@ def chamfer(a: np.ndarray, b: np.ndarray, size: int = CHAIN_CANVAS.size) -> floa
     ia, ib = _ink(a, size), _ink(b, size)
     if ia.ndim != 1 or ib.ndim != 1:
         raise InputError("chamfer compares two single images.")
-    diag = size * math.sqrt(2.0)
-    if not ia.any() and not ib.any():
-        return 0.0
-    ab = float(distance_map(ib, size)[ia].mean()) if ia.any() else diag
-    ba = float(distance_map(ia, size)[ib].mean()) if ib.any() else diag
-    return 0.5 * (ab + ba)
+    if not ib.any():
+        return size * math.sqrt(2.0) if ia.any() else 0.0
+    return float(_Reference(ib[None], size).distances(ia)[0])
 
 
 class _Reference:
@@ -135,8 +132,7 @@ class DrawingQuality:
         if sc.ndim != 2 or sc.shape[0] < 1:
             raise InputError(f"scribbles must be a stack (K, {size * size}) with K >= 1, got {np.shape(scribbles)}.")
         train, tests, _ = zip(*(split_images(data, L, scale, canvas) for L in letters))
-        labels = np.concatenate([np.full(len(images), j, dtype=np.int64) for j, images in enumerate(train)])
-        obj = cls(letters, canvas, float(scale), np.concatenate(train) > 0.5, labels,
+        obj = cls(letters, canvas, float(scale), np.concatenate(train) > 0.5, _labels(train),
                   np.zeros(len(letters)), np.zeros(len(letters)), {}, {})
         for j, L in enumerate(letters):
             dh = np.array([obj.distance(t, L) for t in tests[j]])

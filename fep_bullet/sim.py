@@ -8,6 +8,7 @@ command is sent per *control period* (default 0.01 s), over ``substeps`` physics
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import os
@@ -285,8 +286,8 @@ class Simulation:
             fn()
             return (time.perf_counter() - t0) / max(len(cmds), 1)
 
-        parts = {"command": command, "physics": functools.partial(self._drive, cmds), "joint_reads": joint_reads,
-                 "limit_guard": limit_guard}
+        parts = {"command": command, "physics": functools.partial(self.step_only, velocities),
+                 "joint_reads": joint_reads, "limit_guard": limit_guard}
         out = {name: float(np.median([timed(fn) for _ in range(repeats)])) for name, fn in parts.items()}
         out["physics"] = max(0.0, out["physics"] - out["command"])
         self.reset()
@@ -294,12 +295,9 @@ class Simulation:
 
     def step_only(self, velocities: np.ndarray) -> None:
         """The physics floor of ``fep-bullet bench``: send each command (rad/s) and step, reading nothing back."""
-        self._drive(velocities.tolist())
-
-    def _drive(self, cmds: list[list[float]]) -> None:
         p, body, idx, forces = self._p, self._body, self._idx, self._forces
         setm, step, mode = p.setJointMotorControlArray, p.stepSimulation, p.VELOCITY_CONTROL
-        for cmd in cmds:
+        for cmd in velocities.tolist():
             setm(body, idx, mode, targetVelocities=cmd, forces=forces)
             for _ in range(self.config.substeps):
                 step()
@@ -329,10 +327,8 @@ class Simulation:
     def close(self) -> None:
         """Disconnect the pybullet client."""
         if self._cid >= 0:
-            try:
+            with contextlib.suppress(Exception):  # already disconnected
                 self._p.disconnect()
-            except Exception:  # already disconnected
-                pass
             self._cid = -1
 
     def __enter__(self) -> "Simulation":
@@ -342,10 +338,8 @@ class Simulation:
         self.close()
 
     def __del__(self) -> None:  # pragma: no cover - best effort at interpreter exit
-        try:
+        with contextlib.suppress(Exception):
             self.close()
-        except Exception:
-            pass
 
     # ------------------------------------------------------ kinematics checks
     def set_joint_positions(self, q) -> None:
