@@ -40,12 +40,12 @@ from .pool import ChainPool, PhysicsPool, available_cores
 from .world import EnvWorld, PrimitiveWorld, make_env, make_reservoir
 
 
-def _median_rate(fn: Callable[[], None], per_call: int, repeats: int = 7, min_time: float = 0.3) -> float:
+def _median_rate(fn: Callable[[], None], per_call: int, repeats: int = 7) -> float:
     """Median over repeats of (units per second) for ``fn`` doing ``per_call`` units; each repeat makes enough
-    calls to last about ``min_time / 5`` s, with garbage collection on, as in a run."""
+    calls to last about 0.06 s, with garbage collection on, as in a run."""
     fn()  # warm-up
     dt = timeit.timeit(fn, setup="gc.enable()", number=1)
-    calls = max(1, int(min_time / 5 / max(dt, 1e-9))) if dt < min_time / 5 else 1
+    calls = max(1, int(0.06 / max(dt, 1e-9)))
     times = timeit.repeat(fn, setup="gc.enable()", number=calls, repeat=repeats)
     return float(np.median([calls * per_call / t for t in times]))
 
@@ -409,10 +409,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         return 0
     r = run_bench(cfg, repeats=args.repeats, rss=not args.no_rss, iterations=args.iterations,
                   workers=args.workers)
-    if args.json:
-        print(json.dumps(r, indent=2))
-    else:
-        print(format_table(r))
+    print(json.dumps(r, indent=2) if args.json else format_table(r))
     return 0
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -14,15 +13,10 @@ from controllers.repertoire import Repertoire, RepertoireFileError
 
 from ..canvas import CanvasConfig
 from ..classifier import CHAIN_CANVAS
-from ..config import RunConfig, from_dict, read_toml
+from ..config import RunConfig, from_dict, read_toml, tomllib  # tomllib, or tomli on Python 3.10
 from ..env import DrawingEnv
 from ..errors import PARAMETER_ERRORS, ConfigError, RepertoireError
 from .world import make_env
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 #: Named settings for ``learn --preset``, applied over the config file and under the other options.
 #: ``quick``: the README's first run (README, "Why these settings").
@@ -170,8 +164,7 @@ def chain_env(cfg: RunConfig, canvas: CanvasConfig = CHAIN_CANVAS) -> DrawingEnv
 
 
 def read_history(run: Path) -> dict[str, np.ndarray]:
-    """A run folder's ``history.csv`` as one array (E,) per column (``np.loadtxt``: about a tenth of the
-    memory ``np.genfromtxt`` takes over the full protocol's 20 000 rows)."""
+    """A run folder's ``history.csv`` as one array (E,) per column."""
     path = Path(run) / "history.csv"
     with open(path, encoding="utf-8") as fh:
         names = fh.readline().strip().split(",")

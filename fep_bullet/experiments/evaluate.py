@@ -13,6 +13,7 @@ With ``--methods`` (controllers/baselines.py) each kind is made on the same rese
 from __future__ import annotations
 
 import argparse
+import itertools
 import time
 from pathlib import Path
 from typing import Any
@@ -242,20 +243,17 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
 
 
 def drawing_summary(records: list[dict[str, Any]], sizes: list[int], letters: list[str],
-                    kinds: tuple[str, ...] | list[str] = ("learned", "random")) -> dict[str, Any]:
+                    kinds: list[str]) -> dict[str, Any]:
     """Per size and kind: mean drawing quality, and how many chains look like their letter, per letter."""
-    out: dict[str, Any] = {}
-    for n in sizes:
-        out[str(n)] = {}
-        for kind in kinds:
-            rec = {L: [c for c in records if c["size"] == n and c["kind"] == kind and c["letter"] == L]
-                   for L in letters}
-            every = [c for L in letters for c in rec[L]]
-            out[str(n)][kind] = {
-                "mean_quality": float(np.mean([c["quality"] for c in every])),
-                "looks_like": int(sum(c["looks_like"] for c in every)), "chains": len(every),
-                "per_letter": {L: {"quality": [c["quality"] for c in rec[L]],
-                                   "looks_like": int(sum(c["looks_like"] for c in rec[L]))} for L in letters}}
+    out: dict[str, Any] = {str(n): {} for n in sizes}
+    for n, kind in itertools.product(sizes, kinds):
+        rec = {L: [c for c in records if c["size"] == n and c["kind"] == kind and c["letter"] == L] for L in letters}
+        every = [c for L in letters for c in rec[L]]
+        out[str(n)][kind] = {
+            "mean_quality": float(np.mean([c["quality"] for c in every])),
+            "looks_like": int(sum(c["looks_like"] for c in every)), "chains": len(every),
+            "per_letter": {L: {"quality": [c["quality"] for c in rec[L]],
+                               "looks_like": int(sum(c["looks_like"] for c in rec[L]))} for L in letters}}
     return out
 
 

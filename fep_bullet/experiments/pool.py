@@ -41,14 +41,10 @@ def _loop(conn, build: Callable[[], Any], handle: Callable[[Any, tuple], None]) 
     try:
         with one_blas_thread():
             world = build()
-            while True:
-                try:
-                    msg = conn.recv()
-                except EOFError:
-                    return
-                if msg is None:
-                    return
+            for msg in iter(conn.recv, None):
                 handle(world, msg)
+    except EOFError:  # the main process's end of the pipe closed
+        return
     except Exception:  # noqa: BLE001 - the main process raises it
         try:
             conn.send((None, traceback.format_exc()))
@@ -93,10 +89,6 @@ class _Workers:
         finally:
             for s, h in saved.items():
                 signal.signal(s, h)
-
-    @property
-    def workers(self) -> int:
-        return len(self._procs)
 
     @property
     def pids(self) -> list[int]:
