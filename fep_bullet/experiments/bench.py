@@ -108,8 +108,8 @@ def floor_seconds(cfg: RunConfig, repeats: int = 5) -> float:
         return 1.0 / _median_rate(floor_rollout(env, V), 1, repeats)
 
 
-def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool = True,
-              iterations: int = 1400, workers: int = 2) -> dict[str, Any]:
+def run_bench(cfg: RunConfig, repeats: int = 7, rss: bool = True, iterations: int = 1400,
+              workers: int = 2) -> dict[str, Any]:
     env = make_env(cfg)
     world = PrimitiveWorld(env)
     reservoir = make_reservoir(cfg, env.n_joints)
@@ -161,8 +161,7 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
                 totals[name][0] += units
                 totals[name][1] += dt
                 rates[name] = units / dt
-            for name in round_ratios:
-                if name in rates:
+                if name != "floor":  # the floor runs first in each round
                     round_ratios[name].append(rates[name] / rates["floor"])
     finally:
         if pool is not None:
@@ -219,21 +218,19 @@ def run_bench(cfg: RunConfig, repeats: int = 7, chaining: bool = True, rss: bool
                    learning_workers_ratio_by_round=round_ratios["learning_workers"],
                    learning_workers_speedup=rate["learning_workers"] / rate["learning"])
 
-    if chaining:
-        out.update(_bench_chaining(cfg, reservoir, repeats, workers=workers))
+    out.update(_bench_chaining(cfg, reservoir, repeats, workers=workers))
     env.close()
     if rss:
         out["rss"] = [_bench_rss(None, 4000, workers), _bench_rss(_kuka(), 1000, workers)]
     out["floor_seconds_per_rollout"] = 1.0 / out["floor_rollouts_per_s"]
-    if "chaining_seconds_per_step" in out:
-        ideal = out["chaining_candidates"] * out["floor_seconds_per_rollout"]
-        out["chaining_floor_multiple"] = out["chaining_seconds_per_step"] / ideal
-        if "chaining_workers_seconds_per_step" in out:
-            out["chaining_workers_floor_multiple"] = out["chaining_workers_seconds_per_step"] / ideal
-            c = out["chaining_workers_cpu_seconds_per_step"]
-            out["chaining_workers_cpu_multiple"] = {k: v / ideal for k, v in c.items()}
-            # the step can be no shorter than the main process's CPU, nor than all the CPU spread over the cores
-            out["chaining_workers_floor_bound"] = max(c["main"], (c["main"] + c["workers"]) / out["cores"]) / ideal
+    ideal = out["chaining_candidates"] * out["floor_seconds_per_rollout"]
+    out["chaining_floor_multiple"] = out["chaining_seconds_per_step"] / ideal
+    if "chaining_workers_seconds_per_step" in out:
+        out["chaining_workers_floor_multiple"] = out["chaining_workers_seconds_per_step"] / ideal
+        c = out["chaining_workers_cpu_seconds_per_step"]
+        out["chaining_workers_cpu_multiple"] = {k: v / ideal for k, v in c.items()}
+        # the step can be no shorter than the main process's CPU, nor than all the CPU spread over the cores
+        out["chaining_workers_floor_bound"] = max(c["main"], (c["main"] + c["workers"]) / out["cores"]) / ideal
     return out
 
 
@@ -252,8 +249,7 @@ def _step_costs(env, V: np.ndarray, qs: np.ndarray, repeats: int) -> dict[str, f
 def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50, workers: int = 2) -> dict[str, Any]:
     """(d): one greedy step over ``n`` candidates: batched reservoir, n trials with rewinds, execution; in one
     process and with ``workers`` chaining workers (:class:`ChainPool`), in interleaved rounds.  The classifier
-    has synthetic filters (the scoring cost does not depend on their values), so the bench needs no data set.
-    """
+    has synthetic filters (the scoring cost does not depend on their values), so the bench needs no data set."""
     env = chain_env(cfg, CHAIN_CANVAS)
     rng = np.random.default_rng(1)
     d = CHAIN_CANVAS.size ** 2
@@ -303,8 +299,7 @@ def _kuka() -> str:
 def _bench_rss(urdf: str | None, iterations: int, workers: int) -> dict[str, Any]:
     """Peak RSS (MiB) of a real ``learn`` run (n = 50) in a child process, at 25% and 100% of the run, and
     its physics workers' largest peak.  Linux's VmHWM where it exists: ``ru_maxrss`` of a child also counts
-    the pages it shared with this (larger) process between fork and exec.
-    """
+    the pages it shared with this (larger) process between fork and exec."""
     with tempfile.TemporaryDirectory() as tmp:
         code = (
             "import resource, sys, json, multiprocessing\n"
@@ -365,19 +360,18 @@ def format_table(r: dict[str, Any]) -> str:
             lines.append(f"{label} CPU per rollout = {c['main'] + c['workers']:.2f} floor rollouts (main process "
                          f"{c['main']:.2f}, workers {c['workers']:.2f}): on {r['cores']} cores at most "
                          f"{r[f'{name}_ceiling']:.3f} x floor")
-    if "chaining_seconds_per_step" in r:
-        lines.append(f"(d) chaining  {r['chaining_seconds_per_step']:9.4f} s per greedy step over "
-                     f"{r['chaining_candidates']} candidates  = {r['chaining_floor_multiple']:.2f} x "
-                     f"(candidates x floor rollout)")
-        if "chaining_workers_seconds_per_step" in r:
-            lines.append(f"(d2) chaining {r['chaining_workers_seconds_per_step']:9.4f} s per greedy step with "
-                         f"{r['chaining_workers']} chaining workers = {r['chaining_workers_floor_multiple']:.2f} x "
-                         f"(candidates x floor rollout), "
-                         f"{r['chaining_seconds_per_step'] / r['chaining_workers_seconds_per_step']:.2f} x (d)")
-            c = r["chaining_workers_cpu_multiple"]
-            lines.append(f"(d2) CPU per step = {c['main'] + c['workers']:.2f} x (candidates x floor rollout) (main "
-                         f"process {c['main']:.2f}, workers {c['workers']:.2f}): on {r['cores']} cores at least "
-                         f"{r['chaining_workers_floor_bound']:.2f} x")
+    lines.append(f"(d) chaining  {r['chaining_seconds_per_step']:9.4f} s per greedy step over "
+                 f"{r['chaining_candidates']} candidates  = {r['chaining_floor_multiple']:.2f} x "
+                 f"(candidates x floor rollout)")
+    if "chaining_workers_seconds_per_step" in r:
+        lines.append(f"(d2) chaining {r['chaining_workers_seconds_per_step']:9.4f} s per greedy step with "
+                     f"{r['chaining_workers']} chaining workers = {r['chaining_workers_floor_multiple']:.2f} x "
+                     f"(candidates x floor rollout), "
+                     f"{r['chaining_seconds_per_step'] / r['chaining_workers_seconds_per_step']:.2f} x (d)")
+        c = r["chaining_workers_cpu_multiple"]
+        lines.append(f"(d2) CPU per step = {c['main'] + c['workers']:.2f} x (candidates x floor rollout) (main "
+                     f"process {c['main']:.2f}, workers {c['workers']:.2f}): on {r['cores']} cores at least "
+                     f"{r['chaining_workers_floor_bound']:.2f} x")
     st = r["step_us"]
     lines.append(f"per control step: command {st['command']:.2f} us, physics {st['physics']:.2f} us, joint reads "
                  f"{st['joint_reads']:.2f} us, limit guard {st['limit_guard']:.2f} us, FK {st['fk_per_step']:.2f} us "

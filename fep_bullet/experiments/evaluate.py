@@ -154,8 +154,7 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
     ``learned_dir`` (default ``out/learned``) holds the learning runs, which evaluations may share.  Finished
     runs of another config, and a saved classifier of other hidden states or letter size, are refused unless
     ``rerun``.  ``methods`` (``fep`` first) compares those kinds instead of learned against random;
-    ``planner`` and ``beam_width`` choose the chaining planner (controllers.planning).
-    """
+    ``planner`` and ``beam_width`` choose the chaining planner (controllers.planning)."""
     plan = make_planner(planner, beam_width)  # refuse a bad planner before any work
     width = 1 if planner == "greedy" else plan.keywords["width"]  # prefixes kept per step
     letter_size = DEFAULT_LETTER_SIZE if letter_size is None else float(letter_size)

@@ -137,12 +137,9 @@ class _Workers:
 
 
 class PhysicsPool(_Workers):
-    """``workers`` processes, each with its own pybullet client built from ``cfg``.
-
-    Call it as a learner's ``observe`` (``pool(A)``: images of every row, split across the workers) or
-    :meth:`submit` the look-ahead's blocks, one per iteration, and call each returned function for that
-    block's images.
-    """
+    """``workers`` processes, each with its own pybullet client built from ``cfg``: a learner's ``observe``
+    (``pool(A)``: images of every row, split across the workers), or :meth:`submit` the look-ahead's blocks,
+    one per iteration, and call each returned function for that block's images."""
 
     def __init__(self, cfg: RunConfig, workers: int) -> None:
         self.d = cfg.canvas.size ** 2
@@ -220,8 +217,7 @@ class ChainPool(_Workers):
     ``snapshot``, ``restore``, ``release`` and ``run`` act on ``env`` and are repeated in every worker, so all
     hold the same state; :meth:`trials` splits one step's candidates into chunks dealt to the workers in turn
     and yields their images in row order, as they arrive.  :meth:`reset` resets ``env`` and the workers (a
-    chain starts from it); :meth:`close` stops the workers and leaves ``env`` open.
-    """
+    chain starts from it); :meth:`close` stops the workers and leaves ``env`` open."""
 
     _kind = "chaining"
 

@@ -321,10 +321,9 @@ def r2_verdict(sweep: dict[str, Any]) -> dict[str, Any]:
     check = _check("Spearman rho over beta <= 1", per_seed, TARGETS["r2_rho"], True)
     check["mean"] = mean_rho  # the rho of the mean curve, as the paper's figure shows it
     check["pass_mean"] = bool(mean_rho <= TARGETS["r2_rho"])
-    if not math.isfinite(mean_rho):
-        return {"verdict": "not measured (rho undefined: fewer than 3 betas <= 1, or a flat curve)",
-                "checks": [check]}
-    return {"verdict": _grade([check], 1), "checks": [check]}
+    verdict = (_grade([check], 1) if math.isfinite(mean_rho)
+               else "not measured (rho undefined: fewer than 3 betas <= 1, or a flat curve)")
+    return {"verdict": verdict, "checks": [check]}
 
 
 def r3_verdict(runs: list[dict[str, Any]]) -> dict[str, Any]:
