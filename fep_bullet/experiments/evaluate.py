@@ -34,7 +34,7 @@ from .chain import CLASS_SETS, DEFAULT_CLASSES, build_classifier, drawing_qualit
 from .common import (add_pool_options, add_run_options, chain_env, config_from_args, load_repertoire, prepare_out,
                      random_repertoire, repertoire_config)
 from .drawing import build_quality, none_classifier
-from .stats import EXACT_UNITS, bootstrap_interval, paired_summary
+from .stats import EXACT_UNITS, bootstrap_interval, difference_text, paired_summary
 from .sweep import map_runs, parallel_map, prepare_run
 from .threads import one_blas_thread
 from .figures import plot_chaining, plot_comparison, plot_drawings
@@ -302,19 +302,16 @@ def print_chaining(rep: dict[str, Any]) -> None:
     for n in rep["sizes"]:
         e, q, dr = st["per_size"][str(n)], quality[str(n)], rep["drawing"][str(n)]
         print(f"n={n:>3}: learned {e['learned']['mean']:.3f}, random {e['random']['mean']:.3f} nats; learned - "
-              f"random {e['mean_difference']:+.3f} [{e['bootstrap95_low']:+.3f}, {e['bootstrap95_high']:+.3f}], "
-              f"sign-flip p = {e['sign_flip_p']:.3g}, d = {e['effect_size']:+.2f}, power 0.8 needs "
-              f"{e['units_for_power_0.8']} repertoires; hits {hits[str(n)]['learned']['mean']:.2f} vs "
-              f"{hits[str(n)]['random']['mean']:.2f}")
+              f"random {difference_text(e)}, sign-flip p = {e['sign_flip_p']:.3g}, d = {e['effect_size']:+.2f}, "
+              f"power 0.8 needs {e['units_for_power_0.8']} repertoires; hits {hits[str(n)]['learned']['mean']:.2f} "
+              f"vs {hits[str(n)]['random']['mean']:.2f}")
         print(f"       drawing quality: learned {dr['learned']['mean_quality']:.2f} "
               f"({dr['learned']['looks_like']}/{dr['learned']['chains']} look like their letter), random "
               f"{dr['random']['mean_quality']:.2f} ({dr['random']['looks_like']}/{dr['random']['chains']}); "
-              f"learned - random {q['mean_difference']:+.3f} [{q['bootstrap95_low']:+.3f}, "
-              f"{q['bootstrap95_high']:+.3f}], sign-flip p = {q['sign_flip_p']:.3g}")
+              f"learned - random {difference_text(q)}, sign-flip p = {q['sign_flip_p']:.3g}")
     p = st["pooled"]
-    print(f"pooled over {p['units']} repertoires: learned - random {p['mean_difference']:+.3f} "
-          f"[{p['bootstrap95_low']:+.3f}, {p['bootstrap95_high']:+.3f}] nats, sign-flip p = {p['sign_flip_p']:.3g}, "
-          f"power 0.8 needs {p['units_for_power_0.8']} repertoires")
+    print(f"pooled over {p['units']} repertoires: learned - random {difference_text(p)} nats, sign-flip p = "
+          f"{p['sign_flip_p']:.3g}, power 0.8 needs {p['units_for_power_0.8']} repertoires")
 
 
 def comparison_table(rep: dict[str, Any]) -> str:
@@ -332,16 +329,13 @@ def comparison_table(rep: dict[str, Any]) -> str:
             for metric, mean, width in (("complexity", ">10.3f", 34), ("hit", ">5.2f", 30)):
                 e = st[metric]["per_size"][str(n)]
                 d = e["minus_fep"].get(m)  # none for fep itself
-                row += f" {e[m]['mean']:{mean}} " + ("" if d is None else (
-                    f"{d['mean_difference']:+.3f} [{d['bootstrap95_low']:+.3f}, {d['bootstrap95_high']:+.3f}], "
-                    f"p={d['sign_flip_p']:.2g}")).ljust(width)
+                cell = "" if d is None else f"{difference_text(d)}, p={d['sign_flip_p']:.2g}"
+                row += f" {e[m]['mean']:{mean}} " + cell.ljust(width)
             lines.append(row.rstrip())
     for m in rep["methods"][1:]:
         c, h = st["complexity"]["pooled_minus_fep"][m], st["hit"]["pooled_minus_fep"][m]
-        lines.append(f"pooled over {c['units']} repertoires, {m} - fep: complexity {c['mean_difference']:+.3f} "
-                     f"[{c['bootstrap95_low']:+.3f}, {c['bootstrap95_high']:+.3f}] nats (p={c['sign_flip_p']:.2g}), "
-                     f"hit {h['mean_difference']:+.2f} [{h['bootstrap95_low']:+.2f}, {h['bootstrap95_high']:+.2f}] "
-                     f"(p={h['sign_flip_p']:.2g})")
+        lines.append(f"pooled over {c['units']} repertoires, {m} - fep: complexity {difference_text(c)} nats "
+                     f"(p={c['sign_flip_p']:.2g}), hit {difference_text(h, 2)} (p={h['sign_flip_p']:.2g})")
     return "\n".join(lines)
 
 

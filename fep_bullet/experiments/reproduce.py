@@ -31,7 +31,7 @@ from .common import add_pool_options, at_least, load_repertoire, out_folder, rea
 from .evaluate import DEFAULT_SIZES, check_methods, comparison_table, evaluate_chaining
 from .figures import plot_late_climb, plot_sweep
 from .metrics import direction_spread, mean_pairwise_iou, mean_stroke_length, ring_alignment_test, stroke_angles
-from .stats import sign_flip_test, spearman_rho
+from .stats import difference_text, sign_flip_test, spearman_rho
 from .sweep import PAPER_BETAS, map_runs, parallel_map, prepare_run, sweep_beta
 from .threads import one_blas_thread
 from .world import PrimitiveWorld, make_env
@@ -458,16 +458,14 @@ def _chain_rows(ev: dict[str, Any]) -> list[str]:
     rows = []
     for n in map(str, ev["sizes"]):
         e, h = st["per_size"][n], hits["per_size"][n]
-        rows.append((n, _f(e["learned"]["mean"]), _f(e["random"]["mean"]), f"{e['mean_difference']:+.3f} "
-                     f"[{e['bootstrap95_low']:+.3f}, {e['bootstrap95_high']:+.3f}]", _f(e["sign_flip_p"]),
+        rows.append((n, _f(e["learned"]["mean"]), _f(e["random"]["mean"]), difference_text(e), _f(e["sign_flip_p"]),
                      _f(e["effect_size"], 2), _f(e["units_for_power_0.8"]),
                      f"{h['learned']['mean']:.2f} : {h['random']['mean']:.2f}"))
     p = st["pooled"]
     return _table(("n", "learned", "random", "learned − random [bootstrap 95%]", "sign-flip p", "d",
                    "repertoires for power 0.8", "hits learned : random"), rows) + [
-        f"| pooled ({p['units']} repertoires) | | | {p['mean_difference']:+.3f} [{p['bootstrap95_low']:+.3f}, "
-        f"{p['bootstrap95_high']:+.3f}] | {_f(p['sign_flip_p'])} | {_f(p['effect_size'], 2)} | "
-        f"{_f(p['units_for_power_0.8'])} | |"]
+        f"| pooled ({p['units']} repertoires) | | | {difference_text(p)} | {_f(p['sign_flip_p'])} | "
+        f"{_f(p['effect_size'], 2)} | {_f(p['units_for_power_0.8'])} | |"]
 
 
 def report_markdown(r: dict[str, Any]) -> str:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import Any
 
 import numpy as np
 
@@ -96,3 +97,9 @@ def paired_summary(differences: np.ndarray, rng: np.random.Generator) -> dict[st
     return {"units": int(d.size), "mean_difference": float(d.mean()), "sd": sd,
             "bootstrap95_low": lo, "bootstrap95_high": hi, "sign_flip_p": sign_flip_test(d, rng),
             "effect_size": effect, "units_for_power_0.8": units_for_power(effect)}
+
+
+def difference_text(summary: dict[str, Any], digits: int = 3) -> str:
+    """A :func:`paired_summary`'s mean difference and bootstrap 95% interval, as ``+d [+low, +high]``."""
+    f = f"+.{digits}f"
+    return f"{summary['mean_difference']:{f}} [{summary['bootstrap95_low']:{f}}, {summary['bootstrap95_high']:{f}}]"
