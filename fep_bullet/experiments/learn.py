@@ -36,6 +36,8 @@ from .pool import PhysicsPool, available_cores
 from .threads import one_blas_thread
 from .world import PrimitiveWorld, make_env, make_reservoir, resolve
 
+OUTPUTS = ("config.toml", "repertoire.npz", "history.csv", "metrics.json", "training_curves.png", "primitives.png")
+
 
 def evaluate(learner: Learner, world: PrimitiveWorld, x: np.ndarray,
              rng: np.random.Generator) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
