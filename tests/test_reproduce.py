@@ -125,10 +125,11 @@ def test_reproduce_smoke_writes_the_report_and_resumes(tmp_path):
 
     # Run again: every run is finished with the same config, so nothing is learned again.
     stamps = {p: p.stat().st_mtime_ns for p in out.rglob("metrics.json")}
+    first = {name: (out / name).read_bytes() for name in ("report.json", "report.md")}
     again = _reproduce(out)
     assert again.returncode == 0, again.stderr
     assert {p: p.stat().st_mtime_ns for p in out.rglob("metrics.json")} == stamps
-    assert json.loads((out / "report.json").read_text())["verdicts"] == report["verdicts"]
+    assert {name: (out / name).read_bytes() for name in first} == first  # the resumed study reports the same bytes
 
     # Another scale in the same folder is refused with one sentence naming the differing key.
     other = _reproduce(out, "--chain-iterations", "70")

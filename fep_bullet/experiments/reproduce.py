@@ -207,9 +207,10 @@ def _evaluation(out: Path, name: str, scale: Scale, letters: tuple[str, ...], wo
         if {k: old.get(k) for k in want} == want:
             return old
     base = RunConfig().replace(search={"iterations": scale.chain_iterations})
-    return evaluate_chaining(base, list(scale.sizes), scale.repertoires, list(letters), folder, workers, 0, data,
-                             5, backend, address, ambiguity, size, learned_dir=out / "chaining" / "learned",
-                             rerun=rerun, progress=True, classes="paper", methods=methods)
+    evaluate_chaining(base, list(scale.sizes), scale.repertoires, list(letters), folder, workers, 0, data, 5,
+                      backend, address, ambiguity, size, learned_dir=out / "chaining" / "learned", rerun=rerun,
+                      progress=True, classes="paper", methods=methods)
+    return json.loads(done.read_text())  # as a resumed study reads it (no wall times), so report.json repeats
 
 
 def run_study(out: Path, scale: Scale, workers: int, backend: str = "process", address: str | None = None,
