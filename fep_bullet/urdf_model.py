@@ -34,12 +34,13 @@ _MAX_URDF_BYTES = 16 * 1024 * 1024
 # found a crash, a failure inside pybullet, or a blow-up in time or memory.
 _MAX_ELEMENTS = 100_000   # every parser holds the whole XML tree
 _MAX_DEPTH = 64           # a URDF nests about 5 deep
-_MAX_JOINTS = 127         # pybullet's joint-state buffers hold 128 joints
-_MAX_DOF = 64             # Pinocchio's data grows as (degrees of freedom) ** 3
+_MAX_JOINTS = 500         # readers recurse once per link of a chain: Pinocchio's crashed at 4000 deep, and
+                          # yourdfpy's FK (fep-bullet verify) passed Python's recursion limit at 999
+_MAX_DOF = 64             # joints driven on the pen's chain; Pinocchio's data grows as their number ** 3
 _MAX_NAME_BYTES = 255     # pybullet copies names into fixed-size buffers
 _MAX_PATH_BYTES = 1023    # longer paths do not fit the file-name buffers of the native readers
 _MAX_MAGNITUDE = 1e6      # m, kg, kg m^2 or rad: larger origins, axes, masses or inertias are absurd
-_DOF = {"revolute": 1, "continuous": 1, "prismatic": 1, "fixed": 0, "planar": 3, "floating": 6}
+_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "planar", "floating")
 _NUMBER = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")  # a plain decimal number
 _SHAPES = {"box": (("size", 3),), "sphere": (("radius", 1),), "cylinder": (("radius", 1), ("length", 1))}
 #: Words that mark a tool frame in a link name, best first (UR's tool0, Franka's grasptarget, ee_link ...).
@@ -315,7 +316,7 @@ def _link(path: Path, el: ET.Element, name: str, materials: dict) -> LinkSpec:
 # ------------------------------------------------------------------- joints
 def _joint(path: Path, el: ET.Element, links: dict) -> JointSpec:
     name, jtype = _name(el, "joint", path), el.get("type")
-    if jtype not in _DOF:
+    if jtype not in _JOINT_TYPES:
         raise URDFError(f"{path}: joint {name!r} has unknown type {jtype!r}.")
     parent, child = (None if (sub := el.find(tag)) is None else sub.get("link") for tag in ("parent", "child"))
     if not parent or not child:
@@ -373,7 +374,7 @@ def parse(path: Path) -> URDFModel:
     robot = _name(root, "robot", path, required=False) or "arm"
     link_els, joint_els = root.findall("link"), root.findall("joint")
     if len(joint_els) > _MAX_JOINTS or len(link_els) > _MAX_JOINTS + 1:
-        raise URDFError(f"{path} has {len(link_els)} links and {len(joint_els)} joints; pybullet "
+        raise URDFError(f"{path} has {len(link_els)} links and {len(joint_els)} joints; fep-bullet "
                         f"handles at most {_MAX_JOINTS} joints.")
     materials = _materials(root)
     links: dict[str, LinkSpec] = {}
@@ -390,9 +391,6 @@ def parse(path: Path) -> URDFModel:
         if j.name in joints:
             raise URDFError(f"{path}: joint name {j.name!r} is used twice.")
         joints[j.name] = j
-    dof = sum(_DOF[j.type] for j in joints.values())
-    if dof > _MAX_DOF:
-        raise URDFError(f"{path} has {dof} degrees of freedom; fep-bullet handles at most {_MAX_DOF}.")
     return URDFModel(path, robot, links, list(joints.values()), *_tree(path, links, joints.values()))
 
 
@@ -515,8 +513,12 @@ def find_pen(model: URDFModel, pen_frame: str | None) -> tuple[str, list[JointSp
             raise URDFError(f"{path}: joint {j.name!r} on the chain to the pen mimics joint {j.mimic!r}; "
                             f"fep-bullet drives every joint of the chain on its own, so pick a pen frame "
                             f"whose chain has no mimic joint.")
-    if not any(j.type in ACTUATED for j in chain):
+    driven = sum(j.type in ACTUATED for j in chain)
+    if not driven:
         raise URDFError(f"{path} has no revolute joint between the root link {model.root!r} and the pen {pen!r}.")
+    if driven > _MAX_DOF:
+        raise URDFError(f"{path}: the chain to the pen {pen!r} has {driven} revolute joints; fep-bullet drives "
+                        f"at most {_MAX_DOF}.")
     return pen, chain
 
 

@@ -545,16 +545,16 @@ def test_crafted_urdfs_load_or_raise_urdf_error(workdir):
     assert not failed, failed
     assert len(results) == len(started) == next(d["total"] for d in lines if "total" in d)
     # The inputs that once got through to native code must now be refused up front.
-    for name in ("billion laughs", "5000-byte link name", "5000 fixed joints in a chain", "128 fixed joints",
+    for name in ("billion laughs", "5000-byte link name", "5000 fixed joints in a chain", "1000 revolute joints",
                  "NaN mass", "inertial without inertia", "Latin-1 link name", "path over 1023 bytes",
                  "axis without xyz"):
         assert results[name] == "refused", (name, results[name])
     # Native code reads only the URDF generated from the parse: what it could not read in the user's file
-    # (geometry, materials, contact settings, line breaks) no longer blocks a load.
+    # (geometry, materials, contact settings, line breaks, more links than pybullet holds) no longer blocks a load.
     for name in ("mesh: random-byte STL", "15 MB of comments", "mesh: COLLADA file", "mesh: a directory",
                  "mesh: missing file", "mesh: not a mesh", "mesh: 1100-byte file name", "carriage returns only",
                  "tab-separated axis", "visual material without a name", "dynamics without damping or friction",
-                 "contact setting without a value"):
+                 "contact setting without a value", "128 fixed joints"):
         assert results[name] == "accepted", (name, results[name])
 
 

@@ -136,3 +136,38 @@ def test_bad_canvas_and_posture_settings_are_one_sentence_and_exit_2(args, fragm
     err = capsys.readouterr().err
     assert fragment in err and err.count("\n") == 1
     assert not out.exists()
+
+
+#: Whole robots, one arm of which carries the pen: (file, pen frame, joints driven).  Joints off the pen's
+#: chain are held fixed, so tiago_dual's 130 links and 101 degrees of freedom load.
+WHOLE = {
+    "tiago_dual": (ERD / "tiago_description/robots/tiago_dual.urdf", "arm_left_tool_link", 7),
+    "pr2": (ERD / "pr2_description/urdf/pr2.urdf", "l_gripper_tool_frame", 7),
+    "icub": (ERD / "icub_description/robots/icub.urdf", "l_hand", 10),
+}
+
+
+def test_tiago_dual_has_more_links_than_pybullet_holds():
+    text = WHOLE["tiago_dual"][0].read_text()
+    assert text.count("<link ") == 130 and text.count('type="fixed"') < text.count("<joint ")
+
+
+@pytest.mark.parametrize("name", sorted(WHOLE))
+def test_one_arm_of_a_whole_robot_loads_and_agrees_with_pybullet(name):
+    path, pen, n = WHOLE[name]
+    arm = Arm.from_urdf(path, pen_frame=pen)
+    assert (arm.n_joints, arm.pen_frame) == (n, pen)
+    assert testing.assert_fk_matches_pybullet(arm, samples=20, atol=1e-5, seed=3).value < 1e-5
+    assert testing.assert_fk_matches_yourdfpy(arm, samples=20, atol=1e-9, seed=3).value < 1e-9
+
+
+def test_a_pen_chain_of_65_revolute_joints_is_one_sentence_and_exit_2(tmp_path, capsys):
+    joint = ('<joint name="j{i}" type="revolute"><parent link="l{i}"/><child link="l{k}"/><origin xyz="0.01 0 0"/>'
+             '<axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>')
+    body = "".join(f'<link name="l{i}"/>' for i in range(66)) + "".join(joint.format(i=i, k=i + 1) for i in range(65))
+    path = tmp_path / "long.urdf"
+    path.write_text(f'<robot name="long">{body}</robot>')
+    assert main(["inspect", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "the chain to the pen 'l65' has 65 revolute joints; fep-bullet drives at most 64." in err
+    assert err.count("\n") == 1
