@@ -73,12 +73,11 @@ class JointSpec:
 
 @dataclass(frozen=True)
 class Visual:
-    """A box, sphere or cylinder visual that pybullet may draw."""
+    """A box, sphere or cylinder visual that pybullet may draw; ``shape`` is its XML (``<sphere radius="0.1"/>``)."""
 
     xyz: tuple[float, ...]
     rpy: tuple[float, ...]
-    tag: str
-    attrs: tuple[tuple[str, str], ...]
+    shape: str
     rgba: tuple[float, float, float, float]
 
 
@@ -277,12 +276,12 @@ def _visual(item: ET.Element, materials: dict) -> Visual | None:
             v = _vector(shape.get(attr), attr, Path(), (0.0,) * n, required=True)
             if min(v) <= 0:
                 return None
-            values.append((attr, " ".join(repr(x) for x in v)))
+            values.append(f"{attr}=\"{' '.join(repr(x) for x in v)}\"")
     except URDFError:
         return None
     material = item.find("material")
     rgba = _rgba(material) or (materials.get(material.get("name")) if material is not None else None) or _GREY
-    return Visual(xyz, rpy, shape.tag, tuple(values), rgba)
+    return Visual(xyz, rpy, f"<{shape.tag} {' '.join(values)}/>", rgba)
 
 
 def _link(path: Path, el: ET.Element, name: str, materials: dict) -> LinkSpec:
@@ -448,6 +447,15 @@ def _transform(xyz, rpy) -> np.ndarray:
     return T
 
 
+def _subtree(model: URDFModel, link: str, joined) -> list[tuple[str, np.ndarray]]:
+    """``link`` and the links reached from it through joints ``j`` with ``joined(j)``, breadth first in the
+    URDF's joint order, each with its 4x4 transform from ``link``."""
+    group = [(link, np.eye(4))]
+    for lk, T in group:
+        group += [(j.child, T @ _transform(j.xyz, j.rpy)) for j in model.children[lk] if joined(j)]
+    return group
+
+
 def _default_pen(model: URDFModel, skip_grippers: bool = True) -> str:
     """The pen frame when the user names none: a link named 'pen', else the tool frame at the chain's end.
 
@@ -481,13 +489,8 @@ def _default_pen(model: URDFModel, skip_grippers: bool = True) -> str:
             break
         link = ahead[0].child
     # The rigid subtree below `link`: every link with its position relative to `link`, and its tips.
-    rigid, tips, stack = [], [], [(link, np.eye(4))]
-    while stack:
-        lk, T = stack.pop(0)
-        fixed = [j for j in children[lk] if j.type == "fixed"]
-        rigid.append((lk, T[:3, 3]))
-        tips += [] if fixed else [(lk, T[:3, 3])]
-        stack.extend((j.child, T @ _transform(j.xyz, j.rpy)) for j in fixed)
+    rigid = [(lk, T[:3, 3]) for lk, T in _subtree(model, link, lambda j: j.type == "fixed")]
+    tips = [t for t in rigid if not any(j.type == "fixed" for j in children[t[0]])]
     tool = min(rigid, key=lambda t: (_tool_rank(t[0]), -float(np.linalg.norm(t[1]))))[0]  # the first of the farthest
     if _tool_rank(tool) < len(_TOOL_WORDS):
         return tool
@@ -596,13 +599,10 @@ def generate(model: URDFModel, chain: list[JointSpec], pen: str, geometry: bool)
     for link in model.links.values():
         if link.name in merged:
             continue
-        group = [(link, np.eye(4))]  # the link and the links merged into it, with their placements in it
+        # The link and the links merged into it, with their placements in it.
+        group = [(model.links[lk], T) for lk, T in _subtree(model, link.name, lambda j: j.child in merged)]
         for lk, T in group:
-            for j in model.children[lk.name]:
-                if j.child in merged:
-                    group.append((model.links[j.child], T @ _transform(j.xyz, j.rpy)))
-                else:
-                    placement[j.child] = (link.name, T)
+            placement.update((j.child, (link.name, T)) for j in model.children[lk.name] if j.child not in merged)
         lines.append(f"  <link name={_attr(link.name)}>")
         inertial = link.inertial if len(group) == 1 else _combined_inertial(
             [(lk.inertial, T) for lk, T in group if lk.inertial is not None])
@@ -618,8 +618,7 @@ def generate(model: URDFModel, chain: list[JointSpec], pen: str, geometry: bool)
         if geometry:
             for lk, T in group:
                 for v in lk.visuals:
-                    shape = f"<{v.tag} " + " ".join(f"{a}=\"{val}\"" for a, val in v.attrs) + "/>"
-                    lines.append(_visual_xml(*_placed(T, v.xyz, v.rpy), shape, v.rgba))
+                    lines.append(_visual_xml(*_placed(T, v.xyz, v.rpy), v.shape, v.rgba))
                 if lk.meshes and not lk.visuals:
                     lines.append(_visual_xml(*_placed(T, (0, 0, 0), (0, 0, 0)),
                                              f"<sphere radius=\"{1.4 * radius!r}\"/>", _GREY))
