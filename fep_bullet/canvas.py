@@ -46,6 +46,7 @@ class CanvasConfig:
         if not is_count(self.stroke_width) or self.stroke_width > self.size:
             raise ParameterError(f"canvas.stroke_width must be an integer in [1, size], got {self.stroke_width!r}.")
 
+
 def _brush(width: int) -> tuple[np.ndarray, np.ndarray]:
     """Pixel offsets (rows, cols) of a round brush of the given width, (0, 0) alone for width 1."""
     r = (width - 1) / 2.0
@@ -76,11 +77,9 @@ def _pixels(path: np.ndarray, size: int, extent: float) -> tuple[np.ndarray, np.
 
 
 def draw_numpy(flat: np.ndarray, path: np.ndarray, size: int, extent: float, dr: np.ndarray,
-               dc: np.ndarray) -> bool:
-    """Ink the pixels of a pen path (canvas metres, shape (T, 2)) in ``flat`` (size * size,), in place.
-
-    ``dr``, ``dc``: the brush's pixel offsets.  Always True, where the compiled
-    twin returns False for the paths it leaves to this one.
+               dc: np.ndarray) -> None:
+    """Ink the pixels of a pen path (canvas metres, shape (T, 2)) in ``flat`` (size * size,), in place;
+    ``dr``, ``dc``: the brush's pixel offsets.  (The compiled twin returns False for the paths it leaves to this one.)
     """
     xs, ys = _pixels(path, size, extent)
     col = np.floor(xs).astype(np.intp)
@@ -90,7 +89,6 @@ def draw_numpy(flat: np.ndarray, path: np.ndarray, size: int, extent: float, dr:
         col = (col[:, None] + dc).ravel()
     inside = (col >= 0) & (col < size) & (row >= 0) & (row < size)
     flat[row[inside] * size + col[inside]] = 1.0
-    return True
 
 
 def raster_kernel():

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from controllers.chaining import (AMBIGUITIES, EFEScorer, ambiguity, bernoulli_entropy, preferences, risk,
+from controllers.chaining import (AMBIGUITIES, EFEScorer, ambiguity, bernoulli_entropy, preferences,
                                   tempered_posterior)
 from controllers.free_energy import DEFAULT_EPS, Likelihood, clip_filters
 from controllers.repertoire import read_npz, save_npz
@@ -370,11 +370,6 @@ class LetterClassifier:
         """Fraction of images whose argmax letter is the label."""
         return float(np.mean(self.predict(images) == np.asarray(labels)))
 
-    def nll(self, images: np.ndarray, labels: np.ndarray, temperature: float | None = None) -> float:
-        """Mean ``-log q(true letter | o)``, nats (see :func:`tempered_nll`)."""
-        return tempered_nll(self.log_likelihood(images), labels,
-                            self.temperature if temperature is None else temperature)
-
     def ambiguity(self, kind: str = "tempered") -> np.ndarray:
         """``A(σ_j)``, nats, shape (m,): see :func:`controllers.chaining.ambiguity`."""
         if kind not in AMBIGUITIES:
@@ -384,10 +379,6 @@ class LetterClassifier:
     def preferences(self, target: str) -> np.ndarray:
         """``p(σ)`` for a target letter (:func:`controllers.chaining.preferences`), shape (m,)."""
         return preferences(self.index(target), self.m)
-
-    def risk(self, o: np.ndarray, target: str) -> float | np.ndarray:
-        """``KL(q(σ | o) || p(σ))`` of image(s) for a target letter, nats."""
-        return risk(self.posterior(o), np.log(self.preferences(target)))
 
     def scorer(self, target: str, ambiguity: str = "tempered") -> EFEScorer:
         """``score(image(s)) -> (G, q)`` for a target letter (:func:`controllers.chaining.greedy_chain` uses it)."""

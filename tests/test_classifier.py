@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from controllers.chaining import risk
 from fep_bullet.canvas import CanvasConfig
 from fep_bullet.classifier import (CHAIN_CANVAS, DEFAULT_LETTERS, LetterClassifier, check_letters, fit_temperature,
                                    letter_extents, letter_images, letter_observations, letter_scale, place_letter,
@@ -67,7 +68,7 @@ def test_efe_two_letters_four_pixels_by_hand():
     # G(tempered) = 3.442512; G(raw) = 2.292830 + 5/14 * 2.772589 + 9/14 * 2.036460 = 4.592193;
     # G(none) = 2.292830.
     kl_a = 5 / 14 * math.log((5 / 14) / (96 / 97)) + 9 / 14 * math.log((9 / 14) / (1 / 97))
-    assert clf.risk(o, "a") == pytest.approx(kl_a, rel=1e-12)
+    assert risk(clf.posterior(o), np.log(clf.preferences("a"))) == pytest.approx(kl_a, rel=1e-12)
     assert kl_a == pytest.approx(2.292830, abs=1e-6)
     for kind, expected in (("tempered", 3.442512), ("raw", 4.592193), ("none", 2.292830)):
         g, q = clf.scorer("a", ambiguity=kind)(o)
@@ -214,11 +215,12 @@ def test_real_temperature_fit_and_accuracy(real):
     t = clf.temperature
     # Measured on the 2 m canvas with 0.7 m letters: 17.45.
     assert 15.0 < t < 25.0 and not clf.info["temperature_at_bound"]
-    nll = clf.nll(obs.test_images, obs.test_labels)
+    loglik = clf.log_likelihood(obs.test_images)
+    nll = tempered_nll(loglik, obs.test_labels, t)
     assert nll == pytest.approx(clf.info["test_nll"], rel=1e-12)
-    assert nll < clf.nll(obs.test_images, obs.test_labels, 0.5 * t)
-    assert nll < clf.nll(obs.test_images, obs.test_labels, 2.0 * t)
-    assert nll < clf.nll(obs.test_images, obs.test_labels, 1.0)  # the exact posterior is overconfident
+    assert nll < tempered_nll(loglik, obs.test_labels, 0.5 * t)
+    assert nll < tempered_nll(loglik, obs.test_labels, 2.0 * t)
+    assert nll < tempered_nll(loglik, obs.test_labels, 1.0)  # the exact posterior is overconfident
     # Measured accuracy of argmax q on the test split: 0.905 (chance 0.2).
     acc = clf.accuracy(obs.test_images, obs.test_labels)
     assert acc == clf.info["test_accuracy"] and acc > 0.85
