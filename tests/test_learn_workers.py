@@ -13,9 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from controllers.reservoir import Reservoir
 from fep_bullet.config import RunConfig
 from fep_bullet.experiments.pool import PhysicsPool
-from fep_bullet.experiments.world import PrimitiveWorld, make_env, make_reservoir
+from fep_bullet.experiments.world import PrimitiveWorld, make_env
 
 ARGS = ["--primitives", "6", "--iterations", "400", "--seed", "3", "--quiet", "--checkpoint-every", "20"]
 
@@ -81,7 +82,7 @@ def test_the_pool_splits_rows_in_order_and_matches_one_process():
     cfg = RunConfig()
     env = make_env(cfg)
     try:
-        reservoir = make_reservoir(cfg, env.n_joints)
+        reservoir = Reservoir(cfg.reservoir, env.n_joints)
         A = reservoir.run(np.random.default_rng(0).normal(size=(7, reservoir.n_units)), cfg.search.steps)
         here = PrimitiveWorld(env).observe(A)
         with PhysicsPool(cfg, 2) as pool:

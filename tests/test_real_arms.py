@@ -16,11 +16,12 @@ import numpy as np
 import pybullet_data
 import pytest
 
+from controllers.reservoir import Reservoir
 from fep_bullet import Arm, testing
 from fep_bullet.cli import main
 from fep_bullet.config import RunConfig
 from fep_bullet.experiments.learn import OUTPUTS
-from fep_bullet.experiments.world import PrimitiveWorld, make_env, make_reservoir, resolve
+from fep_bullet.experiments.world import PrimitiveWorld, make_env, resolve
 
 
 def _robots() -> Path:
@@ -79,7 +80,7 @@ def test_random_primitives_of_6_and_7_dof_arms_draw_strokes_of_a_tenth_of_the_ca
     env = make_env(cfg)
     try:
         x = np.random.default_rng(1).normal(size=(20, cfg.reservoir.n_units))
-        _, paths = PrimitiveWorld(env).observe_paths(make_reservoir(cfg, env.n_joints).run(x, cfg.search.steps))
+        _, paths = PrimitiveWorld(env).observe_paths(Reservoir(cfg.reservoir, env.n_joints).run(x, cfg.search.steps))
     finally:
         env.close()
     length = np.linalg.norm(np.diff(paths, axis=1), axis=2).sum(axis=1) / cfg.canvas.extent

@@ -7,7 +7,9 @@ short protocol (n = 50, E = ``--iterations``), in one process and (c2) with ``--
 ``--workers`` chaining workers.  (a)-(c2) run in interleaved rounds, so that a slow spell of a shared machine
 hits all alike; every figure is a median or total over rounds after a warm-up.  Peak RSS comes from ``learn``
 runs in child processes (default arm and pybullet_data's kuka_iiwa).  ``--scaling`` instead measures seconds
-per iteration against n and against DoF.
+per learning iteration against n and against DoF (:func:`run_scaling`): each point a short in-process run
+(early phase, E = 20 000, so the schedules sit at their start) timed after a warm-up, next to the single-core
+floor of the same arm measured in the same run; ``scaling.json`` holds the figures and ``scaling.png`` draws them.
 """
 
 from __future__ import annotations
@@ -30,13 +32,16 @@ import numpy as np
 from controllers import kernels
 from controllers.chaining import greedy_chain
 from controllers.random_search import Learner
+from controllers.reservoir import Reservoir
 
+from .. import io as fio
 from ..classifier import CHAIN_CANVAS, LetterClassifier
 from ..config import RunConfig
 from ..errors import ConfigError
+from ..plots import _pyplot, save_figure
 from .common import at_least, chain_env, seeds_for
 from .pool import ChainPool, PhysicsPool, available_cores
-from .world import EnvWorld, PrimitiveWorld, make_env, make_reservoir
+from .world import EnvWorld, PrimitiveWorld, make_env, resolve
 
 
 def _median_rate(fn: Callable[[], None], per_call: int, repeats: int = 7) -> float:
@@ -102,7 +107,7 @@ def floor_seconds(cfg: RunConfig, repeats: int = 5) -> float:
     """The single-core physics floor, seconds per rollout of ``cfg.search.steps`` control steps of the run's
     arm under reservoir commands (median of repeats)."""
     with make_env(cfg) as env:
-        reservoir = make_reservoir(cfg, env.n_joints)
+        reservoir = Reservoir(cfg.reservoir, env.n_joints)
         V = reservoir.run(np.random.default_rng(0).normal(size=(1, reservoir.n_units)), cfg.search.steps)[0] * env.speed
         return 1.0 / _median_rate(floor_rollout(env, V), 1, repeats)
 
@@ -111,7 +116,7 @@ def run_bench(cfg: RunConfig, repeats: int = 7, rss: bool = True, iterations: in
               workers: int = 2) -> dict[str, Any]:
     env = make_env(cfg)
     world = PrimitiveWorld(env)
-    reservoir = make_reservoir(cfg, env.n_joints)
+    reservoir = Reservoir(cfg.reservoir, env.n_joints)
     T = cfg.search.steps
     rng = np.random.default_rng(0)
     x2 = rng.normal(size=(2, reservoir.n_units))
@@ -220,7 +225,7 @@ def run_bench(cfg: RunConfig, repeats: int = 7, rss: bool = True, iterations: in
     out.update(_bench_chaining(cfg, reservoir, repeats, workers=workers))
     env.close()
     if rss:
-        out["rss"] = [_bench_rss(None, 4000, workers), _bench_rss(_kuka(), 1000, workers)]
+        out["rss"] = [_bench_rss(None, 4000, workers), _bench_rss(_arms()[7], 1000, workers)]
     out["floor_seconds_per_rollout"] = 1.0 / out["floor_rollouts_per_s"]
     ideal = out["chaining_candidates"] * out["floor_seconds_per_rollout"]
     out["chaining_floor_multiple"] = out["chaining_seconds_per_step"] / ideal
@@ -289,10 +294,12 @@ def _bench_chaining(cfg: RunConfig, reservoir, repeats: int, n: int = 50, worker
     return out
 
 
-def _kuka() -> str:
+def _arms() -> dict[int, str]:
+    """DoF: URDF ('' for the default 2-DoF arm; pybullet_data's xarm6 and kuka_iiwa)."""
     import pybullet_data
 
-    return str(Path(pybullet_data.getDataPath()) / "kuka_iiwa" / "model.urdf")
+    data = Path(pybullet_data.getDataPath())
+    return {2: "", 6: str(data / "xarm" / "xarm6_robot.urdf"), 7: str(data / "kuka_iiwa" / "model.urdf")}
 
 
 def _bench_rss(urdf: str | None, iterations: int, workers: int) -> dict[str, Any]:
@@ -388,6 +395,57 @@ def format_table(r: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _point(cfg: RunConfig, iterations: int, warm: int = 5) -> dict[str, Any]:
+    """Seconds per iteration of the learner and the floor's seconds per rollout, for one config."""
+    cfg = resolve(cfg)
+    with make_env(cfg) as env:
+        world = PrimitiveWorld(env)
+        reservoir = Reservoir(cfg.reservoir, env.n_joints)
+        search = replace(cfg.search, iterations=20_000)
+        learner = Learner.create(reservoir, world.observe, world.d, search, cfg.kohonen, cfg.free_energy,
+                                 seeds_for(0)[0])
+        learner.run(until=warm)
+        t0 = time.perf_counter()
+        learner.run(until=warm + iterations)
+        per_iteration = (time.perf_counter() - t0) / iterations
+        V = reservoir.run(np.random.default_rng(0).normal(size=(1, reservoir.n_units)), search.steps)[0] * env.speed
+        rollouts = max(4, iterations // 2)
+        floor = timeit.timeit(floor_rollout(env, V), setup="gc.enable()", number=rollouts) / rollouts
+    rollouts_per_iteration = 2 * search.pairs
+    return {"n": search.primitives, "dof": env.n_joints, "urdf": str(env.arm.urdf_path),
+            "seconds_per_iteration": per_iteration, "floor_seconds_per_rollout": floor,
+            "ratio_to_floor": rollouts_per_iteration * floor / per_iteration}
+
+
+def run_scaling(out: Path, ns=(10, 50, 200, 500), iterations: int = 200) -> str:
+    """Measure, write ``scaling.json`` and ``scaling.png`` into ``out``; returns the printed table."""
+    out.mkdir(parents=True, exist_ok=True)
+    base = RunConfig()
+    by_n = [_point(base.replace(search={"primitives": int(n)}), iterations) for n in ns]
+    by_dof = [_point(base.replace(arm={"urdf": urdf}), iterations) for urdf in _arms().values()]
+    result = {"iterations_timed": iterations, "by_n": by_n, "by_dof": by_dof}
+    fio.write_json(out / "scaling.json", result)
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
+    for ax, rows, key, label in ((axes[0], by_n, "n", "primitives n (default arm)"),
+                                 (axes[1], by_dof, "dof", "joints (n = 50)")):
+        x = [r[key] for r in rows]
+        ax.plot(x, [1e3 * r["seconds_per_iteration"] for r in rows], "o-", label="learning iteration")
+        ax.plot(x, [2e3 * r["floor_seconds_per_rollout"] for r in rows], "s--", label="2 floor rollouts")
+        ax.set_xlabel(label)
+        ax.set_ylabel("ms")
+        ax.grid(alpha=0.3)
+    axes[0].set_xscale("log")
+    axes[0].legend()
+    fig.suptitle(f"cost per iteration ({iterations} timed iterations per point)")
+    save_figure(fig, out / "scaling.png")
+    lines = [f"{'n':>5} {'DoF':>4} {'ms/iteration':>13} {'floor ms/rollout':>17} {'ratio to floor':>15}"]
+    for r in by_n + by_dof:
+        lines.append(f"{r['n']:5d} {r['dof']:4d} {1e3 * r['seconds_per_iteration']:13.3f} "
+                     f"{1e3 * r['floor_seconds_per_rollout']:17.3f} {r['ratio_to_floor']:15.3f}")
+    return "\n".join(lines) + f"\nwrote {out / 'scaling.json'} and {out / 'scaling.png'}"
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     cfg = RunConfig()
     if args.urdf:
@@ -396,8 +454,6 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.iterations < args.repeats:
         raise ConfigError(f"--iterations must be at least --repeats ({args.repeats}), got {args.iterations}.")
     if args.scaling:
-        from .scaling import run_scaling
-
         print(run_scaling(Path(args.out), ns=args.ns, iterations=args.scaling_iterations))
         return 0
     r = run_bench(cfg, repeats=args.repeats, rss=not args.no_rss, iterations=args.iterations,

@@ -35,7 +35,7 @@ from .common import (add_pool_options, add_run_options, chain_env, config_from_a
                      random_repertoire, repertoire_config)
 from .drawing import build_quality, none_classifier
 from .stats import EXACT_UNITS, bootstrap_interval, difference_text, paired_summary
-from .sweep import map_runs, parallel_map, prepare_run
+from .sweep import parallel_map, prepare_run, run_one
 from .threads import one_blas_thread
 from .figures import plot_chaining, plot_comparison, plot_drawings
 
@@ -185,7 +185,8 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
     learn_tasks = [prepare_run(learned_dir / f"n{n}_r{r}" if method == "fep" else learned_dir / method / f"n{n}_r{r}",
                                base.replace(seed=s, search={"primitives": n}, reservoir={"seed": s}), rerun)
                    + (() if method == "fep" else (method,)) for n, r, s, method in keys]
-    learn_metrics = map_runs(learn_tasks, workers, backend, address, "learning runs" if progress else None)
+    learn_metrics = parallel_map(run_one, learn_tasks, workers, backend, address,
+                                 "learning runs" if progress else None)
     folders = {(n, r, method): task[1] for (n, r, _, method), task in zip(keys, learn_tasks)}
     chain_tasks = [{"repertoire": str(Path(folders[n, r, kind if kind in made else "fep"]) / "repertoire.npz"),
                     "kind": kind, "random_seed": int(np.random.SeedSequence([seed, n, r, 1]).generate_state(1)[0]),
@@ -268,9 +269,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     _check_letter_size(args.letter_size)
     methods = check_methods(args.methods)
     make_planner(args.planner, args.beam_width)
-    out = Path(args.out)
-    if not (out / "learned").is_dir():
-        out = prepare_out(out, args.overwrite)
+    out = prepare_out(args.out, args.overwrite or (Path(args.out) / "learned").is_dir())  # a started one resumes
     rep = evaluate_chaining(cfg, list(args.sizes), args.repertoires, list(args.letters), out, args.workers,
                             args.eval_seed, args.data, args.steps, args.backend, args.address, args.ambiguity,
                             args.letter_size, rerun=args.rerun, classes=args.classes, methods=methods,

@@ -25,6 +25,7 @@ from controllers.baselines import Discriminator, map_elites
 from controllers.kohonen import KohonenRing
 from controllers.random_search import Learner
 from controllers.repertoire import Repertoire, RepertoireFileError, read_npz, save_npz
+from controllers.reservoir import Reservoir
 
 from .. import io as fio
 from ..config import RunConfig, load_config, to_toml
@@ -34,7 +35,7 @@ from .figures import plot_primitives, plot_training_curves
 from .metrics import chance_index_error, mean_stroke_length, repertoire_metrics
 from .pool import PhysicsPool, available_cores
 from .threads import one_blas_thread
-from .world import PrimitiveWorld, make_env, make_reservoir, resolve
+from .world import PrimitiveWorld, make_env, resolve
 
 OUTPUTS = ("config.toml", "repertoire.npz", "history.csv", "metrics.json", "training_curves.png", "primitives.png")
 
@@ -125,7 +126,7 @@ def run_learning(cfg: RunConfig, out: Path, quiet: bool = True, resume: bool = F
         pool = stack.enter_context(PhysicsPool(cfg, workers)) if workers > 1 and method != "map-elites" else None
         env = stack.enter_context(make_env(cfg))
         world = PrimitiveWorld(env)
-        reservoir = make_reservoir(cfg, env.n_joints)
+        reservoir = Reservoir(cfg.reservoir, env.n_joints)
         rng, eval_rng = seeds_for(cfg.seed)
         learner = Learner.create(reservoir, pool or world.observe, world.d, cfg.search, cfg.kohonen,
                                  cfg.free_energy, rng)

@@ -23,6 +23,7 @@ import numpy as np
 
 from ..canvas import CanvasConfig
 from ..config import RunConfig
+from .common import chain_env
 from .threads import one_blas_thread
 from .world import EnvWorld, PrimitiveWorld, make_env
 
@@ -172,8 +173,6 @@ def _pack(images: np.ndarray) -> np.ndarray:
 def _serve_chain(conn, cfg: RunConfig, canvas: CanvasConfig) -> None:
     """A chaining worker: repeats the planner's snapshot, restore, release, reset and run on its own world,
     and runs the trials it is sent; replies (task id, images) or (None, traceback text)."""
-    from .common import chain_env
-
     snaps: dict[int, Any] = {}
     commands = [np.empty((0, 0, 0))]
 
@@ -256,8 +255,7 @@ class ChainPool(_Workers):
 
     def release(self, snap: tuple[int, Any]) -> None:
         self.local.release(snap[1])
-        if self._conns:
-            self._all(("release", snap[0]))
+        self._all(("release", snap[0]))
 
     def run(self, commands: np.ndarray) -> np.ndarray:
         """Execute ``commands`` here and in every worker; the image here, after checking the workers' are it."""

@@ -27,12 +27,12 @@ from ..classifier import DEFAULT_LETTER_SIZE
 from ..config import RunConfig
 from ..errors import ConfigError
 from ..letters import LETTERS
-from .common import add_pool_options, at_least, load_repertoire, out_folder, read_history, repertoire_config
+from .common import add_pool_options, at_least, load_repertoire, prepare_out, read_history, repertoire_config
 from .evaluate import DEFAULT_SIZES, check_methods, comparison_table, evaluate_chaining
 from .figures import plot_late_climb, plot_sweep
 from .metrics import direction_spread, mean_pairwise_iou, mean_stroke_length, ring_alignment_test, stroke_angles
 from .stats import difference_text, sign_flip_test, spearman_rho
-from .sweep import PAPER_BETAS, map_runs, parallel_map, prepare_run, sweep_beta
+from .sweep import PAPER_BETAS, parallel_map, prepare_run, run_one, sweep_beta
 from .threads import one_blas_thread
 from .world import PrimitiveWorld, make_env
 
@@ -182,14 +182,6 @@ def history_summary(folder: Path, bins: int = 50) -> dict[str, Any]:
             "binned_complexity": binned_comp.tolist()}
 
 
-def _seed_runs(out: Path, scale: Scale, rerun: bool) -> tuple[list, list]:
-    base = RunConfig().replace(search={"primitives": scale.primitives, "iterations": scale.iterations})
-    keys = [(variant, s) for variant in VARIANTS for s in range(scale.seeds)]
-    return [prepare_run(out / "learning" / variant / f"seed_{s}",
-                        base.replace(seed=s, reservoir={"seed": s}, **VARIANTS[variant]), rerun)
-            for variant, s in keys], keys
-
-
 def _evaluation(out: Path, name: str, scale: Scale, letters: tuple[str, ...], workers: int, backend: str,
                 address: str | None, data: str | None, rerun: bool, ambiguity: str = "tempered",
                 letter_size: float | None = None, methods: list[str] | None = None) -> dict[str, Any]:
@@ -223,10 +215,13 @@ def run_study(out: Path, scale: Scale, workers: int, backend: str = "process", a
     plan += [(f"letter_size_{s:g}", PAPER_LETTERS, "tempered", s) for s in LETTER_SIZES]
     plan += [("comparison", PAPER_LETTERS, "tempered", None)] if methods is not None else []
     stage = _progress(5 + len(plan))
-    tasks, keys = _seed_runs(out, scale, rerun)
+    base = RunConfig().replace(search={"primitives": scale.primitives, "iterations": scale.iterations})
+    keys = [(variant, s) for variant in VARIANTS for s in range(scale.seeds)]
+    tasks = [prepare_run(out / "learning" / variant / f"seed_{s}",
+                         base.replace(seed=s, reservoir={"seed": s}, **VARIANTS[variant]), rerun) for variant, s in keys]
     stage(f"learning: {len(tasks)} runs ({len(VARIANTS)} variants x {scale.seeds} seeds, "
           f"n = {scale.primitives}, E = {scale.iterations})")
-    metrics = map_runs(tasks, workers, backend, address, "learning runs")
+    metrics = parallel_map(run_one, tasks, workers, backend, address, "learning runs")
     stage(f"measures: diversity, stroke length and R3 of {len(tasks)} repertoires and "
           f"{scale.random_draws} random ones each")
     measures = parallel_map(measure_run, [(t[1], scale.random_draws, scale.permutations) for t in tasks], workers,
@@ -583,8 +578,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         changes["sizes"] = tuple(args.sizes)
     if changes:
         scale = dataclasses.replace(scale, name=f"{scale.name}, changed: {', '.join(sorted(changes))}", **changes)
-    out = out_folder(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_out(args.out, overwrite=True)  # an interrupted study resumes in it
     flags = [f"--out {out}", "--quick" if args.quick else f"--scale {args.scale}"]
     flags += [f"--{k.replace('_', '-')} {' '.join(map(str, v)) if isinstance(v, tuple) else v}"
               for k, v in changes.items()]

@@ -38,8 +38,9 @@ def run_seeds(sweep_seed: int, count: int) -> list[int]:
     return [int(s) for s in np.random.SeedSequence(sweep_seed).generate_state(count, dtype=np.uint32)]
 
 
-def _run_one(task: tuple[str, ...]) -> dict[str, Any]:
-    """Worker: one learning run ``(config.toml, folder[, method])`` into its folder (idempotent)."""
+def run_one(task: tuple[str, ...]) -> dict[str, Any]:
+    """Worker: one learning run ``(config.toml, folder[, method])`` into its folder; a finished one is read
+    back, not rerun."""
     toml_path, folder, *method = task
     done = Path(folder) / "metrics.json"
     if done.is_file():
@@ -130,12 +131,6 @@ def _map_ray(fn: Callable[[Any], Any], tasks: list, address: str | None, workers
             ray.shutdown()
 
 
-def map_runs(tasks: list[tuple[str, str]], workers: int, backend: str = "process",
-             address: str | None = None, progress: str | None = None) -> list[dict[str, Any]]:
-    """Learning runs ``(config.toml, folder)`` in parallel; finished ones are read back, not rerun."""
-    return parallel_map(_run_one, tasks, workers, backend, address, progress)
-
-
 def sweep_beta(base: RunConfig, betas: Sequence[float], seeds: int, out: Path, workers: int,
                sweep_seed: int = 0, backend: str = "process", address: str | None = None,
                rerun: bool = False, progress: str | None = None) -> dict[str, Any]:
@@ -147,7 +142,7 @@ def sweep_beta(base: RunConfig, betas: Sequence[float], seeds: int, out: Path, w
     tasks = [prepare_run(runs_dir / f"beta_{beta:g}_seed_{s}",
                          base.replace(seed=s, free_energy={"beta": float(beta)}, reservoir={"seed": s}), rerun)
              for beta, s in keys]
-    results = map_runs(tasks, workers, backend, address, progress)
+    results = parallel_map(run_one, tasks, workers, backend, address, progress)
     table: dict[str, Any] = {}
     for (beta, s), m in zip(keys, results):
         entry = table.setdefault(f"{beta:g}", {"beta": beta, "runs": []})
@@ -172,9 +167,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if any(not (b > 0 and math.isfinite(b)) for b in args.betas):
         raise ConfigError(f"--betas must all be positive, got {args.betas}.")
     at_least(seeds=(args.seeds, 1), workers=(args.workers, 1))
-    out = Path(args.out)
-    if not (out / "runs").is_dir():  # else the sweep resumes
-        out = prepare_out(out, args.overwrite)
+    out = prepare_out(args.out, args.overwrite or (Path(args.out) / "runs").is_dir())  # a started sweep resumes
     s = sweep_beta(cfg, args.betas, args.seeds, out, args.workers, args.sweep_seed, args.backend, args.address,
                    args.rerun)
     for key, e in sorted(s["betas"].items(), key=lambda kv: kv[1]["beta"]):

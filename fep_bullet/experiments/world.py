@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from controllers.reservoir import Reservoir
-
 from ..arm import Arm
 from ..config import RunConfig
 from ..env import DrawingEnv, EnvConfig, EnvSnapshot
@@ -34,11 +32,6 @@ def make_env(cfg: RunConfig) -> DrawingEnv:
     """The drawing world described by a run config."""
     env_cfg = EnvConfig(max_joint_speed=cfg.arm.max_joint_speed, sim=cfg.sim, canvas=cfg.canvas)
     return DrawingEnv(make_arm(cfg), env_cfg)
-
-
-def make_reservoir(cfg: RunConfig, n_outputs: int) -> Reservoir:
-    """The reservoir of a run (its weights come from ``cfg.reservoir.seed``)."""
-    return Reservoir(cfg.reservoir, n_outputs)
 
 
 class PrimitiveWorld:
