@@ -15,6 +15,8 @@ floor of the same arm measured in the same run; ``scaling.json`` holds the figur
 from __future__ import annotations
 
 import argparse
+import contextlib
+import functools
 import json
 import os
 import subprocess
@@ -70,11 +72,9 @@ def cpu_seconds(pids: list[int] = ()) -> tuple[float, float]:
     from Linux's ``/proc``; a process it cannot read counts 0)."""
     tick, others = os.sysconf("SC_CLK_TCK"), 0.0
     for pid in pids:
-        try:
+        with contextlib.suppress(OSError, IndexError, ValueError):
             fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
             others += (int(fields[11]) + int(fields[12])) / tick  # utime, stime: fields 14 and 15 of stat
-        except (OSError, IndexError, ValueError):
-            pass
     return time.process_time(), others
 
 
@@ -142,16 +142,13 @@ def run_bench(cfg: RunConfig, repeats: int = 7, rss: bool = True, iterations: in
             new_learner(observe).run(until=20)  # warm-up (and the workers' start)
         floor(), rollout()
 
-        def learning(name: str) -> Callable[[], int]:
-            def fn() -> int:
-                learner = learners[name]
-                stop = min(learner.e + chunk, iterations)
-                done = stop - learner.e
-                learner.run(until=stop)
-                return 2 * search.pairs * done
-            return fn
+        def learning_chunk(learner: Learner) -> int:
+            done = min(chunk, iterations - learner.e)
+            learner.run(until=learner.e + done)
+            return 2 * search.pairs * done
 
-        stages = [("floor", floor, 0.25), ("rollout", rollout, 0.25)] + [(k, learning(k), 0.0) for k in learners]
+        stages = [("floor", floor, 0.25), ("rollout", rollout, 0.25)]
+        stages += [(k, functools.partial(learning_chunk, learner), 0.0) for k, learner in learners.items()]
         totals = {name: [0, 0.0] for name, _, _ in stages}
         cpu = {name: _CPU(pool.pids if name == "learning_workers" else []) for name in learners}
         round_ratios: dict[str, list[float]] = {name: [] for name, _, _ in stages[1:]}

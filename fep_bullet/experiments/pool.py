@@ -12,6 +12,7 @@ checkpoints and stops them) and quit when the main process's end of their pipe c
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
 import signal
@@ -47,10 +48,8 @@ def _loop(conn, build: Callable[[], Any], handle: Callable[[Any, tuple], None]) 
     except EOFError:  # the main process's end of the pipe closed
         return
     except Exception:  # noqa: BLE001 - the main process raises it
-        try:
+        with contextlib.suppress(OSError):
             conn.send((None, traceback.format_exc()))
-        except OSError:
-            pass
 
 
 def _serve(conn, cfg: RunConfig) -> None:
@@ -117,10 +116,8 @@ class _Workers:
     def close(self) -> None:
         """Stop the workers (politely, then by force) and close the pipes."""
         for conn in self._conns:
-            try:
+            with contextlib.suppress(OSError):
                 conn.send(None)
-            except OSError:
-                pass
         for proc in self._procs:
             proc.join(timeout=2.0)
             if proc.is_alive():

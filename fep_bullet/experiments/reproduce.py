@@ -37,12 +37,9 @@ from .threads import one_blas_thread
 from .world import PrimitiveWorld, make_env
 
 PAPER_LETTERS = ("c", "h", "l", "s", "r")
-
-
-def _other_letters() -> tuple[str, ...]:
-    """Five letters drawn (not chosen) from those the paper's set leaves out: e g n o q."""
-    rest = [L for L in LETTERS if L not in PAPER_LETTERS]
-    return tuple(sorted(str(L) for L in np.random.default_rng(0).choice(rest, 5, replace=False)))
+#: Five letters drawn (not chosen) from those the paper's set leaves out: e g n o q.
+OTHER_LETTERS = tuple(sorted(str(L) for L in np.random.default_rng(0).choice(
+    [L for L in LETTERS if L not in PAPER_LETTERS], 5, replace=False)))
 
 
 #: Thresholds of every verdict, fixed before any run of this module.
@@ -210,7 +207,7 @@ def run_study(out: Path, scale: Scale, workers: int, backend: str = "process", a
               methods: list[str] | None = None) -> dict[str, Any]:
     """Every stage, then the report; returns ``report.json``'s content.  ``methods`` adds a stage: the
     comparison of those kinds of repertoire on the paper's letters (``chaining/comparison``)."""
-    plan = [("paper_letters", PAPER_LETTERS, "tempered", None), ("other_letters", _other_letters(), "tempered", None),
+    plan = [("paper_letters", PAPER_LETTERS, "tempered", None), ("other_letters", OTHER_LETTERS, "tempered", None),
             ("ambiguity_none", PAPER_LETTERS, "none", None)]  # (name, letters, ambiguity, letter size)
     plan += [(f"letter_size_{s:g}", PAPER_LETTERS, "tempered", s) for s in LETTER_SIZES]
     plan += [("comparison", PAPER_LETTERS, "tempered", None)] if methods is not None else []
