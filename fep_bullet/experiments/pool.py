@@ -12,6 +12,7 @@ checkpoints and stops them) and quit when the main process's end of their pipe c
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
 import signal
@@ -23,6 +24,7 @@ import numpy as np
 
 from ..canvas import CanvasConfig
 from ..config import RunConfig
+from .common import chain_env
 from .threads import one_blas_thread
 from .world import EnvWorld, PrimitiveWorld, make_env
 
@@ -46,10 +48,8 @@ def _loop(conn, build: Callable[[], Any], handle: Callable[[Any, tuple], None]) 
     except EOFError:  # the main process's end of the pipe closed
         return
     except Exception:  # noqa: BLE001 - the main process raises it
-        try:
+        with contextlib.suppress(OSError):
             conn.send((None, traceback.format_exc()))
-        except OSError:
-            pass
 
 
 def _serve(conn, cfg: RunConfig) -> None:
@@ -116,10 +116,8 @@ class _Workers:
     def close(self) -> None:
         """Stop the workers (politely, then by force) and close the pipes."""
         for conn in self._conns:
-            try:
+            with contextlib.suppress(OSError):
                 conn.send(None)
-            except OSError:
-                pass
         for proc in self._procs:
             proc.join(timeout=2.0)
             if proc.is_alive():
@@ -172,8 +170,6 @@ def _pack(images: np.ndarray) -> np.ndarray:
 def _serve_chain(conn, cfg: RunConfig, canvas: CanvasConfig) -> None:
     """A chaining worker: repeats the planner's snapshot, restore, release, reset and run on its own world,
     and runs the trials it is sent; replies (task id, images) or (None, traceback text)."""
-    from .common import chain_env
-
     snaps: dict[int, Any] = {}
     commands = [np.empty((0, 0, 0))]
 
@@ -256,8 +252,7 @@ class ChainPool(_Workers):
 
     def release(self, snap: tuple[int, Any]) -> None:
         self.local.release(snap[1])
-        if self._conns:
-            self._all(("release", snap[0]))
+        self._all(("release", snap[0]))
 
     def run(self, commands: np.ndarray) -> np.ndarray:
         """Execute ``commands`` here and in every worker; the image here, after checking the workers' are it."""
