@@ -137,6 +137,11 @@ def test_reproduce_smoke_writes_the_report_and_resumes(tmp_path):
     assert "differs at search.iterations (60 there, 70 asked for)" in other.stderr
 
 
-def test_bad_values_are_refused(tmp_path):
-    proc = _reproduce(tmp_path / "s", "--seeds", "1")
-    assert proc.returncode == 2 and "--seeds must be >= 2, got 1." in proc.stderr and "Traceback" not in proc.stderr
+@pytest.mark.parametrize("args, sentence", [
+    (["--seeds", "1"], "--seeds must be >= 2, got 1."),
+    (["--methods", "fep,bogus"], "unknown method 'bogus' in --methods; choose among"),
+])
+def test_bad_values_are_refused_before_the_folder_is_made(tmp_path, args, sentence):
+    proc = _reproduce(tmp_path / "s", *args)
+    assert proc.returncode == 2 and sentence in proc.stderr and "Traceback" not in proc.stderr
+    assert proc.stderr.count("\n") == 1 and not (tmp_path / "s").exists()

@@ -42,7 +42,8 @@ from ..config import RunConfig
 from ..errors import ConfigError
 from ..plots import _pyplot, save_figure
 from .common import at_least, chain_env, seeds_for
-from .pool import ChainPool, PhysicsPool, available_cores
+from .pool import ChainPool, PhysicsPool
+from .threads import available_cores
 from .world import EnvWorld, PrimitiveWorld, make_env, resolve
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +15,7 @@ from ..classifier import CHAIN_CANVAS
 from ..config import RunConfig, from_dict, read_toml, tomllib  # tomllib, or tomli on Python 3.10
 from ..env import DrawingEnv
 from ..errors import PARAMETER_ERRORS, ConfigError, RepertoireError
+from .threads import available_cores
 from .world import make_env
 
 #: Named settings for ``learn --preset``, applied over the config file and under the other options.
@@ -77,7 +77,7 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
 
 def add_pool_options(p: argparse.ArgumentParser, overwrite: bool = True) -> None:
     """``--workers``, ``--backend``, ``--address``, ``--rerun`` (and ``--overwrite``): commands of many runs."""
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel runs (default: all cores)")
+    p.add_argument("--workers", type=int, default=available_cores(), help="parallel runs (default: every core this process may use)")
     p.add_argument("--backend", choices=("process", "ray"), default="process")
     p.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
     if overwrite:

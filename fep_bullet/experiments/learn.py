@@ -33,8 +33,8 @@ from ..errors import ConfigError
 from .common import PRESETS, add_run_options, at_least, config_from_args, permutation_rng, prepare_out, seeds_for
 from .figures import plot_primitives, plot_training_curves
 from .metrics import chance_index_error, mean_stroke_length, repertoire_metrics
-from .pool import PhysicsPool, available_cores
-from .threads import one_blas_thread
+from .pool import PhysicsPool
+from .threads import available_cores, one_blas_thread
 from .world import PrimitiveWorld, make_env, resolve
 
 OUTPUTS = ("config.toml", "repertoire.npz", "history.csv", "metrics.json", "training_curves.png", "primitives.png")

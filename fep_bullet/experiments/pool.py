@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
-import os
 import signal
 import traceback
 from collections.abc import Callable, Iterator
@@ -27,14 +26,6 @@ from ..config import RunConfig
 from .common import chain_env
 from .threads import one_blas_thread
 from .world import EnvWorld, PrimitiveWorld, make_env
-
-
-def available_cores() -> int:
-    """The cores this process may run on (``os.sched_getaffinity``; ``os.cpu_count`` where absent)."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
 
 
 def _loop(conn, build: Callable[[], Any], handle: Callable[[Any, tuple], None]) -> None:

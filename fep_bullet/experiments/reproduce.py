@@ -575,12 +575,12 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         changes["sizes"] = tuple(args.sizes)
     if changes:
         scale = dataclasses.replace(scale, name=f"{scale.name}, changed: {', '.join(sorted(changes))}", **changes)
+    methods = check_methods(args.methods)
     out = prepare_out(args.out, overwrite=True)  # an interrupted study resumes in it
     flags = [f"--out {out}", "--quick" if args.quick else f"--scale {args.scale}"]
     flags += [f"--{k.replace('_', '-')} {' '.join(map(str, v)) if isinstance(v, tuple) else v}"
               for k, v in changes.items()]
     flags += [f"--workers {args.workers}"] + ([f"--backend {args.backend}"] if args.backend != "process" else [])
-    methods = check_methods(args.methods)
     if methods is not None:
         flags.append(f"--methods {','.join(methods)}")
     r = run_study(out, scale, args.workers, args.backend, args.address, args.data, args.rerun,
