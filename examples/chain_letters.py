@@ -22,7 +22,7 @@ import numpy as np
 
 from fep_bullet.classifier import DEFAULT_LETTERS
 from fep_bullet.experiments.chain import build_classifier, chain_letter
-from fep_bullet.experiments.common import chain_env, load_repertoire, random_repertoire, repertoire_config
+from fep_bullet.experiments.common import chain_env, load_repertoire, random_twin, repertoire_config
 
 
 def main() -> None:
@@ -41,7 +41,7 @@ def main() -> None:
           f"test accuracy {classifier.info['test_accuracy']:.3f}")
     repertoires = {"learned": learned}
     if args.random_seed is not None:
-        repertoires["random"] = random_repertoire(learned, args.random_seed)
+        repertoires["random"] = random_twin(learned, args.random_seed)
     with chain_env(repertoire_config(learned), classifier.canvas) as env:
         for name, rep in repertoires.items():
             complexities = []

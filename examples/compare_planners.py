@@ -19,7 +19,7 @@ import numpy as np
 from controllers.planning import beam_rollouts, planner
 from fep_bullet.classifier import CHAIN_CANVAS, DEFAULT_LETTERS
 from fep_bullet.experiments.chain import EnvWorld
-from fep_bullet.experiments.common import chain_env, load_repertoire, random_repertoire, repertoire_config
+from fep_bullet.experiments.common import chain_env, load_repertoire, random_twin, repertoire_config
 from fep_bullet.experiments.drawing import none_classifier
 from fep_bullet.letters import load
 
@@ -33,7 +33,7 @@ def main() -> None:
     args = ap.parse_args()
     reps = {run.name: load_repertoire(run) for run in args.runs}
     last = reps[args.runs[-1].name]
-    reps[f"random{last.n}"] = random_repertoire(last, 0)
+    reps[f"random{last.n}"] = random_twin(last, 0)
     clf = none_classifier(repertoire_config(last), load(None), DEFAULT_LETTERS, args.steps, CHAIN_CANVAS)
     for name, rep in reps.items():
         cfg = repertoire_config(rep)

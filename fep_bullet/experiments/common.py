@@ -151,7 +151,7 @@ def repertoire_config(repertoire: Repertoire) -> RunConfig:
     return from_dict(raw, "the repertoire's configuration")
 
 
-def random_repertoire(rep: Repertoire, seed: int) -> Repertoire:
+def random_twin(rep: Repertoire, seed: int) -> Repertoire:
     """The random twin of a repertoire: same reservoir, ``x_k ~ N(0, 1)`` from ``default_rng(seed)``."""
     rng = np.random.default_rng(seed)
     return Repertoire(rng.normal(0.0, 1.0, size=rep.x.shape), rep.reservoir, rep.filters, rep.config_toml)

@@ -29,7 +29,7 @@ from ..env import DrawingEnv
 from ..errors import ConfigError
 from ..letters import CharacterTrajectories, load
 from ..quality import DrawingQuality
-from .common import at_least, chain_env, load_repertoire, random_repertoire, repertoire_config
+from .common import at_least, chain_env, load_repertoire, random_twin, repertoire_config
 from .sweep import parallel_map
 from .threads import one_blas_thread
 
@@ -143,7 +143,7 @@ def reachable(folder: Path, chains: int, seed: int = 0, workers: int = 1,
 def _ceiling_task(task: dict[str, Any]) -> dict[str, Any]:
     rep = load_repertoire(task["repertoire"])
     if task["kind"] == "random":
-        rep = random_repertoire(rep, task["random_seed"])
+        rep = random_twin(rep, task["random_seed"])
     quality = DrawingQuality.load(task["quality"])
     cfg = repertoire_config(rep)
     with chain_env(cfg, quality.canvas) as env, one_blas_thread():  # chains of k drawn uniformly

@@ -32,7 +32,7 @@ from ..quality import DrawingQuality
 from .bench import floor_seconds
 from .chain import CLASS_SETS, DEFAULT_CLASSES, build_classifier, drawing_quality, run_chain, summarise
 from .common import (add_pool_options, add_run_options, chain_env, config_from_args, load_repertoire, prepare_out,
-                     random_repertoire, repertoire_config)
+                     random_twin, repertoire_config)
 from .drawing import build_quality, none_classifier
 from .stats import EXACT_UNITS, bootstrap_interval, difference_text, paired_summary
 from .sweep import parallel_map, prepare_run, run_one
@@ -47,7 +47,7 @@ def _chain_task(task: dict[str, Any]) -> dict[str, Any]:
     rep = load_repertoire(task["repertoire"])
     plan = make_planner(task.get("planner", "greedy"), task.get("beam_width"))
     if task["kind"] == "random":
-        rep = random_repertoire(rep, task["random_seed"])
+        rep = random_twin(rep, task["random_seed"])
     clf = LetterClassifier.load(task["classifier"])
     quality = DrawingQuality.load(task["quality"])
     out = {}
