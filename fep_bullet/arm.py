@@ -204,7 +204,7 @@ class Arm:
         default reach) x (|Jp| default / |Jp|) at the start postures, Jp the Jacobian on the canvas."""
         ref_norm, ref_reach = _reference()
         norm = self._jacobian_norm(self.initial_posture)
-        if norm <= 0.0 or self.reach <= 0.0:
+        if norm <= 0.0:
             return DEFAULT_JOINT_SPEED
         return DEFAULT_JOINT_SPEED * (self.reach / ref_reach) * (ref_norm / norm)
 

@@ -156,6 +156,7 @@ def _read_xml(path: Path, raw: bytes) -> ET.Element:
         raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise URDFError(f"{path} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}).") from None
+    raw = raw.lstrip()  # blank lines before <?xml ...?>, which the URDF readers accept and expat does not
     try:
         return _parse_bounded(path, raw)
     except URDFError as exc:
@@ -342,7 +343,7 @@ def _joint(path: Path, el: ET.Element, links: dict) -> JointSpec:
             raise URDFError(f"{path}: {jtype} joint {name!r} has no <limit>.")
         lower = _float(limit.get("lower"), f"joint {name!r} limit lower", path, 0.0)
         upper = _float(limit.get("upper"), f"joint {name!r} limit upper", path, 0.0)
-        if lower > upper:
+        if lower > upper and jtype == "revolute":  # a prismatic joint is held at zero, whatever its limits
             raise URDFError(f"{path}: joint {name!r} has lower limit {lower} above upper limit {upper}.")
     if limit is not None:
         effort = _float(limit.get("effort"), f"joint {name!r} limit effort", path, math.inf)
@@ -522,6 +523,10 @@ def find_pen(model: URDFModel, pen_frame: str | None) -> tuple[str, list[JointSp
     if driven > _MAX_DOF:
         raise URDFError(f"{path}: the chain to the pen {pen!r} has {driven} revolute joints; fep-bullet drives "
                         f"at most {_MAX_DOF}.")
+    if reach(chain) <= 0.0:
+        first = next(j for j in chain if j.type in ACTUATED)
+        raise PenFrameError(f"{path}: the pen {pen!r} sits at the origin of joint {first.name!r} (reach 0 m), so it "
+                            f"cannot draw; name a link farther out with pen_frame= or --pen-frame.")
     return pen, chain
 
 

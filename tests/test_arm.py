@@ -321,3 +321,28 @@ def test_mimic_joints_of_a_gripper_are_not_followed_to_the_pen(write_urdf):
     text = base.replace("</robot>", extra.replace('name="drive"', 'name="gripper_drive"') + "</robot>")
     arm = Arm.from_urdf(write_urdf(text))
     assert arm.joint_names == ("j1", "j2", "j3") and arm.pen_frame == "tool0"
+
+
+def test_what_pybullet_and_urdfdom_read_loads_too(write_urdf):
+    """Blank lines before the XML declaration (as in pybullet_data's differential/diff_ring.urdf), and a
+    prismatic joint whose lower limit exceeds its upper one (pybullet's "no limit"; held at zero here)."""
+    text = planar_3dof_urdf()
+    plain = Arm.from_urdf(write_urdf(text, "plain.urdf"))
+    rail = ('<link name="cart"/><joint name="rail" type="prismatic"><parent link="cart"/><child link="base"/>'
+            '<axis xyz="1 0 0"/><limit lower="1" upper="-1" effort="100" velocity="1"/></joint>')
+    qs = random_configurations(plain, 20, 8)
+    for variant in ("\n\n  " + text, text.replace("</robot>", rail + "</robot>")):
+        arm = Arm.from_urdf(write_urdf(variant))
+        assert arm.joint_names == ("j1", "j2", "j3")
+        np.testing.assert_array_equal(arm.pen_positions(qs), plain.pen_positions(qs))
+    inverted = re.sub(r'lower="[^"]*" upper="[^"]*"', 'lower="1" upper="-1"', text, count=1)
+    with pytest.raises(URDFError, match=r"joint 'j1' has lower limit 1.0 above upper limit -1.0\.$"):
+        Arm.from_urdf(write_urdf(inverted))
+
+
+def test_a_pen_at_its_first_joint_cannot_draw_and_says_so(write_urdf):
+    path = write_urdf(planar_3dof_urdf())
+    assert Arm.from_urdf(path, pen_frame="l2").reach == 0.5
+    with pytest.raises(PenFrameError, match=r"the pen 'l1' sits at the origin of joint 'j1' \(reach 0 m\), so it "
+                                            r"cannot draw; name a link farther out with pen_frame= or --pen-frame\.$"):
+        Arm.from_urdf(path, pen_frame="l1")
