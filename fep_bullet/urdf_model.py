@@ -226,21 +226,56 @@ def _read_bytes(path: Path) -> bytes:
         raise URDFError(f"cannot read URDF file {path} ({exc.strerror or exc}).") from None
 
 
+def _find_package(package: str, path: Path) -> str | None:
+    """The folder of a ROS package, found without ROS: the one whose package.xml names it, among the
+    ancestors of ``path`` and their subfolders (two levels), then in the folders of ``ROS_PACKAGE_PATH``."""
+    here = path.resolve().parent
+    roots = [here, *here.parents][:4] + [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep)
+                                         if p]
+    for root in roots:
+        for manifest in [root / "package.xml", *sorted(root.glob("*/package.xml")),
+                         *sorted(root.glob("*/*/package.xml"))]:
+            try:
+                if ET.parse(manifest).getroot().findtext("name", "").strip() == package:
+                    return str(manifest.parent)
+            except (OSError, ET.ParseError):
+                continue
+    return None
+
+
 def _compile_xacro(path: Path, raw: bytes) -> bytes:
     """The URDF that a .xacro file expands to (needs the optional ``xacro`` package)."""
     _read_xml(path, raw)  # the source itself must be safe to parse
     try:
-        import xacro
+        import xacro.substitution_args
     except ImportError:
         raise URDFError(f"{path} is a xacro file; install the 'xacro' extra (pip install 'fep-bullet[xacro]') "
                         f"to load it, or compile it to a URDF with `xacro {path} -o arm.urdf`.") from None
+    ros_find, lost = xacro.substitution_args._eval_find, []
+
+    def find(package: str) -> str:  # $(find package): with ROS if it is installed, else beside the file
+        try:
+            return ros_find(package)
+        except Exception:  # noqa: BLE001 - no ROS here, or ROS does not know the package
+            found = _find_package(package, path)
+            if found is None:
+                lost.append(package)  # xacro wraps what it catches in errors of its own
+                raise
+            return found
+
     try:
+        xacro.substitution_args._eval_find = find
         text = xacro.process_file(str(path)).toxml()
     except BaseException as exc:  # xacro raises its own errors, and SystemExit on some of them
         if isinstance(exc, KeyboardInterrupt):
             raise
+        if lost:
+            raise URDFError(f"{path}: xacro's $(find {lost[0]}) names a package that neither ROS nor a search "
+                            f"beside the file finds; add the folder that holds it to ROS_PACKAGE_PATH.") from None
         detail = " ".join(str(exc).split())[:200] or type(exc).__name__
         raise URDFError(f"{path} could not be compiled by xacro ({detail}).") from None
+    finally:
+        xacro.substitution_args._eval_find = ros_find
     out = text.encode("utf-8")
     if len(out) > _MAX_URDF_BYTES:
         raise URDFError(f"{path} compiles to {len(out)} bytes, more than the {_MAX_URDF_BYTES}-byte limit "

@@ -226,6 +226,32 @@ def test_xacro_is_compiled_with_the_extra(write_urdf):
     np.testing.assert_allclose(arm.pen_position(np.zeros(2)), [0.5, 0, 0], atol=1e-12)
 
 
+def test_xacro_finds_the_packages_it_includes_without_ros(tmp_path, monkeypatch):
+    """A description package as published: the arm includes its macros through $(find its_package)."""
+    pytest.importorskip("xacro")
+    pkg = tmp_path / "ws" / "src" / "two_description"
+    (pkg / "urdf").mkdir(parents=True)
+    (pkg / "package.xml").write_text('<?xml version="1.0"?><package format="2"><name>two_description</name>'
+                                     '</package>')
+    macro, body = XACRO.split("</xacro:macro>")
+    (pkg / "urdf" / "macros.xacro").write_text(macro + "</xacro:macro>\n</robot>\n")
+    include = '<xacro:include filename="$(find two_description)/urdf/macros.xacro"/>'
+    arm_text = macro.split("<xacro:macro")[0] + include + body
+    (pkg / "urdf" / "two.urdf.xacro").write_text(arm_text)
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    arm = Arm.from_urdf(pkg / "urdf" / "two.urdf.xacro")
+    assert arm.joint_names == ("j1", "j2") and arm.reach == 0.5
+    elsewhere = tmp_path / "elsewhere" / "two.urdf.xacro"
+    elsewhere.parent.mkdir()
+    elsewhere.write_text(arm_text)
+    with pytest.raises(URDFError, match=r"xacro's \$\(find two_description\) names a package that neither ROS nor "
+                                        r"a search beside the file finds; add the folder that holds it to "
+                                        r"ROS_PACKAGE_PATH\.$"):
+        Arm.from_urdf(elsewhere)
+    monkeypatch.setenv("ROS_PACKAGE_PATH", str(pkg.parent))
+    assert Arm.from_urdf(elsewhere).joint_names == ("j1", "j2")
+
+
 def test_mimic_joint_on_the_chain_is_refused_by_name(write_urdf):
     text = planar_3dof_urdf().replace('<joint name="j3" type="revolute">',
                                       '<joint name="j3" type="revolute"><mimic joint="j2" multiplier="1"/>')
