@@ -77,7 +77,8 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
 
 def add_pool_options(p: argparse.ArgumentParser, overwrite: bool = True) -> None:
     """``--workers``, ``--backend``, ``--address``, ``--rerun`` (and ``--overwrite``): commands of many runs."""
-    p.add_argument("--workers", type=int, default=available_cores(), help="parallel runs (default: every core this process may use)")
+    p.add_argument("--workers", type=int, default=available_cores(),
+                   help="parallel runs (default: every core this process may use)")
     p.add_argument("--backend", choices=("process", "ray"), default="process")
     p.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
     if overwrite:

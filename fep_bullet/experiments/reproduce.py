@@ -215,7 +215,8 @@ def run_study(out: Path, scale: Scale, workers: int, backend: str = "process", a
     base = RunConfig().replace(search={"primitives": scale.primitives, "iterations": scale.iterations})
     keys = [(variant, s) for variant in VARIANTS for s in range(scale.seeds)]
     tasks = [prepare_run(out / "learning" / variant / f"seed_{s}",
-                         base.replace(seed=s, reservoir={"seed": s}, **VARIANTS[variant]), rerun) for variant, s in keys]
+                         base.replace(seed=s, reservoir={"seed": s}, **VARIANTS[variant]), rerun)
+             for variant, s in keys]
     stage(f"learning: {len(tasks)} runs ({len(VARIANTS)} variants x {scale.seeds} seeds, "
           f"n = {scale.primitives}, E = {scale.iterations})")
     metrics = parallel_map(run_one, tasks, workers, backend, address, "learning runs")
