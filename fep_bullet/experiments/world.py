@@ -76,3 +76,8 @@ class EnvWorld:
 
     def run(self, commands: np.ndarray) -> np.ndarray:
         return self.env.run(commands).image.reshape(-1)
+
+    def run_path(self, commands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`run`, with the pen path too ((T + 1, 2) canvas metres, from the pen now)."""
+        r = self.env.run(commands)
+        return r.image.reshape(-1), r.pen_path

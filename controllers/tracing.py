@@ -1,0 +1,111 @@
+"""Chaining by where the pen goes: the generative model of ``chain --model path``, numpy only.
+
+The agent writes a letter by tracing a *template*, one human sample of it, given as points ``P_0 .. P_N``
+spaced ``spacing`` metres apart along its pen path on the canvas, ``P_0`` at the pen's start.
+
+* Hidden state: ``j``, how far along the template the pen has come (``j = 0`` at the start).
+* Action: primitive ``k`` run for its first ``t`` control steps; the reservoir restarts from ``x_k`` at each
+  use and the next primitive starts where this one stopped, so the agent chooses both which primitive
+  comes next and when it starts.
+* Outcome: the pen path ``c_0 .. c_t`` in canvas metres (``c_0`` the pen now) and the progress ``j'``.
+* Preferences, in nats, with ``d(a, b) = |a - b|^2 / (2 sigma^2)``::
+
+      log p(c, j') = - sum_{i = j+1 .. j'} min_s d(P_i, c_s)        every letter point passed is inked
+                     - sum_s w_s min_{i <= j'} d(c_s, P_i)           all ink lies on the letter written so far
+                     + kappa (j' - j)                                the letter gets written
+
+  with ``w_s = |c_s - c_{s-1}| / spacing``, the ink of step ``s`` in template points, and ``j' <= j + window``.
+
+The expected free energy of an action is its risk plus its ambiguity.  The forward model is the simulator
+itself, rewound after every trial (docs/FAITHFULNESS.md row 16), so the predicted outcome of an action is a
+single outcome: the risk is its surprise ``-log p`` and the ambiguity is zero.  ``G(k, t) = min_j' -log p``
+(the agent also infers the progress it has made).  :func:`controllers.planning.trace_chain` executes
+actions of least ``G``, keeping the best few plans, until no action has ``G < 0`` (nothing left to gain)
+or the template is written.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers.errors import ParameterError, check_number
+
+__all__ = ["PathModel", "resample"]
+
+
+def resample(path: np.ndarray, spacing: float) -> np.ndarray:
+    """Points (N + 1, 2) spaced ``spacing`` apart (at most) along a polyline ``path`` (T, 2), ends kept."""
+    p = np.asarray(path, dtype=np.float64)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    n = max(1, int(np.ceil(s[-1] / spacing)))
+    at = np.linspace(0.0, s[-1], n + 1)
+    return np.stack([np.interp(at, s, p[:, 0]), np.interp(at, s, p[:, 1])], axis=1)
+
+
+@dataclass(frozen=True)
+class PathModel:
+    """The preferences above for one template: ``points`` (N + 1, 2) m, ``spacing`` m between them,
+    ``sigma`` m (the pen's tolerance), ``kappa`` nats per template point written, ``window`` (points the
+    pen may advance in one action) and ``min_steps`` (the shortest action, control steps)."""
+
+    points: np.ndarray
+    spacing: float
+    sigma: float
+    kappa: float = 1.0
+    window: int = 40
+    min_steps: int = 3
+
+    def __post_init__(self) -> None:
+        p = np.asarray(self.points, dtype=np.float64)
+        if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 2 or not np.all(np.isfinite(p)):
+            raise ParameterError(f"tracing.points must be a finite array of shape (N + 1, 2) with N >= 1, "
+                                 f"got shape {p.shape}.")
+        for name in ("spacing", "sigma", "kappa"):
+            check_number(f"tracing.{name}", getattr(self, name))
+        for name in ("window", "min_steps"):
+            check_number(f"tracing.{name}", getattr(self, name), integer=True)
+        p.setflags(write=False)
+        object.__setattr__(self, "points", p)
+
+    @property
+    def end(self) -> int:
+        """The index ``N`` of the template's last point: the letter is written when ``j`` reaches it."""
+        return self.points.shape[0] - 1
+
+    def surprise(self, pen: np.ndarray, j: int) -> np.ndarray:
+        """``-log p`` (nats) of running on to each step ``t`` and progress ``j + a``: shape (T + 1, A), the
+        rows indexed by ``t`` (``pen`` is (T + 1, 2), ``pen[0]`` the pen now), the columns by ``a = 0 ..
+        A - 1``, ``A = min(window, N - j) + 1``.  Rows ``t < min_steps`` are +inf."""
+        P = self.points
+        hi = min(P.shape[0], j + self.window + 1)
+        c = np.asarray(pen, dtype=np.float64)
+        d = np.square(c[:, None, :] - P[None, :hi, :]).sum(axis=2) * (0.5 / self.sigma ** 2)   # (T + 1, hi)
+        ahead = d[:, j:]
+        # All ink lies on the letter written so far: the nearest of P_0 .. P_j' to each pen point.
+        on_letter = np.minimum.accumulate(ahead, axis=1)
+        if j > 0:
+            np.minimum(on_letter, d[:, :j].min(axis=1, keepdims=True), out=on_letter)
+        ink = np.concatenate([[0.0], np.linalg.norm(np.diff(c, axis=0), axis=1) / self.spacing])
+        stray = np.cumsum(on_letter * ink[:, None], axis=0)
+        # Every letter point passed is inked: the nearest pen point so far to each of P_j+1 .. P_j'.
+        covered = np.minimum.accumulate(ahead, axis=0)
+        missed = np.cumsum(covered, axis=1) - covered[:, :1]
+        g = missed + stray - self.kappa * np.arange(ahead.shape[1])
+        g[:self.min_steps] = np.inf
+        return g
+
+    def options(self, pen: np.ndarray, j: int, count: int = 2, apart: int = 10) -> list[tuple[float, int, int]]:
+        """The ``count`` best actions along one pen path: ``(G, t, j')`` with ``G`` the least surprise over
+        the progress ``j'`` for each duration ``t``, best first, durations at least ``apart`` steps apart."""
+        g = self.surprise(pen, j)
+        a = np.argmin(g, axis=1)
+        best = g[np.arange(g.shape[0]), a]
+        out: list[tuple[float, int, int]] = []
+        for t in np.argsort(best, kind="stable"):
+            if not np.isfinite(best[t]) or len(out) == count:
+                break
+            if all(abs(int(t) - u) >= apart for _, u, _ in out):
+                out.append((float(best[t]), int(t), j + int(a[t])))
+        return out
