@@ -169,69 +169,74 @@ class TraceResult:
 
 class _Plan:
     """A kept plan: its world snapshot (None once released), its actions ``(k, t, j, G)``, its progress ``j``,
-    its summed ``G`` and the trial pen path of each action."""
+    its summed ``G``, the trial pen path of each action, and its best prefix (summed ``G``, length)."""
 
-    __slots__ = ("snap", "actions", "j", "g", "trials")
+    __slots__ = ("snap", "actions", "j", "g", "trials", "best")
 
-    def __init__(self, snap, actions, j, g, trials) -> None:
-        self.snap, self.actions, self.j, self.g, self.trials = snap, actions, j, g, trials
+    def __init__(self, snap, actions, j, g, trials, best) -> None:
+        self.snap, self.actions, self.j, self.g, self.trials, self.best = snap, actions, j, g, trials, best
 
 
 def trace_chain(world, commands: np.ndarray, model, max_steps: int = 30, width: int = 4,
-                per_primitive: int = 2) -> TraceResult:
+                per_primitive: int = 2, patience: int = 2) -> TraceResult:
     """Chain primitives, each run for a chosen number of steps, tracing ``model``'s template
     (:class:`controllers.tracing.PathModel`) by least expected free energy, keeping ``width`` plans.
 
     ``world`` is a :class:`controllers.chaining.ChainWorld` whose ``run_path(commands)`` returns the image
     and the pen path ((T + 1, 2) canvas metres, from the pen now).  From each kept plan every primitive ``k``
     of ``commands`` (n, T, n_joints) is tried in full, and ``model.options`` gives its ``per_primitive`` best
-    durations with their ``G``.  The ``width`` extensions of least summed ``G`` among those with ``G < 0`` are
-    kept (ties: the earlier plan, then the lower ``k``, then the shorter run); a plan with none stops.  Plans
-    end when the template is written or after ``max_steps`` actions; the one of least summed ``G`` is then
-    executed again from the state at the call, where the world is left.  ``ParameterError`` for a wrong
-    ``commands`` shape or a count below 1.
+    durations with their ``G``.  The ``width`` extensions of least summed ``G`` are kept (ties: the earlier
+    plan, then the lower ``k``, then the shorter run).  A plan may take up to ``patience`` actions in a row
+    that do not lower its summed ``G`` below its best so far (a detour); then, or once the template is
+    written, or after ``max_steps`` actions, it is not extended.  The best prefix of any plan (least summed
+    ``G``; the empty one has 0) is executed again from the state at the call, where the world is left.
+    ``ParameterError`` for a wrong ``commands`` shape or a count below 1.
     """
     A = np.asarray(commands, dtype=np.float64)
     if A.ndim != 3 or min(A.shape) < 1 or not np.all(np.isfinite(A)):
         raise ParameterError(f"chaining.commands must be a finite array of shape (n, T, n_joints) with all "
                              f"sizes >= 1, got shape {A.shape}.")
-    for name, v in (("max_steps", max_steps), ("width", width), ("per_primitive", per_primitive)):
+    for name, v in (("max_steps", max_steps), ("width", width), ("per_primitive", per_primitive),
+                    ("patience", patience)):
         if not is_int(v) or v < 1:
             raise ParameterError(f"chaining.{name} must be an integer >= 1, got {v!r}.")
     t0 = time.perf_counter()
     root = world.snapshot()
-    beam, ended = [_Plan(root, (), 0, 0.0, ())], []
+    beam = [_Plan(root, (), 0, 0.0, (), (0.0, 0))]
+    best = beam[0]
     try:
         for _ in range(max_steps):
             grown = []  # (summed G, plan rank, k, t, j', G, trial pen path)
             for rank, plan in enumerate(beam):
-                mine = []
                 for k in range(A.shape[0]):
                     world.restore(plan.snap)
                     pen = world.run_path(A[k])[1]
-                    mine += [(plan.g + g, rank, k, t, j, g, pen[:t + 1])
-                             for g, t, j in model.options(pen, plan.j, per_primitive) if g < 0.0]
-                (grown.extend(mine) if mine else ended.append(plan))
+                    grown += [(plan.g + g, rank, k, t, j, g, pen[:t + 1])
+                              for g, t, j in model.options(pen, plan.j, per_primitive)]
             grown.sort(key=lambda c: c[:4])
             children = []
             for total, rank, k, t, j, g, trial in grown[:width]:
                 parent = beam[rank]
+                prefix = (total, len(parent.actions) + 1) if total < parent.best[0] else parent.best
+                go_on = j < model.end and len(parent.actions) + 1 - prefix[1] < patience
                 world.restore(parent.snap)
                 world.run_path(A[k][:t])
-                children.append(_Plan(world.snapshot() if j < model.end else None, parent.actions + ((k, t, j, g),),
-                                      j, total, parent.trials + (trial,)))
+                children.append(_Plan(world.snapshot() if go_on else None, parent.actions + ((k, t, j, g),), j,
+                                      total, parent.trials + (trial,), prefix))
             for plan in beam:
                 if plan.snap is not root:
                     world.release(plan.snap)
                 plan.snap = None
-            ended += [c for c in children if c.snap is None]
+            for c in children:
+                if c.best[0] < best.best[0]:
+                    best = c
             beam = [c for c in children if c.snap is not None]
             if not beam:
                 break
-        best = min(ended + beam, key=lambda p: p.g)
+        actions, trials = best.actions[:best.best[1]], best.trials[:best.best[1]]
         world.restore(root)
         images, exact = [], []
-        for (k, t, _, _), trial in zip(best.actions, best.trials):
+        for (k, t, _, _), trial in zip(actions, trials):
             image, pen = world.run_path(A[k][:t])
             images.append(np.array(image, dtype=np.float64, copy=True))
             exact.append(bool(np.array_equal(pen, trial)))
@@ -240,7 +245,7 @@ def trace_chain(world, commands: np.ndarray, model, max_steps: int = 30, width: 
             if plan.snap is not None:
                 world.release(plan.snap)
         world.release(root)
-    k, t, j, g = (np.array(v) for v in zip(*best.actions)) if best.actions else (np.zeros(0),) * 4
+    k, t, j, g = (np.array(v) for v in zip(*actions)) if actions else (np.zeros(0),) * 4
     return TraceResult(k.astype(np.int64), t.astype(np.int64), g.astype(np.float64), j.astype(np.int64),
                        np.stack(images) if images else np.zeros((0, 0)), np.array(exact, dtype=bool),
-                       best.j >= model.end, (time.perf_counter() - t0) / max(len(best.actions), 1))
+                       bool(actions) and int(j[-1]) >= model.end, (time.perf_counter() - t0) / max(len(actions), 1))

@@ -97,8 +97,10 @@ class PathModel:
         return g
 
     def options(self, pen: np.ndarray, j: int, count: int = 2, apart: int = 10) -> list[tuple[float, int, int]]:
-        """The ``count`` best actions along one pen path: ``(G, t, j')`` with ``G`` the least surprise over
-        the progress ``j'`` for each duration ``t``, best first, durations at least ``apart`` steps apart."""
+        """The ``count`` best actions along one pen path: ``(G, t, j')``, best first, durations at least
+        ``apart`` steps apart.  ``G`` is the least surprise over the progress for duration ``t``; ``j'`` is where
+        the pen then is along the template: the nearest template point to ``pen[t]`` from that progress on
+        (within the window and ``3 sigma``), so that a stretch passed badly still counts as passed."""
         g = self.surprise(pen, j)
         a = np.argmin(g, axis=1)
         best = g[np.arange(g.shape[0]), a]
@@ -107,5 +109,12 @@ class PathModel:
             if not np.isfinite(best[t]) or len(out) == count:
                 break
             if all(abs(int(t) - u) >= apart for _, u, _ in out):
-                out.append((float(best[t]), int(t), j + int(a[t])))
+                out.append((float(best[t]), int(t), self._where(pen[t], j + int(a[t]), j)))
         return out
+
+    def _where(self, point: np.ndarray, at: int, j: int) -> int:
+        """The template point nearest ``point`` among ``at .. j + window`` if within ``3 sigma``, else ``at``."""
+        ahead = self.points[at:min(self.points.shape[0], j + self.window + 1)]
+        d = np.square(ahead - point).sum(axis=1)
+        i = int(np.argmin(d))
+        return at + i if d[i] <= 9.0 * self.sigma ** 2 else at

@@ -50,6 +50,14 @@ def write_json(path: str | os.PathLike, obj: Any) -> None:
     write_text(path, json.dumps(obj, indent=2) + "\n")
 
 
+def save_npy(path: str | os.PathLike, array) -> None:
+    """Write one array as ``.npy`` atomically (read back with ``allow_pickle=False``)."""
+    import numpy as np
+
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.save(fh, np.asarray(array), allow_pickle=False)
+
+
 class RunLock:
     """One writer per run folder: a POSIX record lock (``fcntl.lockf``) on ``DIR/.lock``, which holds its pid.
 

@@ -24,7 +24,7 @@ from controllers.planning import PLANNERS, Planner, planner as make_planner
 from controllers.repertoire import Repertoire
 
 from .. import io as fio
-from ..canvas import CanvasConfig
+from ..canvas import CanvasConfig, rasterize
 from ..classifier import (AMBIGUITIES, CHAIN_CANVAS, DEFAULT_LETTER_SIZE, DEFAULT_LETTERS, LetterClassifier,
                           check_letters)
 from ..env import DrawingEnv
@@ -35,7 +35,8 @@ from .common import chain_env, load_repertoire, out_folder, repertoire_config
 from .pool import ChainPool
 from .world import EnvWorld
 from .drawing import build_quality, none_classifier
-from .figures import plot_chain
+from .figures import plot_chain, plot_trace
+from .path_chain import PathSettings, trace_letter, trace_summary
 
 #: Hidden-state sets of ``--classes``: the classifier's letters ('paper': ``--letters``), all 20, or the
 #: letters and a "none of these" state (:func:`fep_bullet.experiments.drawing.none_classifier`).
@@ -43,6 +44,13 @@ CLASS_SETS: tuple[str, ...] = ("paper", "all", "none")
 
 #: The default of ``--classes``, chosen by drawing quality with the criterion of docs/results-drawing.md.
 DEFAULT_CLASSES = "none"
+
+#: The generative models of ``--model``: preferences over the pen's path (:mod:`fep_bullet.experiments.path_chain`)
+#: or over letter classes (the paper's, with ``--classes``).
+MODELS: tuple[str, ...] = ("path", "classes")
+
+#: The default of ``--model`` (docs/results-legibility.md).
+DEFAULT_MODEL = "path"
 
 
 def build_classifier(letters: tuple[str, ...] | list[str] = DEFAULT_LETTERS,
@@ -136,19 +144,27 @@ def drawing_quality(quality: DrawingQuality, image: np.ndarray, letter: str) -> 
             "quality_threshold": quality.threshold(letter)}
 
 
-def replay_chain(env: DrawingEnv, commands: np.ndarray, ks: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
-    """Reset and execute the chosen primitives again: each one's pen path ((T + 1, 2), canvas metres) and
-    the final image (size, size)."""
+def executed(commands: np.ndarray, ks, durations=None) -> list[np.ndarray]:
+    """The commands each executed action ran: ``commands[k]`` (n, T, n_joints), cut to its duration when
+    ``durations`` are given."""
+    if durations is None:
+        return [commands[int(k)] for k in ks]
+    return [commands[int(k)][:int(t)] for k, t in zip(ks, durations)]
+
+
+def replay_chain(env: DrawingEnv, runs: list[np.ndarray]) -> tuple[list[np.ndarray], np.ndarray]:
+    """Reset and execute the chain's actions again (:func:`executed`): each one's pen path ((t + 1, 2),
+    canvas metres) and the final image (size, size)."""
     env.reset()
-    runs = [env.run(commands[int(k)]) for k in ks]
-    return [r.pen_path for r in runs], runs[-1].image if runs else env.canvas.image.copy()
+    done = [env.run(commands) for commands in runs]
+    return [r.pen_path for r in done], done[-1].image if done else env.canvas.image.copy()
 
 
-def render_gif(env: DrawingEnv, commands: np.ndarray, ks: np.ndarray, filt: np.ndarray, out: Path,
+def render_gif(env: DrawingEnv, runs: list[np.ndarray], filt: np.ndarray, out: Path,
                every: int = 10, pixels: int = 320, ms_per_frame: int = 80) -> int:
-    """Replay the chain from a reset into an animated GIF; returns the number of frames.  A frame every
-    ``every`` control steps: the TinyRenderer view down the canvas normal of the canvas square, the letter's
-    filter tinted red and the ink so far blue."""
+    """Replay the chain's actions (:func:`executed`) from a reset into an animated GIF; returns the number of
+    frames.  A frame every ``every`` control steps: the TinyRenderer view down the canvas normal of the canvas
+    square, ``filt`` (the letter's filter, or its template's image) tinted red and the ink so far blue."""
     size = env.canvas.config.size
     up = max(1, pixels // size)
     pixels = up * size
@@ -171,8 +187,7 @@ def render_gif(env: DrawingEnv, commands: np.ndarray, ks: np.ndarray, filt: np.n
 
     env.reset()
     grab()
-    for k in ks:
-        A = commands[int(k)]
+    for A in runs:
         for t0 in range(0, A.shape[0], every):
             env.run(A[t0:t0 + every])
             grab()
@@ -195,52 +210,99 @@ def _temperature(text: str) -> float | str:
     return t
 
 
+def _model(args: argparse.Namespace) -> str:
+    """``--model``, with ``--classes`` or ``--classifier`` alone meaning the class model."""
+    if args.model is None:
+        return "classes" if args.classes is not None or args.classifier else DEFAULT_MODEL
+    return args.model
+
+
 def _cmd_chain(args: argparse.Namespace) -> int:
-    temperature = _temperature(args.temperature)
-    _positive_int("--steps", args.steps)
-    _positive_int("--workers", args.workers)
-    plan = make_planner(args.planner, args.beam_width)
+    model = _model(args)
+    if model == "path" and (args.classes is not None or args.classifier):
+        raise ConfigError("--classes and --classifier set the class model; they cannot be used with --model path.")
+    for opt in ("steps", "workers", "beam_width", "exemplars"):
+        if getattr(args, opt) is not None:
+            _positive_int(f"--{opt.replace('_', '-')}", getattr(args, opt))
     out = out_folder(args.out)
     repertoire = load_repertoire(args.repertoire)
     cfg = repertoire_config(repertoire)
+    if model == "path":
+        check_letter(args.letter)
+        if args.planner == "greedy" and args.beam_width not in (None, 1):
+            raise ConfigError("--planner greedy keeps one plan; leave --beam-width out or use --planner beam.")
+        settings = PathSettings(width=1 if args.planner == "greedy" else args.beam_width or PathSettings.width,
+                                max_steps=args.steps or PathSettings.max_steps,
+                                exemplars=args.exemplars or PathSettings.exemplars)
+        canvas = _canvas(args)
+        data = load(args.data)
+        with chain_env(cfg, canvas) as env:
+            A = repertoire.commands(cfg.search.steps)
+            for k in range(A.shape[0]):
+                env.check_commands(A[k])
+            trace = trace_letter(env, A, data, args.letter, args.letter_size, settings)
+            summary = trace_summary(trace, args.letter, settings)
+            runs = executed(A, trace.result.ks, trace.result.durations)
+            summary["repertoire"] = str(Path(args.repertoire).resolve())
+            paths, image = replay_chain(env, runs)
+            final = trace.result.images[-1] if len(trace.result.ks) else np.zeros(canvas.size ** 2)
+            summary["replay_exact"] = bool(np.array_equal(image.reshape(-1), final))
+            summary["canvas"] = {"size": canvas.size, "extent": float(canvas.extent),
+                                 "stroke_width": canvas.stroke_width}
+            summary["letter_size"] = float(args.letter_size)
+            stem = f"chain_{args.letter}"
+            out.mkdir(parents=True, exist_ok=True)
+            plot_trace(summary, trace.template, paths, image, canvas, out / f"{stem}.png")
+            if args.gif:
+                summary["gif_frames"] = render_gif(env, runs, rasterize(trace.template, canvas).reshape(-1),
+                                                   out / f"{stem}.gif")
+        fio.write_json(out / f"{stem}.json", summary)
+        fio.save_npy(out / f"{stem}.npy", image)
+        print(f"traced '{args.letter}' with {summary['steps']} actions of {A.shape[0]} primitives (k, steps) = "
+              f"{list(zip(summary['ks'], summary['durations']))}: {100 * summary['written']:.0f}% of its template "
+              f"written, G = {summary['efe_total']:.1f} nats, {summary['seconds']:.1f} s; wrote {out}/{stem}.*")
+        return 0
+    temperature = _temperature(args.temperature)
+    plan = make_planner(args.planner or "greedy", args.beam_width)
+    steps = args.steps or 5
     if args.classifier:
         classifier = LetterClassifier.load(args.classifier)
         data = load(args.data)
     else:
-        letters = check_letters(LETTERS if args.classes == "all" else args.letters)
+        classes = args.classes or DEFAULT_CLASSES
+        letters = check_letters(LETTERS if classes == "all" else args.letters)
         if args.letter not in letters:  # fail before the data are read
             check_letter(args.letter)
             raise DataError(f"letter {args.letter!r} is not one of the classifier's letters {' '.join(letters)}.")
-        try:
-            canvas = CanvasConfig(size=args.canvas_size, extent=args.extent, stroke_width=args.stroke_width)
-        except PARAMETER_ERRORS as exc:
-            raise ConfigError(str(exc)) from None
+        canvas = _canvas(args)
         data = load(args.data)
-        if args.classes == "none":
-            classifier = none_classifier(cfg, data, letters, args.steps, canvas, args.letter_size, temperature)
+        if classes == "none":
+            classifier = none_classifier(cfg, data, letters, steps, canvas, args.letter_size, temperature)
         else:
             classifier = build_classifier(letters, data, canvas, args.letter_size, temperature)
     classifier.index(args.letter)  # an unknown target fails before the arm is built
     with chain_env(cfg, classifier.canvas) as env:
-        result, A = run_chain(repertoire, args.letter, classifier, env, args.steps, args.ambiguity, plan=plan,
-                              workers=args.workers)
+        result, A = run_chain(repertoire, args.letter, classifier, env, steps, args.ambiguity, plan=plan,
+                              workers=args.workers or 1)
         summary = summarise(result, args.letter, classifier, args.ambiguity, A.shape[1])
-        if args.planner != "greedy":
+        if (args.planner or "greedy") != "greedy":
             summary["planner"] = {"name": args.planner, "beam_width": plan.keywords["width"]}
         summary["repertoire"] = str(Path(args.repertoire).resolve())
-        paths, image = replay_chain(env, A, result.ks)
+        runs = executed(A, result.ks)
+        paths, image = replay_chain(env, runs)
         summary["replay_exact"] = bool(np.array_equal(image.reshape(-1), result.images[-1]))
         out.mkdir(parents=True, exist_ok=True)
         stem = f"chain_{args.letter}"
         plot_chain(classifier, summary, paths, image, out / f"{stem}.png")
         if args.gif:
             filt = classifier.means[classifier.index(args.letter)]
-            summary["gif_frames"] = render_gif(env, A, result.ks, filt, out / f"{stem}.gif")
+            summary["gif_frames"] = render_gif(env, runs, filt, out / f"{stem}.gif")
         # Judged after the chain, never seen by it: the scribbles reuse the env once the chain is done.
-        quality = build_quality(cfg, env, data, [args.letter], args.steps, classifier.canvas, classifier.letter_size)
+        quality = build_quality(cfg, env, data, [args.letter], steps, classifier.canvas, classifier.letter_size)
         summary.update(drawing_quality(quality, image, args.letter))
-        summary["classes"] = "file" if args.classifier else args.classes
+        summary["classes"] = "file" if args.classifier else args.classes or DEFAULT_CLASSES
     fio.write_json(out / f"{stem}.json", summary)
+    fio.save_npy(out / f"{stem}.npy", image)
     q = summary["q"][args.letter]
     print(f"chained {summary['steps']} of {summary['n']} primitives towards '{args.letter}': k = {summary['ks']}, "
           f"q('{args.letter}') = {q:.3f}, argmax '{summary['argmax']}' ({'hit' if summary['hit'] else 'miss'}), "
@@ -251,18 +313,34 @@ def _cmd_chain(args: argparse.Namespace) -> int:
     return 0
 
 
+def _canvas(args: argparse.Namespace) -> CanvasConfig:
+    try:
+        return CanvasConfig(size=args.canvas_size, extent=args.extent, stroke_width=args.stroke_width)
+    except PARAMETER_ERRORS as exc:
+        raise ConfigError(str(exc)) from None
+
+
 def register(sub) -> None:
     """Add the ``chain`` subcommand to an argparse sub-parser collection."""
     p = sub.add_parser("chain", help="chain primitives to draw a letter by expected free energy (paper section III)")
     p.add_argument("--repertoire", required=True, help="repertoire.npz from `learn` (or its run folder)")
     p.add_argument("--letter", required=True, help="target letter, one of --letters")
-    p.add_argument("--steps", type=int, default=5, help="M, primitives to chain (default 5)")
+    p.add_argument("--model", choices=MODELS, default=None,
+                   help="the agent's generative model: 'path' (default): preferences over where the pen goes, along "
+                        "a human sample of the letter, each primitive run for a duration the planner chooses; "
+                        "'classes': preferences over letter classes, whole primitives (the paper's; see --classes)")
+    p.add_argument("--steps", type=int, default=None,
+                   help="--model path: the most actions (default 30; the planner stops when the letter is written); "
+                        "--model classes: M, primitives to chain (default 5)")
+    p.add_argument("--exemplars", type=int, default=None,
+                   help=f"--model path: the letter's samples tried in turn, most typical first, until one is written "
+                        f"(default {PathSettings.exemplars})")
     p.add_argument("--letters", nargs="+", default=list(DEFAULT_LETTERS), metavar="L",
-                   help="letter set of the classifier (default c h l s r; 'l' stands in for 'i')")
-    p.add_argument("--classes", choices=CLASS_SETS, default=DEFAULT_CLASSES,
-                   help="hidden states of the planner's model: 'none' (default): the --letters and a 'none of "
-                        "these' state (the blank canvas and random chains); 'paper': the --letters only, as in the "
-                        "paper; 'all': the 20 letters of the data set")
+                   help="--model classes: letter set of the classifier (default c h l s r; 'l' stands in for 'i')")
+    p.add_argument("--classes", choices=CLASS_SETS, default=None,
+                   help="hidden states of the class model (implies --model classes): 'none' (its default): the "
+                        "--letters and a 'none of these' state (the blank canvas and random chains); 'paper': the "
+                        "--letters only, as in the paper; 'all': the 20 letters of the data set")
     p.add_argument("--data", default=None, help="Character Trajectories folder or file (default: $FEP_BULLET_DATA "
                                                 "or the cache)")
     p.add_argument("--temperature", default="auto",
@@ -277,10 +355,12 @@ def register(sub) -> None:
     p.add_argument("--classifier", default=None,
                    help="a saved classifier .npz to use instead of building one (then --letters, --classes, "
                         "--temperature and the canvas options are those of the file)")
-    p.add_argument("--planner", choices=PLANNERS, default="greedy",
-                   help="greedy EFE (default, the paper's) or beam search over the remaining steps")
-    p.add_argument("--beam-width", type=int, default=None, metavar="B", help="beam width (default 3)")
-    p.add_argument("--workers", type=int, default=1,
+    p.add_argument("--planner", choices=PLANNERS, default=None,
+                   help="greedy (one plan) or beam search (--beam-width plans); default: greedy for --model classes "
+                        "(the paper's), beam for --model path")
+    p.add_argument("--beam-width", type=int, default=None, metavar="B",
+                   help=f"plans kept by the beam (default {PathSettings.width} for --model path, 3 for --model classes)")
+    p.add_argument("--workers", type=int, default=None,
                    help="processes that try each step's candidates, each with its own pybullet world; the chain "
                         "is the same bit for bit (default 1: starting workers costs more than one short chain)")
     p.add_argument("--gif", action="store_true", help="also write an animation of the arm drawing")

@@ -144,6 +144,38 @@ def plot_chain(classifier, summary: dict[str, Any], paths: list[np.ndarray],
     save_figure(fig, out)
 
 
+def plot_trace(summary: dict[str, Any], template: np.ndarray, paths: list[np.ndarray], image: np.ndarray,
+               canvas, out: Path) -> None:
+    """A traced letter (``chain --model path``): the template (grey) under the pen path of each action, and
+    the drawing as the canvas holds it."""
+    plt = _pyplot()
+    half = canvas.extent / 2.0
+    fig, axes = plt.subplots(1, 2, figsize=(8.5, 4.2))
+    ax = axes[0]
+    ax.plot(template[:, 0], template[:, 1], color="0.75", lw=5, solid_capstyle="round", label="template")
+    colours = plt.get_cmap("tab10")
+    for m, (p, k, t) in enumerate(zip(paths, summary["ks"], summary["durations"])):
+        ax.plot(p[:, 0], p[:, 1], color=colours(m % 10), lw=1.6, label=f"{m + 1}: k={k}, {t} steps" if m < 12 else None)
+    ax.plot(0.0, 0.0, "s", color="black", ms=5, zorder=6)
+    pts = np.vstack([template] + list(paths))
+    mid, span = (pts.max(axis=0) + pts.min(axis=0)) / 2, max(float(np.ptp(pts, axis=0).max()) / 2 + 0.05, 0.1)
+    ax.set(xlim=(mid[0] - span, mid[0] + span), ylim=(mid[1] - span, mid[1] + span), aspect="equal",
+           xlabel="u (m)", ylabel="v (m)")
+    ax.legend(fontsize=6, loc="best", framealpha=0.7)
+    ax.set_title(f"{summary['steps']} actions, {100 * summary['written']:.0f}% of the template written", fontsize=9)
+    ax = axes[1]
+    ax.imshow(1.0 - np.asarray(image).reshape(canvas.size, canvas.size), cmap="gray", vmin=0, vmax=1,
+              extent=(-half, half, -half, half), interpolation="nearest")
+    ax.set(xlabel="u (m)", ylabel="v (m)")
+    verdict = summary.get("read_as")
+    ax.set_title("the drawing" + ("" if "legible" not in summary else
+                                   f": read as '{verdict}'" if verdict else ": read as no letter"), fontsize=9)
+    fig.suptitle(f"Tracing '{summary['letter']}' by least expected free energy (G = {summary['efe_total']:.1f} nats)",
+                 fontsize=10)
+    fig.tight_layout()
+    save_figure(fig, out)
+
+
 def plot_sweep(summary: dict[str, Any], path: Path, others: Sequence[dict[str, Any]] = ()) -> None:
     """Mean index error against beta (log x), error bars = standard error over seeds."""
     plt = _pyplot()
