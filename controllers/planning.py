@@ -167,6 +167,12 @@ class TraceResult:
     seconds_per_step: float
 
 
+def _trial(world, snap, commands: np.ndarray) -> np.ndarray:
+    """The pen path of ``commands`` run from ``snap``."""
+    world.restore(snap)
+    return world.run_path(commands)[1]
+
+
 class _Plan:
     """A kept plan: its world snapshot (None once released), its actions ``(k, t, j, G)``, its progress ``j``,
     its summed ``G``, the trial pen path of each action, and its best prefix (summed ``G``, length)."""
@@ -208,11 +214,9 @@ def trace_chain(world, commands: np.ndarray, model, max_steps: int = 30, width: 
         for _ in range(max_steps):
             grown = []  # (summed G, plan rank, k, t, j', G, trial pen path)
             for rank, plan in enumerate(beam):
-                for k in range(A.shape[0]):
-                    world.restore(plan.snap)
-                    pen = world.run_path(A[k])[1]
-                    grown += [(plan.g + g, rank, k, t, j, g, pen[:t + 1])
-                              for g, t, j in model.options(pen, plan.j, per_primitive)]
+                pens = np.stack([_trial(world, plan.snap, a) for a in A])
+                for k, opts in enumerate(model.options(pens, plan.j, per_primitive)):
+                    grown += [(plan.g + g, rank, k, t, j, g, pens[k, :t + 1]) for g, t, j in opts]
             grown.sort(key=lambda c: c[:4])
             children = []
             for total, rank, k, t, j, g, trial in grown[:width]:

@@ -74,42 +74,52 @@ class PathModel:
         """The index ``N`` of the template's last point: the letter is written when ``j`` reaches it."""
         return self.points.shape[0] - 1
 
-    def surprise(self, pen: np.ndarray, j: int) -> np.ndarray:
-        """``-log p`` (nats) of running on to each step ``t`` and progress ``j + a``: shape (T + 1, A), the
-        rows indexed by ``t`` (``pen`` is (T + 1, 2), ``pen[0]`` the pen now), the columns by ``a = 0 ..
-        A - 1``, ``A = min(window, N - j) + 1``.  Rows ``t < min_steps`` are +inf."""
+    def surprise(self, pens: np.ndarray, j: int) -> np.ndarray:
+        """``-log p`` (nats) of running on to each step ``t`` with progress ``j + a``, for pen paths ``pens``
+        (B, T + 1, 2) from the pen now: shape (B, T + 1, A), ``A = min(window, N - j) + 1``; steps
+        ``t < min_steps`` are +inf."""
         P = self.points
         hi = min(P.shape[0], j + self.window + 1)
-        c = np.asarray(pen, dtype=np.float64)
-        d = np.square(c[:, None, :] - P[None, :hi, :]).sum(axis=2) * (0.5 / self.sigma ** 2)   # (T + 1, hi)
-        ahead = d[:, j:]
+        c = np.asarray(pens, dtype=np.float64)
+        flat = c.reshape(-1, 2)
+        near = P[:hi]
+        d = (np.square(flat).sum(axis=1)[:, None] + np.square(near).sum(axis=1)[None, :] - 2.0 * flat @ near.T)
+        np.maximum(d, 0.0, out=d)
+        d *= 0.5 / self.sigma ** 2
+        d = d.reshape(c.shape[0], c.shape[1], hi)
+        ahead = d[:, :, j:]
         # All ink lies on the letter written so far: the nearest of P_0 .. P_j' to each pen point.
-        on_letter = np.minimum.accumulate(ahead, axis=1)
+        on_letter = np.minimum.accumulate(ahead, axis=2)
         if j > 0:
-            np.minimum(on_letter, d[:, :j].min(axis=1, keepdims=True), out=on_letter)
-        ink = np.concatenate([[0.0], np.linalg.norm(np.diff(c, axis=0), axis=1) / self.spacing])
-        stray = np.cumsum(on_letter * ink[:, None], axis=0)
+            np.minimum(on_letter, d[:, :, :j].min(axis=2, keepdims=True), out=on_letter)
+        ink = np.zeros(c.shape[:2])
+        ink[:, 1:] = np.linalg.norm(np.diff(c, axis=1), axis=2) / self.spacing
+        stray = np.cumsum(on_letter * ink[:, :, None], axis=1)
         # Every letter point passed is inked: the nearest pen point so far to each of P_j+1 .. P_j'.
-        covered = np.minimum.accumulate(ahead, axis=0)
-        missed = np.cumsum(covered, axis=1) - covered[:, :1]
-        g = missed + stray - self.kappa * np.arange(ahead.shape[1])
-        g[:self.min_steps] = np.inf
+        covered = np.minimum.accumulate(ahead, axis=1)
+        missed = np.cumsum(covered, axis=2) - covered[:, :, :1]
+        g = missed + stray - self.kappa * np.arange(ahead.shape[2])
+        g[:, :self.min_steps] = np.inf
         return g
 
-    def options(self, pen: np.ndarray, j: int, count: int = 2, apart: int = 10) -> list[tuple[float, int, int]]:
-        """The ``count`` best actions along one pen path: ``(G, t, j')``, best first, durations at least
-        ``apart`` steps apart.  ``G`` is the least surprise over the progress for duration ``t``; ``j'`` is where
-        the pen then is along the template: the nearest template point to ``pen[t]`` from that progress on
-        (within the window and ``3 sigma``), so that a stretch passed badly still counts as passed."""
-        g = self.surprise(pen, j)
-        a = np.argmin(g, axis=1)
-        best = g[np.arange(g.shape[0]), a]
-        out: list[tuple[float, int, int]] = []
-        for t in np.argsort(best, kind="stable"):
-            if not np.isfinite(best[t]) or len(out) == count:
-                break
-            if all(abs(int(t) - u) >= apart for _, u, _ in out):
-                out.append((float(best[t]), int(t), self._where(pen[t], j + int(a[t]), j)))
+    def options(self, pens: np.ndarray, j: int, count: int = 2, apart: int = 10) -> list[list[tuple[float, int, int]]]:
+        """For each pen path of ``pens`` (B, T + 1, 2), its ``count`` best actions ``(G, t, j')``, best first,
+        durations at least ``apart`` steps apart.  ``G`` is the least surprise over the progress for duration
+        ``t``; ``j'`` is where the pen then is along the template: the nearest template point to the pen from
+        that progress on (within the window and ``3 sigma``), so that a stretch passed badly counts as passed."""
+        g = self.surprise(pens, j)
+        a = np.argmin(g, axis=2)
+        best = np.take_along_axis(g, a[:, :, None], axis=2)[:, :, 0]
+        order = np.argsort(best, axis=1, kind="stable")
+        out = []
+        for b in range(g.shape[0]):
+            mine: list[tuple[float, int, int]] = []
+            for t in order[b]:
+                if not np.isfinite(best[b, t]) or len(mine) == count:
+                    break
+                if all(abs(int(t) - u) >= apart for _, u, _ in mine):
+                    mine.append((float(best[b, t]), int(t), self._where(pens[b, t], j + int(a[b, t]), j)))
+            out.append(mine)
         return out
 
     def _where(self, point: np.ndarray, at: int, j: int) -> int:
