@@ -35,7 +35,8 @@ class PathSettings:
     ``spacing_px`` and how far one action may advance along it, ``window_px`` (canvas pixels); ``kappa``
     (nats per template point written); ``width`` (plans kept), ``max_steps`` (the most actions a chain may
     take), ``per_primitive`` (durations kept per primitive tried), ``patience`` (actions in a row that may
-    not pay) and ``exemplars`` (templates tried in turn until one is written)."""
+    not pay), ``exemplars`` (templates tried in turn until one is written) and ``whole_primitives`` (every
+    action runs its primitive to the end: the planner then chooses only which primitive comes next)."""
 
     sigma_px: float = 1.0
     spacing_px: float = 0.5
@@ -46,18 +47,22 @@ class PathSettings:
     per_primitive: int = 2
     patience: int = 2
     exemplars: int = 3
+    whole_primitives: bool = False
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            check_number(f"path.{f.name}", getattr(self, f.name), integer=f.type == "int")
+            if f.type != "bool":
+                check_number(f"path.{f.name}", getattr(self, f.name), integer=f.type == "int")
 
 
-def path_model(template: np.ndarray, canvas: CanvasConfig, settings: PathSettings) -> PathModel:
-    """The path model of one template ((T + 1, 2) canvas metres) on ``canvas``."""
+def path_model(template: np.ndarray, canvas: CanvasConfig, settings: PathSettings, steps: int) -> PathModel:
+    """The path model of one template ((T + 1, 2) canvas metres) on ``canvas``, for primitives of ``steps``
+    control steps."""
     px = float(canvas.extent) / canvas.size
     spacing = settings.spacing_px * px
     return PathModel(resample(template, spacing), spacing, settings.sigma_px * px, settings.kappa,
-                     max(1, int(round(settings.window_px / settings.spacing_px))))
+                     max(1, int(round(settings.window_px / settings.spacing_px))),
+                     steps if settings.whole_primitives else PathModel.min_steps)
 
 
 @dataclass(frozen=True)
@@ -83,7 +88,7 @@ def trace_letter(env: DrawingEnv, commands: np.ndarray, data: CharacterTrajector
     world = EnvWorld(env)
     best = None
     for rank, template in enumerate(letter_templates(data, letter, scale, settings.exemplars, canvas)):
-        model = path_model(template, canvas, settings)
+        model = path_model(template, canvas, settings, commands.shape[1])
         env.reset()
         result = trace_chain(world, commands, model, settings.max_steps, settings.width, settings.per_primitive,
                              settings.patience)
