@@ -64,6 +64,24 @@ class RepertoireFileError(ValueError):
     """A repertoire file is missing, damaged, or of another format version."""
 
 
+#: The first bytes of a zip archive (a .npz), and of an empty one.
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
+
+
+def _kind_of_file(head: bytes) -> str:
+    """What a file that is not a zip archive seems to be, from its first bytes."""
+    if not head:
+        return "empty"
+    if head.startswith(b"\x93NUMPY"):
+        return "a single .npy array"
+    try:
+        head.decode("utf-8")
+        text = True
+    except UnicodeDecodeError as exc:  # a character cut by the end of the bytes read is still text
+        text = exc.reason == "unexpected end of data"
+    return "a text file" if text and b"\x00" not in head else "a binary file of another kind"
+
+
 def read_npz(path: str | os.PathLike, what: str,
              error: type[Exception] = RepertoireFileError) -> dict[str, np.ndarray]:
     """Every member of an ``.npz`` as an array, never unpickling anything.
@@ -73,7 +91,14 @@ def read_npz(path: str | os.PathLike, what: str,
     """
     path = Path(path)
     if not os.path.isfile(path):  # False, not OSError, for a name too long for the file system
-        raise error(f"{what} file {path} does not exist.")
+        raise error(f"{what} file {path} is a folder." if os.path.isdir(path) else f"{what} file {path} does not exist.")
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(512)
+    except OSError as exc:
+        raise error(f"cannot read the {what} file {path} ({exc.strerror or exc}).") from None
+    if not head.startswith(_ZIP_MAGIC):  # np.load would offer to unpickle it
+        raise error(f"{path} is not a readable {what} file: it is {_kind_of_file(head)}, not a .npz archive.")
     try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
