@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import reprlib
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -76,10 +75,33 @@ class RunConfig:
 
 _SECTIONS = [f.name for f in dataclasses.fields(RunConfig) if f.name != "seed"]
 
-# A short one-line repr, safe for values nested thousands deep (TOML dotted keys make them).
-_REPR = reprlib.Repr()
-_REPR.maxlevel, _REPR.maxstring, _REPR.maxother = 3, 80, 80
-_show = _REPR.repr
+def _show(value: Any, depth: int = 3, width: int = 80) -> str:
+    """A value read from TOML as TOML spells it (``true``, ``"text"``, ``[1, 2]``, ``{a = 1}``), on one line of
+    at most about ``width`` characters; safe for values nested thousands deep (TOML dotted keys make them)."""
+    if isinstance(value, (list, dict)):
+        if depth == 0:
+            text = "[...]" if isinstance(value, list) else "{...}"
+        elif isinstance(value, list):
+            text = "[" + ", ".join(_show(v, depth - 1, width) for v in value[:10]) + (", ...]" if len(value) > 10
+                                                                                        else "]")
+        else:
+            items = [f"{_toml_key(k)} = {_show(v, depth - 1, width)}" for k, v in list(value.items())[:10]]
+            text = "{" + ", ".join(items) + (", ...}" if len(value) > 10 else "}")
+    elif isinstance(value, int) and value.bit_length() > 256:  # wider than the line; str() may refuse it
+        text = f"an integer of {value.bit_length()} bits"
+    elif hasattr(value, "isoformat"):  # TOML's dates and times
+        text = value.isoformat()
+    else:
+        try:
+            text = _toml_value(value)  # repr() of a float is TOML's spelling, inf and nan included
+        except TypeError:  # not a TOML value (from_dict called from Python)
+            text = repr(value)
+    return text if len(text) <= width else text[:width - 3] + "..."
+
+
+def _toml_key(key: str) -> str:
+    """A table key as TOML writes it: bare when it can be, else quoted."""
+    return key if key and all(c.isascii() and (c.isalnum() or c in "-_") for c in key) else _toml_value(key)
 
 
 def _finite(value: int | float) -> bool:
@@ -91,7 +113,7 @@ def _finite(value: int | float) -> bool:
 
 
 def _coerce(section: str, key: str, default: Any, value: Any, annotation: str) -> Any:
-    where = f"{section}.{key}"
+    where = f"{section}.{key}" if section else key
     if isinstance(default, bool):
         if not isinstance(value, bool):
             raise ConfigError(f"config key {where} must be true or false, got {_show(value)}.")
@@ -122,7 +144,7 @@ def from_dict(data: dict[str, Any], source: str = "config") -> RunConfig:
     defaults = RunConfig()
     for key, value in data.items():
         if key == "seed":
-            kwargs["seed"] = _coerce("run", "seed", 0, value, "int")
+            kwargs["seed"] = _coerce("", "seed", 0, value, "int")
             continue
         if key not in _SECTIONS:
             raise ConfigError(f"{source}: unknown section or key {key!r} (known: seed, {', '.join(_SECTIONS)}).")
@@ -159,7 +181,8 @@ def read_toml(path: str | os.PathLike) -> dict[str, Any]:
     """The raw table of a TOML config file."""
     path = Path(path)
     if not os.path.isfile(path):  # False, not OSError, for a name too long for the file system
-        raise ConfigError(f"config file {path} does not exist.")
+        raise ConfigError(f"config file {path} is a folder, not a file." if os.path.isdir(path)
+                          else f"config file {path} does not exist.")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except ValueError as exc:  # TOMLDecodeError, UnicodeDecodeError, or an integer of more than 4300 digits
