@@ -156,6 +156,9 @@ def _read_xml(path: Path, raw: bytes) -> ET.Element:
         raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise URDFError(f"{path} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}).") from None
+    if not raw.strip():
+        raise URDFError(f"{path} {'is empty' if not raw else 'holds only white space'}; a URDF holds a <robot> "
+                        f"element.")
     raw = raw.lstrip()  # blank lines before <?xml ...?>, which the URDF readers accept and expat does not
     try:
         return _parse_bounded(path, raw)
