@@ -32,7 +32,8 @@ def plot_training_curves(run: Path, path: Path, bins: int = 100) -> None:
     cfg = load_config(Path(run) / "config.toml")
     h = read_history(run)
     E, n = h["e"].size, cfg.search.primitives
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    # Constrained layout makes room between the panels for the left one's right-hand axis and its label.
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), layout="constrained")
     for ax, key, colour in ((axes[0], "inaccuracy", "tab:blue"), (axes[1], "complexity", "tab:red")):
         c, m, w = binned(h[key], bins)
         ax.plot(c, m, color=colour, lw=1.5)
