@@ -1,13 +1,12 @@
 """Chain the primitives of a learned repertoire to draw letters, through the Python API.
 
-Runs headless (pybullet DIRECT mode).  First learn a repertoire, e.g.
+Runs headless (pybullet DIRECT mode).  First learn a repertoire, as the README's Quick start does:
 
-    fep-bullet learn --primitives 50 --out runs/learned
+    fep-bullet learn --preset quick --out runs/quick
 
 then
 
-    FEP_BULLET_DATA=path/to/character_trajectories \
-        python examples/chain_letters.py --repertoire runs/learned/repertoire.npz --letters c h l s r
+    python examples/chain_letters.py --repertoire runs/quick --letters c h l s r
 
 prints, for each target letter, the chosen primitives, the target's final posterior, whether its argmax
 hits the target, and the final complexity KL(q || p); ``--random-seed`` adds the same chains with a random
@@ -27,9 +26,11 @@ from fep_bullet.experiments.common import chain_env, load_repertoire, random_twi
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repertoire", required=True, help="repertoire.npz written by `fep-bullet learn`")
+    parser.add_argument("--repertoire", required=True,
+                        help="a run folder of `fep-bullet learn`, or the repertoire.npz in it")
     parser.add_argument("--letters", nargs="+", default=list(DEFAULT_LETTERS), help="targets (and letter set)")
-    parser.add_argument("--data", default=None, help="Character Trajectories folder (default $FEP_BULLET_DATA)")
+    parser.add_argument("--data", default=None,
+                        help="Character Trajectories folder or file (default: $FEP_BULLET_DATA or the cache)")
     parser.add_argument("--steps", type=int, default=5, help="primitives per chain (default 5)")
     parser.add_argument("--random-seed", type=int, default=None,
                         help="also chain with a random repertoire drawn with this seed")
