@@ -26,8 +26,13 @@ def test_bench_json_reports_the_floor_ratios_and_stage_shares():
     assert len(r["ratio_by_round"]) == 2 and r["learning_protocol_iterations"] == 40
     total_us = 1e6 / r["rollout_rollouts_per_s"]
     assert set(r["rollout_stage_share"]) == set(r["rollout_stage_us"]) and "other" in r["rollout_stage_share"]
+    stages_us = sum(us for stage, us in r["rollout_stage_us"].items() if stage != "other")
+    assert abs(r["rollout_stages_over_whole"] - stages_us / total_us) < 1e-9
+    # The shares are of the whole rollout, or of the stages' sum when they took longer (a loaded machine).
+    whole_us = max(total_us, stages_us)
     for stage, us in r["rollout_stage_us"].items():
-        assert us >= 0 and abs(r["rollout_stage_share"][stage] - us / total_us) < 1e-9
+        assert us >= 0 and abs(r["rollout_stage_share"][stage] - us / whole_us) < 1e-9
+    assert abs(sum(r["rollout_stage_share"].values()) - 1) < 1e-12
     assert r["chaining_candidates"] == 50 and r["chaining_seconds_per_step"] > 0
     assert r["chaining_floor_multiple"] == r["chaining_seconds_per_step"] / (50 * r["floor_seconds_per_rollout"])
     # Per control step, the parts that grow with the joints, FK both ways.

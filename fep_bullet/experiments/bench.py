@@ -18,6 +18,7 @@ import argparse
 import contextlib
 import functools
 import json
+import math
 import os
 import subprocess
 import sys
@@ -41,7 +42,7 @@ from ..classifier import CHAIN_CANVAS, LetterClassifier
 from ..config import RunConfig
 from ..errors import ConfigError
 from ..plots import _pyplot, save_figure
-from .common import at_least, chain_env, seeds_for
+from .common import at_least, chain_env, out_folder, seeds_for
 from .pool import ChainPool, PhysicsPool
 from .threads import available_cores
 from .world import EnvWorld, PrimitiveWorld, make_env, resolve
@@ -199,9 +200,10 @@ def run_bench(cfg: RunConfig, repeats: int = 7, rss: bool = True, iterations: in
         "rasterising": 1.0 / _median_rate(stage_canvas, 1, repeats),
     }
     total = 1.0 / out["rollout_rollouts_per_s"]
+    out["rollout_stages_over_whole"] = sum(per_rollout.values()) / total
     per_rollout["other"] = max(0.0, total - sum(per_rollout.values()))
     out["rollout_stage_us"] = {k: v * 1e6 for k, v in per_rollout.items()}
-    out["rollout_stage_share"] = {k: v / total for k, v in per_rollout.items()}
+    out["rollout_stage_share"] = stage_shares(per_rollout)
     out["step_us"] = _step_costs(env, V, qs, repeats)
 
     out.update(learning_protocol_iterations=iterations, learning_primitives=search.primitives,
@@ -234,6 +236,23 @@ def run_bench(cfg: RunConfig, repeats: int = 7, rss: bool = True, iterations: in
         # the step can be no shorter than the main process's CPU, nor than all the CPU spread over the cores
         out["chaining_workers_floor_bound"] = max(c["main"], (c["main"] + c["workers"]) / out["cores"]) / ideal
     return out
+
+
+def stage_shares(seconds: dict[str, float]) -> dict[str, float]:
+    """Each stage's share of a rollout, adding to 1.  ``seconds`` holds the stages, each timed alone, and
+    ``other``, what the whole rollout took beyond them (0 when they took longer than it, as on a loaded
+    machine): the shares are of their sum, which is the whole rollout's time unless the stages exceed it."""
+    whole = sum(seconds.values())
+    return {k: v / whole for k, v in seconds.items()}
+
+
+def percentages(shares: dict[str, float]) -> dict[str, int]:
+    """Shares adding to 1 as whole percentages adding to 100 (largest remainders rounded up)."""
+    exact = {k: 100 * v for k, v in shares.items()}
+    floors = {k: math.floor(v) for k, v in exact.items()}
+    for k in sorted(exact, key=lambda k: floors[k] - exact[k])[:100 - sum(floors.values())]:
+        floors[k] += 1
+    return floors
 
 
 def _step_costs(env, V: np.ndarray, qs: np.ndarray, repeats: int) -> dict[str, float]:
@@ -381,8 +400,13 @@ def format_table(r: dict[str, Any]) -> str:
                  f"{st['joint_reads']:.2f} us, limit guard {st['limit_guard']:.2f} us, FK {st['fk_per_step']:.2f} us "
                  f"per step (Pinocchio) -> {st['fk_batch']:.2f} us (whole rollout at once): after/before = "
                  f"{st['fk_batch'] / st['fk_per_step']:.3f}")
-    lines.append("share of (b): " + ", ".join(f"{k} {100 * v:.0f}% ({r['rollout_stage_us'][k]:.0f} us)"
-                                             for k, v in r["rollout_stage_share"].items()))
+    pct = percentages(r["rollout_stage_share"])
+    line = "share of (b): " + ", ".join(f"{k} {pct[k]}% ({us:.0f} us)" for k, us in r["rollout_stage_us"].items())
+    over = r["rollout_stages_over_whole"]
+    if over > 1:  # timed alone, under load, the stages took longer than the whole rollout did
+        line += (f"; timed alone, the stages took {over:.2f} x the whole rollout's time (a busy machine), so the "
+                 f"shares are of their sum and 'other' reads 0")
+    lines.append(line)
     for m in r.get("rss", []):
         if "rss_error" in m:
             lines.append(f"learn peak RSS ({m['urdf']}): failed: {m['rss_error']}")
@@ -452,7 +476,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.iterations < args.repeats:
         raise ConfigError(f"--iterations must be at least --repeats ({args.repeats}), got {args.iterations}.")
     if args.scaling:
-        print(run_scaling(Path(args.out), ns=args.ns, iterations=args.scaling_iterations))
+        if min(args.ns) < 2:
+            raise ConfigError(f"--ns must all be >= 2 (primitives), got {args.ns}.")
+        at_least(scaling_iterations=(args.scaling_iterations, 1))
+        print(run_scaling(out_folder(args.out), ns=args.ns, iterations=args.scaling_iterations))
         return 0
     r = run_bench(cfg, repeats=args.repeats, rss=not args.no_rss, iterations=args.iterations,
                   workers=args.workers)
