@@ -1,7 +1,7 @@
 """Command-line interface: argument parsing only; the work is in ``fep_bullet.experiments``.
 
-Exit codes: 0 success, 2 bad input or usage (one sentence, no traceback), 130/143 interrupted by
-SIGINT/SIGTERM, 1 internal error (traceback only with ``--debug``).
+Exit codes: 0 success, 2 bad input or usage (one sentence, no traceback; settings too large for the memory
+too), 130/143 interrupted by SIGINT/SIGTERM, 1 internal error (traceback only with ``--debug``).
 """
 
 from __future__ import annotations
@@ -50,6 +50,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             return int(func(args) or 0)
     except USER_ERRORS as exc:
         print(f"fep-bullet: error: {exc}", file=sys.stderr)
+        return 2
+    except MemoryError as exc:  # settings too large for this machine, such as --iterations 10**12
+        print(f"fep-bullet: error: not enough memory for these settings ({exc}).", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("fep-bullet: interrupted.", file=sys.stderr)

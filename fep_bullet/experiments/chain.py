@@ -31,7 +31,7 @@ from ..env import DrawingEnv
 from ..errors import PARAMETER_ERRORS, ConfigError, DataError, InputError
 from ..letters import LETTERS, CharacterTrajectories, check_letter, load
 from ..quality import DrawingQuality
-from .common import chain_env, load_repertoire, out_folder, repertoire_config
+from .common import chain_env, load_repertoire, out_folder, positive, repertoire_config
 from .pool import ChainPool
 from .world import EnvWorld
 from .drawing import build_quality, none_classifier
@@ -199,8 +199,9 @@ def _cmd_chain(args: argparse.Namespace) -> int:
     temperature = _temperature(args.temperature)
     _positive_int("--steps", args.steps)
     _positive_int("--workers", args.workers)
+    positive(letter_size=args.letter_size)
     plan = make_planner(args.planner, args.beam_width)
-    out = out_folder(args.out)
+    out = out_folder(args.out)  # made once the chain is drawn
     repertoire = load_repertoire(args.repertoire)
     cfg = repertoire_config(repertoire)
     if args.classifier:

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import importlib.util
+import os
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +18,7 @@ from ..canvas import CanvasConfig
 from ..classifier import CHAIN_CANVAS
 from ..config import RunConfig, from_dict, read_toml, tomllib  # tomllib, or tomli on Python 3.10
 from ..env import DrawingEnv
-from ..errors import PARAMETER_ERRORS, ConfigError, RepertoireError
+from ..errors import PARAMETER_ERRORS, ConfigError, RepertoireError, is_positive
 from .threads import available_cores
 from .world import make_env
 
@@ -25,21 +29,60 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
 }
 
 
-def out_folder(out: str | Path) -> Path:
-    """``--out`` as a path, refused when it names a file."""
+def out_folder(out: str | Path, option: str = "--out", overwrite: bool = True) -> Path:
+    """``--out`` as a path, checked before any work and leaving nothing behind: a folder that can be written
+    (refused when it holds files, unless ``overwrite``), or one that can be made.  The check makes the
+    missing folders and a temporary file in the last, then removes them, so that whatever would stop the run
+    later (a file on the way, a read-only or virtual file system, no permission, a name too long) is found
+    now.  ConfigError naming ``option`` and the path."""
+    if not str(out):
+        raise ConfigError(f"{option} must name a folder, got an empty path.")
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out} is a file, not a folder.")
+    if os.path.exists(out) and not os.path.isdir(out):  # os.path: False, never OSError, where access fails
+        raise ConfigError(f"{option} {out} is a file, not a folder.")
+    if not overwrite and os.path.isdir(out) and any(out.iterdir()):
+        raise ConfigError(f"{option} {out} is a non-empty folder; pass --overwrite to write into it.")
+    missing = []  # the folders to make, innermost first
+    above = out
+    while not os.path.lexists(above):
+        missing.append(above)
+        above = above.parent
+    if not os.path.isdir(above):
+        what = "a file" if os.path.isfile(above) else "not a folder"
+        raise ConfigError(f"{option} {out} cannot be created: {above} is {what}.")
+    made: list[Path] = []
+    try:
+        for folder in reversed(missing):
+            folder.mkdir()
+            made.append(folder)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        if len(made) < len(missing):
+            raise ConfigError(f"{option} {out} cannot be created: making the folder {missing[-1 - len(made)]} "
+                              f"fails ({reason}).") from None
+        raise ConfigError(f"{option} {out} cannot be written: writing a file in it fails ({reason}).") from None
+    finally:
+        for folder in reversed(made):
+            with contextlib.suppress(OSError):
+                folder.rmdir()
     return out
 
 
-def prepare_out(out: str | Path, overwrite: bool) -> Path:
-    """Check the output folder (before anything is written) and create it."""
-    out = out_folder(out)
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise ConfigError(f"--out {out} is a non-empty folder; pass --overwrite to write into it.")
+def prepare_out(out: str | Path, overwrite: bool, option: str = "--out") -> Path:
+    """:func:`out_folder`, then make the folder.  Call it after the command's other checks, so that a refused
+    command leaves no folder behind."""
+    out = out_folder(out, option, overwrite)
     out.mkdir(parents=True, exist_ok=True)
     return out
+
+
+def positive(**options: float | None) -> None:
+    """ConfigError for the first option given that is not a finite number > 0: ``positive(letter_size=0.7)``."""
+    for opt, value in options.items():
+        if value is not None and not is_positive(value):
+            raise ConfigError(f"--{opt.replace('_', '-')} must be a positive number, got {value!r}.")
 
 
 def seeds_for(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
@@ -87,6 +130,14 @@ def add_pool_options(p: argparse.ArgumentParser, overwrite: bool = True) -> None
                    help="rerun finished runs whose config differs from the one asked for (default: refuse)")
 
 
+def check_backend(backend: str, address: str | None) -> None:
+    """ConfigError for ``--address`` without ``--backend ray``, or ``--backend ray`` without Ray installed."""
+    if address is not None and backend != "ray":
+        raise ConfigError(f"--address {address} needs --backend ray; the process backend runs on this machine.")
+    if backend == "ray" and importlib.util.find_spec("ray") is None:
+        raise ConfigError("--backend ray needs Ray: pip install 'fep-bullet[ray]'.")
+
+
 def at_least(**options: tuple[int | None, int]) -> None:
     """ConfigError for the first option given below its least value: ``at_least(workers=(args.workers, 1))``."""
     for opt, (value, least) in options.items():
@@ -104,6 +155,7 @@ def numbers(text: str, opt: str) -> tuple[float, ...]:
 
 def config_from_args(args: argparse.Namespace) -> RunConfig:
     """The config file (if any), then the preset (if any), with the command-line options on top."""
+    at_least(seed=(args.seed, 0))  # before the reservoir's seed, which follows it, is checked
     raw = read_toml(args.config) if args.config else {}
     cfg = from_dict(raw, args.config) if args.config else RunConfig()
     changes: dict[str, dict[str, Any]] = {section: dict(values) for section, values in

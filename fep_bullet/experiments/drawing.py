@@ -29,7 +29,7 @@ from ..env import DrawingEnv
 from ..errors import ConfigError
 from ..letters import CharacterTrajectories, load
 from ..quality import DrawingQuality
-from .common import at_least, chain_env, load_repertoire, random_twin, repertoire_config
+from .common import at_least, chain_env, load_repertoire, out_folder, random_twin, repertoire_config
 from .sweep import parallel_map
 from .threads import one_blas_thread
 
@@ -112,6 +112,7 @@ def reachable(folder: Path, chains: int, seed: int = 0, workers: int = 1,
     """Ceiling and reach of every repertoire of an ``evaluate-chaining`` folder (learned and random kinds)."""
     ev = _records(folder)
     quality = DrawingQuality.load(folder / "quality.npz")
+    data = load(data_location)  # before the chains, so that data that cannot be read stop nothing midway
     learned = Path(ev.get("learned_dir", folder / "learned"))
     tasks = [{"repertoire": str(learned / f"n{n}_r{r}" / "repertoire.npz"), "kind": kind,
               "random_seed": int(np.random.SeedSequence([ev["seed"], n, r, 1]).generate_state(1)[0]),
@@ -120,7 +121,6 @@ def reachable(folder: Path, chains: int, seed: int = 0, workers: int = 1,
               "chains": chains, "size": n, "index": r}
              for n, r, kind in itertools.product(ev["sizes"], range(ev["repertoires"]), ("learned", "random"))]
     results = parallel_map(_ceiling_task, tasks, workers)
-    data = load(data_location)
     sizes = {}
     for L in ev["letters"]:
         sub = CharacterTrajectories(tuple(s for s in data if s.letter == L), data.source)
@@ -164,8 +164,11 @@ def _records(folder: Path) -> dict[str, Any]:
     path = folder / "chaining.json"
     if not path.is_file():
         raise ConfigError(f"{folder} holds no chaining.json; run `fep-bullet evaluate-chaining` there first.")
-    ev = json.loads(path.read_text())
-    if "chains" not in ev or "drawing" not in ev:
+    try:
+        ev = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, OSError) as exc:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        raise ConfigError(f"{path} is not a readable JSON file ({exc}).") from None
+    if not isinstance(ev, dict) or "chains" not in ev or "drawing" not in ev:
         raise ConfigError(f"{path} has no drawing quality; rerun `fep-bullet evaluate-chaining` with this version.")
     return ev
 
@@ -245,7 +248,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_reachable(args: argparse.Namespace) -> int:
-    at_least(chains=(args.chains, 1), workers=(args.workers, 1))
+    at_least(chains=(args.chains, 1), workers=(args.workers, 1), seed=(args.seed, 0))
+    out_folder(args.eval, "--eval")  # reachable.json is written there, after the chains
     out = reachable(Path(args.eval), args.chains, args.seed, args.workers, args.data)
     print(f"{'n':>3} {'kind':<8} {'reach m (p10-p90)':<20} " + " ".join(f"{L + ' best/share':>14}" for L in
                                                                           out["letter_extent_m"]))

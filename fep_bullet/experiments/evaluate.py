@@ -21,18 +21,18 @@ from typing import Any
 import numpy as np
 
 from .. import io as fio
-from ..classifier import AMBIGUITIES, DEFAULT_LETTER_SIZE, NONE_STATE, LetterClassifier, _check_letter_size
+from ..classifier import AMBIGUITIES, DEFAULT_LETTER_SIZE, NONE_STATE, LetterClassifier
 from ..config import RunConfig
 from ..errors import ConfigError
-from ..letters import LETTERS, load
+from ..letters import LETTERS, CharacterTrajectories, load
 from controllers.baselines import METHODS
 from controllers.planning import beam_rollouts, planner as make_planner
 
 from ..quality import DrawingQuality
 from .bench import floor_seconds
 from .chain import CLASS_SETS, DEFAULT_CLASSES, build_classifier, drawing_quality, run_chain, summarise
-from .common import (add_pool_options, add_run_options, chain_env, config_from_args, load_repertoire, prepare_out,
-                     random_twin, repertoire_config)
+from .common import (add_pool_options, add_run_options, at_least, chain_env, check_backend, config_from_args,
+                     load_repertoire, out_folder, positive, random_twin, repertoire_config)
 from .drawing import build_quality, none_classifier
 from .stats import EXACT_UNITS, bootstrap_interval, difference_text, paired_summary
 from .sweep import parallel_map, prepare_run, run_one
@@ -143,7 +143,7 @@ def check_methods(text: str | None) -> list[str] | None:
 
 
 def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, letters: list[str], out: Path,
-                      workers: int, seed: int = 0, data: str | None = None, steps: int = 5,
+                      workers: int, seed: int = 0, data: str | CharacterTrajectories | None = None, steps: int = 5,
                       backend: str = "process", address: str | None = None, ambiguity: str = "tempered",
                       letter_size: float | None = None, learned_dir: Path | None = None,
                       rerun: bool = False, progress: bool = False,
@@ -158,7 +158,6 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
     plan = make_planner(planner, beam_width)  # refuse a bad planner before any work
     width = 1 if planner == "greedy" else plan.keywords["width"]  # prefixes kept per step
     letter_size = DEFAULT_LETTER_SIZE if letter_size is None else float(letter_size)
-    out.mkdir(parents=True, exist_ok=True)
     learned_dir = out / "learned" if learned_dir is None else Path(learned_dir)
     clf_path, quality_path = out / "classifier.npz", out / "quality.npz"
     states = list(LETTERS) if classes == "all" else list(letters) + ([NONE_STATE] if classes == "none" else [])
@@ -170,15 +169,18 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
                               f"{letter_size:g} m; pass --rerun to rebuild it, or choose another --out.")
         clf = None
         quality_path.unlink(missing_ok=True)
+    if not isinstance(data, CharacterTrajectories) and (clf is None or not quality_path.is_file()):
+        data = load(data)  # before the folder is made: data that cannot be read leave nothing behind
+    out.mkdir(parents=True, exist_ok=True)
     if clf is None:
         if classes == "none":
-            clf = none_classifier(base, load(data), letters, steps, letter_size=letter_size)
+            clf = none_classifier(base, data, letters, steps, letter_size=letter_size)
         else:
             clf = build_classifier(states, data, letter_size=letter_size)
         clf.save(clf_path)
     if not quality_path.is_file():  # the drawing quality of the letters, calibrated once: it never sees a chain
         with chain_env(base, clf.canvas) as env:
-            build_quality(base, env, load(data), letters, steps, clf.canvas, clf.letter_size).save(quality_path)
+            build_quality(base, env, data, letters, steps, clf.canvas, clf.letter_size).save(quality_path)
     kinds = ["learned", "random"] if methods is None else list(methods)
     made = ["fep"] + [m for m in kinds if m not in ("fep", "random", "learned")]  # methods that learn
     keys = [(n, r, s, method) for method in made for n in sizes for r, s in enumerate(size_seeds(seed, n, repertoires))]
@@ -261,15 +263,17 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
     if any(n < 2 for n in args.sizes):
         raise ConfigError(f"--sizes must all be >= 2, got {args.sizes}.")
-    if args.repertoires < 1 or args.workers < 1 or args.steps < 1:
-        raise ConfigError("--repertoires, --workers and --steps must be >= 1.")
+    at_least(repertoires=(args.repertoires, 1), workers=(args.workers, 1), steps=(args.steps, 1),
+             eval_seed=(args.eval_seed, 0))
     bad = [L for L in args.letters if L not in LETTERS]
     if bad:
         raise ConfigError(f"unknown letter {bad[0]!r} in --letters; the data set has: {' '.join(LETTERS)}.")
-    _check_letter_size(args.letter_size)
+    positive(letter_size=args.letter_size)
     methods = check_methods(args.methods)
     make_planner(args.planner, args.beam_width)
-    out = prepare_out(args.out, args.overwrite or (Path(args.out) / "learned").is_dir())  # a started one resumes
+    check_backend(args.backend, args.address)
+    # A started evaluation resumes; evaluate_chaining makes the folder once the data are read.
+    out = out_folder(args.out, overwrite=args.overwrite or (Path(args.out) / "learned").is_dir())
     rep = evaluate_chaining(cfg, list(args.sizes), args.repertoires, list(args.letters), out, args.workers,
                             args.eval_seed, args.data, args.steps, args.backend, args.address, args.ambiguity,
                             args.letter_size, rerun=args.rerun, classes=args.classes, methods=methods,

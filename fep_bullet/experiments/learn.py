@@ -30,7 +30,8 @@ from controllers.reservoir import Reservoir
 from .. import io as fio
 from ..config import RunConfig, load_config, to_toml
 from ..errors import ConfigError
-from .common import PRESETS, add_run_options, at_least, config_from_args, permutation_rng, prepare_out, seeds_for
+from .common import (PRESETS, add_run_options, at_least, config_from_args, out_folder, permutation_rng, prepare_out,
+                     seeds_for)
 from .figures import plot_primitives, plot_training_curves
 from .metrics import chance_index_error, mean_stroke_length, repertoire_metrics
 from .pool import PhysicsPool
@@ -231,8 +232,10 @@ def _map_elites(learner: Learner, world: PrimitiveWorld, cfg: RunConfig,
 
 def _cmd_learn(args: argparse.Namespace) -> int:
     at_least(checkpoint_every=(args.checkpoint_every, 1), workers=(args.workers, 1))  # before any folder is made
-    if args.resume:
+    if args.resume is not None:
         out = Path(args.resume)
+        if os.path.exists(out) and not os.path.isdir(out):
+            raise ConfigError(f"--resume {out} is a file, not a run folder.")
         cfg_path = out / "config.toml"
         if not cfg_path.is_file():
             raise ConfigError(f"--resume {out}: there is no run to resume there (no config.toml).")
@@ -240,16 +243,15 @@ def _cmd_learn(args: argparse.Namespace) -> int:
             print(f"{out} holds a finished run; nothing to resume.")
             return 0
         cfg = load_config(cfg_path)
+        out_folder(out, "--resume")  # the checkpoint and the outputs will be written there
     else:
-        if not args.out:
-            raise ConfigError("learn needs --out DIR (or --resume DIR).")
         cfg = config_from_args(args)
         make_env(cfg).close()  # check the arm before anything is written
         out = prepare_out(args.out, args.overwrite)
     stop, old = StopFlag.catch()
     try:
         with fio.RunLock(out):
-            m = run_learning(cfg, out, quiet=args.quiet, resume=bool(args.resume),
+            m = run_learning(cfg, out, quiet=args.quiet, resume=args.resume is not None,
                              checkpoint_every=args.checkpoint_every, stop=stop, workers=args.workers,
                              method=args.method)
     except Interrupted as exc:
@@ -277,8 +279,9 @@ def register(sub) -> None:
     add_run_options(p)
     p.add_argument("--preset", choices=sorted(PRESETS), default=None,
                    help="named settings under the other options ('quick': README, Quick start)")
-    p.add_argument("--out", default=None, help="run folder to write")
-    p.add_argument("--resume", default=None, metavar="DIR", help="continue the interrupted run in DIR")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--out", metavar="DIR", help="run folder to write")
+    where.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR")
     p.add_argument("--checkpoint-every", type=int, default=None, metavar="N",
                    help="checkpoint every N iterations (default: about every 30 s of work)")
     p.add_argument("--workers", type=int, default=available_cores(), metavar="N",

@@ -26,8 +26,9 @@ from .. import io as fio
 from ..classifier import DEFAULT_LETTER_SIZE
 from ..config import RunConfig
 from ..errors import ConfigError
-from ..letters import LETTERS
-from .common import add_pool_options, at_least, load_repertoire, prepare_out, read_history, repertoire_config
+from ..letters import LETTERS, CharacterTrajectories, load
+from .common import (add_pool_options, at_least, check_backend, load_repertoire, out_folder, read_history,
+                     repertoire_config)
 from .evaluate import DEFAULT_SIZES, check_methods, comparison_table, evaluate_chaining
 from .figures import plot_late_climb, plot_sweep
 from .metrics import direction_spread, mean_pairwise_iou, mean_stroke_length, ring_alignment_test, stroke_angles
@@ -180,8 +181,9 @@ def history_summary(folder: Path, bins: int = 50) -> dict[str, Any]:
 
 
 def _evaluation(out: Path, name: str, scale: Scale, letters: tuple[str, ...], workers: int, backend: str,
-                address: str | None, data: str | None, rerun: bool, ambiguity: str = "tempered",
-                letter_size: float | None = None, methods: list[str] | None = None) -> dict[str, Any]:
+                address: str | None, data: str | CharacterTrajectories | None, rerun: bool,
+                ambiguity: str = "tempered", letter_size: float | None = None,
+                methods: list[str] | None = None) -> dict[str, Any]:
     """One chaining evaluation in ``out/chaining/<name>``, reused when its settings match; ``methods`` makes it
     the comparison of those kinds of repertoire (``evaluate-chaining --methods``)."""
     folder = out / "chaining" / name
@@ -203,7 +205,7 @@ def _evaluation(out: Path, name: str, scale: Scale, letters: tuple[str, ...], wo
 
 
 def run_study(out: Path, scale: Scale, workers: int, backend: str = "process", address: str | None = None,
-              data: str | None = None, rerun: bool = False, command: str = "",
+              data: str | CharacterTrajectories | None = None, rerun: bool = False, command: str = "",
               methods: list[str] | None = None) -> dict[str, Any]:
     """Every stage, then the report; returns ``report.json``'s content.  ``methods`` adds a stage: the
     comparison of those kinds of repertoire on the paper's letters (``chaining/comparison``)."""
@@ -577,14 +579,17 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if changes:
         scale = dataclasses.replace(scale, name=f"{scale.name}, changed: {', '.join(sorted(changes))}", **changes)
     methods = check_methods(args.methods)
-    out = prepare_out(args.out, overwrite=True)  # an interrupted study resumes in it
+    check_backend(args.backend, args.address)
+    out = out_folder(args.out)  # an interrupted study resumes in it
+    data = load(args.data)  # read now, not after hours of learning, although only the chaining stages use it
+    out.mkdir(parents=True, exist_ok=True)
     flags = [f"--out {out}", "--quick" if args.quick else f"--scale {args.scale}"]
     flags += [f"--{k.replace('_', '-')} {' '.join(map(str, v)) if isinstance(v, tuple) else v}"
               for k, v in changes.items()]
     flags += [f"--workers {args.workers}"] + ([f"--backend {args.backend}"] if args.backend != "process" else [])
     if methods is not None:
         flags.append(f"--methods {','.join(methods)}")
-    r = run_study(out, scale, args.workers, args.backend, args.address, args.data, args.rerun,
+    r = run_study(out, scale, args.workers, args.backend, args.address, data, args.rerun,
                   "fep-bullet reproduce " + " ".join(flags), methods)
     for claim, entry in r["verdicts"].items():
         print(f"{claim}: {entry['verdict']}")

@@ -22,7 +22,7 @@ import numpy as np
 from .. import io as fio
 from ..config import RunConfig, load_config, to_toml
 from ..errors import ConfigError
-from .common import add_pool_options, add_run_options, at_least, config_from_args, prepare_out
+from .common import add_pool_options, add_run_options, at_least, check_backend, config_from_args, prepare_out
 from .figures import plot_sweep
 from .learn import CHECKPOINT, run_learning
 from .stats import spearman_rho
@@ -115,14 +115,19 @@ def parallel_map(fn: Callable[[Any], Any], tasks: list, workers: int, backend: s
 def _map_ray(fn: Callable[[Any], Any], tasks: list, address: str | None, workers: int) -> list:
     """``[fn(t) for t in tasks]`` as Ray tasks of one CPU each, on the cluster at ``address`` (``ray://HEAD:10001``,
     or ``auto`` on a node) or on a local instance of ``workers`` CPUs; the results equal the process pool's."""
-    try:
-        import ray
-    except ImportError:
-        raise ConfigError("--backend ray needs Ray: pip install 'fep-bullet[ray]'.") from None
+    check_backend("ray", address)
+    import ray
+
     started = not ray.is_initialized()
     if started:
         where = {"address": address} if address else {"num_cpus": workers}
-        ray.init(**where, include_dashboard=False, log_to_driver=False, configure_logging=False)
+        try:
+            ray.init(**where, include_dashboard=False, log_to_driver=False, configure_logging=False)
+        except (ValueError, ConnectionError, SystemExit) as exc:  # Ray exits when no cluster answers
+            if address is None:
+                raise
+            reason = str(exc) if isinstance(exc, ValueError) else "no Ray cluster answered there"
+            raise ConfigError(f"cannot connect to the Ray cluster at --address {address} ({reason}).") from None
     try:
         remote = ray.remote(num_cpus=1)(fn)
         return ray.get([remote.remote(t) for t in tasks])
@@ -166,7 +171,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
     if any(not (b > 0 and math.isfinite(b)) for b in args.betas):
         raise ConfigError(f"--betas must all be positive, got {args.betas}.")
-    at_least(seeds=(args.seeds, 1), workers=(args.workers, 1))
+    at_least(seeds=(args.seeds, 1), workers=(args.workers, 1), sweep_seed=(args.sweep_seed, 0))
+    check_backend(args.backend, args.address)
     out = prepare_out(args.out, args.overwrite or (Path(args.out) / "runs").is_dir())  # a started sweep resumes
     s = sweep_beta(cfg, args.betas, args.seeds, out, args.workers, args.sweep_seed, args.backend, args.address,
                    args.rerun)

@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from .. import testing
 from ..arm import Arm
 from ..errors import ConfigError
-from .common import numbers
+from .common import at_least, numbers
 
 
 def run_checks(arm: Arm, samples: int = 50, seed: int = 0, bullet_urdf=None) -> list[testing.Check]:
@@ -52,6 +52,7 @@ def _native_output_to_stderr() -> Iterator[None]:
 def _cmd_verify(args: argparse.Namespace) -> int:
     if args.samples < 1:
         raise ConfigError(f"--samples must be at least 1, got {args.samples}.")
+    at_least(seed=(args.seed, 0))
     posture = None if args.posture is None else numbers(args.posture, "posture")
     arm = Arm.from_urdf(args.urdf, pen_frame=args.pen_frame, initial_posture=posture)
     with _native_output_to_stderr():
