@@ -91,7 +91,7 @@ def read_npz(path: str | os.PathLike, what: str,
     """
     path = Path(path)
     if not os.path.isfile(path):  # False, not OSError, for a name too long for the file system
-        raise error(f"{what} file {path} is a folder." if os.path.isdir(path) else f"{what} file {path} does not exist.")
+        raise error(f"{what} file {path} {'is a folder' if os.path.isdir(path) else 'does not exist'}.")
     try:
         with open(path, "rb") as fh:
             head = fh.read(512)
