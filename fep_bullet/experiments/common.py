@@ -145,6 +145,16 @@ def at_least(**options: tuple[int | None, int]) -> None:
             raise ConfigError(f"--{opt.replace('_', '-')} must be >= {least}, got {value}.")
 
 
+def distinct(opt: str, values) -> None:
+    """ConfigError when a list option names a value twice as the run folders spell it (``--betas 1 1.0``):
+    it would be run, and counted, once more as if it were another."""
+    seen = set()
+    for v in values:
+        if f"{v:g}" in seen:
+            raise ConfigError(f"--{opt.replace('_', '-')} names {v:g} twice; give each value once.")
+        seen.add(f"{v:g}")
+
+
 def numbers(text: str, opt: str) -> tuple[float, ...]:
     """The numbers of a comma-separated option such as ``--posture 0,-1.2,1.5``."""
     try:

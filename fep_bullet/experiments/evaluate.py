@@ -32,7 +32,7 @@ from ..quality import DrawingQuality
 from .bench import floor_seconds
 from .chain import CLASS_SETS, DEFAULT_CLASSES, build_classifier, drawing_quality, run_chain, summarise
 from .common import (add_pool_options, add_run_options, at_least, chain_env, check_backend, config_from_args,
-                     load_repertoire, out_folder, positive, random_twin, repertoire_config)
+                     distinct, load_repertoire, out_folder, positive, random_twin, repertoire_config)
 from .drawing import build_quality, none_classifier
 from .stats import EXACT_UNITS, bootstrap_interval, difference_text, paired_summary
 from .sweep import parallel_map, prepare_run, run_one
@@ -263,6 +263,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
     if any(n < 2 for n in args.sizes):
         raise ConfigError(f"--sizes must all be >= 2, got {args.sizes}.")
+    distinct("sizes", args.sizes)
     at_least(repertoires=(args.repertoires, 1), workers=(args.workers, 1), steps=(args.steps, 1),
              eval_seed=(args.eval_seed, 0))
     bad = [L for L in args.letters if L not in LETTERS]

@@ -27,8 +27,8 @@ from ..classifier import DEFAULT_LETTER_SIZE
 from ..config import RunConfig
 from ..errors import ConfigError
 from ..letters import LETTERS, CharacterTrajectories, load
-from .common import (add_pool_options, at_least, check_backend, load_repertoire, out_folder, read_history,
-                     repertoire_config)
+from .common import (add_pool_options, at_least, check_backend, distinct, load_repertoire, out_folder,
+                     read_history, repertoire_config)
 from .evaluate import DEFAULT_SIZES, check_methods, comparison_table, evaluate_chaining
 from .figures import plot_late_climb, plot_sweep
 from .metrics import direction_spread, mean_pairwise_iou, mean_stroke_length, ring_alignment_test, stroke_angles
@@ -575,6 +575,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if args.sizes is not None:
         if min(args.sizes) < 2:
             raise ConfigError(f"--sizes must all be >= 2, got {args.sizes}.")
+        distinct("sizes", args.sizes)
         changes["sizes"] = tuple(args.sizes)
     if changes:
         scale = dataclasses.replace(scale, name=f"{scale.name}, changed: {', '.join(sorted(changes))}", **changes)

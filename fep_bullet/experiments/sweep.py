@@ -22,7 +22,8 @@ import numpy as np
 from .. import io as fio
 from ..config import RunConfig, load_config, to_toml
 from ..errors import ConfigError
-from .common import add_pool_options, add_run_options, at_least, check_backend, config_from_args, prepare_out
+from .common import (add_pool_options, add_run_options, at_least, check_backend, config_from_args, distinct,
+                     prepare_out)
 from .figures import plot_sweep
 from .learn import CHECKPOINT, run_learning
 from .stats import spearman_rho
@@ -171,6 +172,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
     if any(not (b > 0 and math.isfinite(b)) for b in args.betas):
         raise ConfigError(f"--betas must all be positive, got {args.betas}.")
+    distinct("betas", args.betas)
     at_least(seeds=(args.seeds, 1), workers=(args.workers, 1), sweep_seed=(args.sweep_seed, 0))
     check_backend(args.backend, args.address)
     out = prepare_out(args.out, args.overwrite or (Path(args.out) / "runs").is_dir())  # a started sweep resumes
