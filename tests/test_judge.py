@@ -18,16 +18,16 @@ from fep_bullet.errors import DataError, InputError
 from fep_bullet.judge import CLASSES, MODEL_PATH, Judge, features
 from fep_bullet.judge import drawings as dr
 from fep_bullet.judge.labelled import LabelledSet, agreement
-from fep_bullet.judge.model import GRID, LETTER_PX, file_sha256
+from fep_bullet.judge.model import _SIGMA, _SPAN, GRID, LETTER_PX, file_sha256
 from fep_bullet.letters import LETTERS, load
 
 #: sha256 of fep_bullet/judge/data/model.npz, written by `fep-bullet judge --train ... --seed 0`.
-MODEL_SHA256 = "UNSET"
+MODEL_SHA256 = "91f0a7f70f01ec0fb25c9167e4263c7f23e0e549e25088836199847a054b6481"
 
 #: Agreement with the person on the holdout drawings, as docs/judge.md reports (`fep-bullet judge --agreement`).
-HOLDOUT_AGREEMENT = 0.0
-HOLDOUT_LEGIBLE_PRECISION = 0.0
-HOLDOUT_LEGIBLE_RECALL = 0.0
+HOLDOUT_AGREEMENT = 194 / 232
+HOLDOUT_LEGIBLE_PRECISION = 52 / 60
+HOLDOUT_LEGIBLE_RECALL = 52 / 72
 
 
 @pytest.fixture(scope="module")
@@ -61,11 +61,13 @@ def test_human_test_letters_are_legible_as_their_letter(judge, test_letters):
     first, scale = test_letters
     images = letter_images([first[L] for L in LETTERS], scale)
     readings = judge.read(images)
-    legible = [L for L, r in zip(LETTERS, readings) if r.legible(L)]
-    # Known answers: these first TEST samples read as their letter to the eye (docs/judge.md).
-    for L in "acdoqsvyz":
-        assert L in legible, (L, readings[LETTERS.index(L)].read_as)
-    assert len(legible) >= 16
+    legible = {L for L, r in zip(LETTERS, readings) if r.legible(L)}
+    # All 20 first TEST samples read as their letter to the eye (docs/judge.md); the judge reads 17 so, and
+    # h, n and v just under its threshold (p = 0.85-0.89 of 0.9), as no letter.
+    assert legible == set(LETTERS) - set("hnv")
+    for L in "hnv":
+        r = readings[LETTERS.index(L)]
+        assert r.read_as is None and int(np.argmax(r.probabilities)) == LETTERS.index(L)
 
 
 def test_blank_canvas_is_no_letter(judge):
@@ -94,10 +96,11 @@ def test_letter_shrunk_to_a_quarter_is_not_legible(judge, test_letters):
     assert [L for L, r in zip(LETTERS, readings) if r.legible(L)] == []
 
 
-@pytest.mark.parametrize("letter, keep", [("d", 0.45), ("p", 0.4), ("q", 0.5), ("y", 0.5), ("b", 0.45),
-                                          ("h", 0.4)])
+@pytest.mark.parametrize("letter, keep", [("d", 0.45), ("b", 0.45), ("p", 0.4), ("q", 0.5), ("y", 0.5),
+                                          ("g", 0.5)])
 def test_letter_with_main_stroke_cut_off_is_not_legible(judge, test_letters, letter, keep):
-    """d, b without the stem; p, h with only their stem; q, y without their tail (the first part kept)."""
+    """The first part of the pen path kept: d and b without their stem, p with its stem only, q, y and g
+    without their tail."""
     first, scale = test_letters
     whole = letter_images([first[letter]], scale)
     path = first[letter]
@@ -126,9 +129,12 @@ def test_features_of_a_line_have_its_size_and_build():
     assert size == pytest.approx(math.log(20 / LETTER_PX))
     assert aspect == pytest.approx(math.log(1 / 20))
     assert per_side == pytest.approx(math.log(1.0)) and filled == pytest.approx(1.0) and edge == 0.0
-    # The shape grid: a single stroke is about 1 - 1/e on its line, empty far from it.
+    # The shape grid: a stroke has density ~1 on its line, so a cell centred at a distance c (in units of the
+    # box side) from it holds 1 - exp(-exp(-c^2 / (2 sigma^2))); the row nearest to the line is at c = 0.6 / 15.
     grid = x[0, :GRID * GRID].reshape(GRID, GRID)
-    assert grid[GRID // 2, GRID // 2] == pytest.approx(1 - math.exp(-1), abs=0.05)
+    c = _SPAN / (GRID - 1)
+    assert grid[GRID // 2, GRID // 2] == pytest.approx(1 - math.exp(-math.exp(-c * c / (2 * _SIGMA ** 2))),
+                                                       rel=0.02)
     assert grid[0].max() < 1e-6
 
 

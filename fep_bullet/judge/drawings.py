@@ -108,6 +108,9 @@ def vary(path: np.ndarray, rng: np.random.Generator) -> Pieces:
     if rng.random() < 0.2:  # the letter starts a little away from the pen's start, joined to it
         p = np.concatenate([np.zeros((1, 2)), p + rng.normal(0.0, 0.12 * size, size=2)])
     p = p - p[0] + rng.uniform(-0.25, 0.25, size=2) * (rng.random() < 0.3)
+    if rng.random() < 0.15:  # a short stray stroke beside it
+        start = p[int(rng.integers(p.shape[0]))] + rng.normal(0.0, 0.3 * size, size=2)
+        return [p, _arc(start, rng.uniform(0, 2 * math.pi), rng.uniform(0.15, 0.45) * size, rng.normal(0.0, 1.0))]
     return [p]
 
 
@@ -142,7 +145,7 @@ def cut(path: np.ndarray, rng: np.random.Generator) -> Pieces:
 
 
 def overlaid(path: np.ndarray, rng: np.random.Generator, other: np.ndarray | None = None) -> Pieces:
-    """The letter with 1-3 large extra strokes (arcs of 0.6-1.5 times its size), or with ``other`` (another
+    """The letter with 1-3 large extra strokes (arcs of 0.9-2 times its size), or with ``other`` (another
     letter's path) drawn over it when given."""
     p = _resized(path, rng)
     size = max(extent(p), PX)
@@ -152,7 +155,7 @@ def overlaid(path: np.ndarray, rng: np.random.Generator, other: np.ndarray | Non
         return pieces + [q - q[0] + p[int(rng.integers(p.shape[0]))] + rng.normal(0.0, 0.2 * size, size=2)]
     for _ in range(int(rng.integers(1, 4))):
         start = p[int(rng.integers(p.shape[0]))] + rng.normal(0.0, 0.15 * size, size=2)
-        pieces.append(_arc(start, rng.uniform(0, 2 * math.pi), rng.uniform(0.6, 1.5) * size, rng.normal(0.0, 2.0)))
+        pieces.append(_arc(start, rng.uniform(0, 2 * math.pi), rng.uniform(0.9, 2.0) * size, rng.normal(0.0, 2.0)))
     return pieces
 
 
@@ -170,8 +173,8 @@ def random_chain(rng: np.random.Generator, arcs: int | None = None) -> Pieces:
 
 
 def retraced(rng: np.random.Generator) -> Pieces:
-    """1-3 short arcs (0.1-0.45 m) one after another, each drawn back and forth 2-4 times: a thin tangle
-    of strokes, as a chain of a few short primitives reused makes."""
+    """1-3 short arcs (0.1-0.45 m) one after another, each drawn back and forth 2-4 times, half of them with a
+    small tangle on the way: thin strokes and smudges, as a chain of a few short primitives reused makes."""
     out, start, heading = [], np.zeros(2), rng.uniform(0, 2 * math.pi)
     for _ in range(int(rng.integers(1, 4))):
         a = _arc(start, heading, rng.uniform(0.1, 0.45), rng.normal(0.0, 1.5))
@@ -180,7 +183,13 @@ def retraced(rng: np.random.Generator) -> Pieces:
             a = a + rng.normal(0.0, 0.3 * PX, size=a.shape)
         start = out[-1][-1]
         heading = rng.uniform(0, 2 * math.pi)
-    return [np.concatenate(out)]
+    p = np.concatenate(out)
+    if rng.random() < 0.5:  # a smudge on it: a tangle 2-6 pixels across
+        knot = random_chain(rng, int(rng.integers(4, 9)))[0]
+        knot = knot * (rng.uniform(2.0, 6.0) * PX / max(extent(knot), 1e-9))
+        i = int(rng.integers(p.shape[0]))
+        p = np.concatenate([p[:i + 1], knot - knot[0] + p[i], p[i:]])
+    return [p]
 
 
 def blob(rng: np.random.Generator) -> Pieces:

@@ -145,7 +145,8 @@ class Reading:
 @dataclass(frozen=True)
 class Readings:
     """The readings of a batch of drawings: ``read_as`` (B,) letters or None, ``confidence`` (B,) in [0, 1] (the
-    probability of the reading: of the letter read, or of "no letter"), ``probabilities`` (B, 21)."""
+    probability of the reading: of the letter read, or that it is none of the letters), ``probabilities``
+    (B, 21)."""
 
     read_as: tuple[str | None, ...]
     confidence: np.ndarray
@@ -220,17 +221,16 @@ class Judge:
         return p
 
     def read(self, images: np.ndarray) -> Readings:
-        """The readings of drawings: the most probable class; a letter only when its probability reaches
-        :attr:`threshold`, else no letter (None) with confidence ``1 - p(letter)``."""
+        """The readings of drawings: the most probable letter when its probability reaches :attr:`threshold`
+        (and that of :data:`NONE`), with that probability as confidence; else no letter (None), with
+        confidence ``1 -`` the most probable letter's probability."""
         p = self.probabilities(images)
-        top = np.argmax(p, axis=1)
-        best = p[np.arange(p.shape[0]), top]
-        is_letter = (top < len(LETTERS)) & (best >= self.threshold)
+        letters = p[:, :len(LETTERS)]
+        top = np.argmax(letters, axis=1)
+        best = letters[np.arange(p.shape[0]), top]
+        is_letter = (best >= self.threshold) & (best >= p[:, -1])
         read_as = tuple(LETTERS[k] if ok else None for k, ok in zip(top, is_letter))
-        # Rejected letters and "none" alike: the reading is "no letter read", believed with the probability
-        # mass that is not on a letter reaching the threshold.
-        confidence = np.where(is_letter, best, np.where(top == len(LETTERS), best, 1.0 - best))
-        return Readings(read_as, confidence, p)
+        return Readings(read_as, np.where(is_letter, best, 1.0 - best), p)
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         """What :meth:`save` writes: weights in float32 (the file stays small), the rest as plain arrays."""
