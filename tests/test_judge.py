@@ -22,7 +22,7 @@ from fep_bullet.judge.model import _SIGMA, _SPAN, GRID, LETTER_PX, file_sha256
 from fep_bullet.letters import LETTERS, load
 
 #: sha256 of fep_bullet/judge/data/model.npz, written by `fep-bullet judge --train ... --seed 0`.
-MODEL_SHA256 = "91f0a7f70f01ec0fb25c9167e4263c7f23e0e549e25088836199847a054b6481"
+MODEL_SHA256 = "92cae8748fa7fc5f35c3a52bc5d14b9141ad7c8dcf55d29f935e96b93d05cf1b"
 
 #: Agreement with the person on the holdout drawings, as docs/judge.md reports (`fep-bullet judge --agreement`).
 HOLDOUT_AGREEMENT = 194 / 232
@@ -63,11 +63,12 @@ def test_human_test_letters_are_legible_as_their_letter(judge, test_letters):
     readings = judge.read(images)
     legible = {L for L, r in zip(LETTERS, readings) if r.legible(L)}
     # All 20 first TEST samples read as their letter to the eye (docs/judge.md); the judge reads 17 so, and
-    # h, n and v just under its threshold (p = 0.85-0.89 of 0.9), as no letter.
+    # h, n and v, whose probability is just under its threshold, as no letter.
     assert legible == set(LETTERS) - set("hnv")
     for L in "hnv":
         r = readings[LETTERS.index(L)]
         assert r.read_as is None and int(np.argmax(r.probabilities)) == LETTERS.index(L)
+        assert 0.8 < r.probabilities[LETTERS.index(L)] < judge.threshold == 0.9
 
 
 def test_blank_canvas_is_no_letter(judge):
@@ -223,7 +224,10 @@ def test_agreement_counts_by_hand():
             for i, (s, lab, t) in enumerate([("a", None, None), ("b", "c", "c"), ("b", None, "c")])]
     a = agreement(j, LabelledSet(np.zeros((3, 4096)), recs))
     assert a["overall"] == {"agree": 2, "of": 3, "share": 2 / 3}
-    assert a["per_source"]["a"]["agree"] == 1 and a["per_source"]["b"]["agree"] == 1
+    assert a["per_source"]["a"] == {"agree": 1, "of": 1, "share": 1.0, "made_as_letter": 0, "person_legible": 0,
+                                    "judge_legible": 0}
+    assert a["per_source"]["b"] == {"agree": 1, "of": 2, "share": 0.5, "made_as_letter": 2, "person_legible": 1,
+                                    "judge_legible": 0}
     assert (a["legible"]["true_positives"], a["legible"]["false_negatives"], a["legible"]["true_negatives"]) == (0, 1, 1)
     assert a["legible"]["recall"] == 0.0
 

@@ -9,13 +9,15 @@
 - ``fep-bullet judge --train OUT.npz [--seed S]``: train a judge (:func:`fep_bullet.judge.train.fit`) and
   write it; the shipped model is ``--seed 0``.
 - ``fep-bullet judge --agreement``: the agreement of a judge (the shipped one, or ``--model``) with the
-  drawings labelled by eye (:mod:`fep_bullet.judge.labelled`), on the holdout and the tune split.
+  drawings labelled by eye (:mod:`fep_bullet.judge.labelled`), on the holdout and the tune split, its time
+  per drawing, and how it reads the data set's TEST letters; ``--list`` adds every disagreement.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import time
 import zlib
 from pathlib import Path
 from typing import Any
@@ -126,13 +128,36 @@ def _cmd_train(args: argparse.Namespace) -> int:
         raise ConfigError(f"--train {out} is a folder; give the .npz file to write.")
     if not out.parent.is_dir():
         raise ConfigError(f"--train {out}: the folder {out.parent} does not exist.")
+    t0 = time.perf_counter()
     judge = fit(load(args.data), np.random.default_rng(args.seed))
     judge.save(out)
     i = judge.info
-    print(f"trained the judge on {i['train_drawings']} drawings (training accuracy {i['train_accuracy']:.3f}); "
-          f"threshold {judge.threshold:.2f} agrees with {i['tune_agreement']:.3f} of the {i['tune_drawings']} "
-          f"tune drawings; wrote {out} ({out.stat().st_size} bytes)")
+    print(f"trained the judge on {i['train_drawings']} drawings from {i['train_letters']} TRAIN letters in "
+          f"{time.perf_counter() - t0:.0f} s (training accuracy {i['train_accuracy']:.3f}); threshold "
+          f"{judge.threshold:.2f} agrees with {i['tune_agreement']:.3f} of the {i['tune_drawings']} tune "
+          f"drawings; wrote {out} ({out.stat().st_size} bytes)")
     return 0
+
+
+def _test_split_line(judge: Judge, location: str | None) -> str:
+    """How many of the data set's TEST letters (rendered as the chaining canvas shows them) read as their
+    letter, and as the most probable letter before the reject option."""
+    from ..classifier import letter_images, letter_scale
+    from ..errors import DataError
+    from ..letters import LETTERS, load
+
+    try:
+        data = load(location)
+    except DataError as exc:
+        return f"data-set TEST letters: not measured ({str(exc).rstrip('.')})."
+    test = [s for s in data if s.split == "test"]
+    if not test:
+        return f"data-set TEST letters: not measured (the data from {data.source} has no test split)."
+    readings = judge.read(letter_images([s.path for s in test], letter_scale(data)))
+    legible = sum(r.read_as == s.letter for r, s in zip(readings, test))
+    top = sum(int(np.argmax(r.probabilities[:len(LETTERS)])) == LETTERS.index(s.letter) for r, s in zip(readings, test))
+    return (f"data-set TEST letters: {legible} of {len(test)} legible as their letter ({legible / len(test):.3f}); "
+            f"the most probable letter is theirs for {top} ({top / len(test):.3f})")
 
 
 def _cmd_agreement(args: argparse.Namespace) -> int:
@@ -140,15 +165,30 @@ def _cmd_agreement(args: argparse.Namespace) -> int:
 
     judge = _model(args)
     labelled = LabelledSet.load()
+    judge.read(labelled.images[:10])
+    t0 = time.perf_counter()
+    judge.read(labelled.images)
+    ms = 1e3 * (time.perf_counter() - t0) / len(labelled)
+    print(f"read the {len(labelled)} labelled drawings in {ms:.2f} ms a drawing")
     for split in ("holdout", "tune"):
-        a = agreement(judge, labelled.select(split))
+        part = labelled.select(split)
+        a = agreement(judge, part)
         o, leg = a["overall"], a["legible"]
         print(f"{split}: the judge reads {o['agree']} of {o['of']} drawings as the person did ({o['share']:.3f})")
         for source, s in a["per_source"].items():
-            print(f"  {source:<9} {s['agree']:>3} / {s['of']:<3} ({s['share']:.3f})")
+            made = (f"; legible as their target: person {s['person_legible']}, judge {s['judge_legible']} of "
+                    f"{s['made_as_letter']}" if s["made_as_letter"] else "")
+            print(f"  {source:<9} {s['agree']:>3} / {s['of']:<3} ({s['share']:.3f}){made}")
         print(f"  legible as its target: precision {leg['precision']:.3f}, recall {leg['recall']:.3f} "
               f"(true positives {leg['true_positives']}, false positives {leg['false_positives']}, "
               f"false negatives {leg['false_negatives']}, true negatives {leg['true_negatives']})")
+        if args.list:
+            for r, rec in zip(judge.read(part.images), part.records):
+                if r.read_as != rec["label"]:
+                    print(f"    {rec['id']}: the person reads {rec['label'] or 'none'}, the judge "
+                          f"{r.read_as or 'none'} (confidence {r.confidence:.2f}); made as {rec['target'] or '-'}; "
+                          f"{rec['note']}")
+    print(_test_split_line(judge, args.data))
     return 0
 
 
@@ -175,8 +215,9 @@ def register(sub) -> None:
     p.add_argument("--model", default=None, help="a judge .npz to use instead of the shipped one")
     p.add_argument("--train", default=None, metavar="OUT.npz", help="train a judge and write it here")
     p.add_argument("--seed", type=int, default=0, help="seed of --train (default 0: the shipped model)")
-    p.add_argument("--data", default=None, help="Character Trajectories folder or file for --train (default: "
-                                                "$FEP_BULLET_DATA or the cache)")
+    p.add_argument("--data", default=None, help="Character Trajectories folder or file for --train and "
+                                                "--agreement (default: $FEP_BULLET_DATA or the cache)")
     p.add_argument("--agreement", action="store_true",
                    help="print the agreement with the drawings labelled by eye (holdout and tune)")
+    p.add_argument("--list", action="store_true", help="with --agreement: also list every disagreement")
     p.set_defaults(func=_cmd_judge)

@@ -112,13 +112,20 @@ def _share(hits: int, total: int) -> dict[str, Any]:
 
 def agreement(judge: Judge, labelled: LabelledSet) -> dict[str, Any]:
     """How often the judge reads a drawing as the person did (the letter, or no letter): overall and per
-    source; and, over the drawings made as a letter, the decision "legible as its target": true and false
-    positives and negatives, precision and recall."""
+    source (with, per source, how many drawings were made as a letter and how many of them the person and
+    the judge read as it); and, over the drawings made as a letter, the decision "legible as its target":
+    true and false positives and negatives, precision and recall."""
     readings = judge.read(labelled.images)
     agree = [r.read_as == rec["label"] for r, rec in zip(readings, labelled.records)]
     sources = sorted({rec["source"] for rec in labelled.records})
-    per_source = {s: _share(sum(a for a, rec in zip(agree, labelled.records) if rec["source"] == s),
-                            sum(rec["source"] == s for rec in labelled.records)) for s in sources}
+    per_source = {}
+    for s in sources:
+        mine = [(a, r, rec) for a, r, rec in zip(agree, readings, labelled.records) if rec["source"] == s]
+        per_source[s] = _share(sum(a for a, _, _ in mine), len(mine))
+        made = [(r, rec) for _, r, rec in mine if rec["target"] is not None]
+        per_source[s].update(made_as_letter=len(made),
+                             person_legible=sum(rec["label"] == rec["target"] for _, rec in made),
+                             judge_legible=sum(r.read_as == rec["target"] for r, rec in made))
     tp = fp = fn = tn = 0
     for r, rec in zip(readings, labelled.records):
         if rec["target"] is None:

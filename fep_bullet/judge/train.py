@@ -143,9 +143,12 @@ def fit(data: CharacterTrajectories, rng: np.random.Generator, tune: LabelledSet
         mlp.fit((X - mean) / scale, y)
     if list(mlp.classes_) != list(range(len(CLASSES))):
         raise ConfigError("the judge's training drawings lack some class; the data set needs every letter.")
+    import sklearn
+
     judge = Judge(mean, scale, mlp.coefs_[0], mlp.intercepts_[0], mlp.coefs_[1], mlp.intercepts_[1], 0.5,
-                  {"train_drawings": int(y.size), "train_accuracy": float(mlp.score((X - mean) / scale, y)),
-                   "hidden": hidden, "epochs": epochs, "source": str(data.source)})
+                  {"train_letters": sum(s.split == "train" for s in data), "train_drawings": int(y.size),
+                   "train_accuracy": float(mlp.score((X - mean) / scale, y)), "hidden": hidden, "epochs": epochs,
+                   "sklearn_version": sklearn.__version__})
     # The shipped weights are float32: choose the threshold with what will be shipped.
     judge = Judge(**{k: getattr(judge, k).astype(np.float32) for k in ("mean", "scale", "w1", "b1", "w2", "b2")},
                   threshold=0.5, info=judge.info)
