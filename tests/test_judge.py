@@ -296,9 +296,13 @@ def test_cli_bad_input_is_one_sentence_and_exit_2(files, tmp_path, capsys):
 
 
 def test_cli_agreement_prints_the_figures(capsys):
-    assert main(["judge", "--agreement"]) == 0
-    out = capsys.readouterr().out
-    assert out.startswith("holdout: the judge reads ") and "legible as its target: precision" in out
+    assert main(["judge", "--agreement", "--list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("read the 464 labelled drawings in ")
+    assert lines[1] == "holdout: the judge reads 194 of 232 drawings as the person did (0.836)"
+    assert "  scribble   30 / 30  (1.000)" in lines
+    assert sum(line.startswith("    ") and ": the person reads " in line for line in lines) == (232 - 194) + (232 - 185)
+    assert lines[-1].startswith("data-set TEST letters: 1106 of 1436 legible as their letter")
 
 
 @pytest.mark.slow
