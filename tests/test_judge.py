@@ -228,7 +228,8 @@ def test_agreement_counts_by_hand():
                                     "judge_legible": 0}
     assert a["per_source"]["b"] == {"agree": 1, "of": 2, "share": 0.5, "made_as_letter": 2, "person_legible": 1,
                                     "judge_legible": 0}
-    assert (a["legible"]["true_positives"], a["legible"]["false_negatives"], a["legible"]["true_negatives"]) == (0, 1, 1)
+    leg = a["legible"]
+    assert (leg["true_positives"], leg["false_negatives"], leg["true_negatives"]) == (0, 1, 1)
     assert a["legible"]["recall"] == 0.0
 
 

@@ -63,7 +63,7 @@ def _png(path: Path) -> np.ndarray:
                 grey = (rgba[..., :3] * alpha + (1.0 - alpha)).mean(axis=2)
             else:
                 grey = np.asarray(im.convert("L"), dtype=np.float64) / 255.0
-    except (UnidentifiedImageError, OSError, ValueError, zlib.error) as exc:
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError, zlib.error) as exc:
         raise InputError(f"{path} is not a readable PNG image ({str(exc).rstrip('.')}).") from None
     if w != h or w % SIZE:
         raise InputError(f"{path} is {w} x {h} pixels; a drawing is a square of {SIZE} x {SIZE} pixels or a "

@@ -6,8 +6,9 @@
   (:func:`fep_bullet.judge.drawings.vary`), labelled with the letter;
 - labelled :data:`~fep_bullet.judge.model.NONE`: for every TRAIN letter one each of ``tiny``, ``partial``,
   ``cut`` and ``overlaid`` (half of them with another letter), and :data:`RANDOM_CHAINS` random chains,
-  :data:`RETRACED` retraced strokes and :data:`BLOBS` blobs; plus :data:`ARM_SCRIBBLES` random chains of 1-8 random primitives on the 2-DoF arm
-  (:func:`fep_bullet.experiments.drawing.scribble_images`), the blank canvas among them.
+  :data:`RETRACED` retraced strokes and :data:`BLOBS` blobs; plus :data:`ARM_SCRIBBLES` random chains of
+  1-8 random primitives on the 2-DoF arm (:func:`fep_bullet.experiments.drawing.scribble_images`) and the
+  blank canvas.
 
 :func:`fit` trains scikit-learn's ``MLPClassifier`` (one hidden layer of :data:`HIDDEN` ReLU units, Adam,
 :data:`EPOCHS` epochs) on :func:`fep_bullet.judge.model.features`, seeded from the Generator, then picks the
