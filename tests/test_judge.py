@@ -18,7 +18,7 @@ from fep_bullet.errors import DataError, InputError
 from fep_bullet.judge import CLASSES, MODEL_PATH, Judge, features
 from fep_bullet.judge import drawings as dr
 from fep_bullet.judge.labelled import LabelledSet, agreement
-from fep_bullet.judge.model import _SIGMA, _SPAN, GRID, LETTER_PX, file_sha256
+from fep_bullet.judge.model import GRID, LETTER_PX, SIGMA, SPAN, file_sha256
 from fep_bullet.letters import LETTERS, load
 
 #: sha256 of fep_bullet/judge/data/model.npz, written by `fep-bullet judge --train ... --seed 0`.
@@ -133,8 +133,8 @@ def test_features_of_a_line_have_its_size_and_build():
     # The shape grid: a stroke has density ~1 on its line, so a cell centred at a distance c (in units of the
     # box side) from it holds 1 - exp(-exp(-c^2 / (2 sigma^2))); the row nearest to the line is at c = 0.6 / 15.
     grid = x[0, :GRID * GRID].reshape(GRID, GRID)
-    c = _SPAN / (GRID - 1)
-    assert grid[GRID // 2, GRID // 2] == pytest.approx(1 - math.exp(-math.exp(-c * c / (2 * _SIGMA ** 2))),
+    c = SPAN / (GRID - 1)
+    assert grid[GRID // 2, GRID // 2] == pytest.approx(1 - math.exp(-math.exp(-c * c / (2 * SIGMA ** 2))),
                                                        rel=0.02)
     assert grid[0].max() < 1e-6
 

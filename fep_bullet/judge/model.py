@@ -33,8 +33,8 @@ from controllers.repertoire import read_npz, save_npz
 from ..errors import DataError, InputError
 from ..letters import LETTERS, check_letter
 
-__all__ = ["CLASSES", "DATA_DIR", "GRID", "LETTER_PX", "MODEL_PATH", "NONE", "SIZE", "Judge", "Reading",
-           "Readings", "check_images", "features", "file_sha256"]
+__all__ = ["CLASSES", "DATA_DIR", "GRID", "LETTER_PX", "MODEL_PATH", "NONE", "N_FEATURES", "N_GEOMETRY", "SIGMA",
+           "SIZE", "SPAN", "Judge", "Reading", "Readings", "check_images", "features", "file_sha256"]
 
 #: The class "reads as no letter"; ``read_as`` is None for it.
 NONE = "none"
@@ -57,14 +57,20 @@ DATA_DIR = Path(__file__).resolve().parent / "data"
 #: The shipped model.
 MODEL_PATH = DATA_DIR / "model.npz"
 
-_KIND = "fep-bullet judge"
-_FORMAT_VERSION = 1
-_SIGMA = 0.06          # width of the splat, in units of the box's longer side
-_SPAN = 0.6            # the grid covers [-_SPAN, _SPAN] of the box's longer side around its centre
-_MIN_INK = 3           # fewer ink pixels than this: the drawing is blank
-_CENTRES = np.linspace(-_SPAN, _SPAN, GRID)
+#: Width of the splat, in units of the bounding box's longer side.
+SIGMA = 0.06
+
+#: The shape grid covers [-SPAN, SPAN] of the box's longer side around the box's centre.
+SPAN = 0.6
+
+#: The size-and-build features, after the shape grid.
 N_GEOMETRY = 5
 N_FEATURES = GRID * GRID + N_GEOMETRY
+
+_KIND = "fep-bullet judge"
+_FORMAT_VERSION = 1
+_MIN_INK = 3  # fewer ink pixels than this: the drawing is blank
+_CENTRES = np.linspace(-SPAN, SPAN, GRID)
 
 
 def check_images(images: np.ndarray) -> np.ndarray:
@@ -105,11 +111,11 @@ def _one(ink: np.ndarray, out: np.ndarray) -> None:
     side = float(max(h, w))
     u = (cols - 0.5 * (c0 + c1)) / side
     v = (rows - 0.5 * (r0 + r1)) / side
-    gx = np.exp(-0.5 * ((u[:, None] - _CENTRES) / _SIGMA) ** 2)   # (n, GRID)
-    gy = np.exp(-0.5 * ((v[:, None] - _CENTRES) / _SIGMA) ** 2)
+    gx = np.exp(-0.5 * ((u[:, None] - _CENTRES) / SIGMA) ** 2)   # (n, GRID)
+    gy = np.exp(-0.5 * ((v[:, None] - _CENTRES) / SIGMA) ** 2)
     # A stroke of unit length crosses about `side` pixels: dividing by side * sigma * sqrt(2 pi) makes its
     # density about 1 whatever the drawing's size.
-    density = (gy.T @ gx) / (side * _SIGMA * math.sqrt(2.0 * math.pi))
+    density = (gy.T @ gx) / (side * SIGMA * math.sqrt(2.0 * math.pi))
     out[:GRID * GRID] = 1.0 - np.exp(-density.reshape(-1))
     edge = r0 == 0 or c0 == 0 or r1 == SIZE - 1 or c1 == SIZE - 1
     out[GRID * GRID:] = (math.log(side / LETTER_PX), math.log(h / w), math.log(n / side), n / float(h * w),
