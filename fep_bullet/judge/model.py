@@ -4,8 +4,8 @@ A drawing is a 64 x 64 binary image on the chaining canvas (:data:`fep_bullet.cl
 > 0.5).  :func:`features` describes it in two parts:
 
 - its *shape*: the ink pixels, moved so that their bounding box is centred and divided by the box's longer
-  side, are splatted with a Gaussian onto a 16 x 16 grid; a single stroke gives about 0.63 along its line and a
-  stroke drawn twice about 0.86 (``1 - exp(-density)``), so retracing and blobs show;
+  side, are splatted with a Gaussian onto a 16 x 16 grid; a single stroke gives about 0.63 along its line and
+  two strokes side by side about 0.86 (``1 - exp(-density)``), so scrawls and blobs show;
 - its *size and build*: log of the box's longer side over :data:`LETTER_PX`, the box's aspect ratio, ink per
   pixel of box side, the share of the box that is ink, and whether the box touches the canvas edge.
 
