@@ -30,8 +30,9 @@ from ..classifier import (AMBIGUITIES, CHAIN_CANVAS, DEFAULT_LETTER_SIZE, DEFAUL
 from ..env import DrawingEnv
 from ..errors import PARAMETER_ERRORS, ConfigError, DataError, InputError
 from ..letters import LETTERS, CharacterTrajectories, check_letter, load
+from ..judge import Judge
 from ..quality import DrawingQuality
-from .common import chain_env, load_repertoire, out_folder, repertoire_config
+from .common import chain_env, load_repertoire, out_folder, positive, repertoire_config
 from .pool import ChainPool
 from .world import EnvWorld
 from .drawing import build_quality, none_classifier
@@ -136,6 +137,13 @@ def chain_letter(repertoire: Repertoire, letter: str, classifier: LetterClassifi
     return summarise(result, letter, classifier, ambiguity, A.shape[1])
 
 
+def verdict(image: np.ndarray, letter: str) -> dict[str, Any]:
+    """What the judge (:mod:`fep_bullet.judge`, which never sees the planner's model) reads in a drawing:
+    ``read_as`` (a letter or None), ``confidence`` and whether it is ``legible`` as ``letter``."""
+    r = Judge.default().read(np.asarray(image, dtype=np.float64).reshape(-1))[0]
+    return {"read_as": r.read_as, "confidence": float(r.confidence), "legible": bool(r.legible(letter))}
+
+
 def drawing_quality(quality: DrawingQuality, image: np.ndarray, letter: str) -> dict[str, Any]:
     """The drawing-quality entries of a chain's summary (see :mod:`fep_bullet.quality`)."""
     d = quality.distance(image, letter)
@@ -224,7 +232,8 @@ def _cmd_chain(args: argparse.Namespace) -> int:
     for opt in ("steps", "workers", "beam_width", "exemplars"):
         if getattr(args, opt) is not None:
             _positive_int(f"--{opt.replace('_', '-')}", getattr(args, opt))
-    out = out_folder(args.out)
+    positive(letter_size=args.letter_size)
+    out = out_folder(args.out)  # made once the chain is drawn
     repertoire = load_repertoire(args.repertoire)
     cfg = repertoire_config(repertoire)
     if model == "path":
@@ -250,6 +259,7 @@ def _cmd_chain(args: argparse.Namespace) -> int:
             summary["canvas"] = {"size": canvas.size, "extent": float(canvas.extent),
                                  "stroke_width": canvas.stroke_width}
             summary["letter_size"] = float(args.letter_size)
+            summary.update(verdict(image, args.letter))
             stem = f"chain_{args.letter}"
             out.mkdir(parents=True, exist_ok=True)
             plot_trace(summary, trace.template, paths, image, canvas, out / f"{stem}.png")
@@ -260,7 +270,8 @@ def _cmd_chain(args: argparse.Namespace) -> int:
         fio.save_npy(out / f"{stem}.npy", image)
         print(f"traced '{args.letter}' with {summary['steps']} actions of {A.shape[0]} primitives (k, steps) = "
               f"{list(zip(summary['ks'], summary['durations']))}: {100 * summary['written']:.0f}% of its template "
-              f"written, G = {summary['efe_total']:.1f} nats, {summary['seconds']:.1f} s; wrote {out}/{stem}.*")
+              f"written, G = {summary['efe_total']:.1f} nats, {summary['seconds']:.1f} s; the judge reads it as "
+              f"{_read(summary)}; wrote {out}/{stem}.*")
         return 0
     temperature = _temperature(args.temperature)
     plan = make_planner(args.planner or "greedy", args.beam_width)
@@ -300,6 +311,7 @@ def _cmd_chain(args: argparse.Namespace) -> int:
         # Judged after the chain, never seen by it: the scribbles reuse the env once the chain is done.
         quality = build_quality(cfg, env, data, [args.letter], steps, classifier.canvas, classifier.letter_size)
         summary.update(drawing_quality(quality, image, args.letter))
+        summary.update(verdict(image, args.letter))
         summary["classes"] = "file" if args.classifier else args.classes or DEFAULT_CLASSES
     fio.write_json(out / f"{stem}.json", summary)
     fio.save_npy(out / f"{stem}.npy", image)
@@ -308,9 +320,16 @@ def _cmd_chain(args: argparse.Namespace) -> int:
           f"q('{args.letter}') = {q:.3f}, argmax '{summary['argmax']}' ({'hit' if summary['hit'] else 'miss'}), "
           f"complexity {summary['complexity']:.3f} nats, drawing quality {summary['quality']:.2f} ("
           f"{'looks like' if summary['looks_like'] else 'does not look like'} '{args.letter}': threshold "
-          f"{summary['quality_threshold']:.2f}), {summary['ms_per_step']:.0f} ms per step; wrote "
-          f"{out}/{stem}.*")
+          f"{summary['quality_threshold']:.2f}), {summary['ms_per_step']:.0f} ms per step; the judge reads it as "
+          f"{_read(summary)}; wrote {out}/{stem}.*")
     return 0
+
+
+def _read(summary: dict[str, Any]) -> str:
+    """The judge's verdict in words."""
+    said = f"'{summary['read_as']}'" if summary["read_as"] else "no letter"
+    return f"{said} (confidence {summary['confidence']:.2f}: {'legible' if summary['legible'] else 'not legible'} " \
+           f"as '{summary['letter']}')"
 
 
 def _canvas(args: argparse.Namespace) -> CanvasConfig:
