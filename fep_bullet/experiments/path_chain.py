@@ -1,9 +1,10 @@
 """Chaining with the path model, ``chain``'s default: the agent traces a human sample of the letter.
 
 :class:`PathSettings` sets the model (:class:`controllers.tracing.PathModel`, lengths in canvas pixels) and
-its planner (:func:`controllers.planning.trace_chain`).  :func:`trace_letter` tries the letter's templates
-(:func:`fep_bullet.templates.letter_templates`, the most typical first) until one is written, and keeps the
-trace that wrote the most of its template (then the least ``G`` per template point).
+its planner (:func:`controllers.planning.trace_chain`).  :func:`trace_letter` traces each of the letter's
+most typical templates (:func:`fep_bullet.templates.letter_templates`) and keeps the trace that wrote the
+most of its template, then the one of least ``G`` per template point: the way of writing the letter that the
+agent expects to write best.
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ class PathSettings:
     ``spacing_px`` and how far one action may advance along it, ``window_px`` (canvas pixels); ``kappa``
     (nats per template point written); ``width`` (plans kept), ``max_steps`` (the most actions a chain may
     take), ``per_primitive`` (durations kept per primitive tried), ``patience`` (actions in a row that may
-    not pay), ``exemplars`` (templates tried in turn until one is written) and ``whole_primitives`` (every
+    not pay), ``exemplars`` (the letter's most typical templates, each traced) and ``whole_primitives`` (every
     action runs its primitive to the end: the planner then chooses only which primitive comes next)."""
 
     sigma_px: float = 1.0
@@ -96,8 +97,6 @@ def trace_letter(env: DrawingEnv, commands: np.ndarray, data: CharacterTrajector
         key = (-written, float(result.efe.sum()) / model.end)
         if best is None or key < best[0]:
             best = (key, result, template, rank, written, model)
-        if result.written:
-            break
     _, result, template, rank, written, model = best
     env.reset()  # leave the env after the kept trace, which need not be the last one tried
     for k, t in zip(result.ks, result.durations):
