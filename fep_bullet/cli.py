@@ -34,9 +34,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_inspect)
 
     # Each experiment module adds its own subcommand; imported here, so that `inspect` stays light.
-    from .experiments import bench, chain, data, drawing, evaluate, judge, learn, reproduce, sweep, verify
+    from .experiments import bench, chain, data, drawing, evaluate, judge, learn, legibility, reproduce, sweep, verify
 
-    for module in (learn, sweep, chain, evaluate, bench, data, drawing, verify, reproduce, judge):
+    for module in (learn, sweep, chain, evaluate, legibility, bench, data, drawing, verify, reproduce, judge):
         module.register(sub)
     return parser
 
