@@ -111,8 +111,12 @@ class Arm:
         self.sim_urdf = generate(parsed, chain, pen, geometry=True)
         #: Sum of the joint offsets from the first actuated joint to the pen (m).
         self.reach = reach(chain)
-        #: Joints on the chain that are not driven (prismatic, planar, floating): fixed at zero.
-        self.held_joints = tuple(j.name for j in chain if j.type not in ACTUATED and j.type != "fixed")
+        #: Joints on the chain that are not driven: prismatic, planar and floating ones, fixed at zero, and
+        #: revolute ones whose limits leave no motion ([0, 0]), fixed at their one angle.
+        self.held_joints = tuple(j.name for j in chain
+                                 if (j.type not in ACTUATED and j.type != "fixed") or j.held_at is not None)
+        #: The angle (rad) each held revolute joint of the chain is fixed at.
+        self.held_angles = {j.name: j.held_at for j in chain if j.held_at is not None}
         self.model = model
         self.data = model.createData()
         self._frame_id = model.getFrameId(pen, pin.FrameType.BODY)  # a joint may share the name
@@ -164,14 +168,20 @@ class Arm:
         Coordinate ascent, from the middle of each joint's range (clipped to [-pi, pi]), over 9 evenly spaced
         angles per joint, of the canvas manipulability sqrt(det(Jp Jp^T)) (Jp: the Jacobian projected on the
         canvas) times the geometric mean of each joint's distance to its limits, 1 in the middle of the range.
+        A posture with the pen below the base (world z < 0, the base at the origin) scores minus its depth, so
+        that the ascent climbs out of it and ends with the pen above the base wherever the arm can reach there.
         Deterministic; a few hundred Jacobians.
         """
         lo = np.maximum(self.lower, -math.pi)
         hi = np.minimum(self.upper, math.pi)
         span = np.maximum(hi - lo, 1e-12)
         grid = np.linspace(0.05, 0.95, 9)
+        floor = -1e-9 * self.reach  # rounding below z = 0 still counts as above
 
         def score(q: np.ndarray) -> float:
+            z = float(self._pen_positions_unchecked(q[None])[0, 2])
+            if z < floor:
+                return z
             Jp = self._basis.T @ self.jacobian(q)
             w = math.sqrt(max(float(np.linalg.det(Jp @ Jp.T)), 0.0))
             margin = np.clip(4.0 * (q - lo) * (hi - q) / span ** 2, 1e-12, 1.0)
@@ -186,7 +196,7 @@ class Arm:
                     trial = q.copy()
                     trial[i] = lo[i] + f * span[i]
                     s = score(trial)
-                    if s > best * (1.0 + 1e-9):
+                    if s > best + 1e-9 * abs(best):
                         q, best, improved = trial, s, True
             if not improved:
                 break
@@ -207,6 +217,26 @@ class Arm:
         if norm <= 0.0:
             return DEFAULT_JOINT_SPEED
         return DEFAULT_JOINT_SPEED * (self.reach / ref_reach) * (ref_norm / norm)
+
+    @functools.cached_property
+    def inertia_bound(self) -> np.ndarray:
+        """Per joint, the most inertia (kg m^2) its motor can ever have to turn, shape (n_joints,): every body
+        beyond the joint counted as if its mass sat as far from the joint as the chain between them reaches
+        (the sum of the joint offsets and the centre of mass's), plus its largest principal moment.  The
+        simulation brakes each joint before its limits at its motor force over this bound
+        (:class:`fep_bullet.sim.Simulation`)."""
+        model = self.model
+        out = np.zeros(self.n_joints)
+        for i, ji in enumerate(self._joint_ids):
+            for k in range(1, model.njoints):
+                path = list(model.supports[k])
+                if ji not in path:
+                    continue
+                body = model.inertias[k]
+                r = float(np.linalg.norm(body.lever)) + sum(
+                    float(np.linalg.norm(model.jointPlacements[m].translation)) for m in path[path.index(ji) + 1:])
+                out[i] += body.mass * r * r + float(np.linalg.eigvalsh(body.inertia).max())
+        return out
 
     # ------------------------------------------------------------- kinematics
     def _full(self, q: np.ndarray) -> np.ndarray:
@@ -327,7 +357,9 @@ class Arm:
                      f"v {fmt(self.canvas_v)}, origin at the pen start")
         lines.append(f"pen start: {fmt(self.pen_start)} m")
         if self.held_joints:
-            lines.append(f"held at zero on the chain (not revolute): {', '.join(self.held_joints)}")
+            lines.append("held fixed on the chain: " + ", ".join(
+                f"{n} (its limits leave no motion: at {self.held_angles[n]:.4g} rad)" if n in self.held_angles
+                else f"{n} (not revolute: at zero)" for n in self.held_joints))
         lines.append(f"reach: {self.reach:.4g} m; defaults: canvas extent {self.default_extent:.4g} m, "
                      f"joint speed {self.default_joint_speed:.4g} rad/s for a command of 1")
         return "\n".join(lines)

@@ -13,7 +13,8 @@ import functools
 import math
 import os
 import tempfile
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 from itertools import chain
 from operator import itemgetter
 from pathlib import Path
@@ -23,7 +24,7 @@ import numpy as np
 
 from .errors import ParameterError, is_count, is_positive
 
-__all__ = ["SimConfig", "Simulation", "Snapshot"]
+__all__ = ["SimConfig", "Simulation", "Snapshot", "display_problem"]
 
 _first = itemgetter(0)
 
@@ -66,29 +67,98 @@ def _bullet_client(mode_name: str) -> _BulletClient:
     return _BulletClient(p, getattr(p, mode_name))
 
 
-def _guard(cmd: list[float], q: list[float], guarded: list[tuple[int, float, float]], inv_dt: float) -> None:
-    """Reduce, in place, each guarded joint's command (rad/s) so that it stops at its limit within one
-    period: ``guarded`` (position in ``cmd``, lower, upper), ``q`` the angles now, ``inv_dt`` 1 / period."""
-    for i, lo, hi in guarded:
-        vmax = (hi - q[i]) * inv_dt
-        vmin = (lo - q[i]) * inv_dt
+def _guard(cmd: list[float], q: list[float], guarded: list[tuple[int, float, float, float, float]],
+           inv_dt: float) -> None:
+    """Reduce, in place, each guarded joint's command (rad/s) so that the joint can still stop at its limit.
+
+    ``guarded`` holds (position in ``cmd``, lower, upper, ``u``, ``u * dt``), ``u`` the most the joint's motor
+    can change its speed in one period (rad/s); ``q`` the angles now, ``inv_dt`` 1 / period.  Within ``u * dt``
+    of a limit the joint may go at most the rest of the way in the coming period, as one period's braking
+    stops it; farther out, at most the speed from which braking by ``u`` each period ends at the limit
+    (:func:`_braking_speed`).
+    """
+    for i, lo, hi, u, reach in guarded:
         c = cmd[i]
-        if c > vmax:
-            cmd[i] = vmax if vmax > 0.0 else 0.0
-        elif c < vmin:
-            cmd[i] = vmin if vmin < 0.0 else 0.0
+        if c > 0.0:
+            room = hi - q[i]
+            if room <= reach:
+                vmax = room * inv_dt
+            else:
+                vmax = _braking_speed(room, u, reach)
+            if c > vmax:
+                cmd[i] = vmax if vmax > 0.0 else 0.0
+        elif c < 0.0:
+            room = q[i] - lo
+            if room <= reach:
+                vmin = -room * inv_dt
+            else:
+                vmin = -_braking_speed(room, u, reach)
+            if c < vmin:
+                cmd[i] = vmin if vmin < 0.0 else 0.0
+
+
+def _braking_speed(room: float, u: float, reach: float) -> float:
+    """The largest speed (rad/s) at which a joint ``room`` rad from its limit, moving one period and then
+    slowing by ``u`` rad/s each period (``reach`` = ``u`` x period, the distance one period at ``u`` covers),
+    stops at the limit.  From speed ``x u`` the periods cover ``reach`` x (x + (x - 1) + ... + (x - K)),
+    K = floor(x), that is ``reach`` x (K + 1)(x - K / 2); solved for x."""
+    ratio = room / reach
+    k = math.floor((math.sqrt(8.0 * ratio + 1.0) - 1.0) / 2.0)
+    return u * (ratio / (k + 1) + k / 2.0)
+
+
+#: The motor force (N m) of a joint whose URDF gives no effort (none, or 0): more than any arm needs, so that
+#: the joint moves as commanded.
+UNLIMITED_FORCE = 1e9
+
+#: Gravity (m/s^2, along -z) when the world runs uncompensated.
+GRAVITY = 9.81
+
+#: Iterations of pybullet's constraint solver per step (its default is 50).  The motors of a 6- or 7-joint arm
+#: are coupled through its inertia, and 50 iterations left the joints of example-robot-data's Panda up to
+#: 0.06 rad/s off their commands; the solver stops early once it has converged, as it does on the default arm.
+SOLVER_ITERATIONS = 200
+
+
+def display_problem() -> str | None:
+    """Why pybullet's GUI cannot open here (one clause), or None when an X display can be opened: DISPLAY must
+    be set and libX11's XOpenDisplay must connect to it, checked without pybullet, which would print its X11 log
+    and exit."""
+    import ctypes
+    import ctypes.util
+
+    display = os.environ.get("DISPLAY", "")
+    if not display:
+        return "DISPLAY is not set"
+    name = ctypes.util.find_library("X11")
+    if name is None:
+        return "libX11 is not installed"
+    x11 = ctypes.CDLL(name)
+    x11.XOpenDisplay.restype = ctypes.c_void_p
+    x11.XOpenDisplay.argtypes = [ctypes.c_char_p]
+    handle = x11.XOpenDisplay(None)
+    if not handle:
+        return f"the X display {display!r} cannot be opened"
+    x11.XCloseDisplay.argtypes = [ctypes.c_void_p]
+    x11.XCloseDisplay(handle)
+    return None
 
 
 @dataclass(frozen=True)
 class SimConfig:
     """Physics settings: ``control_period`` (s between commands), ``substeps`` (physics steps per period),
-    ``motor_force`` (N m for every actuated joint; None: each joint's URDF effort, 1000 N m where it gives
-    none) and ``gui`` (pybullet's GUI instead of DIRECT, needs a display)."""
+    ``motor_force`` (N m for every actuated joint; None: each joint's URDF effort, :data:`UNLIMITED_FORCE`
+    where it gives none), ``gui`` (pybullet's GUI instead of DIRECT, needs a display) and
+    ``gravity_compensation``: true (the default), gravity is compensated exactly, as by a controller that adds
+    each joint's gravity torque to its motor's, so the motors' effort goes to the motion alone; false, the
+    arm hangs in gravity (9.81 m/s^2 along -z) and its velocity motors hold it up within their effort."""
 
     control_period: float = 0.01
     substeps: int = 1
     motor_force: float | None = None
     gui: bool = False
+    # Written to TOML only when set, so that earlier runs' config text stays the same.
+    gravity_compensation: bool = field(default=True, metadata={"omit_default": True})
 
     def __post_init__(self) -> None:
         if not is_positive(self.control_period):
@@ -97,6 +167,9 @@ class SimConfig:
             raise ParameterError(f"sim.substeps must be an integer >= 1, got {self.substeps!r}.")
         if self.motor_force is not None and not is_positive(self.motor_force):
             raise ParameterError(f"sim.motor_force must be a positive number of N m, got {self.motor_force!r}.")
+        if self.gui and (problem := display_problem()):
+            raise ParameterError(f"sim.gui (--gui) opens pybullet's window, which needs a display, but {problem}; "
+                                 f"run without --gui, or where a display is.")
 
     @property
     def timestep(self) -> float:
@@ -117,18 +190,21 @@ class Snapshot:
 class Simulation:
     """One pybullet world holding one fixed-base arm: ``urdf``, URDF text (:attr:`fep_bullet.arm.Arm.sim_urdf`)
     or a file path; ``joint_names``, the actuated joints in chain order; ``initial_posture``, their start
-    angles (rad)."""
+    angles (rad); ``inertia``, per joint the most inertia (kg m^2) its motor ever moves
+    (:attr:`fep_bullet.arm.Arm.inertia_bound`), which with the motor force sets how fast the joint can brake
+    before a limit (None: every motor stops its joint within one period)."""
 
     def __init__(self, urdf: str | Path, joint_names: tuple[str, ...],
-                 initial_posture: np.ndarray, config: SimConfig | None = None) -> None:
+                 initial_posture: np.ndarray, config: SimConfig | None = None, inertia=None) -> None:
         self.config = config or SimConfig()
         self._p = p = _bullet_client("GUI" if self.config.gui else "DIRECT")
         self._cid = p._client
         if self._cid < 0:
             raise RuntimeError("pybullet could not open a physics client.")
         p.resetSimulation()
-        p.setGravity(0.0, 0.0, -9.81)
-        p.setPhysicsEngineParameter(fixedTimeStep=self.config.timestep, numSubSteps=0, deterministicOverlappingPairs=1)
+        p.setGravity(0.0, 0.0, 0.0 if self.config.gravity_compensation else -GRAVITY)
+        p.setPhysicsEngineParameter(fixedTimeStep=self.config.timestep, numSubSteps=0, deterministicOverlappingPairs=1,
+                                    numSolverIterations=SOLVER_ITERATIONS)
         self._body = self._load(urdf)
         by_name: dict[str, int] = {}
         self._link_index: dict[str, int] = {}
@@ -150,14 +226,20 @@ class Simulation:
         self._idx = [by_name[n] for n in joint_names]
         self._held = [j for j in movable if j not in self._idx]
         force = self.config.motor_force
-        self._forces = [float(force) if force is not None else float(limits[n][2]) if limits[n][2] > 0 else 1000.0
-                        for n in joint_names]
+        self._forces = [float(force) if force is not None else float(limits[n][2]) if limits[n][2] > 0
+                        else UNLIMITED_FORCE for n in joint_names]
         self.initial_posture = np.asarray(initial_posture, dtype=float).copy()
         self._n = len(self._idx)
         self._states: list[int] = []
-        # Finite joint limits, as (joint position in our order, lower, upper).
-        self._bounds = [(i, limits[n][0], limits[n][1]) for i, n in enumerate(joint_names)
+        # Finite joint limits, as (joint position in our order, lower, upper, the most the motor can change the
+        # joint's speed in one period (rad/s), the distance it covers at that speed in one period (rad)).
+        dt = self.config.control_period
+        brake = [math.inf if inertia is None or inertia[i] <= 0 else f / inertia[i] * dt
+                 for i, f in enumerate(self._forces)]
+        self._bounds = [(i, limits[n][0], limits[n][1], brake[i], brake[i] * dt) for i, n in enumerate(joint_names)
                         if limits[n][0] < limits[n][1]]
+        #: Per joint, the most its motor can change its speed in one period (rad/s; inf: no bound known).
+        self.speed_steps = np.array(brake)
         self.reset()
 
     def _load(self, urdf: str | Path) -> int:
@@ -204,6 +286,15 @@ class Simulation:
         """Current joint angles (rad), shape (n_joints,), read from pybullet."""
         return np.array([s[0] for s in self._p.getJointStates(self._body, self._idx)])
 
+    def motor_torques(self) -> np.ndarray:
+        """The torque (N m) each actuated joint's motor applied in the last physics step, read from pybullet."""
+        return np.array([s[3] for s in self._p.getJointStates(self._body, self._idx)])
+
+    @property
+    def motor_forces(self) -> np.ndarray:
+        """Each actuated joint's motor force limit (N m): the URDF effort, or :attr:`SimConfig.motor_force`."""
+        return np.array(self._forces)
+
     def joint_velocities(self) -> np.ndarray:
         """Current joint speeds (rad/s), shape (n_joints,), read from pybullet."""
         return np.array([s[1] for s in self._p.getJointStates(self._body, self._idx)])
@@ -223,13 +314,17 @@ class Simulation:
         T = velocities.shape[0]
         if T == 0:
             return np.empty((0, self._n))
+        if self.config.gui and T > 1:  # in pybullet's window: one period at a time, in real time, to watch
+            return np.concatenate([self._paced(velocities[t:t + 1], dt) for t in range(T)])
         cmds = velocities.tolist()
         q0 = self._q
-        # Only joints that could reach a limit within this run need the per-step
-        # guard (travel bounded by the summed commands, plus a margin for tracking).
-        travel = (np.abs(velocities).sum(axis=0) * dt + 0.01).tolist()
-        guarded = [(i, lo, hi) for i, lo, hi in self._bounds
-                   if q0[i] + travel[i] >= hi or q0[i] - travel[i] <= lo]
+        # Only joints that could come within braking distance of a limit in this run need the per-step guard
+        # (travel bounded by the summed commands, plus a margin for tracking and the braking distance).
+        speed = np.abs(velocities)
+        travel = (speed.sum(axis=0) * dt + 0.01).tolist()
+        top = speed.max(axis=0).tolist()
+        guarded = [(i, lo, hi, u, reach) for i, lo, hi, u, reach in self._bounds
+                   if (room := travel[i] + top[i] * top[i] * dt / u) >= hi - q0[i] or room >= q0[i] - lo]
         states: list = [None] * T
         if not guarded:
             for t in range(T):
@@ -255,13 +350,17 @@ class Simulation:
         self._q = out[-1].tolist()
         return out
 
+    def _paced(self, velocity: np.ndarray, dt: float) -> np.ndarray:
+        start = time.perf_counter()
+        q = self.run(velocity)
+        time.sleep(max(0.0, dt - (time.perf_counter() - start)))
+        return q
+
     def step_costs(self, velocities: np.ndarray, repeats: int = 5) -> dict[str, float]:
         """Seconds per control step of each part of :meth:`run` for these (scaled) commands, each timed
         alone from a reset (medians of ``repeats``): ``command`` (the velocity command), ``physics``
         (``stepSimulation`` under the commands: commands and steps, less the commands), ``joint_reads``
         (``getJointStates``) and ``limit_guard`` (every joint with limits guarded, the dearest case)."""
-        import time
-
         p, body, idx, forces = self._p, self._body, self._idx, self._forces
         setm, gets, mode = p.setJointMotorControlArray, p.getJointStates, p.VELOCITY_CONTROL
         cmds = velocities.tolist()

@@ -11,6 +11,7 @@ pybullet to load, checked against the arm's Pinocchio model.
 from __future__ import annotations
 
 import functools
+import io
 import math
 import os
 from dataclasses import dataclass
@@ -19,9 +20,9 @@ from typing import Union
 import numpy as np
 
 from .arm import Arm
-from .env import EnvConfig
 from .errors import URDFError
-from .sim import Simulation
+from .sim import SimConfig, Simulation
+from .urdf_model import compile_xacro
 
 __all__ = ["Check", "random_configurations", "check_fk_matches_pybullet", "assert_fk_matches_pybullet",
            "check_fk_matches_yourdfpy", "assert_fk_matches_yourdfpy",
@@ -64,14 +65,14 @@ def _arm(urdf, pen_frame: str | None) -> Arm:
     return urdf if isinstance(urdf, Arm) else Arm.from_urdf(urdf, pen_frame=pen_frame)
 
 
-def _simulation(arm: Arm, bullet_urdf) -> Simulation:
+def _simulation(arm: Arm, bullet_urdf, config: SimConfig | None = None) -> Simulation:
     """The arm in pybullet, from its generated URDF or that of ``bullet_urdf``, which must hold the same
     joints on the chain to the same pen link."""
     other = arm if bullet_urdf is None else Arm.from_urdf(bullet_urdf, pen_frame=arm.pen_frame)
     if other.joint_names != arm.joint_names:
         raise URDFError(f"{other.urdf_path} has joints {', '.join(other.joint_names)} on the chain to "
                         f"{arm.pen_frame!r}, not those of {arm.urdf_path} ({', '.join(arm.joint_names)}).")
-    return Simulation(other.sim_urdf, arm.joint_names, arm.initial_posture)
+    return Simulation(other.sim_urdf, arm.joint_names, arm.initial_posture, config, other.inertia_bound)
 
 
 def _q(q: np.ndarray) -> str:
@@ -79,9 +80,9 @@ def _q(q: np.ndarray) -> str:
 
 
 def _full_speed(arm: Arm, speed: float | None) -> np.ndarray:
-    """Joint speeds (rad/s): ``speed`` (default: what a command of 1 means in :class:`fep_bullet.DrawingEnv`),
-    capped by each joint's URDF velocity limit as the env caps it."""
-    return np.minimum(EnvConfig().max_joint_speed if speed is None else speed, arm.velocity_limits)
+    """Joint speeds (rad/s): ``speed`` (default: what a command of 1 means in the arm's world,
+    :attr:`Arm.default_joint_speed`), capped by each joint's URDF velocity limit as the env caps it."""
+    return np.minimum(arm.default_joint_speed if speed is None else speed, arm.velocity_limits)
 
 
 def _asserting(check):
@@ -136,11 +137,13 @@ def check_fk_matches_yourdfpy(urdf: UrdfArg = None, pen_frame: str | None = None
 
     arm = _arm(urdf, pen_frame)
     qs = random_configurations(arm, samples, seed)
-    robot = yourdfpy.URDF.load(str(arm.urdf_path), build_scene_graph=True, load_meshes=False,
+    path = arm.urdf_path  # yourdfpy reads URDF only: a .xacro file as what it compiles to
+    source = io.BytesIO(compile_xacro(path)) if path.name.lower().endswith(".xacro") else str(path)
+    robot = yourdfpy.URDF.load(source, build_scene_graph=True, load_meshes=False,
                                build_collision_scene_graph=False, load_collision_meshes=False)
     other = []
     for q in qs:
-        robot.update_cfg(dict(zip(arm.joint_names, q)))
+        robot.update_cfg({**arm.held_angles, **dict(zip(arm.joint_names, q))})
         other.append(robot.get_transform(arm.pen_frame)[:3, 3])
     errors = np.linalg.norm(arm.pen_positions(qs) - np.array(other), axis=1)
     return _worst_of("FK: Pinocchio vs yourdfpy", errors, qs, atol, "m")
@@ -164,48 +167,62 @@ def check_jacobian_matches_finite_differences(urdf: UrdfArg = None, pen_frame: s
 def check_velocity_control_tracks(urdf: UrdfArg = None, pen_frame: str | None = None,
                                   samples: int = 50, atol: float = 0.01, seed: int | np.random.Generator = 0,
                                   bullet_urdf: PathArg = None, settle: int = 10,
-                                  steps: int = 20, speed: float | None = None) -> Check:
+                                  steps: int = 20, speed: float | None = None, sim: SimConfig | None = None) -> Check:
     """Joint speeds in pybullet against constant commands (rad/s), from the start posture and ``samples`` others.
 
-    Every joint at once is commanded at ``speed`` (default: what a command of 1 means in
-    :class:`fep_bullet.DrawingEnv`) away from its nearer limit, slower where the room left would not last
+    Every joint at once is commanded at ``speed`` (default: what a command of 1 means in the arm's world,
+    :attr:`Arm.default_joint_speed`) away from its nearer limit, slower where the room left would not last
     ``steps`` periods.  After ``settle`` periods (for motors that accelerate over several), the speed over
-    each period must be within ``atol`` of the command.
+    each period must be within ``atol`` of the command.  ``sim``: the physics settings (default: gravity
+    compensated, as in every world).  Where the worst joint's motor ran at its effort limit, the URDF's motor
+    is too weak for the speed, and ``worst`` says so with the effort.
     """
     arm = _arm(urdf, pen_frame)
     speed = _full_speed(arm, speed)
     postures = np.vstack([arm.initial_posture, random_configurations(arm, samples, seed)])
     errors = np.empty((len(postures), arm.n_joints))
-    with _simulation(arm, bullet_urdf) as sim:
-        dt = sim.config.control_period
+    commands = np.empty_like(postures)
+    with _simulation(arm, bullet_urdf, sim) as world:
+        dt = world.config.control_period
         for s, q0 in enumerate(postures):
             up, down = arm.upper - q0, q0 - arm.lower
             room = np.maximum(up, down)
-            command = np.where(up >= down, 1.0, -1.0) * np.minimum(speed, 0.5 * room / (steps * dt))
-            sim.set_joint_positions(q0)
-            q = np.vstack([q0, sim.run(np.tile(command, (steps, 1)))])
-            errors[s] = np.max(np.abs(np.diff(q[settle:], axis=0) / dt - command), axis=0)
-    i, j = np.unravel_index(int(np.argmax(errors)), errors.shape)
+            commands[s] = np.where(up >= down, 1.0, -1.0) * np.minimum(speed, 0.5 * room / (steps * dt))
+            world.set_joint_positions(q0)
+            q = np.vstack([q0, world.run(np.tile(commands[s], (steps, 1)))])
+            errors[s] = np.max(np.abs(np.diff(q[settle:], axis=0) / dt - commands[s]), axis=0)
+        i, j = np.unravel_index(int(np.argmax(errors)), errors.shape)
+        world.set_joint_positions(postures[i])  # the worst case again, one period at a time, to read its motor
+        torque = 0.0
+        for _ in range(steps):
+            world.run(commands[i][None])
+            torque = max(torque, abs(float(world.motor_torques()[j])))
+        effort = float(world.motor_forces[j])
     where = (f"joint {arm.joint_names[j]!r}, from " + ("the start posture" if i == 0 else
                                                        f"configuration {i} of {samples}") + f", {_q(postures[i])}")
     worst = float(errors[i, j])
+    if worst > atol and torque >= effort * (1.0 - 1e-9):
+        where += (f", its motor at the URDF's effort limit of {effort:.4g} N m: too weak for "
+                  f"{abs(commands[i, j]):.4g} rad/s (a lower --max-joint-speed, or a larger effort in the URDF)")
     return Check("velocity control: joint speeds", worst, atol, "rad/s", worst <= atol, where)
 
 
 def check_velocity_control_stops_at_limits(urdf: UrdfArg = None, pen_frame: str | None = None,
                                            atol: float = 1e-3, bullet_urdf: PathArg = None,
                                            approach: float = 0.5, hold: int = 20,
-                                           speed: float | None = None) -> Check:
+                                           speed: float | None = None, sim: SimConfig | None = None) -> Check:
     """How far each limited joint, driven at ``speed`` into each of its limits, ends from it (rad).
 
     The joint starts ``approach`` rad from the limit (less for a short range), the others at the start
-    posture, and is driven until ``hold`` periods after it should have arrived; the error is the larger of the
-    overshoot and the distance from the limit over those periods.  Continuous joints are skipped.
+    posture, and is driven until ``hold`` periods after it should have arrived, braking included (the
+    simulation slows a joint before its limit as fast as its motor can: :attr:`Simulation.speed_steps`); the
+    error is the larger of the overshoot and the distance from the limit over those periods.  Continuous
+    joints are skipped.
     """
     arm = _arm(urdf, pen_frame)
     speed = _full_speed(arm, speed)
     cases: list[tuple[float, str]] = []
-    with _simulation(arm, bullet_urdf) as sim:
+    with _simulation(arm, bullet_urdf, sim) as sim:
         dt = sim.config.control_period
         for i, joint in enumerate(arm.joints):
             lo, hi = arm.lower[i], arm.upper[i]
@@ -216,7 +233,8 @@ def check_velocity_control_stops_at_limits(urdf: UrdfArg = None, pen_frame: str 
                 q0 = arm.initial_posture.copy()
                 q0[i] = limit - sign * d
                 sim.set_joint_positions(q0)
-                commands = np.zeros((math.ceil(d / (speed[i] * dt)) + hold, arm.n_joints))
+                braking = math.floor(speed[i] / sim.speed_steps[i]) if math.isfinite(sim.speed_steps[i]) else 0
+                commands = np.zeros((math.ceil(d / (speed[i] * dt)) + braking + hold, arm.n_joints))
                 commands[:, i] = sign * speed[i]
                 q = sim.run(commands)[:, i]
                 error = max(float(np.max(sign * (q - limit))), float(np.max(np.abs(q[-hold:] - limit))))

@@ -26,7 +26,7 @@ import numpy as np
 
 from .errors import PenFrameError, URDFError
 
-__all__ = ["JointSpec", "LinkSpec", "URDFModel", "parse", "find_pen", "generate", "reach"]
+__all__ = ["JointSpec", "LinkSpec", "URDFModel", "compile_xacro", "parse", "find_pen", "generate", "reach"]
 
 ACTUATED = ("revolute", "continuous")
 _MAX_URDF_BYTES = 16 * 1024 * 1024
@@ -49,6 +49,7 @@ _TOOL_WORDS = (("pen", "nib"), ("tcp", "grasp"), ("tool", "flange", "ee", "eef",
 _GRIPPER_WORDS = ("gripper", "finger", "jaw", "claw", "knuckle", "thumb")
 _INERTIA = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")  # the inertia terms, in the order LinkSpec keeps them
 _GREY = (0.7, 0.7, 0.7, 1.0)
+_MASSLESS_KG = 1e-6  # the mass pybullet gets for a link the URDF leaves without an inertial
 _RED = (0.85, 0.1, 0.1, 1.0)
 
 
@@ -70,6 +71,9 @@ class JointSpec:
     damping: float | None = None
     friction: float | None = None
     mimic: str | None = None
+    #: For a revolute joint whose limits leave it no motion (lower = upper, such as [0, 0]): the angle (rad) it is
+    #: held at, as a fixed joint (``type``) whose origin includes that turn.
+    held_at: float | None = None
 
 
 @dataclass(frozen=True)
@@ -243,8 +247,10 @@ def _find_package(package: str, path: Path) -> str | None:
     return None
 
 
-def _compile_xacro(path: Path, raw: bytes) -> bytes:
-    """The URDF that a .xacro file expands to (needs the optional ``xacro`` package)."""
+def compile_xacro(path: Path, raw: bytes | None = None) -> bytes:
+    """The URDF that a .xacro file (read from ``path`` unless its bytes ``raw`` are given) expands to (needs the
+    optional ``xacro`` package)."""
+    raw = _read_bytes(path) if raw is None else raw
     _read_xml(path, raw)  # the source itself must be safe to parse
     try:
         import xacro.substitution_args
@@ -393,8 +399,20 @@ def _joint(path: Path, el: ET.Element, links: dict) -> JointSpec:
         axis = tuple(a / norm for a in axis)
     mimic_el = el.find("mimic")
     mimic = mimic_el.get("joint") or "?" if mimic_el is not None else None
+    if jtype == "revolute" and lower == upper:  # no motion: a fixed joint, turned to its one angle
+        T = _transform(xyz, rpy)
+        T[:3, :3] = T[:3, :3] @ _axis_rotation(axis, lower)
+        return JointSpec(name, "fixed", parent, child, axis, lower, upper, effort, velocity, xyz, _rpy(T[:3, :3]),
+                         damping, friction, mimic, held_at=lower)
     return JointSpec(name, jtype, parent, child, axis, lower, upper, effort, velocity, xyz, rpy,
                      damping, friction, mimic)
+
+
+def _axis_rotation(axis, angle: float) -> np.ndarray:
+    """The rotation by ``angle`` (rad) about the unit ``axis`` (Rodrigues)."""
+    k = np.asarray(axis, dtype=float)
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
 
 
 # -------------------------------------------------------------------- parse
@@ -402,7 +420,7 @@ def parse(path: Path) -> URDFModel:
     """Read a URDF (or .xacro) file: links, joints and the tree; raise URDFError for anything malformed."""
     raw = _read_bytes(path)
     if path.name.lower().endswith(".xacro"):
-        raw = _compile_xacro(path, raw)
+        raw = compile_xacro(path, raw)
     root = _read_xml(path, raw)
     if root.tag != "robot":
         raise URDFError(f"{path} is not a URDF: its root element is <{root.tag}>, not <robot>.")
@@ -554,7 +572,9 @@ def find_pen(model: URDFModel, pen_frame: str | None) -> tuple[str, list[JointSp
                             f"whose chain has no mimic joint.")
     driven = sum(j.type in ACTUATED for j in chain)
     if not driven:
-        raise URDFError(f"{path} has no revolute joint between the root link {model.root!r} and the pen {pen!r}.")
+        held = [j.name for j in chain if j.held_at is not None]
+        raise URDFError(f"{path} has no revolute joint between the root link {model.root!r} and the pen {pen!r}"
+                        + (f" that can move (the limits of {', '.join(held)} leave no motion)." if held else "."))
     if driven > _MAX_DOF:
         raise URDFError(f"{path}: the chain to the pen {pen!r} has {driven} revolute joints; fep-bullet drives "
                         f"at most {_MAX_DOF}.")
@@ -562,6 +582,12 @@ def find_pen(model: URDFModel, pen_frame: str | None) -> tuple[str, list[JointSp
         first = next(j for j in chain if j.type in ACTUATED)
         raise PenFrameError(f"{path}: the pen {pen!r} sits at the origin of joint {first.name!r} (reach 0 m), so it "
                             f"cannot draw; name a link farther out with pen_frame= or --pen-frame.")
+    if driven < 2:
+        moving = next(j.name for j in chain if j.type in ACTUATED)
+        held = [j.name for j in chain if j.held_at is not None]
+        raise URDFError(f"{path}: the chain to the pen {pen!r} has one joint that can move ({moving!r}"
+                        + (f"; the limits of {', '.join(held)} leave no motion" if held else "")
+                        + "), and drawing on a plane needs at least two.")
     return pen, chain
 
 
@@ -648,15 +674,19 @@ def generate(model: URDFModel, chain: list[JointSpec], pen: str, geometry: bool)
         lines.append(f"  <link name={_attr(link.name)}>")
         inertial = link.inertial if len(group) == 1 else _combined_inertial(
             [(lk.inertial, T) for lk, T in group if lk.inertial is not None])
+        if inertial is None and geometry:
+            # No inertial means massless; pybullet would give the link 1 kg and 1 kg m^2 instead.
+            inertial = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), _MASSLESS_KG, (0.0,) * 6
         if inertial is not None:
             xyz, rpy, mass, terms = inertial
+            if not any(terms):
+                # A point mass (or none) on a joint's axis would leave that joint nothing to turn, and pybullet
+                # would not move it: the link becomes a small ball, a solid sphere of the sticks' radius.
+                moment = 0.4 * max(mass, _MASSLESS_KG) * radius ** 2
+                terms = (moment, 0.0, 0.0, moment, 0.0, moment)
             inertia = " ".join(f"{key}=\"{float(v)!r}\"" for key, v in zip(_INERTIA, terms))
             lines.append(f"    <inertial><origin xyz=\"{_num(xyz)}\" rpy=\"{_num(rpy)}\"/>"
                          f"<mass value=\"{float(mass)!r}\"/><inertia {inertia}/></inertial>")
-        elif geometry:
-            # No inertial means massless; pybullet would give the link 1 kg and 1 kg m^2 instead.
-            lines.append("    <inertial><mass value=\"1e-06\"/><inertia ixx=\"1e-12\" ixy=\"0\" ixz=\"0\" "
-                         "iyy=\"1e-12\" iyz=\"0\" izz=\"1e-12\"/></inertial>")
         if geometry:
             for lk, T in group:
                 for v in lk.visuals:

@@ -292,7 +292,8 @@ def test_links_on_fixed_joints_are_merged_for_pybullet_with_the_same_dynamics(wr
     assert '<link name="box"' in unmerged
     runs = []
     for text in (arm.sim_urdf, unmerged):
-        s = Simulation(text, arm.joint_names, np.array([0.3, 0.4, -0.5]), SimConfig(motor_force=1e-9))
+        s = Simulation(text, arm.joint_names, np.array([0.3, 0.4, -0.5]),
+                       SimConfig(motor_force=1e-9, gravity_compensation=False))
         try:
             runs.append(s.run(np.zeros((100, 3))))  # no motor torque: the arm falls under gravity
         finally:
@@ -324,7 +325,7 @@ def test_prismatic_joint_on_the_chain_is_held_at_zero_and_named_by_inspect(write
     arm = Arm.from_urdf(path)
     plain = Arm.from_urdf(write_urdf(planar_3dof_urdf(), "plain.urdf"))
     assert arm.joint_names == ("j1", "j2", "j3") and arm.held_joints == ("rail",)
-    assert "held at zero on the chain (not revolute): rail" in arm.describe()
+    assert "held fixed on the chain: rail (not revolute: at zero)" in arm.describe()
     qs = random_configurations(arm, 20, 8)
     np.testing.assert_array_equal(arm.pen_positions(qs), plain.pen_positions(qs))
     assert "rail" not in arm.sim_urdf and '<link name="base"' not in arm.sim_urdf  # merged into the cart

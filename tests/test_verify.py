@@ -90,11 +90,11 @@ def test_third_party_arms_kinematics_agree(data_path):
         assert testing.assert_fk_matches_pybullet(arm, samples=30).value < 1e-5
         assert testing.assert_fk_matches_yourdfpy(arm, samples=30).value < 1e-9
         testing.assert_jacobian_matches_finite_differences(arm, samples=30)
-        # Held upright (q = 0) gravity loads no joint, and the motors stop each one at its limit; from the derived
-        # start posture the arm reaches out and joint 2's motor cannot stop it within 1e-3 rad (verify says so).
-        upright = Arm.from_urdf(path, initial_posture=np.zeros(arm.n_joints))
-        testing.assert_velocity_control_stops_at_limits(upright)
-        assert not testing.check_velocity_control_stops_at_limits(arm).passed
+        # From the derived start posture the arm reaches out: joint 2's motor used to carry it 2.6 mrad (xarm6)
+        # and 2.3 mrad (iiwa) past its limit.  It now brakes in time, as fast as its effort allows, and stops
+        # each joint within 1e-4 rad of each limit, never past it by more.
+        stop = testing.assert_velocity_control_stops_at_limits(arm, atol=1e-4)
+        assert stop.value < 1e-4, stop.message
 
 
 def test_verify_fails_when_pybullet_gets_a_wrong_joint_axis(write_urdf):

@@ -14,16 +14,21 @@ from collections.abc import Iterator
 from .. import testing
 from ..arm import Arm
 from ..errors import ConfigError
+from ..sim import SimConfig
 from .common import numbers
 
 
-def run_checks(arm: Arm, samples: int = 50, seed: int = 0, bullet_urdf=None) -> list[testing.Check]:
-    """Every check of :mod:`fep_bullet.testing` with its default tolerance, in the table's order."""
+def run_checks(arm: Arm, samples: int = 50, seed: int = 0, bullet_urdf=None, speed: float | None = None,
+               sim: SimConfig | None = None) -> list[testing.Check]:
+    """Every check of :mod:`fep_bullet.testing` with its default tolerance, in the table's order; the velocity
+    checks at ``speed`` (default: the arm's derived joint speed) in the world of ``sim`` (default: gravity
+    compensated)."""
+    control = {"bullet_urdf": bullet_urdf, "speed": speed, "sim": sim}
     return [testing.check_fk_matches_pybullet(arm, samples=samples, seed=seed, bullet_urdf=bullet_urdf),
             testing.check_fk_matches_yourdfpy(arm, samples=samples, seed=seed),
             testing.check_jacobian_matches_finite_differences(arm, samples=samples, seed=seed),
-            testing.check_velocity_control_tracks(arm, samples=samples, seed=seed, bullet_urdf=bullet_urdf),
-            testing.check_velocity_control_stops_at_limits(arm, bullet_urdf=bullet_urdf),
+            testing.check_velocity_control_tracks(arm, samples=samples, seed=seed, **control),
+            testing.check_velocity_control_stops_at_limits(arm, **control),
             testing.check_pen_moves_in_canvas_plane(arm)]
 
 
@@ -52,13 +57,19 @@ def _native_output_to_stderr() -> Iterator[None]:
 def _cmd_verify(args: argparse.Namespace) -> int:
     if args.samples < 1:
         raise ConfigError(f"--samples must be at least 1, got {args.samples}.")
+    if args.max_joint_speed is not None and not args.max_joint_speed > 0:
+        raise ConfigError(f"--max-joint-speed must be a positive speed in rad/s, got {args.max_joint_speed}.")
     posture = None if args.posture is None else numbers(args.posture, "posture")
     arm = Arm.from_urdf(args.urdf, pen_frame=args.pen_frame, initial_posture=posture)
+    sim = SimConfig(gravity_compensation=not args.no_gravity_compensation)
+    speed = arm.default_joint_speed if args.max_joint_speed is None else args.max_joint_speed
     with _native_output_to_stderr():
-        checks = run_checks(arm, args.samples, args.seed, args.bullet_urdf)
+        checks = run_checks(arm, args.samples, args.seed, args.bullet_urdf, speed, sim)
     print(f"arm: {arm.urdf_path}" + (f" (in pybullet: {args.bullet_urdf})" if args.bullet_urdf else ""))
     print(f"pen frame {arm.pen_frame!r}, {arm.n_joints} joints ({', '.join(arm.joint_names)}); "
           f"{args.samples} random configurations within the limits, seed {args.seed}")
+    print(f"velocity control at {speed:.4g} rad/s (capped by each joint's URDF limit), gravity "
+          + ("compensated" if sim.gravity_compensation else "not compensated (9.81 m/s^2 on the motors)"))
     print(format_table(checks))
     failed = [c for c in checks if not c.passed]
     for c in failed:
@@ -78,4 +89,8 @@ def register(sub) -> None:
                    help="start posture, rad (default: the arm's, away from singularities)")
     p.add_argument("--bullet-urdf", default=None, metavar="FILE",
                    help="load FILE into pybullet instead, to check that it moves like URDF")
+    p.add_argument("--max-joint-speed", type=float, default=None, metavar="RAD_S",
+                   help="speed of the velocity checks (default: the arm's derived joint speed, as learn uses)")
+    p.add_argument("--no-gravity-compensation", action="store_true",
+                   help="check the world with gravity acting on the motors ([sim] gravity_compensation = false)")
     p.set_defaults(func=_cmd_verify)
