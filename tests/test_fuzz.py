@@ -426,11 +426,12 @@ def test_random_bytes_as_urdf_raise_urdf_error(workdir, raw):
 
 
 def _chain(n: int, joint_type: str) -> str:
-    """A chain of n joints, one element per line, ending in a link named pen."""
+    """A chain of n joints, the first two revolute (an arm draws with two at least), one element per line, ending
+    in a link named pen."""
     inertial = '<inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>'
     lines = ['<robot name="chain">', f'<link name="l0">{inertial}</link>']
     for i in range(1, n + 1):
-        kind = "revolute" if i == 1 else joint_type
+        kind = "revolute" if i <= 2 else joint_type
         child = "pen" if i == n else f"l{i}"
         limit = '<axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="1"/>' if kind == "revolute" else ""
         lines.append(f'<link name="{child}">{inertial}</link>')
