@@ -25,13 +25,14 @@ class EnvConfig:
     """Settings of the drawing world.
 
     ``max_joint_speed``: the joint speed (rad/s) a command of 1 means, capped by each joint's URDF velocity
-    limit; None: the arm's :attr:`~fep_bullet.arm.Arm.default_joint_speed`.  An unset ``canvas.extent``
-    becomes the arm's :attr:`~fep_bullet.arm.Arm.default_extent`.
+    limit; None (the default): the arm's :attr:`~fep_bullet.arm.Arm.default_joint_speed`.  An unset
+    ``canvas.extent`` (the default) becomes the arm's :attr:`~fep_bullet.arm.Arm.default_extent`, as in a run
+    (:func:`fep_bullet.world.make_env`); for the default arm these are 1.2 rad/s and 2.0 m.
     """
 
-    max_joint_speed: float | None = 1.2
+    max_joint_speed: float | None = None
     sim: SimConfig = field(default_factory=SimConfig)
-    canvas: CanvasConfig = field(default_factory=CanvasConfig)
+    canvas: CanvasConfig = field(default_factory=lambda: CanvasConfig(extent=None))
 
     def __post_init__(self) -> None:
         v = self.max_joint_speed
@@ -71,7 +72,7 @@ class DrawingEnv:
         if config.max_joint_speed is None:
             config = dataclasses.replace(config, max_joint_speed=arm.default_joint_speed)
         self.config = config
-        self.sim = Simulation(arm.sim_urdf, arm.joint_names, arm.initial_posture, config.sim)
+        self.sim = Simulation(arm.sim_urdf, arm.joint_names, arm.initial_posture, config.sim, arm.inertia_bound)
         self.canvas = Canvas(config.canvas)
         self.n_joints = arm.n_joints
         self.speed = np.minimum(config.max_joint_speed, arm.velocity_limits)

@@ -27,11 +27,9 @@ from controllers.reservoir import Reservoir
 
 from .classifier import DEFAULT_LETTERS, LetterClassifier
 from .config import RunConfig, to_toml
-from .env import DrawingEnv, EnvConfig
 from .errors import ConfigError, InputError, is_count
-from .experiments.chain import EnvWorld, build_classifier
-from .experiments.common import chain_env, load_repertoire, repertoire_config
-from .experiments.world import make_arm
+from .letters import load
+from .world import EnvWorld, chain_canvas, chain_env, letter_size, load_repertoire, make_arm, make_env, repertoire_config
 
 __all__ = ["ChainEnv", "DrawEnv", "ENV_IDS", "random_repertoire", "register_envs"]
 
@@ -80,9 +78,10 @@ class DrawEnv(gym.Env):
     (clipped; 1 is the arm's maximum joint speed, as in :meth:`fep_bullet.env.DrawingEnv.run`), an
     observation a Dict of ``joints`` (rad, (n_joints,)) and ``pen`` (canvas metres, (2,)).
 
-    ``urdf``, ``pen_frame`` and ``config`` (:class:`fep_bullet.env.EnvConfig`) are those of
-    :meth:`fep_bullet.env.DrawingEnv.from_urdf`.  ``canvas_image`` adds the ``canvas`` to the
-    observation; an episode is truncated after ``max_steps`` control steps (500: 5 s); with
+    The world is the one ``fep-bullet learn`` builds (:func:`fep_bullet.world.make_env`): ``config``, a
+    :class:`fep_bullet.config.RunConfig` (default: the defaults), with ``urdf`` and ``pen_frame`` in place of its
+    arm's when given, so the joint speed, canvas and start posture are derived from the arm as a run derives
+    them.  ``canvas_image`` adds the ``canvas`` to the observation; an episode is truncated after ``max_steps`` control steps (500: 5 s); with
     ``score(flat image) -> (G, q)`` the reward is the drop in ``G`` (else 0); ``render_mode``
     ``"rgb_array"`` makes ``render()`` return the canvas as RGB, (size, size, 3) uint8.
     """
@@ -90,10 +89,15 @@ class DrawEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
 
     def __init__(self, urdf: str | Path | None = None, pen_frame: str | None = None,
-                 config: EnvConfig | None = None, canvas_image: bool = False, max_steps: int = 500,
+                 config: RunConfig | None = None, canvas_image: bool = False, max_steps: int = 500,
                  score=None, render_mode: str | None = None) -> None:
         _check_arguments(render_mode, "max_steps", max_steps)
-        self.world = DrawingEnv.from_urdf(urdf, pen_frame=pen_frame, config=config)
+        config = config or RunConfig()
+        if urdf is not None:
+            config = config.replace(arm={"urdf": str(urdf), "pen_frame": pen_frame or ""})
+        elif pen_frame is not None:
+            config = config.replace(arm={"pen_frame": pen_frame})
+        self.world = make_env(config)
         self.render_mode, self.max_steps, self.score = render_mode, max_steps, score
         self.canvas_image = bool(canvas_image)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.world.config.sim.control_period)}
@@ -150,7 +154,8 @@ class ChainEnv(gym.Env):
     ``repertoire``: a :class:`Repertoire`, a ``repertoire.npz`` or its run folder, or None for a
     :func:`random_repertoire` of ``n`` primitives from ``default_rng(repertoire_seed)``.  ``letter``:
     the target.  ``classifier``: a :class:`LetterClassifier` or its file, or None to fit one on
-    ``letters`` from ``data`` as ``fep-bullet chain --classes paper`` does (the chain command's
+    ``letters`` from ``data`` as ``fep-bullet chain --classes paper`` does, on the repertoire's own canvas with
+    its letter size (:func:`fep_bullet.world.chain_canvas`, :func:`fep_bullet.world.letter_size`; the chain command's
     default model is :func:`fep_bullet.experiments.drawing.none_classifier`'s).  ``steps``: M,
     primitives per episode; ``ambiguity``: one of :data:`fep_bullet.classifier.AMBIGUITIES`; ``T``:
     control steps per primitive (default: the repertoire's ``search.steps``).  ``render()`` in
@@ -172,14 +177,15 @@ class ChainEnv(gym.Env):
             repertoire = random_repertoire(n, np.random.default_rng(repertoire_seed))
         elif not isinstance(repertoire, Repertoire):
             repertoire = load_repertoire(repertoire)
+        cfg = repertoire_config(repertoire)
         if classifier is None:
-            classifier = build_classifier(letters, data)
+            canvas = chain_canvas(cfg)
+            classifier = LetterClassifier.fit(load(data), letters, canvas, letter_size(canvas))
         elif not isinstance(classifier, LetterClassifier):
             classifier = LetterClassifier.load(classifier)
         self.repertoire, self.classifier, self.letter, self.steps = repertoire, classifier, letter, steps
         self.scorer = classifier.scorer(letter, ambiguity)
         self.target = classifier.index(letter)
-        cfg = repertoire_config(repertoire)
         self.T = cfg.search.steps if T is None else T
         self.world = chain_env(cfg, classifier.canvas)
         self.commands = repertoire.commands(int(self.T))
