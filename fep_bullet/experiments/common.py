@@ -8,15 +8,12 @@ from typing import Any
 
 import numpy as np
 
-from controllers.repertoire import Repertoire, RepertoireFileError
+from controllers.repertoire import Repertoire
 
-from ..canvas import CanvasConfig
-from ..classifier import CHAIN_CANVAS
-from ..config import RunConfig, from_dict, read_toml, tomllib  # tomllib, or tomli on Python 3.10
-from ..env import DrawingEnv
-from ..errors import PARAMETER_ERRORS, ConfigError, RepertoireError
+from ..config import RunConfig, from_dict, read_toml
+from ..errors import PARAMETER_ERRORS, ConfigError
+from ..world import chain_env, load_repertoire, repertoire_config  # noqa: F401 - the commands import them here
 from .threads import available_cores
-from .world import make_env
 
 #: Named settings for ``learn --preset``, applied over the config file and under the other options.
 #: ``quick``: the README's first run (README, "Why these settings").
@@ -73,6 +70,8 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
                    help="likelihood under the goal filter k (default) or the winner's (eq 10)")
     p.add_argument("--pairs", type=int, default=None, help="antithetic pairs per iteration (default 1)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
+    p.add_argument("--gui", action="store_const", const=True, default=None,
+                   help="watch the arm in pybullet's window (needs a display; [sim] gui = true)")
 
 
 def add_pool_options(p: argparse.ArgumentParser, overwrite: bool = True) -> None:
@@ -114,7 +113,8 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
                               ("pen_frame", "arm", "pen_frame"), ("max_joint_speed", "arm", "max_joint_speed"),
                               ("extent", "canvas", "extent"), ("primitives", "search", "primitives"),
                               ("iterations", "search", "iterations"), ("pairs", "search", "pairs"),
-                              ("beta", "free_energy", "beta"), ("inaccuracy", "free_energy", "inaccuracy")):
+                              ("beta", "free_energy", "beta"), ("inaccuracy", "free_energy", "inaccuracy"),
+                              ("gui", "sim", "gui")):
         value = getattr(args, opt, None)
         if value is not None:
             is_vector = opt in ("posture", "canvas_normal")
@@ -129,39 +129,10 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         raise ConfigError(str(exc)) from None
 
 
-def load_repertoire(path: str | Path) -> Repertoire:
-    """Read a repertoire file (or ``DIR/repertoire.npz`` when given a folder); RepertoireError if damaged."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / "repertoire.npz"
-    try:
-        return Repertoire.load(path)
-    except RepertoireFileError as exc:
-        raise RepertoireError(str(exc)) from None
-
-
-def repertoire_config(repertoire: Repertoire) -> RunConfig:
-    """The run configuration stored in a repertoire (the defaults when it stores none)."""
-    text = repertoire.config_toml
-    if not text.strip():
-        return RunConfig()
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"the repertoire's stored configuration is not valid TOML ({exc}).") from None
-    return from_dict(raw, "the repertoire's configuration")
-
-
 def random_twin(rep: Repertoire, seed: int) -> Repertoire:
     """The random twin of a repertoire: same reservoir, ``x_k ~ N(0, 1)`` from ``default_rng(seed)``."""
     rng = np.random.default_rng(seed)
     return Repertoire(rng.normal(0.0, 1.0, size=rep.x.shape), rep.reservoir, rep.filters, rep.config_toml)
-
-
-def chain_env(cfg: RunConfig, canvas: CanvasConfig = CHAIN_CANVAS) -> DrawingEnv:
-    """The world of a run (arm, simulation, maximum joint speed) with the chaining canvas (a checked config)."""
-    return make_env(cfg.replace(canvas={"size": canvas.size, "extent": float(canvas.extent),
-                                        "stroke_width": canvas.stroke_width}))
 
 
 def read_history(run: Path) -> dict[str, np.ndarray]:
