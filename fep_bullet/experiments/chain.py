@@ -1,7 +1,7 @@
 """``fep-bullet chain``: draw a letter by chaining learned primitives (paper section III).
 
-On the chaining canvas (:data:`fep_bullet.classifier.CHAIN_CANVAS`), each of ``M`` steps tries every primitive
-from the current arm and canvas state, rewinds (:meth:`DrawingEnv.snapshot`) and executes the one of lowest
+On the repertoire's own canvas (:func:`fep_bullet.world.chain_canvas`, letters 0.35 of its side), each of ``M``
+steps tries every primitive from the current arm and canvas state, rewinds (:meth:`DrawingEnv.snapshot`) and executes the one of lowest
 expected free energy (:func:`controllers.chaining.greedy_chain`); arm and canvas carry over, the reservoir
 restarts from ``x_k`` (docs/FAITHFULNESS.md row 16), ``T`` is the repertoire's ``search.steps``.  Writes
 ``chain_<letter>.json`` (:func:`summarise` and the drawing quality of :mod:`fep_bullet.quality`, judged after
@@ -12,6 +12,7 @@ planner's hidden states (:data:`CLASS_SETS`; default by the criterion of docs/re
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any
@@ -31,6 +32,7 @@ from ..env import DrawingEnv
 from ..errors import PARAMETER_ERRORS, ConfigError, DataError, InputError
 from ..letters import LETTERS, CharacterTrajectories, check_letter, load
 from ..quality import DrawingQuality
+from ..world import chain_canvas, letter_size
 from .common import chain_env, load_repertoire, out_folder, repertoire_config
 from .pool import ChainPool
 from .world import EnvWorld
@@ -203,6 +205,8 @@ def _cmd_chain(args: argparse.Namespace) -> int:
     out = out_folder(args.out)
     repertoire = load_repertoire(args.repertoire)
     cfg = repertoire_config(repertoire)
+    if args.gui:  # checked here, before the data are read: a display must be there
+        cfg = cfg.replace(sim={"gui": True})
     if args.classifier:
         classifier = LetterClassifier.load(args.classifier)
         data = load(args.data)
@@ -211,15 +215,18 @@ def _cmd_chain(args: argparse.Namespace) -> int:
         if args.letter not in letters:  # fail before the data are read
             check_letter(args.letter)
             raise DataError(f"letter {args.letter!r} is not one of the classifier's letters {' '.join(letters)}.")
+        run = chain_canvas(cfg)  # the repertoire's own canvas, unless an option overrides a setting of it
+        chosen = {"size": args.canvas_size, "extent": args.extent, "stroke_width": args.stroke_width}
         try:
-            canvas = CanvasConfig(size=args.canvas_size, extent=args.extent, stroke_width=args.stroke_width)
+            canvas = dataclasses.replace(run, **{k: v for k, v in chosen.items() if v is not None})
         except PARAMETER_ERRORS as exc:
             raise ConfigError(str(exc)) from None
+        size = letter_size(canvas) if args.letter_size is None else args.letter_size
         data = load(args.data)
         if args.classes == "none":
-            classifier = none_classifier(cfg, data, letters, args.steps, canvas, args.letter_size, temperature)
+            classifier = none_classifier(cfg, data, letters, args.steps, canvas, size, temperature)
         else:
-            classifier = build_classifier(letters, data, canvas, args.letter_size, temperature)
+            classifier = build_classifier(letters, data, canvas, size, temperature)
     classifier.index(args.letter)  # an unknown target fails before the arm is built
     with chain_env(cfg, classifier.canvas) as env:
         result, A = run_chain(repertoire, args.letter, classifier, env, args.steps, args.ambiguity, plan=plan,
@@ -269,11 +276,12 @@ def register(sub) -> None:
                    help="posterior temperature, or 'auto' (default): minimise the test-split NLL")
     p.add_argument("--ambiguity", choices=AMBIGUITIES, default="tempered",
                    help="ambiguity term: entropy/temperature (default), raw entropy, or none")
-    p.add_argument("--letter-size", type=float, default=DEFAULT_LETTER_SIZE,
-                   help="median letter size on the canvas, m (default 0.7)")
-    p.add_argument("--canvas-size", type=int, default=CHAIN_CANVAS.size, help="chaining canvas, pixels (default 64)")
-    p.add_argument("--extent", type=float, default=CHAIN_CANVAS.extent, help=f"chaining canvas side, m (default {CHAIN_CANVAS.extent:g})")
-    p.add_argument("--stroke-width", type=int, default=CHAIN_CANVAS.stroke_width, help="stroke width, pixels (default 1)")
+    p.add_argument("--letter-size", type=float, default=None,
+                   help="median letter size on the canvas, m (default 0.35 x the canvas side: 0.7 on the default arm)")
+    p.add_argument("--canvas-size", type=int, default=None, help="chaining canvas, pixels (default: the run's, 64)")
+    p.add_argument("--extent", type=float, default=None,
+                   help="chaining canvas side, m (default: the run's canvas, 2.0 on the default arm)")
+    p.add_argument("--stroke-width", type=int, default=None, help="stroke width, pixels (default: the run's, 1)")
     p.add_argument("--classifier", default=None,
                    help="a saved classifier .npz to use instead of building one (then --letters, --classes, "
                         "--temperature and the canvas options are those of the file)")
@@ -284,5 +292,6 @@ def register(sub) -> None:
                    help="processes that try each step's candidates, each with its own pybullet world; the chain "
                         "is the same bit for bit (default 1: starting workers costs more than one short chain)")
     p.add_argument("--gif", action="store_true", help="also write an animation of the arm drawing")
+    p.add_argument("--gui", action="store_true", help="watch the arm draw in pybullet's window (needs a display)")
     p.add_argument("--out", required=True, help="folder to write chain_<letter>.json/.png (created if needed)")
     p.set_defaults(func=_cmd_chain)
