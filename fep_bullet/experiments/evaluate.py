@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from .. import io as fio
-from ..classifier import AMBIGUITIES, DEFAULT_LETTER_SIZE, NONE_STATE, LetterClassifier, _check_letter_size
+from ..classifier import AMBIGUITIES, NONE_STATE, LetterClassifier, _check_letter_size
 from ..config import RunConfig
 from ..errors import ConfigError
 from ..letters import LETTERS, load
@@ -29,6 +29,7 @@ from controllers.baselines import METHODS
 from controllers.planning import beam_rollouts, planner as make_planner
 
 from ..quality import DrawingQuality
+from ..world import chain_canvas, letter_size as run_letter_size
 from .bench import floor_seconds
 from .chain import CLASS_SETS, DEFAULT_CLASSES, build_classifier, drawing_quality, run_chain, summarise
 from .common import (add_pool_options, add_run_options, chain_env, config_from_args, load_repertoire, prepare_out,
@@ -157,7 +158,8 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
     ``planner`` and ``beam_width`` choose the chaining planner (controllers.planning)."""
     plan = make_planner(planner, beam_width)  # refuse a bad planner before any work
     width = 1 if planner == "greedy" else plan.keywords["width"]  # prefixes kept per step
-    letter_size = DEFAULT_LETTER_SIZE if letter_size is None else float(letter_size)
+    canvas = chain_canvas(base)  # the runs' own canvas, and letters 0.35 of its side unless letter_size is given
+    letter_size = run_letter_size(canvas) if letter_size is None else float(letter_size)
     out.mkdir(parents=True, exist_ok=True)
     learned_dir = out / "learned" if learned_dir is None else Path(learned_dir)
     clf_path, quality_path = out / "classifier.npz", out / "quality.npz"
@@ -172,9 +174,9 @@ def evaluate_chaining(base: RunConfig, sizes: list[int], repertoires: int, lette
         quality_path.unlink(missing_ok=True)
     if clf is None:
         if classes == "none":
-            clf = none_classifier(base, load(data), letters, steps, letter_size=letter_size)
+            clf = none_classifier(base, load(data), letters, steps, canvas, letter_size)
         else:
-            clf = build_classifier(states, data, letter_size=letter_size)
+            clf = build_classifier(states, data, canvas, letter_size)
         clf.save(clf_path)
     if not quality_path.is_file():  # the drawing quality of the letters, calibrated once: it never sees a chain
         with chain_env(base, clf.canvas) as env:
@@ -266,7 +268,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     bad = [L for L in args.letters if L not in LETTERS]
     if bad:
         raise ConfigError(f"unknown letter {bad[0]!r} in --letters; the data set has: {' '.join(LETTERS)}.")
-    _check_letter_size(args.letter_size)
+    if args.letter_size is not None:
+        _check_letter_size(args.letter_size)
     methods = check_methods(args.methods)
     make_planner(args.planner, args.beam_width)
     out = prepare_out(args.out, args.overwrite or (Path(args.out) / "learned").is_dir())  # a started one resumes
@@ -348,8 +351,9 @@ def register(sub) -> None:
                    help="hidden states of the planner's model (as for `chain`): 'none' (default), 'paper', 'all'")
     p.add_argument("--steps", type=int, default=5, help="primitives per chain (M)")
     p.add_argument("--ambiguity", choices=AMBIGUITIES, default="tempered", help="ambiguity term of the EFE")
-    p.add_argument("--letter-size", type=float, default=DEFAULT_LETTER_SIZE,
-                   help="median letter extent on the canvas, m (default 0.7)")
+    p.add_argument("--letter-size", type=float, default=None,
+                   help="median letter extent on the canvas, m (default 0.35 x the canvas side: 0.7 on the default "
+                        "arm)")
     p.add_argument("--eval-seed", type=int, default=0)
     p.add_argument("--data", default=None, help="Character Trajectories location (else $FEP_BULLET_DATA or the cache)")
     p.add_argument("--out", required=True)
