@@ -3,26 +3,23 @@
     FEP_BULLET_DATA=path/to/character_trajectories python examples/real_arm.py [--urdf FILE] [--out runs/real_arm]
 
 The default arm is Universal Robots' UR5 from the example-robot-data package (pip install
-example-robot-data).  Every drawing setting comes from the arm (start posture, canvas side, joint speed);
-the chaining canvas and the letters are scaled to that canvas.  The GIF shows the arm as pybullet renders
+example-robot-data).  Every drawing setting comes from the arm (start posture, canvas side, joint speed),
+and chaining draws on the run's own canvas with letters 0.35 of its side, as `fep-bullet chain` does.  The GIF shows the arm as pybullet renders
 the URDF generated from the user's file (sticks where the file had meshes), seen down the canvas normal.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import importlib.metadata
 import sys
 from pathlib import Path
 
-from fep_bullet.classifier import CHAIN_CANVAS, DEFAULT_LETTER_SIZE
 from fep_bullet.config import RunConfig
 from fep_bullet.errors import USER_ERRORS
 from fep_bullet.experiments.chain import build_classifier, render_gif, run_chain, summarise
-from fep_bullet.experiments.common import chain_env, load_repertoire
 from fep_bullet.experiments.learn import run_learning
-from fep_bullet.experiments.world import resolve
+from fep_bullet.world import chain_canvas, chain_env, letter_size, load_repertoire, resolve
 
 
 def ur5() -> Path:
@@ -50,10 +47,8 @@ def main() -> int:
         print(f"learned 10 primitives with {urdf.name}: mean index error {m['initial']['mean_index_error']:.2f} -> "
               f"{m['final']['mean_index_error']:.2f}, mean stroke {m['final']['mean_stroke_length']:.1f} px on a "
               f"{cfg.canvas.extent:.3f} m canvas, {m['rollouts_per_second']:.0f} rollouts/s")
-        # The chaining canvas and the letters, scaled from the default arm's to this arm's canvas.
-        scale = cfg.canvas.extent / 2.0
-        canvas = dataclasses.replace(CHAIN_CANVAS, extent=CHAIN_CANVAS.extent * scale)
-        classifier = build_classifier(data=args.data, canvas_config=canvas, letter_size=DEFAULT_LETTER_SIZE * scale)
+        canvas = chain_canvas(cfg)  # the run's canvas; no size to choose by hand
+        classifier = build_classifier(data=args.data, canvas_config=canvas, letter_size=letter_size(canvas))
         repertoire = load_repertoire(out / "learned" / "repertoire.npz")
         with chain_env(cfg, classifier.canvas) as env:
             result, A = run_chain(repertoire, args.letter, classifier, env, steps=5)
