@@ -2,7 +2,10 @@
 recorded ones.
 
 The digests below were recorded with the code of commit f79f2c3 (the last one before the module
-redesign) by running this file with ``FEP_BULLET_PRINT_DIGESTS=1``.  A change that alters any of
+redesign) by running this file with ``FEP_BULLET_PRINT_DIGESTS=1``.  The three of learn_default, learn_variant
+and evaluate were recorded again when SimConfig gained ``gravity_compensation``: each run's metrics.json
+writes its config, which now holds ``sim.gravity_compensation = true``; every other byte of those runs
+(repertoires, histories, chains, classifiers) was compared and is the same.  A change that alters any of
 these outputs, even in the last bit, fails here: update the digests only for a change that is meant
 to alter results, and say so in the commit.
 
@@ -32,11 +35,11 @@ VOLATILE = {"wall_seconds", "rollouts_per_second", "ms_per_step", "learned_dir",
 NOT_RESULTS = {"config_toml.npy", "info_source.npy"}
 
 DIGESTS = {
-    "learn_default": "3852b136ac2b8d59688d2c5c80ffa1ba728a4226d2b21d78b3af734b938a163f",
-    "learn_variant": "c8ae93d02cf20038bb1ef96b12da4e75db17804830c486d917fc292570851533",
+    "learn_default": "43f21728711008985e5a684a74467f264b8311864716a8381db7ec90e0e46cae",
+    "learn_variant": "04e01b7b97c99f9d92d5097a0d9f491f8459d728c8eaf255b92320a7da57cb9e",
     "chain_paper": "f125eaced94a97d187d3da5b2b07864352017755a5ee0acb9f2c805673cf8553",
     "chain_none": "7cda0f88ba9845509e0eb627148c817bed76ca8efe1464c251622780708dbf31",
-    "evaluate": "91ce73e98729c1d541465a2634dbd7aa6506a9602edbccf898dd6b3533cf3195",
+    "evaluate": "f5f8f2d8fdcd9d56d9b75f9a54fe2065483849540558f5e1f8ad1581638696dc",
 }
 
 VARIANT_TOML = """[search]
