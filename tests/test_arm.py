@@ -8,7 +8,7 @@ import re
 import numpy as np
 import pytest
 
-from fep_bullet import DEFAULT_POSTURE, Arm, DrawingEnv, SimConfig, Simulation, default_urdf, urdf_model
+from fep_bullet import DEFAULT_POSTURE, Arm, DrawingEnv, SimConfig, Simulation, default_urdf, testing, urdf_model
 from fep_bullet.errors import InputError, PenFrameError, URDFError
 from fep_bullet.testing import (assert_fk_matches_pybullet, assert_fk_matches_yourdfpy,
                                 assert_jacobian_matches_finite_differences, random_configurations)
@@ -373,3 +373,72 @@ def test_a_pen_at_its_first_joint_cannot_draw_and_says_so(write_urdf):
     with pytest.raises(PenFrameError, match=r"the pen 'l1' sits at the origin of joint 'j1' \(reach 0 m\), so it "
                                             r"cannot draw; name a link farther out with pen_frame= or --pen-frame\.$"):
         Arm.from_urdf(path, pen_frame="l1")
+
+
+# ------------------------------------------------------------------ inertia bound, joints without motion, posture
+def test_inertia_bound_is_reached_with_the_arm_straight_and_never_passed():
+    """The bound counts every body as far out as the chain can put it: the default arm held straight (q = 0) puts
+    them all there, so pybullet's joint-space inertia then equals the bound; in any other posture it is less."""
+    arm = Arm.from_urdf()
+    bound = arm.inertia_bound
+    with Simulation(arm.sim_urdf, arm.joint_names, arm.initial_posture) as s:
+        mass = lambda q: np.diag(np.array(s._p.calculateMassMatrix(s.body_id, list(q))))  # noqa: E731
+        np.testing.assert_allclose(mass([0.0, 0.0]), bound, rtol=1e-9)
+        for q in np.random.default_rng(2).uniform(-3.0, 3.0, size=(50, 2)):
+            assert np.all(mass(q) <= bound * (1 + 1e-9))
+
+
+def test_a_joint_whose_limits_leave_no_motion_is_held_at_its_angle(write_urdf):
+    """j2 limited to [0.3, 0.3]: held fixed at 0.3 rad, in Pinocchio, pybullet and yourdfpy alike."""
+    text = planar_3dof_urdf()
+    start = text.index('<joint name="j2"')
+    at = text.index('lower="-3.0" upper="3.0"', start)
+    text = text[:at] + 'lower="0.3" upper="0.3"' + text[at + len('lower="-3.0" upper="3.0"'):]
+    arm = Arm.from_urdf(write_urdf(text))
+    assert arm.joint_names == ("j1", "j3") and arm.held_angles == {"j2": 0.3}
+    assert "held fixed on the chain: j2 (its limits leave no motion: at 0.3 rad)" in arm.describe()
+    # Links 0.5, 0.4, 0.3 m with j2 at 0.3 rad: the pen at q = (0, 0) is 0.5 + 0.7 (cos 0.3, sin 0.3) away.
+    np.testing.assert_allclose(arm.pen_position([0.0, 0.0]), [0.5 + 0.7 * math.cos(0.3), 0.7 * math.sin(0.3), 0.0],
+                               atol=1e-12)
+    testing.assert_fk_matches_pybullet(arm, samples=20)
+    testing.assert_fk_matches_yourdfpy(arm, samples=20)
+
+
+def test_an_arm_needs_two_joints_that_move(write_urdf, capsys):
+    """[0, 0] on j2 and j3 leaves j1 alone: refused in one sentence; example-robot-data's double pendulum, whose
+    two joints are both [0, 0], has none that moves."""
+    import importlib.metadata
+
+    from fep_bullet.cli import main
+
+    text = planar_3dof_urdf()
+    for name in ("j2", "j3"):
+        start = text.index(f'<joint name="{name}"')
+        at = text.index('lower="-3.0" upper="3.0"', start)
+        text = text[:at] + 'lower="0" upper="0"' + text[at + len('lower="-3.0" upper="3.0"'):]
+    with pytest.raises(URDFError, match=r"has one joint that can move \('j1'; the limits of j2, j3 leave no "
+                                        r"motion\), and drawing on a plane needs at least two\.$"):
+        Arm.from_urdf(write_urdf(text))
+    robots = importlib.metadata.distribution("example-robot-data").locate_file(
+        "cmeel.prefix/share/example-robot-data/robots")
+    assert main(["inspect", str(robots / "double_pendulum_description/urdf/double_pendulum.urdf")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "that can move (the limits of joint1, joint2 leave no motion)" in err
+
+
+def test_the_derived_posture_lifts_a_pen_that_the_middle_of_the_range_puts_below_the_base(write_urdf):
+    """A shoulder pitching about y in [-0.4, 1.6] rad (positive turns the arm down): the middle of its range,
+    0.6 rad, puts the pen below the base; the derived posture keeps it above."""
+    from conftest import _joint, _link
+
+    body = _link("base", 0.1) + _link("l1", 0.1) + _link("l2", 0.5) + _link("l3", 0.4) + _link("pen", 0.01)
+    body += _joint("yaw", "base", "l1", "0 0 0", "0 0 1")
+    body += _joint("shoulder", "l1", "l2", "0.1 0 0", "0 1 0").replace('lower="-3.0" upper="3.0"',
+                                                                       'lower="-0.4" upper="1.6"')
+    body += _joint("elbow", "l2", "l3", "0.5 0 0", "0 1 0").replace('lower="-3.0" upper="3.0"',
+                                                                    'lower="-0.2" upper="0.2"')
+    body += _joint("pj", "l3", "pen", "0.4 0 0", "0 1 0", jtype="fixed")
+    arm = Arm.from_urdf(write_urdf(f'<robot name="low">{body}</robot>'))
+    middle = (np.maximum(arm.lower, -math.pi) + np.minimum(arm.upper, math.pi)) / 2
+    assert arm.pen_position(middle)[2] < -0.4
+    assert arm.pen_start[2] >= 0.0

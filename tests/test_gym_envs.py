@@ -256,3 +256,40 @@ def test_the_policies_example_runs():
     assert lines[0] == "letter 'c', 4 primitives, M = 2, T = 100"
     for name in ("random (2 episodes)", "greedy", "beam (B = 2)"):
         assert any(line.startswith(name) and "complexity" in line and "hit" in line for line in lines), out
+
+
+# ------------------------------------------------------------------ one world, however it is built
+def test_ur5_gets_the_same_world_from_the_cli_path_and_from_drawenv():
+    """learn --urdf's path (options -> config -> resolve -> make_env) and DrawEnv(urdf=...) give UR5 the same
+    derived joint speed, canvas and start posture: its own, not the default arm's 1.2 rad/s and 2 m."""
+    import importlib.metadata
+
+    from fep_bullet.cli import build_parser
+    from fep_bullet.experiments.common import config_from_args
+    from fep_bullet.experiments.world import make_env, resolve
+
+    ur5 = importlib.metadata.distribution("example-robot-data").locate_file(
+        "cmeel.prefix/share/example-robot-data/robots/ur_description/urdf/ur5_robot.urdf")
+    cfg = resolve(config_from_args(build_parser().parse_args(["learn", "--urdf", str(ur5), "--out", "unused"])))
+    cli, gym_env = make_env(cfg), DrawEnv(urdf=ur5)
+    try:
+        world = gym_env.world
+        np.testing.assert_array_equal(world.speed, cli.speed)
+        assert world.canvas.config == cli.canvas.config
+        np.testing.assert_array_equal(world.arm.initial_posture, cli.arm.initial_posture)
+        assert world.config.max_joint_speed == cfg.arm.max_joint_speed == cli.arm.default_joint_speed != 1.2
+        assert world.canvas.config.extent == pytest.approx(cli.arm.reach) and cli.arm.reach != 2.0
+        assert gym_env.observation_space["joints"].shape == (6,)
+    finally:
+        cli.close()
+        gym_env.close()
+
+
+def test_the_gymnasium_module_imports_nothing_of_the_commands():
+    import subprocess
+    import sys
+
+    code = ("import sys, fep_bullet.gym_envs; "
+            "print(sorted(m for m in sys.modules if m.startswith('fep_bullet.experiments')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0 and out.stdout.strip() == "[]", out.stdout + out.stderr

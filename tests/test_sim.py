@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -102,3 +104,86 @@ def test_default_arm_moves_bit_for_bit_alike_from_its_file_and_from_the_generate
             s.close()
     assert "<collision" not in arm.sim_urdf
     np.testing.assert_array_equal(runs[0], runs[1])
+
+
+# ------------------------------------------------------------------ gravity, braking, motors, the GUI
+def _pendulum_arm(write_urdf, effort: float = 5.0) -> Arm:
+    """Two pitch joints about y holding 0.5 kg links out horizontally: gravity loads both."""
+    from conftest import _joint, _link
+
+    body = _link("base", 0.1) + _link("l1", 0.5) + _link("l2", 0.4) + _link("pen", 0.01)
+    body += _joint("j1", "base", "l1", "0 0 0", "0 1 0") + _joint("j2", "l1", "l2", "0.5 0 0", "0 1 0")
+    body += _joint("pj", "l2", "pen", "0.4 0 0", "0 1 0", jtype="fixed")
+    text = f'<robot name="pendulum">{body}</robot>'.replace('effort="500"', f'effort="{effort}"')
+    return Arm.from_urdf(write_urdf(text), initial_posture=[0.0, 0.0])
+
+
+def test_gravity_is_compensated_by_default_and_can_be_left_on(write_urdf):
+    """Held out straight, the three 0.5 kg links (centres 0.25, 0.7 and 0.905 m out) need 0.5 x 1.855 x 9.81 =
+    9.10 N m at the shoulder and 0.5 x 0.605 x 9.81 = 2.97 N m at the elbow.  Compensated, a zero command holds
+    the posture exactly, bit for bit; uncompensated, the 1 N m motors cannot hold it and the arm swings down."""
+    arm = _pendulum_arm(write_urdf, effort=1.0)
+    held = Simulation(arm.sim_urdf, arm.joint_names, arm.initial_posture, SimConfig(), arm.inertia_bound)
+    hanging = Simulation(arm.sim_urdf, arm.joint_names, arm.initial_posture,
+                         SimConfig(gravity_compensation=False), arm.inertia_bound)
+    try:
+        np.testing.assert_array_equal(held.run(np.zeros((100, 2))), np.zeros((100, 2)))
+        fallen = hanging.run(np.zeros((100, 2)))
+        assert fallen[-1, 0] > math.pi / 2  # it swung down through the vertical (q1 = pi/2) within the second
+    finally:
+        held.close()
+        hanging.close()
+
+
+def test_gravity_compensation_stays_out_of_config_text_unless_set():
+    from fep_bullet.config import RunConfig, from_dict, to_toml
+
+    assert "gravity_compensation" not in to_toml(RunConfig())
+    off = RunConfig().replace(sim={"gravity_compensation": False})
+    assert "gravity_compensation = false" in to_toml(off)
+    assert from_dict({"sim": {"gravity_compensation": False}}) == off
+
+
+def test_braking_speed_lands_on_the_limit():
+    """At u = 1 rad/s less each 0.01 s period, from 0.03 rad out: 2 rad/s, then 1, then 0 cover 0.02 + 0.01 =
+    0.03 rad; from 0.045 rad: 2.5 rad/s, then 1.5 and 0.5, cover 0.045 rad; within u x period, the room over
+    one period."""
+    from fep_bullet.sim import _braking_speed, _guard
+
+    assert _braking_speed(0.03, 1.0, 0.01) == pytest.approx(2.0, abs=1e-12)
+    assert _braking_speed(0.045, 1.0, 0.01) == pytest.approx(2.5, abs=1e-12)
+    cmd = [5.0, -5.0, 0.5]
+    _guard(cmd, [0.97, -0.955, 0.995], [(0, -1.0, 1.0, 1.0, 0.01), (1, -1.0, 1.0, 1.0, 0.01),
+                                        (2, -1.0, 1.0, 1.0, 0.01)], 100.0)
+    assert cmd == pytest.approx([2.0, -2.5, 0.5])  # 0.005 rad from the limit: 0.5 rad/s, within u x period
+
+
+def test_a_joint_without_effort_gets_an_unlimited_motor(write_urdf):
+    from fep_bullet.sim import UNLIMITED_FORCE
+
+    arm = _pendulum_arm(write_urdf, effort=0.0)
+    with Simulation(arm.sim_urdf, arm.joint_names, arm.initial_posture, inertia=arm.inertia_bound) as s:
+        np.testing.assert_array_equal(s.motor_forces, [UNLIMITED_FORCE, UNLIMITED_FORCE])
+        assert not np.isfinite(s.speed_steps).any() or np.all(s.speed_steps > 1e6)
+
+
+@pytest.mark.parametrize("display, reason", [("", "DISPLAY is not set"),
+                                             (":97", "the X display ':97' cannot be opened")])
+def test_gui_without_a_display_is_one_sentence_and_exit_2_before_any_work(display, reason, tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    def run(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "fep_bullet", *args], capture_output=True, text=True,
+                              env={**os.environ, "DISPLAY": display}, timeout=300)
+
+    out = tmp_path / "run"
+    proc = run("learn", "--gui", "--primitives", "2", "--iterations", "5", "--out", str(out))
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and reason in proc.stderr and "--gui" in proc.stderr
+    assert "X11" not in proc.stderr + proc.stdout and not out.exists()
+    config = tmp_path / "gui.toml"
+    config.write_text("[sim]\ngui = true\n")
+    proc = run("learn", "--config", str(config), "--out", str(out))
+    assert proc.returncode == 2 and reason in proc.stderr and str(config) in proc.stderr and not out.exists()
