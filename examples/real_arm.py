@@ -4,8 +4,9 @@
 
 The default arm is Universal Robots' UR5 from the example-robot-data package (pip install
 example-robot-data).  Every drawing setting comes from the arm (start posture, canvas side, joint speed),
-and chaining draws on the run's own canvas with letters 0.35 of its side, as `fep-bullet chain` does.  The GIF shows the arm as pybullet renders
-the URDF generated from the user's file (sticks where the file had meshes), seen down the canvas normal.
+and chaining draws on the run's own canvas with letters 0.35 of its side, as `fep-bullet chain` does.
+The GIF shows the arm as pybullet renders the URDF generated from the user's file (sticks where the file had
+meshes), seen down the canvas normal.
 """
 
 from __future__ import annotations

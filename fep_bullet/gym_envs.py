@@ -29,7 +29,8 @@ from .classifier import DEFAULT_LETTERS, LetterClassifier
 from .config import RunConfig, to_toml
 from .errors import ConfigError, InputError, is_count
 from .letters import load
-from .world import EnvWorld, chain_canvas, chain_env, letter_size, load_repertoire, make_arm, make_env, repertoire_config
+from .world import (EnvWorld, chain_canvas, chain_env, letter_size, load_repertoire, make_arm, make_env,
+                    repertoire_config)
 
 __all__ = ["ChainEnv", "DrawEnv", "ENV_IDS", "random_repertoire", "register_envs"]
 
@@ -81,9 +82,10 @@ class DrawEnv(gym.Env):
     The world is the one ``fep-bullet learn`` builds (:func:`fep_bullet.world.make_env`): ``config``, a
     :class:`fep_bullet.config.RunConfig` (default: the defaults), with ``urdf`` and ``pen_frame`` in place of its
     arm's when given, so the joint speed, canvas and start posture are derived from the arm as a run derives
-    them.  ``canvas_image`` adds the ``canvas`` to the observation; an episode is truncated after ``max_steps`` control steps (500: 5 s); with
-    ``score(flat image) -> (G, q)`` the reward is the drop in ``G`` (else 0); ``render_mode``
-    ``"rgb_array"`` makes ``render()`` return the canvas as RGB, (size, size, 3) uint8.
+    them.  ``canvas_image`` adds the ``canvas`` to the observation; an episode is truncated after
+    ``max_steps`` control steps (500: 5 s); with ``score(flat image) -> (G, q)`` the reward is the drop in
+    ``G`` (else 0); ``render_mode`` ``"rgb_array"`` makes ``render()`` return the canvas as RGB,
+    (size, size, 3) uint8.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}

@@ -1,8 +1,8 @@
 """``fep-bullet chain``: draw a letter by chaining learned primitives (paper section III).
 
 On the repertoire's own canvas (:func:`fep_bullet.world.chain_canvas`, letters 0.35 of its side), each of ``M``
-steps tries every primitive from the current arm and canvas state, rewinds (:meth:`DrawingEnv.snapshot`) and executes the one of lowest
-expected free energy (:func:`controllers.chaining.greedy_chain`); arm and canvas carry over, the reservoir
+steps tries every primitive from the current arm and canvas state, rewinds (:meth:`DrawingEnv.snapshot`) and
+executes the one of lowest expected free energy (:func:`controllers.chaining.greedy_chain`); arm and canvas carry over, the reservoir
 restarts from ``x_k`` (docs/FAITHFULNESS.md row 16), ``T`` is the repertoire's ``search.steps``.  Writes
 ``chain_<letter>.json`` (:func:`summarise` and the drawing quality of :mod:`fep_bullet.quality`, judged after
 the chain), ``chain_<letter>.png`` (fig. 8) and, with ``--gif``, an animation.  ``--classes`` picks the
