@@ -67,20 +67,23 @@ def _bullet_client(mode_name: str) -> _BulletClient:
     return _BulletClient(p, getattr(p, mode_name))
 
 
-def _guard(cmd: list[float], q: list[float], guarded: list[tuple[int, float, float, float, float]],
+def _guard(cmd: list[float], q: list[float], guarded: list[tuple[int, float, float, float, float, float]],
            inv_dt: float) -> None:
     """Reduce, in place, each guarded joint's command (rad/s) so that the joint can still stop at its limit.
 
-    ``guarded`` holds (position in ``cmd``, lower, upper, ``u``, ``u * dt``), ``u`` the most the joint's motor
-    can change its speed in one period (rad/s); ``q`` the angles now, ``inv_dt`` 1 / period.  Within ``u * dt``
+    ``guarded`` holds (position in ``cmd``, lower, upper, ``u``, ``u * dt``, ``far``), ``u`` the most the
+    joint's motor can change its speed in one period (rad/s), ``far`` a distance from the limit (rad) beyond
+    which no command of the run needs cutting; ``q`` the angles now, ``inv_dt`` 1 / period.  Within ``u * dt``
     of a limit the joint may go at most the rest of the way in the coming period, as one period's braking
     stops it; farther out, at most the speed from which braking by ``u`` each period ends at the limit
     (:func:`_braking_speed`).
     """
-    for i, lo, hi, u, reach in guarded:
+    for i, lo, hi, u, reach, far in guarded:
         c = cmd[i]
         if c > 0.0:
             room = hi - q[i]
+            if room >= far:
+                continue
             if room <= reach:
                 vmax = room * inv_dt
             else:
@@ -89,6 +92,8 @@ def _guard(cmd: list[float], q: list[float], guarded: list[tuple[int, float, flo
                 cmd[i] = vmax if vmax > 0.0 else 0.0
         elif c < 0.0:
             room = q[i] - lo
+            if room >= far:
+                continue
             if room <= reach:
                 vmin = -room * inv_dt
             else:
@@ -105,6 +110,16 @@ def _braking_speed(room: float, u: float, reach: float) -> float:
     ratio = room / reach
     k = math.floor((math.sqrt(8.0 * ratio + 1.0) - 1.0) / 2.0)
     return u * (ratio / (k + 1) + k / 2.0)
+
+
+def _braking_room(speed: float, u: float, dt: float) -> float:
+    """The distance (rad) a joint at ``speed`` covers in one period and then braking by ``u`` rad/s each period:
+    the inverse of :func:`_braking_speed` (one period's travel when ``u`` is infinite)."""
+    if not math.isfinite(u):
+        return speed * dt
+    x = speed / u
+    k = math.floor(x)
+    return u * dt * (k + 1) * (x - k / 2.0)
 
 
 #: The motor force (N m) of a joint whose URDF gives no effort (none, or 0): more than any arm needs, so that
@@ -318,13 +333,14 @@ class Simulation:
             return np.concatenate([self._paced(velocities[t:t + 1], dt) for t in range(T)])
         cmds = velocities.tolist()
         q0 = self._q
-        # Only joints that could come within braking distance of a limit in this run need the per-step guard
-        # (travel bounded by the summed commands, plus a margin for tracking and the braking distance).
+        # Only joints that could come within braking distance of their run's fastest command from a limit need
+        # the per-step guard (travel bounded by the summed commands, plus a margin for tracking).
         speed = np.abs(velocities)
         travel = (speed.sum(axis=0) * dt + 0.01).tolist()
         top = speed.max(axis=0).tolist()
-        guarded = [(i, lo, hi, u, reach) for i, lo, hi, u, reach in self._bounds
-                   if (room := travel[i] + top[i] * top[i] * dt / u) >= hi - q0[i] or room >= q0[i] - lo]
+        guarded = [(i, lo, hi, u, reach, far) for i, lo, hi, u, reach in self._bounds
+                   for far in [_braking_room(top[i], u, dt) * (1.0 + 1e-9) + 1e-12]
+                   if travel[i] + far >= hi - q0[i] or travel[i] + far >= q0[i] - lo]
         states: list = [None] * T
         if not guarded:
             for t in range(T):
@@ -364,7 +380,7 @@ class Simulation:
         p, body, idx, forces = self._p, self._body, self._idx, self._forces
         setm, gets, mode = p.setJointMotorControlArray, p.getJointStates, p.VELOCITY_CONTROL
         cmds = velocities.tolist()
-        guarded = self._bounds
+        guarded = [b + (math.inf,) for b in self._bounds]
         inv_dt, q = 1.0 / self.config.control_period, self.initial_posture.tolist()
 
         def command():

@@ -148,14 +148,19 @@ def test_braking_speed_lands_on_the_limit():
     """At u = 1 rad/s less each 0.01 s period, from 0.03 rad out: 2 rad/s, then 1, then 0 cover 0.02 + 0.01 =
     0.03 rad; from 0.045 rad: 2.5 rad/s, then 1.5 and 0.5, cover 0.045 rad; within u x period, the room over
     one period."""
-    from fep_bullet.sim import _braking_speed, _guard
+    from fep_bullet.sim import _braking_room, _braking_speed, _guard
 
     assert _braking_speed(0.03, 1.0, 0.01) == pytest.approx(2.0, abs=1e-12)
     assert _braking_speed(0.045, 1.0, 0.01) == pytest.approx(2.5, abs=1e-12)
     cmd = [5.0, -5.0, 0.5]
-    _guard(cmd, [0.97, -0.955, 0.995], [(0, -1.0, 1.0, 1.0, 0.01), (1, -1.0, 1.0, 1.0, 0.01),
-                                        (2, -1.0, 1.0, 1.0, 0.01)], 100.0)
+    inf = math.inf
+    _guard(cmd, [0.97, -0.955, 0.995], [(0, -1.0, 1.0, 1.0, 0.01, inf), (1, -1.0, 1.0, 1.0, 0.01, inf),
+                                        (2, -1.0, 1.0, 1.0, 0.01, inf)], 100.0)
     assert cmd == pytest.approx([2.0, -2.5, 0.5])  # 0.005 rad from the limit: 0.5 rad/s, within u x period
+    assert _braking_room(2.5, 1.0, 0.01) == pytest.approx(0.045, abs=1e-15)  # the inverse
+    cmd = [5.0]
+    _guard(cmd, [0.9], [(0, -1.0, 1.0, 1.0, 0.01, 0.05)], 100.0)  # farther than the run ever needs: untouched
+    assert cmd == [5.0]
 
 
 def test_a_joint_without_effort_gets_an_unlimited_motor(write_urdf):
