@@ -326,6 +326,12 @@ class Arm:
         kernel(np.ascontiguousarray(qs, dtype=np.float64), *self._chain_fk, out)
         return out
 
+    def gravity_torques(self, q: np.ndarray) -> np.ndarray:
+        """The torque (N m) each joint needs to hold the arm still at ``q`` against 9.81 m/s^2 along -z, shape
+        (n_joints,): what a gravity-compensating controller adds (the simulation compensates it exactly)."""
+        q = self._check_q(q, 1)
+        return self._pin.computeGeneralizedGravity(self.model, self.data, self._full(q).copy())[self._idx_v].copy()
+
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Jacobian of the pen's linear velocity in world axes (m/rad), shape (3, n_joints)."""
         q = self._check_q(q, 1)

@@ -29,7 +29,7 @@ __all__ = ["Check", "random_configurations", "check_fk_matches_pybullet", "asser
            "check_jacobian_matches_finite_differences", "assert_jacobian_matches_finite_differences",
            "check_velocity_control_tracks", "assert_velocity_control_tracks",
            "check_velocity_control_stops_at_limits", "assert_velocity_control_stops_at_limits",
-           "check_pen_moves_in_canvas_plane", "assert_pen_moves_in_canvas_plane"]
+           "check_pen_moves_in_canvas_plane", "assert_pen_moves_in_canvas_plane", "gravity_load"]
 
 #: A URDF file, ``None`` for the default arm, or an :class:`Arm` already built.
 UrdfArg = Union[str, os.PathLike, Arm, None]
@@ -242,6 +242,22 @@ def check_velocity_control_stops_at_limits(urdf: UrdfArg = None, pen_frame: str 
                                      f"ending at {q[-1]:.4f} rad"))
     error, where = max(cases, key=lambda c: c[0]) if cases else (0.0, "no joint with limits")
     return Check("velocity control: stops at limits", error, atol, "rad", error <= atol, where)
+
+
+def gravity_load(urdf: UrdfArg = None, pen_frame: str | None = None, samples: int = 50,
+                 seed: int | np.random.Generator = 0) -> tuple[float, str]:
+    """The largest share of a joint's URDF effort that gravity alone takes, over the start posture and
+    ``samples`` configurations, and where: above 1 that motor could not hold the arm up without the
+    simulation's compensation (a property of the URDF; not a check, as the world compensates gravity).
+    (0, "no joint has an effort") when the URDF gives none."""
+    arm = _arm(urdf, pen_frame)
+    efforts = np.array([j.effort if 0 < j.effort < math.inf else math.inf for j in arm.joints])
+    if not np.isfinite(efforts).any():
+        return 0.0, "no joint has an effort in the URDF"
+    postures = np.vstack([arm.initial_posture, random_configurations(arm, samples, seed)])
+    shares = np.array([np.abs(arm.gravity_torques(q)) / efforts for q in postures])
+    i, j = np.unravel_index(int(np.argmax(shares)), shares.shape)
+    return float(shares[i, j]), f"joint {arm.joint_names[j]!r} ({efforts[j]:.4g} N m) at {_q(postures[i])}"
 
 
 # ------------------------------------------------------------------ the canvas plane

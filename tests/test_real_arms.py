@@ -129,9 +129,12 @@ def test_verify_names_the_motor_too_weak_for_the_speed(capsys):
 
 
 def test_gravity_compensation_is_what_lets_talos_arm_track():
-    """Talos's shoulder needs up to 1.23 times its 22.3 N m effort to hold the arm against gravity, so
-    uncompensated it lags its command by more than 1 rad/s; compensated, within 0.01 rad/s."""
+    """Talos's shoulder needs up to 1.23 times its 22.3 N m effort just to hold the arm up against gravity
+    (verify's gravity line), so uncompensated it lags its command by more than 1 rad/s; compensated, within
+    0.01 rad/s."""
     arm = Arm.from_urdf(ARMS["talos_left_arm"][0])
+    share, where = testing.gravity_load(arm, samples=10)
+    assert share == pytest.approx(1.226, abs=1e-3) and "joint 'arm_left_2_joint' (22.32 N m)" in where
     on = testing.check_velocity_control_tracks(arm, samples=10)
     off = testing.check_velocity_control_tracks(arm, samples=10, sim=SimConfig(gravity_compensation=False))
     assert on.passed and on.value < 0.01, on.message

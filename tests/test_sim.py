@@ -123,6 +123,9 @@ def test_gravity_is_compensated_by_default_and_can_be_left_on(write_urdf):
     9.10 N m at the shoulder and 0.5 x 0.605 x 9.81 = 2.97 N m at the elbow.  Compensated, a zero command holds
     the posture exactly, bit for bit; uncompensated, the 1 N m motors cannot hold it and the arm swings down."""
     arm = _pendulum_arm(write_urdf, effort=1.0)
+    # Positive angles about y turn the links down, so holding them takes negative torques.
+    np.testing.assert_allclose(arm.gravity_torques([0.0, 0.0]), [-0.5 * 1.855 * 9.81, -0.5 * 0.605 * 9.81],
+                               rtol=1e-12)
     held = Simulation(arm.sim_urdf, arm.joint_names, arm.initial_posture, SimConfig(), arm.inertia_bound)
     hanging = Simulation(arm.sim_urdf, arm.joint_names, arm.initial_posture,
                          SimConfig(gravity_compensation=False), arm.inertia_bound)

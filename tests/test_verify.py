@@ -56,6 +56,8 @@ def test_verify_default_arm_passes_every_check():
     assert rows["pen moves in the canvas plane"][0] == pytest.approx(math.sqrt(0.5), abs=1e-3)
     assert "6 of 6 checks passed." in proc.stdout
     assert "b3Warning" not in proc.stdout
+    # The arm turns about z: gravity loads neither joint.
+    assert "gravity takes at most 0.00 of a motor's URDF effort (joint 'shoulder' (1000 N m)" in proc.stdout
 
 
 def test_verify_third_party_two_joint_arm_passes(data_path):

@@ -71,6 +71,9 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     print(f"velocity control at {speed:.4g} rad/s (capped by each joint's URDF limit), gravity "
           + ("compensated" if sim.gravity_compensation else "not compensated (9.81 m/s^2 on the motors)"))
     print(format_table(checks))
+    share, where = testing.gravity_load(arm, samples=args.samples, seed=args.seed)
+    print(f"gravity takes at most {share:.2f} of a motor's URDF effort ({where})"
+          + ("; that motor could not hold the arm up uncompensated" if share > 1 else ""))
     failed = [c for c in checks if not c.passed]
     for c in failed:
         print(c.message)
