@@ -681,8 +681,11 @@ def generate(model: URDFModel, chain: list[JointSpec], pen: str, geometry: bool)
             xyz, rpy, mass, terms = inertial
             if not any(terms):
                 # A point mass (or none) on a joint's axis would leave that joint nothing to turn, and pybullet
-                # would not move it: the link becomes a small ball, a solid sphere of the sticks' radius.
-                moment = 0.4 * max(mass, _MASSLESS_KG) * radius ** 2
+                # would not move it: the link becomes a ball, a solid sphere of the sticks' radius; a massless one
+                # a tenth of the reach across, which weighs nothing but keeps pybullet's solver well conditioned
+                # (the wrists of an arm without inertials, such as rtb-data's LBR iiwa 14, then track).
+                ball = radius if mass > _MASSLESS_KG else 0.1 * reach(chain)
+                moment = 0.4 * max(mass, _MASSLESS_KG) * ball ** 2
                 terms = (moment, 0.0, 0.0, moment, 0.0, moment)
             inertia = " ".join(f"{key}=\"{float(v)!r}\"" for key, v in zip(_INERTIA, terms))
             lines.append(f"    <inertial><origin xyz=\"{_num(xyz)}\" rpy=\"{_num(rpy)}\"/>"

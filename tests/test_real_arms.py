@@ -54,6 +54,7 @@ ARMS = {
     "kr16": (RTB / "kuka_description/kuka_kr16/urdf/kr16_2.urdf", "KUKA", 6, "tool0"),
     "kr120": (RTB / "kuka_description/kuka_kr120/urdf/kr120r2500pro.urdf", "KUKA", 6, "tool0"),
     "kr210": (RTB / "kuka_description/kuka_kr210/urdf/kr210l150.urdf", "KUKA", 6, "tool0"),
+    "lbr_iiwa_14": (RTB / "kuka_description/kuka_lbr_iiwa/urdf/lbr_iiwa_14_r820.urdf", "KUKA", 7, "tool0"),
     "puma560": (RTB / "unimation_puma560_description/urdf/puma560_robot.urdf", "Unimation", 6, "link7"),
     "al5d": (RTB / "lynxmotion_al5d_description/urdf/al5d_robot.urdf", "Lynxmotion", 4, "link4"),
     "px150": (RTB / "trossen_descriptions/urdf/px150.urdf.xacro", "Trossen Robotics", 5, "/ee_gripper_link"),
@@ -102,8 +103,9 @@ def verify_rows(out: str) -> dict[str, tuple[float, str]]:
 @pytest.mark.parametrize("name", corpus(set(ARMS) - set(WEAK)))
 def test_verify_exits_0_with_the_pen_frame_its_package_names(name, capsys):
     """Gravity compensated, every joint tracks its command within 0.01 rad/s and stops at each limit within
-    1e-3 rad, at the arm's derived speed.  Before the braking guard and the compensation, 21 of these 22
-    arms failed one of the two (UR5 overshot a limit by 7.5 mrad, Talos missed its speed by 2.7 rad/s)."""
+    1e-3 rad, at the arm's derived speed.  Before the compensation and the braking guard, 22 of these 23 arms
+    did not pass (UR5 overshot a limit by 7.5 mrad, Talos missed its speed by 2.7 rad/s, the three xacros
+    stopped on an internal error)."""
     path, _, n, pen = ARMS[name]
     code = main(["verify", str(path), "--pen-frame", pen])
     out = capsys.readouterr().out
