@@ -78,6 +78,10 @@ class PathModel:
         """``-log p`` (nats) of running on to each step ``t`` with progress ``j + a``, for pen paths ``pens``
         (B, T + 1, 2) from the pen now: shape (B, T + 1, A), ``A = min(window, N - j) + 1``; steps
         ``t < min_steps`` are +inf."""
+        return self._terms(pens, j)[0]
+
+    def _terms(self, pens: np.ndarray, j: int) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`surprise`, and ``d(c_t, P_j+a)`` of each pen point to each template point ahead (B, T + 1, A)."""
         P = self.points
         hi = min(P.shape[0], j + self.window + 1)
         c = np.asarray(pens, dtype=np.float64)
@@ -100,31 +104,51 @@ class PathModel:
         missed = np.cumsum(covered, axis=2) - covered[:, :, :1]
         g = missed + stray - self.kappa * np.arange(ahead.shape[2])
         g[:, :self.min_steps] = np.inf
-        return g
+        return g, ahead
+
+    def progress(self, pens: np.ndarray, j: int) -> tuple[np.ndarray, np.ndarray]:
+        """Where the pen is along the template after each step, and the surprise of getting there: two arrays
+        (B, T + 1), the progress ``j'`` and ``G = -log p(c_0..t, j')``.
+
+        The agent follows its pen along the template step by step: from ``j`` the progress moves to the
+        template point nearest the pen among the next ``3 sigma`` of arc, while the pen is within ``3 sigma``
+        of one; where the pen has left the letter it holds, and it jumps to the nearest point ahead (within
+        ``window``) once the pen is back within ``3 sigma`` of the letter.  So a stretch passed badly still
+        counts as passed, a stroke drawn back over an earlier one is followed in order, and the progress is
+        where the pen is, never ahead of it (as the least surprise over ``j'`` may be, by up to ``sqrt(2)
+        sigma``).  The surprise is the one of that progress."""
+        g, ahead = self._terms(pens, j)
+        B, steps, A = ahead.shape
+        step = int(np.ceil(3.0 * self.sigma / self.spacing))
+        at = np.zeros((B, steps), dtype=np.intp)
+        cur = np.zeros(B, dtype=np.intp)
+        rows = np.arange(B)
+        lanes = np.arange(A)
+        for t in range(1, steps):
+            d = ahead[:, t]
+            behind = lanes[None, :] < cur[:, None]
+            near = np.where(behind | (lanes[None, :] > (cur + step)[:, None]), np.inf, d)
+            k = np.argmin(near, axis=1)
+            close = near[rows, k] <= 4.5                          # d = |c - P|^2 / 2 sigma^2 <= 9 / 2
+            far = np.where(behind, np.inf, d)
+            kf = np.argmin(far, axis=1)
+            back_on = ~close & (far[rows, kf] <= 4.5)
+            cur = np.where(close, k, np.where(back_on, kf, cur))
+            at[:, t] = cur
+        return j + at, np.take_along_axis(g, at[..., None], axis=2)[..., 0]
 
     def options(self, pens: np.ndarray, j: int, count: int = 2, apart: int = 10) -> list[list[tuple[float, int, int]]]:
         """For each pen path of ``pens`` (B, T + 1, 2), its ``count`` best actions ``(G, t, j')``, best first,
-        durations at least ``apart`` steps apart.  ``G`` is the least surprise over the progress for duration
-        ``t``; ``j'`` is where the pen then is along the template: the nearest template point to the pen from
-        that progress on (within the window and ``3 sigma``), so that a stretch passed badly counts as passed."""
-        g = self.surprise(pens, j)
-        a = np.argmin(g, axis=2)
-        best = np.take_along_axis(g, a[:, :, None], axis=2)[:, :, 0]
-        order = np.argsort(best, axis=1, kind="stable")
+        durations at least ``apart`` steps apart; ``j'`` and ``G`` as :meth:`progress` gives them."""
+        where, g = self.progress(pens, j)
+        order = np.argsort(g, axis=1, kind="stable")
         out = []
         for b in range(g.shape[0]):
             mine: list[tuple[float, int, int]] = []
             for t in order[b]:
-                if not np.isfinite(best[b, t]) or len(mine) == count:
+                if not np.isfinite(g[b, t]) or len(mine) == count:
                     break
                 if all(abs(int(t) - u) >= apart for _, u, _ in mine):
-                    mine.append((float(best[b, t]), int(t), self._where(pens[b, t], j + int(a[b, t]), j)))
+                    mine.append((float(g[b, t]), int(t), int(where[b, t])))
             out.append(mine)
         return out
-
-    def _where(self, point: np.ndarray, at: int, j: int) -> int:
-        """The template point nearest ``point`` among ``at .. j + window`` if within ``3 sigma``, else ``at``."""
-        ahead = self.points[at:min(self.points.shape[0], j + self.window + 1)]
-        d = np.square(ahead - point).sum(axis=1)
-        i = int(np.argmin(d))
-        return at + i if d[i] <= 9.0 * self.sigma ** 2 else at

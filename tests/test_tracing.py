@@ -26,16 +26,17 @@ def line_model(points: int = 30, window: int = 40, min_steps: int = 1) -> PathMo
 def test_resample_spaces_points_evenly_and_keeps_the_ends():
     path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
     p = resample(path, 0.3)
-    steps = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    # ceil(2 / 0.3) = 7 equal pieces of the polyline's length 2: arc positions k * 2/7, on one leg or the other.
+    arc = np.where(p[:, 1] == 0.0, p[:, 0], 1.0 + p[:, 1])
+    assert len(p) == 8 and np.allclose(arc, np.arange(8) * 2.0 / 7.0)
     assert np.allclose(p[0], [0, 0]) and np.allclose(p[-1], [1, 1])
-    assert len(p) == 8 and np.allclose(steps, 2.0 / 7.0)   # ceil(2 / 0.3) = 7 equal pieces of the polyline
 
 
 def test_surprise_of_a_pen_on_the_template_is_minus_kappa_per_point():
     model = line_model()
     pen = model.points[:5][None]                       # exactly along P_0 .. P_4
     g = model.surprise(pen, 0)
-    assert g.shape == (1, 5, 31)
+    assert g.shape == (1, 5, 30)                      # progress 0 .. 29: the template's end is in the window
     assert g[0, 4, 4] == pytest.approx(-4.0)           # nothing missed, no stray ink, 4 points written
     assert g[0, 4, 2] == pytest.approx(-2.0 + sum((s - 2) ** 2 * H ** 2 / (2 * SIGMA ** 2) for s in (3, 4)))
 
@@ -63,21 +64,34 @@ def test_steps_below_min_steps_cannot_be_chosen():
 
 def test_options_give_the_best_durations_apart_and_where_the_pen_is():
     model = line_model()
-    pen = model.points[:21][None]                      # 20 steps along the template
+    pen = model.points[:21][None]                      # 20 steps along the template, to P_20
+    # Least surprise runs on to P_22 (P_21 and P_22 lie within sqrt(2) sigma of the pen: each costs less
+    # than it gains), but the pen is at P_20, and so is the progress and its surprise.
+    assert np.argmin(model.surprise(pen, 0)[0, 20]) == 22
     (opts,) = model.options(pen, 0, count=2, apart=10)
-    assert [t for _, t, _ in opts] == [20, 10]
-    assert opts[0] == (pytest.approx(-20.0), 20, 20) and opts[1][2] == 10
+    assert opts == [(pytest.approx(-20.0), 20, 20), (pytest.approx(-10.0), 10, 10)]
+
+
+def progress_at(model: PathModel, pen: np.ndarray, j: int = 0) -> int:
+    return int(model.progress(pen[None], j)[0][0, -1])
+
+
+def test_a_pen_that_comes_back_along_the_letter_is_where_the_letter_has_come_back_to():
+    # Out along +u to P_20, then back along the same line to P_40, which lies where P_0 does.
+    out = np.stack([np.arange(21) * H, np.zeros(21)], axis=1)
+    model = PathModel(np.concatenate([out, out[-2::-1]]), H, SIGMA, 1.0, 60, 1)
+    assert progress_at(model, model.points[:31]) == 30       # not P_10, which lies at the same place
 
 
 def test_a_stretch_passed_badly_still_counts_as_passed():
-    # The pen runs 3 sigma beside the template, then comes back onto it at P_12: the surprise is least
-    # without that stretch, but the pen is at P_12, so the progress is 12.
+    # 3 points on the letter, 6 points 4 sigma beside it, then back onto it at P_12.
     model = line_model()
-    off = model.points[:13] + [0.0, 3 * SIGMA]
-    off[-1, 1] = 0.0
-    (opts,) = model.options(off[None], 0, count=1)
-    g, t, j = opts[0]
-    assert t == 12 and j == 12
+    pen = model.points[:13].copy()
+    pen[3:9, 1] = 4 * SIGMA
+    where, g = model.progress(pen[None], 0)
+    # held at P_2 while off the letter, back on at the nearest point of the next 3 sigma of arc (P_8)
+    assert where[0].tolist() == [0, 1, 2] + [2] * 6 + [8, 10, 11, 12]
+    assert g[0, -1] == pytest.approx(model.surprise(pen[None], 0)[0, -1, 12])
 
 
 @pytest.mark.parametrize("bad", [dict(points=np.zeros((1, 2))), dict(sigma=0.0), dict(window=0),
@@ -134,7 +148,7 @@ def test_trace_chain_writes_a_corner_with_primitives_that_go_right_and_up():
     assert r.written and r.ks.tolist() == [0, 1] and r.durations.tolist() == [20, 20]
     assert r.progress.tolist() == [20, 40] and r.rewind_exact.all()
     assert np.allclose(world.pen, [0.2, 0.2])          # the world is left after the chosen plan
-    assert r.efe.sum() == pytest.approx(-40.0 + 0.5 * (H / SIGMA) ** 2, abs=1e-9)  # one corner point shared
+    assert r.efe.tolist() == [pytest.approx(-20.0), pytest.approx(-20.0)]   # along the letter: nothing missed
     assert not world.snaps                              # every snapshot released
 
 
