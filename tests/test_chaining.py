@@ -21,7 +21,7 @@ from fep_bullet.classifier import CHAIN_CANVAS, LetterClassifier
 from fep_bullet.config import RunConfig, to_toml
 from fep_bullet.errors import ConfigError, DataError, RepertoireError
 from fep_bullet.experiments import chain
-from fep_bullet.experiments.chain import EnvWorld, chain_env, replay_chain
+from fep_bullet.experiments.chain import EnvWorld, chain_env, executed, replay_chain
 
 DATA = Path(os.environ.get("FEP_BULLET_DATA") or
             Path(__file__).resolve().parents[1].parent / "shared" / "data" / "character_trajectories")
@@ -234,7 +234,7 @@ def test_rewind_leaves_no_trace():
         env.reset()
         for m, k in enumerate(res.ks):
             np.testing.assert_array_equal(env.run(A[k]).image.reshape(-1), res.images[m])
-        paths, image = replay_chain(env, A, res.ks)
+        paths, image = replay_chain(env, executed(A, res.ks))
         np.testing.assert_array_equal(image.reshape(-1), res.images[-1])
         assert len(paths) == 3 and np.array_equal(paths[1][0], paths[0][-1])  # the arm state carries over
     finally:
@@ -314,7 +314,7 @@ def test_chain_command_beam_planner_ends_no_worse_than_greedy(tmp_path):
         final[name] = min(summary["efe"][-1])  # G of the drawing that was executed
     assert final["beam"] <= final["greedy"] + 1e-12
     bad = _parser().parse_args(["chain", "--repertoire", "r.npz", "--letter", "c", "--planner", "greedy",
-                                "--beam-width", "3", "--out", str(tmp_path / "x")])
+                                "--beam-width", "3", "--classes", "paper", "--out", str(tmp_path / "x")])
     with pytest.raises(ParameterError, match="width 3"):  # refused before any file is read
         bad.func(bad)
 
@@ -333,11 +333,15 @@ def test_chain_command_user_errors(tmp_path):
     with pytest.raises(DataError, match="'i'.*a b c d e g h l m n o p q r s u v w y z"):
         run("--letter", "i")
     with pytest.raises(DataError, match="'a' is not one of the classifier's letters c h l s r"):
-        run("--letter", "a")
+        run("--letter", "a", "--model", "classes")
     with pytest.raises(DataError, match="'x'"):
-        run("--letter", "c", "--letters", "c", "x")
+        run("--letter", "c", "--letters", "c", "x", "--classes", "none")
     with pytest.raises(ConfigError, match="--temperature.*'hot'"):
-        run("--letter", "c", "--temperature", "hot")
+        run("--letter", "c", "--temperature", "hot", "--classes", "paper")
+    with pytest.raises(ConfigError, match="cannot be used with --model path"):
+        run("--letter", "c", "--model", "path", "--classes", "paper")
+    with pytest.raises(ConfigError, match="--planner greedy keeps one plan"):
+        run("--letter", "a", "--planner", "greedy", "--beam-width", "2")
     with pytest.raises(ConfigError, match="--steps"):
         run("--letter", "c", "--steps", "0")
     with pytest.raises(RepertoireError, match="does not exist"):

@@ -235,11 +235,6 @@ def _cmd_chain(args: argparse.Namespace) -> int:
         if getattr(args, opt) is not None:
             _positive_int(f"--{opt.replace('_', '-')}", getattr(args, opt))
     positive(letter_size=args.letter_size)
-    out = out_folder(args.out)  # made once the chain is drawn
-    repertoire = load_repertoire(args.repertoire)
-    cfg = repertoire_config(repertoire)
-    if args.gui:  # checked here, before the data are read: a display must be there
-        cfg = cfg.replace(sim={"gui": True})
     if model == "path":
         check_letter(args.letter)
         if args.planner == "greedy" and args.beam_width not in (None, 1):
@@ -247,6 +242,15 @@ def _cmd_chain(args: argparse.Namespace) -> int:
         settings = PathSettings(width=1 if args.planner == "greedy" else args.beam_width or PathSettings.width,
                                 max_steps=args.steps or PathSettings.max_steps,
                                 exemplars=args.exemplars or PathSettings.exemplars)
+    else:
+        temperature = _temperature(args.temperature)
+        plan = make_planner(args.planner or "greedy", args.beam_width)
+    out = out_folder(args.out)  # made once the chain is drawn
+    repertoire = load_repertoire(args.repertoire)
+    cfg = repertoire_config(repertoire)
+    if args.gui:  # checked here, before the data are read: a display must be there
+        cfg = cfg.replace(sim={"gui": True})
+    if model == "path":
         canvas, size = _canvas(args, cfg)
         data = load(args.data)
         with chain_env(cfg, canvas) as env:
@@ -277,8 +281,6 @@ def _cmd_chain(args: argparse.Namespace) -> int:
               f"written, G = {summary['efe_total']:.1f} nats, {summary['seconds']:.1f} s; the judge reads it as "
               f"{_read(summary)}; wrote {out}/{stem}.*")
         return 0
-    temperature = _temperature(args.temperature)
-    plan = make_planner(args.planner or "greedy", args.beam_width)
     steps = args.steps or 5
     if args.classifier:
         classifier = LetterClassifier.load(args.classifier)

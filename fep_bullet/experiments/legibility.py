@@ -21,8 +21,8 @@ import numpy as np
 
 from .. import io as fio
 from ..letters import LETTERS, load
-from ..classifier import CHAIN_CANVAS, DEFAULT_LETTER_SIZE
 from ..errors import ConfigError
+from ..world import chain_canvas, letter_size
 from .chain import build_classifier, run_chain, verdict
 from .common import at_least, chain_env, load_repertoire, out_folder, repertoire_config
 from .drawing import none_classifier
@@ -63,8 +63,8 @@ def _chain_letters(task: dict[str, Any]) -> dict[str, Any]:
     variant = VARIANTS[task["variant"]]
     rep = load_repertoire(task["repertoire"])
     cfg = repertoire_config(rep)
-    canvas = CHAIN_CANVAS
-    size = DEFAULT_LETTER_SIZE * variant.get("letter_size", 1.0)
+    canvas = chain_canvas(cfg)
+    size = letter_size(canvas) * variant.get("letter_size", 1.0)
     data = load(task["data"])
     out = {}
     with chain_env(cfg, canvas) as env, one_blas_thread():
