@@ -133,11 +133,11 @@ def test_evaluate_chaining_counts_the_rollouts_it_ran(tmp_path):
     from pathlib import Path
 
     from controllers.planning import beam_rollouts
-    from fep_bullet.experiments.evaluate import evaluate_chaining
+    from fep_bullet.experiments.evaluate import ChainStudy, evaluate_chaining
 
     base = RunConfig().replace(search={"iterations": 20, "steps": 30})
-    rep = evaluate_chaining(base, [3], 1, ["c", "s"], tmp_path, workers=1, data=str(Path(os.environ["FEP_BULLET_DATA"])),
-                            steps=2, classes="paper")
+    study = ChainStudy(sizes=(3,), repertoires=1, letters=("c", "s"), model="classes", classes="paper", steps=2)
+    rep = evaluate_chaining(base, study, tmp_path, data=str(Path(os.environ["FEP_BULLET_DATA"])))
     timing = rep["chaining_time"]
     # learned and random, two letters each, M = 2 greedy steps over n = 3: (3 + 1) runs per step.
     assert timing["rollouts"] == 2 * 2 * 2 * (3 + 1) == 4 * beam_rollouts(3, 2, 1)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -15,7 +16,7 @@ from controllers.reservoir import Reservoir, ReservoirConfig
 from fep_bullet.config import RunConfig, to_toml
 from fep_bullet.errors import ConfigError
 from fep_bullet.experiments import chain, drawing
-from fep_bullet.experiments.evaluate import evaluate_chaining
+from fep_bullet.experiments.evaluate import ChainStudy, evaluate_chaining
 from fep_bullet.letters import LETTERS
 from fep_bullet.quality import DrawingQuality
 
@@ -26,7 +27,8 @@ def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_pat
     base = RunConfig().replace(search={"iterations": 20, "steps": 30})
     out = tmp_path / "eval"
     out.mkdir()
-    report = evaluate_chaining(base, [3], 1, ["c", "s"], out, workers=1, data=str(DATA), steps=2, classes="paper")
+    study = ChainStudy(sizes=(3,), repertoires=1, letters=("c", "s"), model="classes", classes="paper", steps=2)
+    report = evaluate_chaining(base, study, out, data=str(DATA))
     quality = DrawingQuality.load(out / "quality.npz")
     assert quality.letters == ("c", "s")
     saved = json.loads((out / "chaining.json").read_text())
@@ -73,7 +75,7 @@ def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_pat
 
     # The classifier of a folder is for one class set: asking for another is refused.
     with pytest.raises(ConfigError, match="--classes all"):
-        evaluate_chaining(base, [3], 1, ["c", "s"], out, workers=1, data=str(DATA), steps=2, classes="all")
+        evaluate_chaining(base, dataclasses.replace(study, classes="all"), out, data=str(DATA))
 
 
 def test_chain_with_all_twenty_letters_as_hidden_states(tmp_path):

@@ -187,3 +187,27 @@ def test_decide_applies_the_rule_written_before_the_runs():
     assert not decide(cand, slight, costlier=True)["replaces"]      # costlier, less than 1 letter gained
     assert decide(cand, slight, costlier=False)["replaces"] is False or decide(cand, slight, False)["t95_low"] > 0
     assert not decide(cand, cand + np.array([3, -2, 1, -1, 2]), costlier=False)["replaces"]   # interval spans 0
+
+
+def test_evaluate_chaining_with_the_path_model_reports_legibility_paired_over_repertoires(tmp_path):
+    from fep_bullet.config import RunConfig
+    from fep_bullet.experiments.evaluate import ChainStudy, evaluate_chaining
+    from fep_bullet.experiments.path_chain import PathSettings
+
+    base = RunConfig().replace(search={"iterations": 20, "steps": 40})
+    study = ChainStudy(sizes=(4,), repertoires=2, letters=("c", "l"), path=PathSettings(width=1, exemplars=1,
+                                                                                        max_steps=3))
+    rep = evaluate_chaining(base, study, tmp_path)
+    saved = __import__("json").loads((tmp_path / "chaining.json").read_text())
+    assert saved["model"] == "path" and saved["study"]["path"]["width"] == 1
+    assert len(saved["chains"]) == 2 * 2 * 2                      # (learned, random) x 2 repertoires x 2 letters
+    for c in saved["chains"]:
+        assert set(c) >= {"legible", "read_as", "confidence", "written", "steps", "ink"} and c["steps"] <= 3
+    st = saved["statistics"]["legible"]
+    learned = [np.mean([c["legible"] for c in saved["chains"] if c["kind"] == "learned" and c["repertoire"] == r])
+               for r in range(2)]
+    random = [np.mean([c["legible"] for c in saved["chains"] if c["kind"] == "random" and c["repertoire"] == r])
+              for r in range(2)]
+    assert st["per_size"]["4"]["learned"]["per_repertoire"] == learned
+    assert st["pooled"]["mean_difference"] == pytest.approx(np.mean(np.subtract(learned, random)))
+    assert (tmp_path / "drawings.png").is_file() and rep["chaining_time"]["workers"] == 1

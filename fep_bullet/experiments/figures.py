@@ -204,10 +204,11 @@ def _interval(entries: list[dict[str, Any]], key: str = "mean") -> tuple[np.ndar
 
 
 def plot_chaining(report: dict[str, Any], path: Path) -> None:
-    """Final complexity, left: learned and random means per size; right: their paired difference.  Bars:
-    bootstrap 95% intervals over repertoires."""
+    """Final complexity (class model) or the share of letters legible (path model), left: learned and random
+    means per size; right: their paired difference.  Bars: bootstrap 95% intervals over repertoires."""
     plt = _pyplot()
-    st = report["statistics"]["complexity"]
+    path_model = report.get("model") == "path"
+    st = report["statistics"]["legible" if path_model else "complexity"]
     sizes = report["sizes"]
     x = np.arange(len(sizes))
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.6))
@@ -215,7 +216,8 @@ def plot_chaining(report: dict[str, Any], path: Path) -> None:
         m, err = _interval([st["per_size"][str(n)][kind] for n in sizes])
         ax.bar(x + off, m, width=0.38, yerr=err, capsize=3, color=colour, label=kind)
     ax.set_xticks(x, [str(n) for n in sizes])
-    ax.set(xlabel="repertoire size n", ylabel="final complexity KL(q ∥ p) (nats)")
+    ax.set(xlabel="repertoire size n", ylabel="share of letters legible (judge)" if path_model else
+           "final complexity KL(q ∥ p) (nats)")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, axis="y")
     d, err = _interval([st["per_size"][str(n)] for n in sizes] + [st["pooled"]], "mean_difference")
@@ -225,8 +227,9 @@ def plot_chaining(report: dict[str, Any], path: Path) -> None:
     bx.set_xticks(xs, [str(n) for n in sizes] + ["pooled"])
     bx.set(xlabel="repertoire size n", ylabel="learned − random (paired)")
     bx.grid(alpha=0.3, axis="y")
+    how = "path model" if path_model else f"ambiguity {report['ambiguity']}"
     fig.suptitle(f"{report['repertoires']} repertoires per size × letters {' '.join(report['letters'])}, "
-                 f"E = {report['iterations']}, ambiguity {report['ambiguity']}, letters {report['letter_size']:g} m; "
+                 f"E = {report['iterations']}, {how}, letters {report['letter_size']:g} m; "
                  f"bars: bootstrap 95% intervals over repertoires", fontsize=8)
     save_figure(fig, path)
 
@@ -239,7 +242,8 @@ def plot_comparison(report: dict[str, Any], path: Path) -> None:
     methods, sizes = report["methods"], report["sizes"]
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
     w = 0.8 / len(methods)
-    for ax, metric, label in zip(axes, ("complexity", "hit"), ("final complexity KL(q ∥ p) (nats)", "hit rate")):
+    for ax, metric, label in zip(axes, ("complexity", "legible"), ("final complexity KL(q ∥ p) (nats)",
+                                                                   "share of letters legible (judge)")):
         st = report["statistics"][metric]
         for j, m in enumerate(methods):
             mean, err = _interval([st["per_size"][str(n)][m] for n in sizes])
@@ -260,19 +264,20 @@ def plot_comparison(report: dict[str, Any], path: Path) -> None:
     save_figure(fig, path)
 
 
-def plot_drawings(report: dict[str, Any], clf, path: Path, crop: int = 8) -> None:
-    """The chains' final canvases (black) over their letter's faint filter, letters (rows) x sizes x kinds x
-    repertoires: titled with the quality, framed green where it looks like its letter, ``crop`` px cut off."""
+def plot_drawings(report: dict[str, Any], references: dict[str, np.ndarray], s: int, path: Path,
+                  crop: int = 8) -> None:
+    """The chains' final canvases (black) over their letter's faint reference (the class model's filter or the
+    path model's template), letters (rows) x sizes x kinds x repertoires: titled with what the judge reads,
+    framed green where it reads the drawing's letter; ``s`` the canvas side (px), ``crop`` px cut off."""
     plt = _pyplot()
     letters, sizes, R = report["letters"], report["sizes"], report["repertoires"]
-    s = clf.canvas.size
     by = {(c["size"], c["repertoire"], c["kind"], c["letter"]): c for c in report["chains"]}
     cols = [(n, kind, r) for n in sizes for kind in report.get("methods", ("learned", "random")) for r in range(R)]
     fig, axes = plt.subplots(len(letters), len(cols) + 1, figsize=(0.95 * (len(cols) + 1), 1.05 * len(letters)),
                              squeeze=False)
     view = slice(crop, s - crop)
     for i, L in enumerate(letters):
-        f = clf.means[clf.index(L)].reshape(s, s)
+        f = np.asarray(references[L], dtype=float).reshape(s, s)
         f = f / max(f.max(), 1e-12)
         axes[i, 0].imshow(f[view, view], cmap="gray_r", vmin=0, vmax=1, interpolation="nearest")
         axes[i, 0].set_ylabel(f"'{L}'", rotation=0, labelpad=12, fontsize=10)
@@ -282,18 +287,20 @@ def plot_drawings(report: dict[str, Any], clf, path: Path, crop: int = 8) -> Non
             rgb.reshape(s * s, 3)[rec["ink"]] = 0.0  # the inked pixels (flat indices) in black
             ax = axes[i, j]
             ax.imshow(rgb[view, view], interpolation="nearest")
-            ax.set_title(f"{rec['quality']:.2f}", fontsize=7, pad=2)
-            if rec["looks_like"]:
+            ax.set_title(rec["read_as"] or "-", fontsize=7, pad=2)
+            if rec["legible"]:
                 for sp in ax.spines.values():
                     sp.set_edgecolor("tab:green")
                     sp.set_linewidth(2.5)
             if i == 0:
                 ax.text(0.5, 1.35, f"n={n} {kind[:5]} r{r}", transform=ax.transAxes, ha="center", fontsize=6)
-    axes[0, 0].set_title("filter", fontsize=7, pad=2)
+    axes[0, 0].set_title("filter" if report.get("model", "classes") == "classes" else "template", fontsize=7, pad=2)
     for ax in axes.flat:
         ax.set(xticks=[], yticks=[])
-    fig.suptitle(f"Chained drawings (M = {report['steps']}, classes {report.get('classes', 'paper')}); number: "
-                 f"drawing quality (scribble 0, human 1); green frame: looks like its letter", fontsize=8)
+    how = (f"M = {report['steps']}, classes {report.get('classes', 'paper')}" if report.get("model") != "path"
+           else "path model")
+    fig.suptitle(f"Chained drawings ({how}); title: what the judge reads; green frame: legible as its letter",
+                 fontsize=8)
     fig.tight_layout(rect=(0, 0, 1, 0.96))
     save_figure(fig, path)
 

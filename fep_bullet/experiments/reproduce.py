@@ -29,11 +29,11 @@ from ..errors import ConfigError
 from ..letters import LETTERS, CharacterTrajectories, load
 from .common import (add_pool_options, at_least, check_backend, distinct, load_repertoire, out_folder,
                      read_history, repertoire_config)
-from .evaluate import DEFAULT_SIZES, check_methods, comparison_table, evaluate_chaining
+from .evaluate import DEFAULT_SIZES, ChainStudy, check_methods, comparison_table, evaluate_chaining
 from .figures import plot_late_climb, plot_sweep
 from .metrics import direction_spread, mean_pairwise_iou, mean_stroke_length, ring_alignment_test, stroke_angles
 from .stats import difference_text, sign_flip_test, spearman_rho
-from .sweep import PAPER_BETAS, parallel_map, prepare_run, run_one, sweep_beta
+from .sweep import PAPER_BETAS, Jobs, parallel_map, prepare_run, run_one, sweep_beta
 from .threads import one_blas_thread
 from .world import PrimitiveWorld, make_env
 
@@ -198,9 +198,11 @@ def _evaluation(out: Path, name: str, scale: Scale, letters: tuple[str, ...], wo
         if {k: old.get(k) for k in want} == want:
             return old
     base = RunConfig().replace(search={"iterations": scale.chain_iterations})
-    evaluate_chaining(base, list(scale.sizes), scale.repertoires, list(letters), folder, workers, 0, data, 5,
-                      backend, address, ambiguity, size, learned_dir=out / "chaining" / "learned", rerun=rerun,
-                      progress=True, classes="paper", methods=methods)
+    study = ChainStudy(sizes=tuple(scale.sizes), repertoires=scale.repertoires, letters=tuple(letters),
+                       model="classes", classes="paper", steps=5, ambiguity=ambiguity, letter_size=size,
+                       methods=None if methods is None else tuple(methods))
+    evaluate_chaining(base, study, folder, Jobs(workers, backend, address, progress=True), data,
+                      learned_dir=out / "chaining" / "learned", rerun=rerun)
     return json.loads(done.read_text())  # as a resumed study reads it (no wall times), so report.json repeats
 
 

@@ -14,6 +14,7 @@ import multiprocessing as mp
 import sys
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -84,6 +85,21 @@ def prepare_run(folder: Path, cfg: RunConfig, rerun: bool = False) -> tuple[str,
     if not started:
         fio.write_text(toml_path, to_toml(cfg))
     return (str(toml_path), str(folder))
+
+
+@dataclass(frozen=True)
+class Jobs:
+    """Where a study's independent runs go: ``workers`` processes of this machine (``backend="process"``) or
+    Ray tasks (``"ray"``, on the cluster at ``address``); ``progress`` prints a line as each finishes."""
+
+    workers: int = 1
+    backend: str = "process"
+    address: str | None = None
+    progress: bool = False
+
+    def map(self, fn: Callable[[Any], Any], tasks: list, label: str) -> list:
+        """``[fn(t) for t in tasks]`` in task order (:func:`parallel_map`), ``label`` naming them in the progress."""
+        return parallel_map(fn, tasks, self.workers, self.backend, self.address, label if self.progress else None)
 
 
 def parallel_map(fn: Callable[[Any], Any], tasks: list, workers: int, backend: str = "process",
