@@ -1,10 +1,13 @@
 """Letters of the UCI Character Trajectories data set, as pen paths, read with :mod:`scipy.io`.
 
-2858 single-stroke lowercase letters written on a tablet at 200 Hz (Ben H. Williams, UCI Machine
-Learning Repository, CC BY 4.0): x velocity, y velocity and pen force per step of 0.005 s.  Label
-*k* (1-based) is ``LETTERS[k - 1]``.  Three packagings are read: UEA's per-dimension ARFF files
-(:func:`read_arff_dimensions`; the force file is optional and only checked), UEA's multivariate ARFF files
-(:func:`read_arff_multivariate`) and UCI's ``mixoutALL_shifted.mat`` (:func:`read_uci_mat`, split ``"all"``).
+2858 single-stroke lowercase letters written on a tablet at 200 Hz ("Character Trajectories", Ben H.
+Williams, UCI Machine Learning Repository, DOI 10.24432/C58G7V, CC BY 4.0): x velocity, y velocity and pen
+force per step of 0.005 s.  Label *k* (1-based) is ``LETTERS[k - 1]``.  Four packagings are read: UEA's
+per-dimension ARFF files (:func:`read_arff_dimensions`; the force file is optional and only checked), UEA's
+multivariate ARFF files (:func:`read_arff_multivariate`), UCI's ``mixoutALL_shifted.mat``
+(:func:`read_uci_mat`, split ``"all"``) and the compact file that :func:`pack` makes from the per-dimension
+files (:func:`read_packed`).  One such file is installed with the package (:func:`bundled_file`, credited in
+``fep_bullet/data/README.md``): :func:`load` reads it unless told otherwise (:func:`data_location`).
 
 A path is the cumulative sum of the (x, y) velocity steps, float64 ``(T, 2)`` in the data set's
 normalised units: the pen is at ``(0, 0)`` before the first step, which is not stored.  UEA pads
@@ -27,6 +30,7 @@ import tempfile
 import urllib.error
 import urllib.parse
 import urllib.request
+import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,7 +43,8 @@ from fep_bullet.errors import ChecksumError, DataError, InputError
 
 __all__ = ["LETTERS", "SPLITS", "UCI_URL", "UCI_SHA256", "DATA_ENV_VAR", "MAT_FILENAME", "MAX_BYTES",
            "LetterSample", "CharacterTrajectories", "check_letter", "read_arff_dimensions", "read_arff_multivariate",
-           "read_uci_mat", "cache_folder", "data_location", "load", "download"]
+           "read_uci_mat", "PACKED_NAME", "PACKED_SHA256", "PACKED_ATTRIBUTION", "bundled_file", "pack",
+           "read_packed", "cache_folder", "data_location", "load", "download"]
 
 LETTERS: tuple[str, ...] = tuple("abcdeghlmnopqrsuvwyz")  # the order of UCI's consts.key
 SPLITS: tuple[str, ...] = ("train", "test", "all")
@@ -47,6 +52,8 @@ UCI_URL = "https://archive.ics.uci.edu/ml/machine-learning-databases/character-t
 UCI_SHA256 = "00ab9af03f74167b5ddee9d5f3e7ed3da8df0bc49d2e9c4078c51857fdc13ebe"  # published with the file
 DATA_ENV_VAR = "FEP_BULLET_DATA"
 MAT_FILENAME = "mixoutALL_shifted.mat"
+PACKED_NAME = "character_trajectories.npz"
+PACKED_SHA256 = "55ae0ed8669250fcf0b8c9656e6f9bdec7e44c9ee91483f325c7c171b7a37297"  # of fep_bullet/data/character_trajectories.npz, as `fep-bullet data pack` prints it
 MAX_BYTES = 64 * 2**20  # larger data files are refused unread (the real ones have under 2 MB)
 
 _DIMENSION_NAME = "CharacterTrajectoriesDimension{dim}_{split}.arff"
@@ -138,6 +145,15 @@ class CharacterTrajectories:
     def counts(self) -> dict[str, int]:
         """Samples per letter, for all 20 LETTERS in order."""
         return {letter: sum(s.letter == letter for s in self.samples) for letter in LETTERS}
+
+    def digest(self) -> str:
+        """sha256 of every sample's letter, split and path (float64 bits), in order: two packagings of the
+        data set that give the same paths give the same digest."""
+        h = hashlib.sha256()
+        for s in self.samples:
+            h.update(f"{s.letter} {s.split} {len(s)};".encode())
+            h.update(np.ascontiguousarray(s.path, dtype="<f8").tobytes())
+        return h.hexdigest()
 
 
 def _reason(exc: BaseException) -> str:
@@ -239,7 +255,9 @@ def _read_dimension_file(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return values, labels, _lengths(path, values, "value")
 
 
-def _read_dimension_split(folder: Path, split: str) -> list[LetterSample]:
+def _dimension_steps(folder: Path, split: str) -> tuple[Path, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One split of the per-dimension files: the x file's path, x and y (NaN-padded ``(n, T)``), the steps
+    of each row where both are numbers ``(n,)`` and the labels ``(n,)``."""
     files = []
     for dim in (1, 2, 3):
         path = folder / _DIMENSION_NAME.format(dim=dim, split=split.upper())
@@ -253,7 +271,12 @@ def _read_dimension_split(folder: Path, split: str) -> list[LetterSample]:
         row = int(np.argmax(other != labels))
         _check(other[row] == labels[row], f"{path} gives row {row + 1} label {other[row]} but {xpath.name} "
                                           f"gives it label {labels[row]}.")
-    return _samples(xpath, x, y, np.minimum(xlen, ylen), labels, split)
+    return xpath, x, y, np.minimum(xlen, ylen), labels
+
+
+def _read_dimension_split(folder: Path, split: str) -> list[LetterSample]:
+    xpath, x, y, lengths, labels = _dimension_steps(folder, split)
+    return _samples(xpath, x, y, lengths, labels, split)
 
 
 def read_arff_dimensions(folder: str | os.PathLike[str]) -> CharacterTrajectories:
@@ -390,40 +413,178 @@ def read_uci_mat(path: str | os.PathLike[str]) -> CharacterTrajectories:
     return CharacterTrajectories(samples, str(path))
 
 
+_PACK_FORMAT = 1
+_PACK_SCALE = 10**6  # the UEA files give every step with at most 6 decimals: step = integer / 10**6, exactly
+_PACK_ORDER = 6  # differences of the integers, sample by sample, before compression (the smallest file of 1..9)
+_PACK_MEMBERS = {"format": "i", "scale": "i", "order": "i", "labels": "u", "splits": "u", "lengths": "u",
+                 "residuals": "u", "attribution": "U"}
+PACKED_ATTRIBUTION = (
+    "Character Trajectories, by Ben H. Williams, from the UCI Machine Learning Repository "
+    "(https://doi.org/10.24432/C58G7V), licensed under CC BY 4.0 (https://creativecommons.org/licenses/by/4.0/); "
+    "repackaged by the UEA multivariate time series classification archive (Bagnall et al. 2018, arXiv:1811.00075, "
+    "per-dimension ARFF files). Changed by fep-bullet: the pen force channel is left out, and the x and y velocity "
+    "steps of all 2858 samples, with their labels and UEA's train/test split, are stored as integers in "
+    "millionths, unchanged in value.")
+
+
+def bundled_file() -> Path:
+    """The copy of the data set installed with the package (``fep_bullet/data/``, see its README.md)."""
+    return Path(__file__).resolve().parent / "data" / PACKED_NAME
+
+
+def _differences(values: np.ndarray, lengths: np.ndarray, order: int) -> np.ndarray:
+    """``order`` times the first difference along the last axis, each of the segments of `lengths` on
+    its own (a segment's first value is kept): integers in, integers out."""
+    out = values.astype(np.int64)
+    first = np.cumsum(lengths) - lengths
+    for _ in range(order):
+        previous = np.concatenate((np.zeros_like(out[..., :1]), out[..., :-1]), axis=-1)
+        previous[..., first] = 0
+        out = out - previous
+    return out
+
+
+def _undo_differences(residuals: np.ndarray, lengths: np.ndarray, order: int) -> np.ndarray:
+    """The inverse of :func:`_differences`: ``order`` cumulative sums, restarted at each segment."""
+    out = residuals.astype(np.int64)
+    first = np.cumsum(lengths) - lengths
+    for _ in range(order):
+        total = np.cumsum(out, axis=-1)
+        before = np.where(first > 0, total[..., first - 1], 0)
+        out = total - np.repeat(before, lengths, axis=-1)
+    return out
+
+
+def pack(folder: str | os.PathLike[str], out: str | os.PathLike[str]) -> str:
+    """Write the x and y steps, labels and splits of UEA's per-dimension ARFF files in `folder` to `out`
+    (the layout of :func:`read_packed`, the bundled copy's), atomically, and return its sha256.  Each step
+    must be an integer number of millionths (DataError naming the first that is not); the file is read
+    back and must give the paths of :func:`read_arff_dimensions`, bit for bit."""
+    from . import io as fio
+
+    folder = _folder(folder)
+    ints, lengths, labels, splits = [], [], [], []
+    for code, split in enumerate(("train", "test")):
+        xpath, x, y, n, rows = _dimension_steps(folder, split)
+        for row, k in enumerate(n):
+            steps = np.stack((x[row, :k], y[row, :k]))
+            scaled = np.round(steps * _PACK_SCALE)
+            for axis, step in np.argwhere(scaled / _PACK_SCALE != steps)[:1]:
+                raise DataError(f"{folder}: the {'xy'[axis]} step {step} of {split} row {row + 1} is "
+                                f"{float(steps[axis, step])!r}, not a whole number of millionths, so it cannot be packed "
+                                "exactly.")
+            ints.append(scaled.astype(np.int64))
+        lengths += list(n)
+        labels += list(rows)
+        splits += [code] * len(n)
+    lengths = np.array(lengths, dtype=np.uint16)
+    residuals = _differences(np.concatenate(ints, axis=1), lengths.astype(np.int64), _PACK_ORDER)
+    _check(np.abs(residuals).max() < 2**31, f"the steps in {folder} are too large to pack into 32-bit integers.")
+    # Byte planes (all the lowest bytes, then the next ...) compress about 6% better than whole integers.
+    planes = residuals.astype("<i4").view(np.uint8).reshape(2, -1, 4).transpose(0, 2, 1)
+    arrays = {"format": np.int64(_PACK_FORMAT), "scale": np.int64(_PACK_SCALE), "order": np.int64(_PACK_ORDER),
+              "labels": np.array(labels, dtype=np.uint8), "splits": np.array(splits, dtype=np.uint8),
+              "lengths": lengths, "residuals": np.ascontiguousarray(planes), "attribution": np.str_(PACKED_ATTRIBUTION)}
+    out = Path(out).expanduser()
+    with fio.atomic_path(out) as tmp:
+        # A zip (what numpy calls npz) with fixed dates, so that the same data gives the same bytes.
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_LZMA) as archive:
+            for name, array in arrays.items():
+                buffer = io.BytesIO()
+                np.lib.format.write_array(buffer, np.asanyarray(array), allow_pickle=False)
+                archive.writestr(zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0)), buffer.getvalue(),
+                                 compress_type=zipfile.ZIP_LZMA)
+        _check(read_packed(tmp).samples == read_arff_dimensions(folder).samples,
+               f"the packed copy of {folder} does not give back its paths.")  # a bug if it ever fires
+    return hashlib.sha256(out.read_bytes()).hexdigest()
+
+
+def read_packed(path: str | os.PathLike[str], sha256: str | None = None) -> CharacterTrajectories:
+    """Read a file written by :func:`pack` (the bundled copy is one), checking its sha256 if given."""
+    path = Path(path).expanduser()
+    raw = _read_bytes(path)
+    if sha256 is not None:
+        digest = hashlib.sha256(raw).hexdigest()
+        _check(digest == sha256, f"{path} is damaged: its sha256 is {digest}, expected {sha256}; "
+                                 "reinstall fep-bullet to restore it.")
+    try:
+        with np.load(io.BytesIO(raw), allow_pickle=False) as npz:
+            arrays = {name: npz[name] for name in _PACK_MEMBERS if name in npz.files}
+    except Exception as exc:  # zipfile, zlib, lzma and numpy raise many types on damaged bytes
+        raise DataError(f"{path} is not a readable packed Character Trajectories file ({_reason(exc)}).") from None
+    for name, kind in _PACK_MEMBERS.items():
+        _check(name in arrays and arrays[name].dtype.kind == kind, f"{path} has the wrong layout: it has no member "
+               f"{name!r} of {({'i': 'integers', 'u': 'unsigned integers', 'U': 'text'})[kind]}.")
+    _check(arrays["format"] == _PACK_FORMAT, f"{path} has format {arrays['format']}, but this fep-bullet reads "
+                                             f"format {_PACK_FORMAT}.")
+    labels, splits, lengths = (arrays[name] for name in ("labels", "splits", "lengths"))
+    residuals, n = arrays["residuals"], len(labels)
+    _check(labels.shape == splits.shape == lengths.shape == (n,) and residuals.shape == (2, 4, int(lengths.sum()))
+           and np.all((labels >= 1) & (labels <= len(LETTERS))) and np.all(splits <= 1) and np.all(lengths >= 1)
+           and arrays["order"] >= 0 and arrays["scale"] >= 1,
+           f"{path} has the wrong layout: its labels, splits, lengths and steps do not fit together.")
+    planes = np.ascontiguousarray(residuals.transpose(0, 2, 1)).view("<i4")[..., 0]
+    lengths = lengths.astype(np.int64)
+    steps = _undo_differences(planes, lengths, int(arrays["order"])) / int(arrays["scale"])
+    samples = [_sample(path, row, np.stack((steps[0, end - k:end], steps[1, end - k:end]), axis=1),
+                       LETTERS[label - 1], ("train", "test")[split])
+               for row, (k, end, label, split) in enumerate(zip(lengths, np.cumsum(lengths), labels, splits))]
+    return CharacterTrajectories(samples, str(path))
+
+
 def cache_folder() -> Path:
     """``$XDG_CACHE_HOME/fep-bullet`` if that variable is an absolute path, else ``~/.cache/fep-bullet``."""
     base = os.environ.get("XDG_CACHE_HOME", "")
     return (Path(base) if os.path.isabs(base) else Path.home() / ".cache") / "fep-bullet"
 
 
+def _folder_reader(folder: Path):
+    """The reader for the files `folder` holds (per-dimension ARFF, multivariate ARFF, then the .mat), or None."""
+    for name, read in ((_DIMENSION_NAME, read_arff_dimensions), (_MULTIVARIATE_NAME, read_arff_multivariate)):
+        if any((folder / name.format(dim=d, split=s)).is_file() for d in (1, 2) for s in ("TRAIN", "TEST")):
+            return read
+    return (lambda f: read_uci_mat(f / MAT_FILENAME)) if (folder / MAT_FILENAME).is_file() else None
+
+
+def _download_folder() -> Path:
+    """Where `fep-bullet data download` puts the file: $FEP_BULLET_DATA if set, else cache_folder()."""
+    return Path(os.environ[DATA_ENV_VAR]).expanduser() if os.environ.get(DATA_ENV_VAR) else cache_folder()
+
+
 def data_location(data: str | os.PathLike[str] | None = None) -> tuple[Path, str]:
-    """Where load() looks, unchecked: `data`, else $FEP_BULLET_DATA, else cache_folder(); and why."""
+    """Where load() looks, unchecked, and why: `data`, else $FEP_BULLET_DATA, else cache_folder() if it
+    holds data files (`fep-bullet data download` puts UCI's there), else bundled_file()."""
     if data is not None:
         return Path(data).expanduser(), "the given location"
     if os.environ.get(DATA_ENV_VAR):
         return Path(os.environ[DATA_ENV_VAR]).expanduser(), f"from {DATA_ENV_VAR}"
-    return cache_folder(), f"the user cache folder; {DATA_ENV_VAR} is not set"
+    if cache_folder().is_dir() and _folder_reader(cache_folder()):
+        return cache_folder(), "the user cache folder"
+    return bundled_file(), f"the copy installed with fep-bullet; {DATA_ENV_VAR} is not set and the user cache " \
+                           "folder holds no data files"
 
 
 def load(data: str | os.PathLike[str] | None = None) -> CharacterTrajectories:
     """Load the letters from data_location(data).  A folder may hold, by preference, the
     per-dimension ARFF files, the multivariate ones or ``mixoutALL_shifted.mat``; a file may be a
-    ``.mat``, a multivariate ``.arff`` or a per-dimension one (then its split is read from its folder)."""
+    ``.mat``, a multivariate ``.arff``, a per-dimension one (then its split is read from its folder) or a
+    file written by :func:`pack` (``.npz``; the bundled copy's sha256 is checked)."""
     location, origin = data_location(data)
     _check(os.path.exists(location),  # False, not OSError, for a name too long for the file system
            f"no Character Trajectories data at {location} ({origin}); run `fep-bullet data download` "
            f"to fetch it, or set {DATA_ENV_VAR} to the folder or file that holds it.")
     if location.is_dir():
-        for name, read in ((_DIMENSION_NAME, read_arff_dimensions), (_MULTIVARIATE_NAME, read_arff_multivariate)):
-            if any((location / name.format(dim=d, split=s)).is_file() for d in (1, 2) for s in ("TRAIN", "TEST")):
-                return read(location)
-        _check((location / MAT_FILENAME).is_file(), f"{location} ({origin}) holds no Character Trajectories files "
+        read = _folder_reader(location)
+        _check(read, f"{location} ({origin}) holds no Character Trajectories files "
                "(CharacterTrajectoriesDimension{1,2,3}_{TRAIN,TEST}.arff, CharacterTrajectories_{TRAIN,TEST}.arff "
                f"or {MAT_FILENAME}); run `fep-bullet data download` to fetch {MAT_FILENAME} into it.")
-        return read_uci_mat(location / MAT_FILENAME)
+        return read(location)
+    if location.suffix.lower() == ".npz":
+        return read_packed(location, PACKED_SHA256 if location.resolve() == bundled_file() else None)
     if location.suffix.lower() == ".mat":
         return read_uci_mat(location)
-    _check(location.suffix.lower() == ".arff", f"{location} is neither a .mat nor an .arff file, nor a folder.")
+    _check(location.suffix.lower() == ".arff", f"{location} is neither a .mat, an .arff nor an .npz file, nor a "
+                                               "folder.")
     if _RELATIONAL_RE.search(_read_bytes(location).decode("utf-8", "replace")):
         return read_arff_multivariate(location)
     match = _DIMENSION_RE.fullmatch(location.name)
@@ -434,12 +595,13 @@ def load(data: str | os.PathLike[str] | None = None) -> CharacterTrajectories:
 
 def download(dest_folder: str | os.PathLike[str] | None = None, url: str = UCI_URL,
              sha256: str | None = UCI_SHA256, progress: bool = True, *, timeout: float = 60.0) -> Path:
-    """Fetch `url` (http, https or file) into `dest_folder` (default: where load() looks) under the
+    """Fetch `url` (http, https or file) into `dest_folder` (default: $FEP_BULLET_DATA, else
+    cache_folder(), where load() looks before the bundled copy) under the
     last part of its path, and return the file.  The bytes go to a hidden temporary file, renamed into
     place only if their sha256 is `sha256` (None: unchecked), else ChecksumError and nothing is left.
     A file already there with that sha256 is kept.  `progress`: a tqdm bar on a terminal; `timeout`
     (s): for the connection and each read."""
-    folder = Path(dest_folder).expanduser() if dest_folder is not None else data_location()[0]
+    folder = Path(dest_folder).expanduser() if dest_folder is not None else _download_folder()
     name = Path(urllib.parse.unquote(urllib.parse.urlsplit(url).path)).name or MAT_FILENAME
     target, expected = folder / name, sha256.strip().lower() if sha256 else None
     if expected and target.is_file() and hashlib.sha256(_read_bytes(target)).hexdigest() == expected:
