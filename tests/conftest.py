@@ -1,79 +1,69 @@
-"""Shared fixtures: URDF writers for arms the tests build themselves."""
+"""Shared fixtures and the test tiers.
+
+Plain ``pytest`` runs the default tier: every test not marked ``slow``, with the Hypothesis tests of
+tests/test_fuzz.py at the ``fast`` profile.  ``pytest -m slow`` runs the slow tier (whole studies, kill
+and resume, sweeps, Ray); ``--hypothesis-profile thorough`` gives the fuzz tests their full example
+counts.  .ci/run runs the default tier, then ``-m "slow or fuzz" --hypothesis-profile thorough``.
+
+The letters come from where a user's come from: the copy installed with the package
+(``letters_data``, ``data_path``); no test reads a file outside the repository and its own tmp_path.
+Helpers to import live in tests/helpers.py.
+"""
 
 from __future__ import annotations
 
-import math
-import os
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
 
-# The shared Character Trajectories copy beside the checkout, unless the
-# environment (CI sets it) points elsewhere.
-os.environ.setdefault("FEP_BULLET_DATA",
-                      str(Path(__file__).resolve().parents[1].parent / "shared" / "data" / "character_trajectories"))
+from helpers import small_chain_setup
 
-
-def _link(name: str, length: float, axis_dir: str = "x") -> str:
-    ox = {"x": f"{length / 2} 0 0", "z": f"0 0 {length / 2}"}[axis_dir]
-    size = {"x": f"{length} 0.04 0.04", "z": f"0.04 0.04 {length}"}[axis_dir]
-    inertia = 'ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"'
-    return f"""
-  <link name="{name}">
-    <inertial><origin xyz="{ox}" rpy="0 0 0"/><mass value="0.5"/><inertia {inertia}/></inertial>
-    <visual><origin xyz="{ox}" rpy="0 0 0"/><geometry><box size="{size}"/></geometry></visual>
-    <collision><origin xyz="{ox}" rpy="0 0 0"/><geometry><box size="{size}"/></geometry></collision>
-  </link>"""
+#: The Hypothesis profiles: fuzz counts are written for ``thorough`` (Hypothesis's own 100 examples a
+#: test), and tests/test_fuzz.py scales them by the active profile's max_examples / 100.
+_COMMON = {"derandomize": True, "database": None, "deadline": None, "print_blob": True,
+           "suppress_health_check": [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much]}
+settings.register_profile("thorough", max_examples=100, **_COMMON)
+settings.register_profile("fast", max_examples=5, **_COMMON)
+settings.load_profile("fast")  # ``--hypothesis-profile NAME`` loads another after this file
 
 
-def _joint(name: str, parent: str, child: str, xyz: str, axis: str, rpy: str = "0 0 0",
-           jtype: str = "revolute") -> str:
-    limit = '<limit lower="-3.0" upper="3.0" effort="500" velocity="3.0"/>' if jtype == "revolute" else ""
-    ax = f'<axis xyz="{axis}"/>' if jtype != "fixed" else ""
-    return f"""
-  <joint name="{name}" type="{jtype}">
-    <parent link="{parent}"/><child link="{child}"/>
-    <origin xyz="{xyz}" rpy="{rpy}"/>{ax}{limit}
-  </joint>"""
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "slow: a whole study, kill-and-resume, sweep or cluster run (opt in: "
+                                       "pytest -m slow)")
+    config.addinivalue_line("markers", "fuzz: property-based fuzzing whose counts the Hypothesis profile sets")
 
 
-def planar_3dof_urdf() -> str:
-    """Three revolute joints about z, links 0.5, 0.4, 0.3 m, pen at the tip."""
-    body = _link("base", 0.1) + _link("l1", 0.5) + _link("l2", 0.4) + _link("l3", 0.3) + _link("pen", 0.01)
-    body += _joint("j1", "base", "l1", "0 0 0", "0 0 1")
-    body += _joint("j2", "l1", "l2", "0.5 0 0", "0 0 1")
-    body += _joint("j3", "l2", "l3", "0.4 0 0", "0 0 1")
-    body += _joint("pen_joint", "l3", "pen", "0.3 0 0", "0 0 1", jtype="fixed")
-    return f'<?xml version="1.0"?>\n<robot name="planar3">{body}\n</robot>\n'
+@pytest.fixture(scope="session")
+def data_path() -> Path:
+    """The Character Trajectories file installed with fep-bullet, as ``load()`` finds it by default."""
+    from fep_bullet import letters
+
+    return letters.bundled_file()
 
 
-def spatial_3dof_urdf() -> str:
-    """A non-planar arm: yaw about z, then two pitches about y, with offsets and a tilted origin."""
-    body = _link("base", 0.1) + _link("l1", 0.3, "z") + _link("l2", 0.5) + _link("l3", 0.4) + _link("tip", 0.01)
-    body += _joint("yaw", "base", "l1", "0 0 0.1", "0 0 1")
-    body += _joint("pitch1", "l1", "l2", "0 0 0.3", "0 1 0", rpy="0.1 0 0")
-    body += _joint("pitch2", "l2", "l3", "0.5 0 0", "0 1 0")
-    body += _joint("tip_joint", "l3", "tip", "0.4 0.02 0", "0 0 1", jtype="fixed")
-    return f'<?xml version="1.0"?>\n<robot name="spatial3">{body}\n</robot>\n'
+@pytest.fixture(scope="session")
+def letters_data(data_path):
+    """All 2858 letters, read once per session from ``data_path``."""
+    from fep_bullet import letters
+
+    return letters.load(data_path)
 
 
-def branching_urdf() -> str:
-    """A 2-joint arm whose last link carries two fingers: the tip is ambiguous."""
-    body = _link("base", 0.1) + _link("l1", 0.5) + _link("l2", 0.4) + _link("finger_a", 0.1) + _link("finger_b", 0.1)
-    body += _joint("j1", "base", "l1", "0 0 0", "0 0 1")
-    body += _joint("j2", "l1", "l2", "0.5 0 0", "0 0 1")
-    body += _joint("fa", "l2", "finger_a", "0.4 0.02 0", "0 0 1")
-    body += _joint("fb", "l2", "finger_b", "0.4 -0.02 0", "0 0 1")
-    return f'<?xml version="1.0"?>\n<robot name="branching">{body}\n</robot>\n'
+@pytest.fixture
+def new_user(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """The environment of a user who set nothing: no $FEP_BULLET_DATA and an empty cache folder (returned)."""
+    monkeypatch.delenv("FEP_BULLET_DATA", raising=False)
+    cache = tmp_path / "empty-cache"
+    monkeypatch.setenv("XDG_CACHE_HOME", str(cache))
+    return cache
 
 
-def continuous_urdf() -> str:
-    """Two joints about z, the first continuous (nq = 2 in Pinocchio)."""
-    body = _link("base", 0.1) + _link("l1", 0.6) + _link("l2", 0.5) + _link("pen", 0.01)
-    body += _joint("j1", "base", "l1", "0 0 0", "0 0 1", jtype="continuous")
-    body += _joint("j2", "l1", "l2", "0.6 0 0", "0 0 1")
-    body += _joint("pen_joint", "l2", "pen", "0.5 0 0", "0 0 1", jtype="fixed")
-    return f'<?xml version="1.0"?>\n<robot name="cont">{body}\n</robot>\n'
+@pytest.fixture
+def small_chain():
+    """``small_chain(n=6, T=40, seed=0, letters=("a", "b"))``: (cfg, repertoire, classifier) of
+    helpers.small_chain_setup, for chaining on a real DrawingEnv without learning or data."""
+    return small_chain_setup
 
 
 @pytest.fixture
@@ -92,9 +82,3 @@ def pybullet_two_joint() -> Path:
     import pybullet_data
 
     return Path(pybullet_data.getDataPath()) / "TwoJointRobot_w_fixedJoints.urdf"
-
-
-def closed_form_2dof(q, l1: float = 1.0, l2: float = 1.0):
-    """Pen position of the default arm for angles q = (q1, q2)."""
-    return (l1 * math.cos(q[0]) + l2 * math.cos(q[0] + q[1]),
-            l1 * math.sin(q[0]) + l2 * math.sin(q[0] + q[1]), 0.0)

@@ -13,8 +13,8 @@ from fep_bullet.errors import InputError, PenFrameError, URDFError
 from fep_bullet.testing import (assert_fk_matches_pybullet, assert_fk_matches_yourdfpy,
                                 assert_jacobian_matches_finite_differences, random_configurations)
 
-from conftest import (branching_urdf, closed_form_2dof, continuous_urdf, planar_3dof_urdf,
-                      spatial_3dof_urdf)
+from helpers import (branching_urdf, closed_form_2dof, continuous_urdf, planar_3dof_urdf,
+                     spatial_3dof_urdf)
 
 
 def test_default_arm_is_installed_and_found():

@@ -10,22 +10,11 @@ import pytest
 from controllers.chaining import ChainResult, greedy_chain, trial_images
 from controllers.errors import ParameterError
 from controllers.planning import beam_chain, planner
-from controllers.repertoire import Repertoire
-from controllers.reservoir import Reservoir, ReservoirConfig
-from fep_bullet.classifier import CHAIN_CANVAS, LetterClassifier
-from fep_bullet.config import RunConfig, to_toml
+from fep_bullet.classifier import CHAIN_CANVAS
+from fep_bullet.config import RunConfig
 from fep_bullet.errors import ConfigError
 from fep_bullet.experiments.chain import EnvWorld, chain_env, run_chain
 from fep_bullet.experiments.pool import ChainPool
-
-
-def _setup(n: int = 7, T: int = 40, seed: int = 3):
-    cfg = RunConfig().replace(search={"steps": T, "primitives": n})
-    rng = np.random.default_rng(seed)
-    rep = Repertoire(rng.normal(0.0, 1.0, size=(n, 40)), Reservoir(ReservoirConfig(n_units=40, seed=seed), 2),
-                     np.zeros((n, 4)), to_toml(cfg))
-    means = rng.uniform(0.0, 0.4, size=(3, CHAIN_CANVAS.size ** 2))
-    return cfg, rep, LetterClassifier(("a", "b", "c"), means, temperature=7.0, canvas=CHAIN_CANVAS)
 
 
 def _same(a: ChainResult, b: ChainResult) -> None:
@@ -35,8 +24,8 @@ def _same(a: ChainResult, b: ChainResult) -> None:
 
 
 @pytest.mark.parametrize("name, width", [("greedy", None), ("beam", 3)])
-def test_two_workers_give_the_one_process_chain(name, width):
-    cfg, rep, clf = _setup()
+def test_two_workers_give_the_one_process_chain(name, width, small_chain):
+    cfg, rep, clf = small_chain(n=7, seed=3, letters=("a", "b", "c"))
     env = chain_env(cfg, CHAIN_CANVAS)
     try:
         one, A = run_chain(rep, "b", clf, env, steps=4, plan=planner(name, width))
@@ -50,8 +39,8 @@ def test_two_workers_give_the_one_process_chain(name, width):
         env.close()
 
 
-def test_pool_trials_are_the_restore_and_run_images_in_order():
-    cfg, rep, clf = _setup(n=5)
+def test_pool_trials_are_the_restore_and_run_images_in_order(small_chain):
+    cfg, rep, clf = small_chain(n=5, seed=3, letters=("a", "b", "c"))
     A = rep.commands(cfg.search.steps)
     env, ref = chain_env(cfg, CHAIN_CANVAS), chain_env(cfg, CHAIN_CANVAS)
     try:
@@ -80,8 +69,8 @@ def test_pool_trials_are_the_restore_and_run_images_in_order():
         ref.close()
 
 
-def test_a_worker_in_another_world_is_refused():
-    cfg, rep, clf = _setup(n=3)
+def test_a_worker_in_another_world_is_refused(small_chain):
+    cfg, rep, clf = small_chain(n=3, seed=3, letters=("a", "b", "c"))
     A = rep.commands(cfg.search.steps)
     env = chain_env(cfg, CHAIN_CANVAS)
     other = cfg.replace(arm={"max_joint_speed": 0.6})  # the workers' arm moves at half the speed
@@ -94,8 +83,8 @@ def test_a_worker_in_another_world_is_refused():
         env.close()
 
 
-def test_run_chain_refuses_a_bad_worker_count():
-    cfg, rep, clf = _setup(n=3)
+def test_run_chain_refuses_a_bad_worker_count(small_chain):
+    cfg, rep, clf = small_chain(n=3, seed=3, letters=("a", "b", "c"))
     env = chain_env(cfg, CHAIN_CANVAS)
     try:
         with pytest.raises(ConfigError, match="workers must be an integer >= 1, got 0"):
@@ -104,8 +93,8 @@ def test_run_chain_refuses_a_bad_worker_count():
         env.close()
 
 
-def test_beam_through_the_pool_matches_beam_in_one_world():
-    cfg, rep, clf = _setup(n=4, seed=5)
+def test_beam_through_the_pool_matches_beam_in_one_world(small_chain):
+    cfg, rep, clf = small_chain(n=4, seed=5, letters=("a", "b", "c"))
     A = rep.commands(cfg.search.steps)
     score = clf.scorer("c")
     env = chain_env(cfg, CHAIN_CANVAS)
@@ -128,15 +117,12 @@ def test_the_chaining_time_line_is_the_wall_time_over_the_floor_share():
                     "10.000 ms / workers)")
 
 
-def test_evaluate_chaining_counts_the_rollouts_it_ran(tmp_path):
-    import os
-    from pathlib import Path
-
+def test_evaluate_chaining_counts_the_rollouts_it_ran(tmp_path, data_path):
     from controllers.planning import beam_rollouts
     from fep_bullet.experiments.evaluate import evaluate_chaining
 
     base = RunConfig().replace(search={"iterations": 20, "steps": 30})
-    rep = evaluate_chaining(base, [3], 1, ["c", "s"], tmp_path, workers=1, data=str(Path(os.environ["FEP_BULLET_DATA"])),
+    rep = evaluate_chaining(base, [3], 1, ["c", "s"], tmp_path, workers=1, data=str(data_path),
                             steps=2, classes="paper")
     timing = rep["chaining_time"]
     # learned and random, two letters each, M = 2 greedy steps over n = 3: (3 + 1) runs per step.

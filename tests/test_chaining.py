@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,14 +15,11 @@ from controllers.errors import ParameterError
 from controllers.repertoire import Repertoire
 from controllers.reservoir import Reservoir, ReservoirConfig
 from fep_bullet.canvas import CanvasConfig
-from fep_bullet.classifier import CHAIN_CANVAS, LetterClassifier
+from fep_bullet.classifier import CHAIN_CANVAS
 from fep_bullet.config import RunConfig, to_toml
 from fep_bullet.errors import ConfigError, DataError, RepertoireError
 from fep_bullet.experiments import chain
 from fep_bullet.experiments.chain import EnvWorld, chain_env, replay_chain
-
-DATA = Path(os.environ.get("FEP_BULLET_DATA") or
-            Path(__file__).resolve().parents[1].parent / "shared" / "data" / "character_trajectories")
 
 
 # --------------------------------------------------------------------------
@@ -173,19 +168,8 @@ def test_greedy_chain_reports_an_inexact_rewind():
 # --------------------------------------------------------------------------
 
 
-def _small_setup(n: int = 6, T: int = 40, seed: int = 0):
-    cfg = RunConfig().replace(search={"steps": T, "primitives": max(n, 2)})
-    res = Reservoir(ReservoirConfig(n_units=40, seed=seed), 2)
-    rng = np.random.default_rng(seed)
-    rep = Repertoire(rng.normal(0.0, 1.0, size=(n, 40)), res, np.zeros((n, 4)), to_toml(cfg))
-    d = CHAIN_CANVAS.size ** 2
-    means = np.clip(rng.uniform(0.0, 0.4, size=(2, d)), 0, 1)
-    clf = LetterClassifier(("a", "b"), means, temperature=7.0, canvas=CHAIN_CANVAS)
-    return cfg, rep, clf
-
-
-def test_greedy_step_equals_brute_force_for_one_step():
-    cfg, rep, clf = _small_setup()
+def test_greedy_step_equals_brute_force_for_one_step(small_chain):
+    cfg, rep, clf = small_chain()
     score = clf.scorer("a")
     A = rep.commands(cfg.search.steps)
     env = chain_env(cfg, CHAIN_CANVAS)
@@ -203,8 +187,8 @@ def test_greedy_step_equals_brute_force_for_one_step():
     assert len(set(np.round(brute, 9))) == rep.n  # the candidates really differ
 
 
-def test_rewind_leaves_no_trace():
-    cfg, rep, clf = _small_setup(seed=1)
+def test_rewind_leaves_no_trace(small_chain):
+    cfg, rep, clf = small_chain(seed=1)
     A = rep.commands(cfg.search.steps)
     env = chain_env(cfg, CHAIN_CANVAS)
     try:
@@ -241,8 +225,8 @@ def test_rewind_leaves_no_trace():
         env.close()
 
 
-def test_canvas_mismatch_is_refused():
-    cfg, rep, clf = _small_setup()
+def test_canvas_mismatch_is_refused(small_chain):
+    cfg, rep, clf = small_chain()
     env = chain_env(cfg, CanvasConfig(size=64, extent=4.0))  # not the classifier's canvas
     try:
         with pytest.raises(ConfigError, match="canvas"):
@@ -262,14 +246,14 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def test_chain_command_writes_its_files(tmp_path):
+def test_chain_command_writes_its_files(tmp_path, data_path):
     cfg = RunConfig().replace(search={"steps": 30, "primitives": 6})
     res = Reservoir(ReservoirConfig(n_units=30, seed=4), 2)
     rep = Repertoire(np.random.default_rng(4).normal(size=(6, 30)), res, np.zeros((6, 4)), to_toml(cfg))
     rep.save(tmp_path / "repertoire.npz")
     out = tmp_path / "out"
     args = _parser().parse_args(["chain", "--repertoire", str(tmp_path / "repertoire.npz"), "--letter", "s",
-                                 "--steps", "2", "--classes", "paper", "--data", str(DATA), "--gif", "--out",
+                                 "--steps", "2", "--classes", "paper", "--data", str(data_path), "--gif", "--out",
                                  str(out)])
     assert args.func(args) == 0
     summary = json.loads((out / "chain_s.json").read_text())
@@ -297,7 +281,7 @@ def test_chain_command_writes_its_files(tmp_path):
         assert gif.size == (320, 320)
 
 
-def test_chain_command_beam_planner_ends_no_worse_than_greedy(tmp_path):
+def test_chain_command_beam_planner_ends_no_worse_than_greedy(tmp_path, data_path):
     cfg = RunConfig().replace(search={"steps": 30, "primitives": 5})
     res = Reservoir(ReservoirConfig(n_units=30, seed=7), 2)
     rep = Repertoire(np.random.default_rng(7).normal(size=(5, 30)), res, np.zeros((5, 4)), to_toml(cfg))
@@ -305,7 +289,7 @@ def test_chain_command_beam_planner_ends_no_worse_than_greedy(tmp_path):
     final = {}
     for name, extra in (("greedy", []), ("beam", ["--beam-width", "2"])):
         args = _parser().parse_args(["chain", "--repertoire", str(tmp_path / "repertoire.npz"), "--letter", "c",
-                                     "--steps", "2", "--classes", "paper", "--data", str(DATA), "--planner", name,
+                                     "--steps", "2", "--classes", "paper", "--data", str(data_path), "--planner", name,
                                      *extra, "--out", str(tmp_path / name)])
         assert args.func(args) == 0
         summary = json.loads((tmp_path / name / "chain_c.json").read_text())
@@ -319,14 +303,14 @@ def test_chain_command_beam_planner_ends_no_worse_than_greedy(tmp_path):
         bad.func(bad)
 
 
-def test_chain_command_user_errors(tmp_path):
+def test_chain_command_user_errors(tmp_path, data_path):
     cfg = RunConfig().replace(search={"steps": 10, "primitives": 2})
     rep = Repertoire(np.zeros((2, 20)), Reservoir(ReservoirConfig(n_units=20), 2), np.zeros((2, 4)), to_toml(cfg))
     rep.save(tmp_path / "r.npz")
     parser = _parser()
 
     def run(*extra):
-        args = parser.parse_args(["chain", "--repertoire", str(tmp_path / "r.npz"), "--data", str(DATA),
+        args = parser.parse_args(["chain", "--repertoire", str(tmp_path / "r.npz"), "--data", str(data_path),
                                   "--out", str(tmp_path / "o"), *extra])
         return args.func(args)
 

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,10 +13,8 @@ from fep_bullet.classifier import (CHAIN_CANVAS, DEFAULT_LETTERS, LetterClassifi
                                    letter_extents, letter_images, letter_observations, letter_scale, place_letter,
                                    tempered_nll)
 from fep_bullet.errors import ConfigError, DataError, InputError
-from fep_bullet.letters import CharacterTrajectories, LetterSample, load
+from fep_bullet.letters import CharacterTrajectories, LetterSample
 
-DATA = Path(os.environ.get("FEP_BULLET_DATA") or
-            Path(__file__).resolve().parents[1].parent / "shared" / "data" / "character_trajectories")
 
 TINY = CanvasConfig(size=2, extent=1.0, stroke_width=1)  # 4 pixels
 
@@ -188,10 +184,8 @@ def test_save_and_load_round_trip(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def real():
-    if not DATA.exists():
-        pytest.fail(f"the Character Trajectories data is not at {DATA}; set FEP_BULLET_DATA to its folder")
-    data = load(DATA)
+def real(letters_data):
+    data = letters_data
     obs = letter_observations(data, DEFAULT_LETTERS, CHAIN_CANVAS, 0.7)
     return data, obs, LetterClassifier.fit(obs)
 

@@ -1,14 +1,19 @@
-"""The command line: bad input gets one sentence and exit code 2, no traceback, nothing written."""
+"""The command line: bad input gets one sentence and exit code 2, no traceback, nothing written.
+
+Argument errors call ``fep_bullet.cli.main`` in this process (helpers.run_main); a few tests run the
+installed console script or ``python -m fep_bullet`` to check what a shell sees: output and exit codes.
+"""
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from conftest import branching_urdf, planar_3dof_urdf
+from helpers import assert_user_error, branching_urdf, planar_3dof_urdf, run_main
 
 
 def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
@@ -16,27 +21,20 @@ def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
                           cwd=cwd, timeout=300)
 
 
-def assert_user_error(proc: subprocess.CompletedProcess, *fragments: str) -> None:
-    assert proc.returncode == 2, proc.stderr
-    assert "Traceback" not in proc.stderr and "Traceback" not in proc.stdout
-    lines = [ln for ln in proc.stderr.strip().splitlines() if ln.startswith("fep-bullet: error:")]
-    assert len(lines) == 1, proc.stderr
-    for frag in fragments:
-        assert frag in lines[0], lines[0]
-
-
-def test_inspect_default_arm():
-    proc = run_cli("inspect")
+def test_inspect_default_arm_through_the_console_script():
+    script = shutil.which("fep-bullet", path=str(Path(sys.executable).parent))
+    assert script, "the fep-bullet console script is not installed beside this Python"
+    proc = subprocess.run([script, "inspect"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "shoulder" in proc.stdout and "elbow" in proc.stdout and "pen frame: pen" in proc.stdout
     assert "pen start: (0.7071, 0.7071, 0.0000) m" in proc.stdout
 
 
-def test_inspect_custom_arm(tmp_path):
+def test_inspect_custom_arm(tmp_path, capsys):
     path = tmp_path / "arm3.urdf"
     path.write_text(planar_3dof_urdf())
-    proc = run_cli("inspect", str(path))
-    assert proc.returncode == 0 and "j3" in proc.stdout
+    result = run_main(capsys, "inspect", str(path))
+    assert result.returncode == 0 and "j3" in result.stdout
 
 
 @pytest.mark.parametrize("content, args, fragments", [
@@ -46,7 +44,7 @@ def test_inspect_custom_arm(tmp_path):
     ("BRANCH", [], ["branches at link 'l2'"]),
     ("PLANAR3", ["--pen-frame", "nib"], ["no link named 'nib'"]),
 ])
-def test_inspect_bad_urdf(tmp_path, content, args, fragments):
+def test_inspect_bad_urdf(tmp_path, capsys, content, args, fragments):
     path = tmp_path / "bad.urdf"
     if content == "BRANCH":
         content = branching_urdf()
@@ -54,7 +52,7 @@ def test_inspect_bad_urdf(tmp_path, content, args, fragments):
         content = planar_3dof_urdf()
     if content is not None:
         path.write_text(content)
-    assert_user_error(run_cli("inspect", str(path), *args), str(path) if content is None else "bad.urdf",
+    assert_user_error(run_main(capsys, "inspect", str(path), *args), str(path) if content is None else "bad.urdf",
                       *fragments)
 
 
@@ -65,9 +63,9 @@ def test_inspect_bad_urdf(tmp_path, content, args, fragments):
     (["--beta", "-2"], "free_energy.beta"),
     (["--pairs", "0"], "search.pairs"),
 ])
-def test_learn_bad_values_write_nothing(tmp_path, args, fragment):
+def test_learn_bad_values_write_nothing(tmp_path, capsys, args, fragment):
     out = tmp_path / "run"
-    assert_user_error(run_cli("learn", "--out", str(out), *args), fragment)
+    assert_user_error(run_main(capsys, "learn", "--out", str(out), *args), fragment)
     assert not out.exists()
 
 
@@ -81,49 +79,55 @@ def test_learn_bad_values_write_nothing(tmp_path, args, fragment):
     ("[search]\niterations = \"many\"\n", "search.iterations must be an integer"),
     ("this is = = not toml", "not valid TOML"),
 ])
-def test_learn_bad_config_file(tmp_path, toml, fragment):
+def test_learn_bad_config_file(tmp_path, capsys, toml, fragment):
     cfg = tmp_path / "c.toml"
     cfg.write_text(toml)
     out = tmp_path / "run"
-    assert_user_error(run_cli("learn", "--config", str(cfg), "--out", str(out)), fragment)
+    assert_user_error(run_main(capsys, "learn", "--config", str(cfg), "--out", str(out)), fragment)
     assert not out.exists()
 
 
-def test_learn_refuses_file_and_non_empty_out(tmp_path):
+def test_learn_refuses_file_and_non_empty_out(tmp_path, capsys):
     f = tmp_path / "afile"
     f.write_text("x")
-    assert_user_error(run_cli("learn", "--out", str(f), "--iterations", "5"), "is a file")
+    assert_user_error(run_main(capsys, "learn", "--out", str(f), "--iterations", "5"), "is a file")
     d = tmp_path / "full"
     d.mkdir()
     (d / "keep.txt").write_text("precious")
-    assert_user_error(run_cli("learn", "--out", str(d), "--iterations", "5"), "non-empty", "--overwrite")
+    assert_user_error(run_main(capsys, "learn", "--out", str(d), "--iterations", "5"), "non-empty", "--overwrite")
     assert sorted(p.name for p in d.iterdir()) == ["keep.txt"]
 
 
 def test_usage_error_is_exit_2():
     proc = run_cli("learn")  # --out missing
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    last = proc.stderr.splitlines()[-1]
+    assert last.startswith("fep-bullet") and "error: " in last and "--out" in last, proc.stderr
 
 
-def test_data_info_reads_the_real_data():
-    import os
+def test_data_info_of_a_new_user_reads_the_bundled_copy(new_user):
+    from fep_bullet.letters import bundled_file
 
-    proc = run_cli("data", "info")
-    assert proc.returncode == 0, (proc.stderr, os.environ.get("FEP_BULLET_DATA"))
-    assert "2858 samples" in proc.stdout and "a=171" in proc.stdout and "z=171" in proc.stdout
+    proc = run_cli("data", "info")  # the subprocess inherits new_user's environment
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines[0] == (f"2858 samples from {bundled_file()} (the copy installed with fep-bullet; FEP_BULLET_DATA "
+                        "is not set and the user cache folder holds no data files)")
+    assert "a=171" in lines[1] and "z=171" in lines[1] and lines[2] == "per split: train=1422 test=1436"
+    assert lines[3] == "sha256 of the paths: 4b50733f819e8c85069f7792dfeb6655ea975d8e37134c568cc4a26052471fc7"
 
 
-def test_data_download_keeps_nothing_that_fails_the_checksum(tmp_path):
+def test_data_download_keeps_nothing_that_fails_the_checksum(tmp_path, capsys):
     src = tmp_path / "mixoutALL_shifted.mat"
     src.write_bytes(b"not the real file")
     dest = tmp_path / "cache"
-    proc = run_cli("data", "download", "--dest", str(dest), "--url", src.as_uri(), "--quiet")
+    proc = run_main(capsys, "data", "download", "--dest", str(dest), "--url", src.as_uri(), "--quiet")
     assert_user_error(proc, "sha256", "expected 00ab9af0")
     assert not dest.exists() or list(dest.iterdir()) == []
 
 
-def test_data_missing_folder(tmp_path):
-    assert_user_error(run_cli("data", "info", "--data", str(tmp_path / "nope")), "no Character Trajectories data")
+def test_data_missing_folder(tmp_path, capsys):
+    assert_user_error(run_main(capsys, "data", "info", "--data", str(tmp_path / "nope")), "no Character Trajectories data")
 
 
 def test_a_run_prints_its_summary_and_not_pybullets_build_banner(tmp_path):
@@ -132,9 +136,9 @@ def test_a_run_prints_its_summary_and_not_pybullets_build_banner(tmp_path):
     assert proc.stdout.startswith("learned 2 primitives") and proc.stderr == ""
 
 
-def test_learn_refuses_bad_workers_or_checkpoint_every_before_making_its_folder(tmp_path):
+def test_learn_refuses_bad_workers_or_checkpoint_every_before_making_its_folder(tmp_path, capsys):
     for option in ("--workers", "--checkpoint-every"):
         out = tmp_path / option.strip("-")
-        proc = run_cli("learn", "--out", str(out), "--preset", "quick", option, "0")
+        proc = run_main(capsys, "learn", "--out", str(out), "--preset", "quick", option, "0")
         assert_user_error(proc, option)
         assert not out.exists()  # nothing is left behind by a refused command

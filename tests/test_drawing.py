@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,14 +17,13 @@ from fep_bullet.experiments.evaluate import evaluate_chaining
 from fep_bullet.letters import LETTERS
 from fep_bullet.quality import DrawingQuality
 
-DATA = Path(os.environ["FEP_BULLET_DATA"])
 
 
-def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_path, capsys):
+def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_path, capsys, data_path):
     base = RunConfig().replace(search={"iterations": 20, "steps": 30})
     out = tmp_path / "eval"
     out.mkdir()
-    report = evaluate_chaining(base, [3], 1, ["c", "s"], out, workers=1, data=str(DATA), steps=2, classes="paper")
+    report = evaluate_chaining(base, [3], 1, ["c", "s"], out, workers=1, data=str(data_path), steps=2, classes="paper")
     quality = DrawingQuality.load(out / "quality.npz")
     assert quality.letters == ("c", "s")
     saved = json.loads((out / "chaining.json").read_text())
@@ -57,7 +54,7 @@ def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_pat
     looks = sum(c["looks_like"] for c in saved["chains"])
     assert f"all chains: {looks} of 4 look like their letter" in capsys.readouterr().out
 
-    reach = drawing.reachable(out, chains=15, data_location=str(DATA))
+    reach = drawing.reachable(out, chains=15, data_location=str(data_path))
     assert set(reach["letter_extent_m"]) == {"c", "s"}
     assert 0.3 < reach["letter_extent_m"]["c"]["median"] < 1.2
     for r in reach["repertoires"]:
@@ -68,15 +65,15 @@ def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_pat
         cell = reach["summary"][f"3 {kind}"]["letters"]["c"]
         r = [x for x in reach["repertoires"] if x["kind"] == kind][0]["letters"]["c"]
         assert cell["mean_best"] == r["best"] and cell["reached"] == int(r["looks_like"] > 0)
-    again = drawing.reachable(out, chains=15, data_location=str(DATA))
+    again = drawing.reachable(out, chains=15, data_location=str(data_path))
     assert again["repertoires"] == reach["repertoires"]  # seeded
 
     # The classifier of a folder is for one class set: asking for another is refused.
     with pytest.raises(ConfigError, match="--classes all"):
-        evaluate_chaining(base, [3], 1, ["c", "s"], out, workers=1, data=str(DATA), steps=2, classes="all")
+        evaluate_chaining(base, [3], 1, ["c", "s"], out, workers=1, data=str(data_path), steps=2, classes="all")
 
 
-def test_chain_with_all_twenty_letters_as_hidden_states(tmp_path):
+def test_chain_with_all_twenty_letters_as_hidden_states(tmp_path, data_path):
     cfg = RunConfig().replace(search={"steps": 30, "primitives": 4})
     res = Reservoir(ReservoirConfig(n_units=30, seed=5), 2)
     Repertoire(np.random.default_rng(5).normal(size=(4, 30)), res, np.zeros((4, 4)), to_toml(cfg)).save(
@@ -84,7 +81,7 @@ def test_chain_with_all_twenty_letters_as_hidden_states(tmp_path):
     parser = argparse.ArgumentParser(prog="fep-bullet")
     chain.register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(["chain", "--repertoire", str(tmp_path / "r.npz"), "--letter", "h", "--steps", "1",
-                              "--classes", "all", "--data", str(DATA), "--out", str(tmp_path / "o")])
+                              "--classes", "all", "--data", str(data_path), "--out", str(tmp_path / "o")])
     assert args.func(args) == 0
     s = json.loads((tmp_path / "o" / "chain_h.json").read_text())
     assert s["letters"] == list(LETTERS) and s["classes"] == "all"
@@ -121,12 +118,11 @@ def test_classes_criterion_by_hand():
         drawing.compare_classes(paper, {**better, "run_seeds": [7, 8, 9]})
 
 
-def test_none_state_takes_the_blank_canvas_and_scribbles_but_not_letters():
+def test_none_state_takes_the_blank_canvas_and_scribbles_but_not_letters(letters_data):
     from fep_bullet.classifier import NONE_STATE, letter_observations
-    from fep_bullet.letters import load
 
     cfg = RunConfig().replace(search={"steps": 30})
-    data = load(DATA)
+    data = letters_data
     clf = drawing.none_classifier(cfg, data, ("c", "h", "s"), steps=2)
     assert clf.letters == ("c", "h", "s", NONE_STATE)
     assert clf.info["none_seed"] == drawing.NONE_SEED and clf.info["temperature_source"] == "fit on test NLL"

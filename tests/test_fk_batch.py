@@ -9,7 +9,7 @@ import pytest
 
 from fep_bullet import Arm, DrawingEnv, arm as arm_module
 
-from conftest import _joint, _link, branching_urdf, continuous_urdf, spatial_3dof_urdf
+from helpers import _joint, _link, branching_urdf, continuous_urdf, spatial_3dof_urdf
 
 
 def _kuka() -> Path:

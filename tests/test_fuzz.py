@@ -56,7 +56,7 @@ from fep_bullet.canvas import CanvasConfig
 from fep_bullet.classifier import LetterClassifier
 from fep_bullet.errors import USER_ERRORS, ConfigError, DataError, InputError, URDFError
 
-from conftest import branching_urdf, continuous_urdf, planar_3dof_urdf, spatial_3dof_urdf
+from helpers import branching_urdf, continuous_urdf, planar_3dof_urdf, spatial_3dof_urdf
 
 HERE = Path(__file__).resolve().parent
 TIME_LIMIT = 2.0  # CPU seconds per input (CPU time, so that a busy shared machine does not fail the test)

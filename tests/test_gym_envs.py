@@ -20,7 +20,7 @@ from fep_bullet.errors import InputError
 from fep_bullet.experiments.chain import EnvWorld
 from fep_bullet.gym_envs import ENV_IDS, ChainEnv, DrawEnv, random_repertoire
 
-from conftest import planar_3dof_urdf
+from helpers import planar_3dof_urdf
 
 T = 30  # control steps per primitive: short chains
 

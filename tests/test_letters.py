@@ -1,4 +1,4 @@
-"""Tests of fep_bullet.letters: the three readers, load(), download() and the errors."""
+"""Tests of fep_bullet.letters: the readers, the bundled copy and pack(), load(), download() and the errors."""
 
 from __future__ import annotations
 
@@ -7,7 +7,6 @@ import http.server
 import os
 import socket
 import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -277,35 +276,18 @@ def test_load_of_one_dimension_file_reads_its_split(tmp_path: Path) -> None:
 
 
 # --------------------------------------------------------------------------
-# The real shared data
+# The letters installed with the package
 # --------------------------------------------------------------------------
 
-
-def real_data_folder() -> Path:
-    env = os.environ.get(letters.DATA_ENV_VAR)
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[1].parent / "shared" / "data" / "character_trajectories"
-
-
+#: CharacterTrajectories.digest() of read_arff_dimensions on UEA's six per-dimension ARFF files (sha256 of
+#: CharacterTrajectoriesDimension1_TRAIN.arff 09d6a3c6...), as `fep-bullet data info --data FOLDER` printed it
+#: before the bundled copy existed: the bundled copy must give these paths, bit for bit.
+UEA_PATHS_SHA256 = "4b50733f819e8c85069f7792dfeb6655ea975d8e37134c568cc4a26052471fc7"
 REAL_COUNTS = [171, 141, 142, 157, 186, 138, 127, 174, 125, 130, 141, 131, 124, 119, 133, 131, 155, 125, 137, 171]
 
 
-@pytest.fixture(scope="module")
-def real() -> tuple[CharacterTrajectories, float]:
-    folder = real_data_folder()
-    if not folder.exists():
-        pytest.fail(
-            f"the Character Trajectories data is not at {folder}; set FEP_BULLET_DATA to the folder "
-            "with the UEA CharacterTrajectoriesDimension*_{TRAIN,TEST}.arff files"
-        )
-    start = time.perf_counter()
-    data = load(folder)
-    return data, time.perf_counter() - start
-
-
-def test_real_data_counts(real: tuple[CharacterTrajectories, float]) -> None:
-    data, seconds = real
+def test_bundled_data_counts(letters_data: CharacterTrajectories) -> None:
+    data = letters_data
     assert len(data) == 2858
     assert len(data.split("train")) == 1422
     assert len(data.split("test")) == 1436
@@ -313,54 +295,105 @@ def test_real_data_counts(real: tuple[CharacterTrajectories, float]) -> None:
     assert list(data.counts().values()) == REAL_COUNTS
     assert [len(data.by_letter(letter)) for letter in LETTERS] == REAL_COUNTS
     lengths = [len(sample) for sample in data]
-    assert min(lengths) == 60 and max(lengths) == 182
-    assert seconds < 10.0, f"loading the real data took {seconds:.1f} s"
+    assert min(lengths) == 60 and max(lengths) == 182 and sum(lengths) == 342267
 
 
-def test_real_data_matches_scipy_reader(real: tuple[CharacterTrajectories, float]) -> None:
-    """Cross-check every path against an independent read with scipy.io.arff."""
-    from scipy.io import arff
-
-    data, _ = real
-    folder = Path(data.source)
-    if not (folder / "CharacterTrajectoriesDimension1_TRAIN.arff").is_file():
-        pytest.fail(f"{folder} does not hold the UEA per-dimension files this test compares against")
-    expected: list[tuple[str, np.ndarray]] = []
-    for split in ("TRAIN", "TEST"):
-        x, _ = arff.loadarff(folder / f"CharacterTrajectoriesDimension1_{split}.arff")
-        y, _ = arff.loadarff(folder / f"CharacterTrajectoriesDimension2_{split}.arff")
-        xs = np.array(x[list(x.dtype.names[:-1])].tolist())
-        ys = np.array(y[list(y.dtype.names[:-1])].tolist())
-        for row in range(len(xs)):
-            both = ~np.isnan(xs[row]) & ~np.isnan(ys[row])
-            n = int(np.argmin(both)) if not both.all() else both.size
-            label = int(x["target"][row].decode() if isinstance(x["target"][row], bytes) else x["target"][row])
-            expected.append((LETTERS[label - 1], np.cumsum(np.stack([xs[row, :n], ys[row, :n]], 1), 0)))
-    assert len(expected) == len(data)
-    for sample, (letter, path) in zip(data, expected):
-        assert sample.letter == letter
-        np.testing.assert_array_equal(sample.path, path)
-    first = data.samples[0]
+def test_bundled_paths_are_the_uea_arff_paths_bit_for_bit(letters_data: CharacterTrajectories) -> None:
+    assert letters_data.digest() == UEA_PATHS_SHA256
+    first = letters_data.samples[0]
     assert first.letter == "a" and first.split == "train"
-    # The first values of row 1 in Dimension1/2_TRAIN are -0.13015, -0.183121 and 0.071323, 0.083973.
-    np.testing.assert_allclose(first.path[:2], [[-0.13015, 0.071323], [-0.313271, 0.155296]], rtol=0, atol=1e-12)
+    # Row 1 of Dimension1/2_TRAIN starts -0.13015, -0.183121 (x) and 0.071323, 0.083973 (y).
+    np.testing.assert_array_equal(first.path[:2], [[-0.13015, 0.071323], [-0.13015 + -0.183121, 0.071323 + 0.083973]])
 
 
-def test_real_data_has_the_unequal_length_quirk() -> None:
-    folder = real_data_folder()
-    if not (folder / "CharacterTrajectoriesDimension1_TRAIN.arff").is_file():
-        pytest.fail(f"the UEA per-dimension files are not in {folder}; set FEP_BULLET_DATA to their folder")
-    found = {}
-    for split in ("TRAIN", "TEST"):
-        x, y, f = (
-            letters._read_dimension_file(folder / f"CharacterTrajectoriesDimension{d}_{split}.arff")[2]
-            for d in (1, 2, 3)
-        )
-        found[split] = (int(((x != y) | (x != f)).sum()), int((y < x).sum()), int((y > x).sum()), int((f > x).sum()))
-    assert found["TRAIN"][0] == 21 and found["TEST"][0] == 18
-    assert found["TRAIN"][1] + found["TEST"][1] == 28
-    assert found["TRAIN"][2] + found["TEST"][2] == 11
-    assert found["TRAIN"][3] + found["TEST"][3] == 12
+def test_bundled_file_is_checksummed_and_credited() -> None:
+    raw = letters.bundled_file().read_bytes()
+    assert hashlib.sha256(raw).hexdigest() == letters.PACKED_SHA256
+    assert len(raw) == 1117889  # README.md and pyproject.toml state this size
+    with np.load(letters.bundled_file(), allow_pickle=False) as npz:
+        credit = str(npz["attribution"])
+    assert credit == letters.PACKED_ATTRIBUTION
+    for words in ("Ben H. Williams", "UCI Machine Learning Repository", "10.24432/C58G7V", "CC BY 4.0", "UEA"):
+        assert words in credit
+    readme = (letters.bundled_file().parent / "README.md").read_text(encoding="utf-8")
+    assert "1117889 bytes" in readme and UEA_PATHS_SHA256 in readme
+
+
+def test_a_damaged_bundled_copy_is_one_sentence(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, new_user) -> None:
+    raw = bytearray(letters.bundled_file().read_bytes())
+    raw[len(raw) // 2] ^= 0x01
+    copy = tmp_path / letters.PACKED_NAME
+    copy.write_bytes(bytes(raw))
+    monkeypatch.setattr(letters, "bundled_file", lambda: copy)
+    digest = hashlib.sha256(bytes(raw)).hexdigest()
+    with pytest.raises(DataError) as info:
+        load()
+    assert str(info.value) == (f"{copy} is damaged: its sha256 is {digest}, expected {letters.PACKED_SHA256}; "
+                               "reinstall fep-bullet to restore it.")
+
+
+def test_the_default_is_the_bundled_copy_unless_the_cache_holds_data(tmp_path: Path, new_user: Path) -> None:
+    location, origin = letters.data_location()
+    assert location == letters.bundled_file() and origin.startswith("the copy installed with fep-bullet")
+    new_user.joinpath("fep-bullet").mkdir(parents=True)  # a cache folder without data files changes nothing
+    assert letters.data_location()[0] == letters.bundled_file()
+    assert load().source == str(letters.bundled_file())
+    write_multivariate_folder(new_user / "fep-bullet")
+    assert letters.data_location() == (new_user / "fep-bullet", "the user cache folder")
+    assert_small(load())
+
+
+def test_pack_gives_back_the_arff_paths_and_the_same_bytes(tmp_path: Path) -> None:
+    folder = write_dimension_folder(tmp_path / "uea")
+    sha = letters.pack(folder, tmp_path / "a.npz")
+    assert sha == hashlib.sha256((tmp_path / "a.npz").read_bytes()).hexdigest()
+    packed = letters.read_packed(tmp_path / "a.npz", sha256=sha)
+    assert packed.samples == read_arff_dimensions(folder).samples
+    assert_small(packed)  # the hand-worked paths, the UEA quirk (x and y of unequal lengths) included
+    assert load(tmp_path / "a.npz").samples == packed.samples
+    assert letters.pack(folder, tmp_path / "b.npz") == sha  # the same files give the same bytes
+    assert packed.digest() == read_arff_dimensions(folder).digest() != read_uci_mat(
+        write_mat(tmp_path / "m.mat")).digest()  # the .mat has split "all"
+
+
+def test_pack_refuses_a_step_that_is_not_a_whole_number_of_millionths(tmp_path: Path) -> None:
+    folder = write_dimension_folder(tmp_path / "uea")
+    x = folder / "CharacterTrajectoriesDimension1_TEST.arff"
+    x.write_text(x.read_text(encoding="utf-8").replace("-2.0,", "-2.0000001,"), encoding="utf-8")
+    with pytest.raises(DataError) as info:
+        letters.pack(folder, tmp_path / "p.npz")
+    assert str(info.value) == (f"{folder}: the x step 1 of test row 1 is -2.0000001, not a whole number of "
+                               "millionths, so it cannot be packed exactly.")
+    assert not (tmp_path / "p.npz").exists()
+
+
+def test_read_packed_refuses_damaged_files(tmp_path: Path) -> None:
+    folder = write_dimension_folder(tmp_path / "uea")
+    good = tmp_path / "good.npz"
+    letters.pack(folder, good)
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(good.read_bytes()[:-40])
+    with pytest.raises(DataError, match=r"cut\.npz is not a readable packed Character Trajectories file"):
+        letters.read_packed(cut)
+    other = tmp_path / "other.npz"
+    np.savez(other, labels=np.array([1], dtype=np.uint8))
+    with pytest.raises(DataError, match=r"other\.npz has the wrong layout: it has no member 'format' of integers\."):
+        load(other)
+    with pytest.raises(DataError, match="is damaged: its sha256 is"):
+        letters.read_packed(good, sha256="0" * 64)
+
+
+def test_differences_by_hand_and_undone() -> None:
+    # Two segments (1, 4, 9) and (16, 25): first differences (1, 3, 5) and (16, 9), second (1, 2, 2) and (16, -7).
+    values, lengths = np.array([[1, 4, 9, 16, 25]]), np.array([3, 2])
+    np.testing.assert_array_equal(letters._differences(values, lengths, 1), [[1, 3, 5, 16, 9]])
+    np.testing.assert_array_equal(letters._differences(values, lengths, 2), [[1, 2, 2, 16, -7]])
+    rng = np.random.default_rng(0)
+    lengths = rng.integers(1, 9, size=40)
+    values = rng.integers(-10**6, 10**6, size=(2, int(lengths.sum())))
+    for order in range(8):
+        np.testing.assert_array_equal(
+            letters._undo_differences(letters._differences(values, lengths, order), lengths, order), values)
 
 
 # --------------------------------------------------------------------------
@@ -377,18 +410,13 @@ def test_missing_folder(tmp_path: Path, no_env: None) -> None:
         read_arff_dimensions(missing)
 
 
-def test_missing_default_location_names_env_var_and_cache(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, no_env: None
-) -> None:
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "empty-cache"))
+def test_a_missing_env_var_location_names_the_variable(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(letters.DATA_ENV_VAR, str(tmp_path / "gone"))
     with pytest.raises(DataError) as info:
         load()
-    message = str(info.value)
-    assert str(tmp_path / "empty-cache" / "fep-bullet") in message
-    assert "FEP_BULLET_DATA is not set" in message and "fep-bullet data download" in message
-    monkeypatch.setenv(letters.DATA_ENV_VAR, str(tmp_path / "gone"))
-    with pytest.raises(DataError, match="from FEP_BULLET_DATA"):
-        load()
+    assert str(info.value) == (f"no Character Trajectories data at {tmp_path / 'gone'} (from FEP_BULLET_DATA); run "
+                               "`fep-bullet data download` to fetch it, or set FEP_BULLET_DATA to the folder or file "
+                               "that holds it.")
 
 
 def test_folder_without_data_files(tmp_path: Path) -> None:
@@ -732,4 +760,12 @@ def test_download_default_folder_is_where_load_looks(
     monkeypatch.setenv(letters.DATA_ENV_VAR, str(tmp_path / "data"))
     result = download(url=mat.as_uri(), sha256=sha, progress=False)
     assert result == tmp_path / "data" / "mixoutALL_shifted.mat"
+    assert_small(load(), splits=("all", "all", "all"))
+    # Without the variable: the user cache folder, which load() then reads before the bundled copy.
+    monkeypatch.delenv(letters.DATA_ENV_VAR)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    assert letters.data_location()[0] == letters.bundled_file()
+    result = download(url=mat.as_uri(), sha256=sha, progress=False)
+    assert result == tmp_path / "cache" / "fep-bullet" / "mixoutALL_shifted.mat"
+    assert letters.data_location()[0] == tmp_path / "cache" / "fep-bullet"
     assert_small(load(), splits=("all", "all", "all"))

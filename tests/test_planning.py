@@ -10,10 +10,7 @@ import pytest
 from controllers.chaining import ChainResult, greedy_chain
 from controllers.errors import ParameterError
 from controllers.planning import PLANNERS, beam_chain, beam_rollouts, planner
-from controllers.repertoire import Repertoire
-from controllers.reservoir import Reservoir, ReservoirConfig
-from fep_bullet.classifier import CHAIN_CANVAS, LetterClassifier
-from fep_bullet.config import RunConfig, to_toml
+from fep_bullet.classifier import CHAIN_CANVAS
 from fep_bullet.experiments.chain import EnvWorld, chain_env, summarise
 
 
@@ -198,17 +195,8 @@ def _assert_same_result(g: ChainResult, b: ChainResult) -> None:
 # --------------------------------------------------------------------------
 
 
-def _small_setup(n: int, T: int = 40, seed: int = 0):
-    cfg = RunConfig().replace(search={"steps": T, "primitives": max(n, 2)})
-    rng = np.random.default_rng(seed)
-    rep = Repertoire(rng.normal(0.0, 1.0, size=(n, 40)), Reservoir(ReservoirConfig(n_units=40, seed=seed), 2),
-                     np.zeros((n, 4)), to_toml(cfg))
-    means = rng.uniform(0.0, 0.4, size=(2, CHAIN_CANVAS.size ** 2))
-    return cfg, rep, LetterClassifier(("a", "b"), means, temperature=7.0, canvas=CHAIN_CANVAS)
-
-
-def test_beam_on_the_drawing_env():
-    cfg, rep, clf = _small_setup(n=5, seed=2)
+def test_beam_on_the_drawing_env(small_chain):
+    cfg, rep, clf = small_chain(n=5, seed=2)
     A = rep.commands(cfg.search.steps)
     score = clf.scorer("b")
     env = chain_env(cfg, CHAIN_CANVAS)

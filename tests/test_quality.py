@@ -13,7 +13,6 @@ from fep_bullet.config import RunConfig
 from fep_bullet.errors import DataError, InputError
 from fep_bullet.experiments.chain import chain_env
 from fep_bullet.experiments.drawing import execute_chains, scribble_images
-from fep_bullet.letters import load
 from fep_bullet.quality import EMPTY_PX, DrawingQuality, chamfer
 
 S = CHAIN_CANVAS.size
@@ -56,14 +55,14 @@ def test_chamfer_by_hand():
 
 
 @pytest.fixture(scope="module")
-def world():
+def world(letters_data):
     cfg = RunConfig().replace(search={"steps": 60})
     env = chain_env(cfg)
     try:
         scribbles, reach = scribble_images(cfg, env, steps=5, count=60, rng=np.random.default_rng(3))
     finally:
         env.close()
-    data = load()
+    data = letters_data
     quality = DrawingQuality.fit(data, ("c", "h", "l", "s"), scribbles)
     return cfg, data, quality, scribbles, reach
 

@@ -123,7 +123,7 @@ def test_verify_fails_when_pybullet_gets_a_wrong_joint_axis(write_urdf):
     (["verify", "{default}", "--bullet-urdf", "{three}"], ["has joints j1, j2, j3", "not those of"]),
 ])
 def test_verify_bad_input_gets_one_sentence(args, fragments, write_urdf):
-    from conftest import planar_3dof_urdf
+    from helpers import planar_3dof_urdf
 
     three = write_urdf(planar_3dof_urdf(), "three.urdf")
     args = [a.format(default=default_urdf(), three=three) for a in args]
@@ -175,7 +175,7 @@ def test_configurations_are_within_limits_and_follow_the_seed(data_path):
 def test_two_joints_on_one_axis_cannot_draw_in_the_plane(write_urdf):
     """Two joints about z at the same point turn the pen on one circle: the projected Jacobian's columns are
     equal, rank 1."""
-    from conftest import _joint, _link
+    from helpers import _joint, _link
 
     body = _link("base", 0.1) + _link("l1", 0.01) + _link("l2", 0.5) + _link("pen", 0.01)
     body += _joint("j1", "base", "l1", "0 0 0", "0 0 1") + _joint("j2", "l1", "l2", "0 0 0", "0 0 1")

@@ -1,0 +1,124 @@
+"""Helpers the tests import (``from helpers import ...``): URDF texts of small arms, the default arm's
+closed-form forward kinematics, and the small chaining setup behind the ``small_chain`` fixture."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def _link(name: str, length: float, axis_dir: str = "x") -> str:
+    ox = {"x": f"{length / 2} 0 0", "z": f"0 0 {length / 2}"}[axis_dir]
+    size = {"x": f"{length} 0.04 0.04", "z": f"0.04 0.04 {length}"}[axis_dir]
+    inertia = 'ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"'
+    return f"""
+  <link name="{name}">
+    <inertial><origin xyz="{ox}" rpy="0 0 0"/><mass value="0.5"/><inertia {inertia}/></inertial>
+    <visual><origin xyz="{ox}" rpy="0 0 0"/><geometry><box size="{size}"/></geometry></visual>
+    <collision><origin xyz="{ox}" rpy="0 0 0"/><geometry><box size="{size}"/></geometry></collision>
+  </link>"""
+
+
+def _joint(name: str, parent: str, child: str, xyz: str, axis: str, rpy: str = "0 0 0",
+           jtype: str = "revolute") -> str:
+    limit = '<limit lower="-3.0" upper="3.0" effort="500" velocity="3.0"/>' if jtype == "revolute" else ""
+    ax = f'<axis xyz="{axis}"/>' if jtype != "fixed" else ""
+    return f"""
+  <joint name="{name}" type="{jtype}">
+    <parent link="{parent}"/><child link="{child}"/>
+    <origin xyz="{xyz}" rpy="{rpy}"/>{ax}{limit}
+  </joint>"""
+
+
+def planar_3dof_urdf() -> str:
+    """Three revolute joints about z, links 0.5, 0.4, 0.3 m, pen at the tip."""
+    body = _link("base", 0.1) + _link("l1", 0.5) + _link("l2", 0.4) + _link("l3", 0.3) + _link("pen", 0.01)
+    body += _joint("j1", "base", "l1", "0 0 0", "0 0 1")
+    body += _joint("j2", "l1", "l2", "0.5 0 0", "0 0 1")
+    body += _joint("j3", "l2", "l3", "0.4 0 0", "0 0 1")
+    body += _joint("pen_joint", "l3", "pen", "0.3 0 0", "0 0 1", jtype="fixed")
+    return f'<?xml version="1.0"?>\n<robot name="planar3">{body}\n</robot>\n'
+
+
+def spatial_3dof_urdf() -> str:
+    """A non-planar arm: yaw about z, then two pitches about y, with offsets and a tilted origin."""
+    body = _link("base", 0.1) + _link("l1", 0.3, "z") + _link("l2", 0.5) + _link("l3", 0.4) + _link("tip", 0.01)
+    body += _joint("yaw", "base", "l1", "0 0 0.1", "0 0 1")
+    body += _joint("pitch1", "l1", "l2", "0 0 0.3", "0 1 0", rpy="0.1 0 0")
+    body += _joint("pitch2", "l2", "l3", "0.5 0 0", "0 1 0")
+    body += _joint("tip_joint", "l3", "tip", "0.4 0.02 0", "0 0 1", jtype="fixed")
+    return f'<?xml version="1.0"?>\n<robot name="spatial3">{body}\n</robot>\n'
+
+
+def branching_urdf() -> str:
+    """A 2-joint arm whose last link carries two fingers: the tip is ambiguous."""
+    body = _link("base", 0.1) + _link("l1", 0.5) + _link("l2", 0.4) + _link("finger_a", 0.1) + _link("finger_b", 0.1)
+    body += _joint("j1", "base", "l1", "0 0 0", "0 0 1")
+    body += _joint("j2", "l1", "l2", "0.5 0 0", "0 0 1")
+    body += _joint("fa", "l2", "finger_a", "0.4 0.02 0", "0 0 1")
+    body += _joint("fb", "l2", "finger_b", "0.4 -0.02 0", "0 0 1")
+    return f'<?xml version="1.0"?>\n<robot name="branching">{body}\n</robot>\n'
+
+
+def continuous_urdf() -> str:
+    """Two joints about z, the first continuous (nq = 2 in Pinocchio)."""
+    body = _link("base", 0.1) + _link("l1", 0.6) + _link("l2", 0.5) + _link("pen", 0.01)
+    body += _joint("j1", "base", "l1", "0 0 0", "0 0 1", jtype="continuous")
+    body += _joint("j2", "l1", "l2", "0.6 0 0", "0 0 1")
+    body += _joint("pen_joint", "l2", "pen", "0.5 0 0", "0 0 1", jtype="fixed")
+    return f'<?xml version="1.0"?>\n<robot name="cont">{body}\n</robot>\n'
+
+
+def closed_form_2dof(q, l1: float = 1.0, l2: float = 1.0):
+    """Pen position of the default arm for angles q = (q1, q2)."""
+    return (l1 * math.cos(q[0]) + l2 * math.cos(q[0] + q[1]),
+            l1 * math.sin(q[0]) + l2 * math.sin(q[0] + q[1]), 0.0)
+
+
+def small_chain_setup(n: int = 6, T: int = 40, seed: int = 0, letters: tuple[str, ...] = ("a", "b")):
+    """A chaining setup that needs no learning and no data: ``(cfg, rep, clf)``, a run config of `n`
+    primitives of `T` steps, a repertoire of `n` random initial states (normal, from ``seed``) of a
+    40-unit reservoir of seed ``seed``, and a classifier of `letters` on the chaining canvas whose mean
+    images are uniform in [0, 0.4] (the same generator, after the states), at temperature 7."""
+    from controllers.repertoire import Repertoire
+    from controllers.reservoir import Reservoir, ReservoirConfig
+    from fep_bullet.classifier import CHAIN_CANVAS, LetterClassifier
+    from fep_bullet.config import RunConfig, to_toml
+
+    cfg = RunConfig().replace(search={"steps": T, "primitives": max(n, 2)})
+    rng = np.random.default_rng(seed)
+    rep = Repertoire(rng.normal(0.0, 1.0, size=(n, 40)), Reservoir(ReservoirConfig(n_units=40, seed=seed), 2),
+                     np.zeros((n, 4)), to_toml(cfg))
+    means = rng.uniform(0.0, 0.4, size=(len(letters), CHAIN_CANVAS.size ** 2))
+    return cfg, rep, LetterClassifier(tuple(letters), means, temperature=7.0, canvas=CHAIN_CANVAS)
+
+
+class CliResult:
+    """What a command printed and returned, like subprocess.CompletedProcess."""
+
+    def __init__(self, returncode: int, stdout: str, stderr: str) -> None:
+        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
+
+
+def run_main(capsys, *args: str) -> CliResult:
+    """``fep_bullet.cli.main(args)`` in this process (argparse's usage errors exit 2), with what it printed."""
+    from fep_bullet.cli import main
+
+    capsys.readouterr()  # drop what the test printed before
+    try:
+        code = main(list(args))
+    except SystemExit as exc:
+        code = exc.code
+    out = capsys.readouterr()
+    return CliResult(code, out.out, out.err)
+
+
+def assert_user_error(result, *fragments: str) -> None:
+    """Exit code 2, no traceback, one line ``fep-bullet: error: ...`` on stderr holding every fragment."""
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr and "Traceback" not in result.stdout
+    lines = [ln for ln in result.stderr.strip().splitlines() if ln.startswith("fep-bullet: error:")]
+    assert len(lines) == 1, result.stderr
+    for frag in fragments:
+        assert frag in lines[0], lines[0]
