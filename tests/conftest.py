@@ -6,7 +6,7 @@ and resume, sweeps, Ray); ``--hypothesis-profile thorough`` gives the fuzz tests
 counts.  .ci/run runs the default tier, then ``-m "slow or fuzz" --hypothesis-profile thorough``.
 
 The letters come from where a user's come from: the copy installed with the package
-(``letters_data``, ``data_path``); no test reads a file outside the repository and its own tmp_path.
+(``letters_data``, ``letters_file``); no test reads a file outside the repository and its own tmp_path.
 Helpers to import live in tests/helpers.py.
 """
 
@@ -28,14 +28,8 @@ settings.register_profile("fast", max_examples=5, **_COMMON)
 settings.load_profile("fast")  # ``--hypothesis-profile NAME`` loads another after this file
 
 
-def pytest_configure(config: pytest.Config) -> None:
-    config.addinivalue_line("markers", "slow: a whole study, kill-and-resume, sweep or cluster run (opt in: "
-                                       "pytest -m slow)")
-    config.addinivalue_line("markers", "fuzz: property-based fuzzing whose counts the Hypothesis profile sets")
-
-
 @pytest.fixture(scope="session")
-def data_path() -> Path:
+def letters_file() -> Path:
     """The Character Trajectories file installed with fep-bullet, as ``load()`` finds it by default."""
     from fep_bullet import letters
 
@@ -43,11 +37,11 @@ def data_path() -> Path:
 
 
 @pytest.fixture(scope="session")
-def letters_data(data_path):
-    """All 2858 letters, read once per session from ``data_path``."""
+def letters_data(letters_file):
+    """All 2858 letters, read once per session from ``letters_file``."""
     from fep_bullet import letters
 
-    return letters.load(data_path)
+    return letters.load(letters_file)
 
 
 @pytest.fixture

@@ -122,3 +122,33 @@ def assert_user_error(result, *fragments: str) -> None:
     assert len(lines) == 1, result.stderr
     for frag in fragments:
         assert frag in lines[0], lines[0]
+
+
+def assert_png_drawn(path, figsize: tuple[float, float] | None = None, min_ink: float = 0.01) -> np.ndarray:
+    """Decode the PNG at `path` and check that it is a drawing: at least a fraction `min_ink` of its pixels
+    differ from its most common grey level (the background), and, given the matplotlib `figsize` (inches)
+    it was made with, its size is within 20% of figsize x fep_bullet.plots.save_figure's 110 dpi (the
+    tight bounding box trims or grows the margins).  Returns the grey levels, (height, width) uint8."""
+    from PIL import Image
+
+    with Image.open(path) as image:
+        assert image.format == "PNG", (path, image.format)
+        image.load()
+        grey = np.asarray(image.convert("L"))
+    if figsize is not None:
+        for got, inches in zip(image.size, figsize):
+            assert abs(got - 110 * inches) <= 0.2 * 110 * inches, (path, image.size, figsize)
+    background = np.bincount(grey.ravel(), minlength=256).argmax()
+    ink = float(np.mean(grey != background))
+    assert ink >= min_ink, f"{path} is blank: {ink:.4f} of its pixels differ from the background"
+    return grey
+
+
+def square_after(task: tuple[int, float]) -> tuple[int, float]:
+    """A cheap task for a process pool: sleep ``task[1]`` seconds, then return ``task[0]`` squared and the
+    time it finished (time.monotonic, one clock for every process of the machine)."""
+    import time
+
+    x, seconds = task
+    time.sleep(seconds)
+    return x * x, time.monotonic()

@@ -16,6 +16,8 @@ from fep_bullet.cli import main
 from fep_bullet.config import RunConfig
 from fep_bullet.experiments.learn import run_learning
 
+from helpers import assert_png_drawn
+
 pytest.importorskip("ribs")
 
 
@@ -141,7 +143,8 @@ def test_comparison_command_end_to_end(tmp_path, capsys):
         assert d["units"] == 2
         assert d["mean_difference"] == pytest.approx(per[m]["mean"] - per["fep"]["mean"], abs=1e-12)
     assert rep["statistics"]["hit"]["pooled_minus_fep"]["random"]["units"] == 2
-    assert (out / "comparison.png").is_file() and (out / "drawings.png").is_file()
+    assert_png_drawn(out / "comparison.png", figsize=(11, 3.8))
+    assert_png_drawn(out / "drawings.png")
 
 
 @pytest.mark.parametrize("methods, fragment", [("fep,pso", "unknown method 'pso'"),

@@ -6,6 +6,8 @@ import json
 import subprocess
 import sys
 
+from helpers import assert_png_drawn
+
 
 def _bench(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "fep_bullet", "bench", *args], capture_output=True, text=True,
@@ -76,7 +78,7 @@ def test_bench_scaling_writes_json_and_png_with_every_point(tmp_path):
     for p in r["by_n"] + r["by_dof"]:
         assert p["seconds_per_iteration"] > 0 and p["floor_seconds_per_rollout"] > 0
         assert p["ratio_to_floor"] == 2 * p["floor_seconds_per_rollout"] / p["seconds_per_iteration"]
-    assert (tmp_path / "scaling.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert_png_drawn(tmp_path / "scaling.png", figsize=(9, 3.6))
 
 
 def test_bench_refuses_bad_values_with_exit_2():

@@ -117,12 +117,12 @@ def test_the_chaining_time_line_is_the_wall_time_over_the_floor_share():
                     "10.000 ms / workers)")
 
 
-def test_evaluate_chaining_counts_the_rollouts_it_ran(tmp_path, data_path):
+def test_evaluate_chaining_counts_the_rollouts_it_ran(tmp_path, letters_file):
     from controllers.planning import beam_rollouts
     from fep_bullet.experiments.evaluate import evaluate_chaining
 
     base = RunConfig().replace(search={"iterations": 20, "steps": 30})
-    rep = evaluate_chaining(base, [3], 1, ["c", "s"], tmp_path, workers=1, data=str(data_path),
+    rep = evaluate_chaining(base, [3], 1, ["c", "s"], tmp_path, workers=1, data=str(letters_file),
                             steps=2, classes="paper")
     timing = rep["chaining_time"]
     # learned and random, two letters each, M = 2 greedy steps over n = 3: (3 + 1) runs per step.

@@ -21,6 +21,8 @@ from fep_bullet.errors import ConfigError, DataError, RepertoireError
 from fep_bullet.experiments import chain
 from fep_bullet.experiments.chain import EnvWorld, chain_env, replay_chain
 
+from helpers import assert_png_drawn
+
 
 # --------------------------------------------------------------------------
 # Pure functions
@@ -246,14 +248,14 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def test_chain_command_writes_its_files(tmp_path, data_path):
+def test_chain_command_writes_its_files(tmp_path, letters_file):
     cfg = RunConfig().replace(search={"steps": 30, "primitives": 6})
     res = Reservoir(ReservoirConfig(n_units=30, seed=4), 2)
     rep = Repertoire(np.random.default_rng(4).normal(size=(6, 30)), res, np.zeros((6, 4)), to_toml(cfg))
     rep.save(tmp_path / "repertoire.npz")
     out = tmp_path / "out"
     args = _parser().parse_args(["chain", "--repertoire", str(tmp_path / "repertoire.npz"), "--letter", "s",
-                                 "--steps", "2", "--classes", "paper", "--data", str(data_path), "--gif", "--out",
+                                 "--steps", "2", "--classes", "paper", "--data", str(letters_file), "--gif", "--out",
                                  str(out)])
     assert args.func(args) == 0
     summary = json.loads((out / "chain_s.json").read_text())
@@ -273,7 +275,7 @@ def test_chain_command_writes_its_files(tmp_path, data_path):
     assert summary["classes"] == "paper"
     assert summary["chamfer_px"] > 0 and 0.5 < summary["quality_threshold"] < 1.0
     assert summary["looks_like"] == (summary["quality"] >= summary["quality_threshold"])
-    assert (out / "chain_s.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert_png_drawn(out / "chain_s.png", figsize=(11.5, 4.0))
     from PIL import Image
 
     with Image.open(out / "chain_s.gif") as gif:
@@ -281,7 +283,7 @@ def test_chain_command_writes_its_files(tmp_path, data_path):
         assert gif.size == (320, 320)
 
 
-def test_chain_command_beam_planner_ends_no_worse_than_greedy(tmp_path, data_path):
+def test_chain_command_beam_planner_ends_no_worse_than_greedy(tmp_path, letters_file):
     cfg = RunConfig().replace(search={"steps": 30, "primitives": 5})
     res = Reservoir(ReservoirConfig(n_units=30, seed=7), 2)
     rep = Repertoire(np.random.default_rng(7).normal(size=(5, 30)), res, np.zeros((5, 4)), to_toml(cfg))
@@ -289,7 +291,7 @@ def test_chain_command_beam_planner_ends_no_worse_than_greedy(tmp_path, data_pat
     final = {}
     for name, extra in (("greedy", []), ("beam", ["--beam-width", "2"])):
         args = _parser().parse_args(["chain", "--repertoire", str(tmp_path / "repertoire.npz"), "--letter", "c",
-                                     "--steps", "2", "--classes", "paper", "--data", str(data_path), "--planner", name,
+                                     "--steps", "2", "--classes", "paper", "--data", str(letters_file), "--planner", name,
                                      *extra, "--out", str(tmp_path / name)])
         assert args.func(args) == 0
         summary = json.loads((tmp_path / name / "chain_c.json").read_text())
@@ -303,14 +305,14 @@ def test_chain_command_beam_planner_ends_no_worse_than_greedy(tmp_path, data_pat
         bad.func(bad)
 
 
-def test_chain_command_user_errors(tmp_path, data_path):
+def test_chain_command_user_errors(tmp_path, letters_file):
     cfg = RunConfig().replace(search={"steps": 10, "primitives": 2})
     rep = Repertoire(np.zeros((2, 20)), Reservoir(ReservoirConfig(n_units=20), 2), np.zeros((2, 4)), to_toml(cfg))
     rep.save(tmp_path / "r.npz")
     parser = _parser()
 
     def run(*extra):
-        args = parser.parse_args(["chain", "--repertoire", str(tmp_path / "r.npz"), "--data", str(data_path),
+        args = parser.parse_args(["chain", "--repertoire", str(tmp_path / "r.npz"), "--data", str(letters_file),
                                   "--out", str(tmp_path / "o"), *extra])
         return args.func(args)
 

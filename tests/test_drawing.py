@@ -17,13 +17,15 @@ from fep_bullet.experiments.evaluate import evaluate_chaining
 from fep_bullet.letters import LETTERS
 from fep_bullet.quality import DrawingQuality
 
+from helpers import assert_png_drawn
 
 
-def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_path, capsys, data_path):
+
+def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_path, capsys, letters_file):
     base = RunConfig().replace(search={"iterations": 20, "steps": 30})
     out = tmp_path / "eval"
     out.mkdir()
-    report = evaluate_chaining(base, [3], 1, ["c", "s"], out, workers=1, data=str(data_path), steps=2, classes="paper")
+    report = evaluate_chaining(base, [3], 1, ["c", "s"], out, workers=1, data=str(letters_file), steps=2, classes="paper")
     quality = DrawingQuality.load(out / "quality.npz")
     assert quality.letters == ("c", "s")
     saved = json.loads((out / "chaining.json").read_text())
@@ -46,7 +48,7 @@ def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_pat
         # The quality's paired statistics are those of the same records.
         assert report["statistics"]["quality"]["per_size"]["3"][kind]["mean"] == pytest.approx(
             dr[kind]["mean_quality"])
-    assert (out / "drawings.png").read_bytes()[:4] == b"\x89PNG"
+    assert_png_drawn(out / "drawings.png")
     # drawing-report counts the same records.
     from fep_bullet.cli import main
 
@@ -54,7 +56,7 @@ def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_pat
     looks = sum(c["looks_like"] for c in saved["chains"])
     assert f"all chains: {looks} of 4 look like their letter" in capsys.readouterr().out
 
-    reach = drawing.reachable(out, chains=15, data_location=str(data_path))
+    reach = drawing.reachable(out, chains=15, data_location=str(letters_file))
     assert set(reach["letter_extent_m"]) == {"c", "s"}
     assert 0.3 < reach["letter_extent_m"]["c"]["median"] < 1.2
     for r in reach["repertoires"]:
@@ -65,15 +67,15 @@ def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_pat
         cell = reach["summary"][f"3 {kind}"]["letters"]["c"]
         r = [x for x in reach["repertoires"] if x["kind"] == kind][0]["letters"]["c"]
         assert cell["mean_best"] == r["best"] and cell["reached"] == int(r["looks_like"] > 0)
-    again = drawing.reachable(out, chains=15, data_location=str(data_path))
+    again = drawing.reachable(out, chains=15, data_location=str(letters_file))
     assert again["repertoires"] == reach["repertoires"]  # seeded
 
     # The classifier of a folder is for one class set: asking for another is refused.
     with pytest.raises(ConfigError, match="--classes all"):
-        evaluate_chaining(base, [3], 1, ["c", "s"], out, workers=1, data=str(data_path), steps=2, classes="all")
+        evaluate_chaining(base, [3], 1, ["c", "s"], out, workers=1, data=str(letters_file), steps=2, classes="all")
 
 
-def test_chain_with_all_twenty_letters_as_hidden_states(tmp_path, data_path):
+def test_chain_with_all_twenty_letters_as_hidden_states(tmp_path, letters_file):
     cfg = RunConfig().replace(search={"steps": 30, "primitives": 4})
     res = Reservoir(ReservoirConfig(n_units=30, seed=5), 2)
     Repertoire(np.random.default_rng(5).normal(size=(4, 30)), res, np.zeros((4, 4)), to_toml(cfg)).save(
@@ -81,7 +83,7 @@ def test_chain_with_all_twenty_letters_as_hidden_states(tmp_path, data_path):
     parser = argparse.ArgumentParser(prog="fep-bullet")
     chain.register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(["chain", "--repertoire", str(tmp_path / "r.npz"), "--letter", "h", "--steps", "1",
-                              "--classes", "all", "--data", str(data_path), "--out", str(tmp_path / "o")])
+                              "--classes", "all", "--data", str(letters_file), "--out", str(tmp_path / "o")])
     assert args.func(args) == 0
     s = json.loads((tmp_path / "o" / "chain_h.json").read_text())
     assert s["letters"] == list(LETTERS) and s["classes"] == "all"

@@ -63,6 +63,7 @@ def _same(a: Path, b: Path) -> None:
     assert not (b / "checkpoint.npz").exists() and not (b / ".lock").exists()
 
 
+@pytest.mark.slow
 def test_sigkill_at_random_moments_then_resume_is_bit_identical(reference, tmp_path):
     rng = np.random.default_rng(20261213)
     env = dict(os.environ)
@@ -84,6 +85,7 @@ def test_sigkill_at_random_moments_then_resume_is_bit_identical(reference, tmp_p
     assert kills >= 3
 
 
+@pytest.mark.slow
 def test_sigkill_while_a_checkpoint_is_being_written(reference, tmp_path):
     env = dict(os.environ, FEP_BULLET_TEST_CHECKPOINT_DELAY="0.4")
     hit = 0

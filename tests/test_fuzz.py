@@ -15,7 +15,9 @@ Pinocchio or yourdfpy.
   classifier file -> ``LetterClassifier.load`` (``DataError``).
 
 Every test is derandomized (the same examples on every run) and keeps no
-example database.  The number of examples tried per input kind is printed at
+example database.  The example counts are those of the ``thorough`` Hypothesis
+profile (``pytest -m fuzz --hypothesis-profile thorough``, as .ci/run does); the
+default ``fast`` profile tries a twentieth of them.  The number of examples tried per input kind is printed at
 the end of the module.  Hand-made pathological URDFs (entity bombs, deep
 nesting, huge files, meshes pybullet cannot read ...) run in a child process,
 so that a crash there is reported instead of killing the test session.
@@ -44,7 +46,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.io
-from hypothesis import HealthCheck, example, given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from controllers.errors import ParameterError
@@ -58,6 +60,8 @@ from fep_bullet.errors import USER_ERRORS, ConfigError, DataError, InputError, U
 
 from helpers import branching_urdf, continuous_urdf, planar_3dof_urdf, spatial_3dof_urdf
 
+pytestmark = pytest.mark.fuzz  # every test here: .ci/run runs them again at the thorough profile
+
 HERE = Path(__file__).resolve().parent
 TIME_LIMIT = 2.0  # CPU seconds per input (CPU time, so that a busy shared machine does not fail the test)
 WALL_LIMIT = 10.0  # wall-clock seconds per input: catches an input that blocks without using the CPU
@@ -69,10 +73,9 @@ COUNTS: collections.Counter[tuple[str, str]] = collections.Counter()
 
 
 def fuzz(n: int):
-    """Reproducible hypothesis settings: n examples, fixed seed, no database, no deadline."""
-    return settings(max_examples=n, derandomize=True, database=None, deadline=None, print_blob=True,
-                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
-                                           HealthCheck.filter_too_much])
+    """The settings of a test of `n` examples at the ``thorough`` profile (tests/conftest.py): the active
+    profile's max_examples / 100 of them (at least 2), derandomized, no database, no deadline."""
+    return settings(max_examples=max(2, round(n * settings.default.max_examples / 100)))
 
 
 def peak_rss() -> int:

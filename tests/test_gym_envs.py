@@ -6,10 +6,11 @@ import dataclasses
 import math
 import warnings
 
-import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
+
+gym = pytest.importorskip("gymnasium")  # the `gym` extra (also in `test`)
+from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 from controllers.planning import planner
 from controllers.reservoir import Reservoir

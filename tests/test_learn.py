@@ -14,6 +14,8 @@ from controllers.random_search import FreeEnergyConfig, KohonenConfig, Learner, 
 from controllers.repertoire import Repertoire, RepertoireFileError
 from controllers.reservoir import Reservoir, ReservoirConfig
 
+from helpers import assert_png_drawn
+
 
 def toy_observe(A: np.ndarray, size: int = 12) -> np.ndarray:
     """A numpy-only world: integrate the 2-D commands into a path and ink a size x size grid."""
@@ -115,6 +117,8 @@ def test_short_learn_writes_every_file(short_run):
     for name in ("config.toml", "repertoire.npz", "history.csv", "metrics.json", "training_curves.png",
                  "primitives.png"):
         assert (short_run / name).is_file() and (short_run / name).stat().st_size > 0, name
+    assert_png_drawn(short_run / "training_curves.png", figsize=(11, 3.8))
+    assert_png_drawn(short_run / "primitives.png")
     m = json.loads((short_run / "metrics.json").read_text())
     for key in ("config", "seed", "iterations", "rollouts", "wall_seconds", "rollouts_per_second", "initial",
                 "final", "random_mean_pairwise_iou", "random_direction_spread"):

@@ -59,6 +59,7 @@ def _group_gone(pgid: int, timeout: float = 10.0) -> bool:
     return False
 
 
+@pytest.mark.slow
 def test_ctrl_c_with_two_workers_then_resume_gives_the_same_bits(one_worker, tmp_path):
     out = tmp_path / "run"
     proc = learn("--out", str(out), "--workers", "2", *ARGS, start_new_session=True)

@@ -6,6 +6,12 @@ import json
 import subprocess
 import sys
 
+import pytest
+
+ray = pytest.importorskip("ray")  # the `ray` extra (not in `test`); .ci/run installs it
+
+pytestmark = pytest.mark.slow  # starting a local Ray instance takes about 10 s
+
 
 def sweep(out, *extra) -> dict:
     proc = subprocess.run([sys.executable, "-m", "fep_bullet", "sweep-beta", "--betas", "1", "8", "--seeds", "1",
@@ -20,7 +26,5 @@ def sweep(out, *extra) -> dict:
 
 
 def test_ray_backend_equals_process_backend(tmp_path):
-    import ray  # the `ray` extra; .ci/run installs it
-
     assert ray.__version__
     assert sweep(tmp_path / "ray", "--backend", "ray") == sweep(tmp_path / "proc")

@@ -11,6 +11,8 @@ import pytest
 
 from fep_bullet.experiments import reproduce as rp
 
+from helpers import assert_png_drawn, assert_user_error, run_main
+
 
 # --------------------------------------------------------------------------
 # Verdict rules
@@ -63,13 +65,16 @@ def test_r3_verdict():
         "not reproduced"
 
 
+def _sweep(curves):  # curves[seed] = index errors for betas 1/4, 1/2, 1, 8
+    betas = (0.25, 0.5, 1.0, 8.0)
+    return {"seeds": list(range(len(curves))), "betas": {
+        f"{b:g}": {"beta": b, "runs": [{"seed": s, "mean_index_error": c[i]} for s, c in enumerate(curves)],
+                   "mean": {"mean_index_error": float(np.mean([c[i] for c in curves]))}}
+        for i, b in enumerate(betas)}}
+
+
 def test_r2_verdict_uses_the_mean_curve_and_every_seed():
-    def sweep(curves):  # curves[seed] = index errors for betas 1/4, 1/2, 1, 8
-        betas = (0.25, 0.5, 1.0, 8.0)
-        return {"seeds": list(range(len(curves))), "betas": {
-            f"{b:g}": {"beta": b, "runs": [{"seed": s, "mean_index_error": c[i]} for s, c in enumerate(curves)],
-                       "mean": {"mean_index_error": float(np.mean([c[i] for c in curves]))}}
-            for i, b in enumerate(betas)}}
+    sweep = _sweep
     assert rp.r2_verdict(sweep([[5, 4, 3, 1], [6, 5, 2, 1]]))["verdict"] == "reproduces"
     assert rp.r2_verdict(sweep([[9, 5, 1, 1], [3, 4, 3.5, 1]]))["verdict"] == "partly"  # mean falls, one seed not
     assert rp.r2_verdict(sweep([[1, 2, 3, 1], [1, 2, 3, 1]]))["verdict"] == "not reproduced"
@@ -91,6 +96,38 @@ def test_step_scaling_decision_follows_its_rule():
     assert one_higher["ambiguity"]["h_minus_r_tempered"] == 1.5 and not one_higher["ambiguity"]["explains_h"]
 
 
+def _study_run(fe: float, alignment: float) -> dict:
+    """A learning run's record with every number build_report reads: R1's history falls and plateaus."""
+    history = {"inaccuracy_at_0.6E": 48.0, "inaccuracy_last_4pct": 30.0, "complexity_first_4pct": 60.0,
+               "complexity_last_4pct": 5.0, "inaccuracy_lowest_bin_after_0.6E": 29.0, "late_climb_nats": 0.0}
+    learned = {"topology_alignment": alignment, "topology_p_value": 0.001, "topology_direction": 1,
+               "mean_pairwise_iou": 0.1, "direction_spread": 1.0}
+    return {"final": {"free_energy": fe, "complexity": 0.5, "inaccuracy": fe, "mean_index_error": 0.1,
+                      "distinct_winners": 6},
+            "initial": {"complexity": 100.0}, "history": history,
+            "measures": {"learned": learned, "random_mean": {"topology_alignment": 0.16, "mean_pairwise_iou": 0.2,
+                                                            "direction_spread": 1.0}}}
+
+
+def test_the_report_gives_each_claim_the_verdict_of_its_own_data():
+    # Each claim gets data with a different answer, so that data fed to the wrong claim changes a verdict:
+    # R3's ring alignment 0.3 is below its threshold (partly); the goal sweep rises with beta (not reproduced);
+    # the other letters' random repertoires chain better (reversed).
+    learning = {v: [_study_run(30.0 + i, alignment=0.3) for i in range(2)] for v in rp.VARIANTS}
+    letters = {"letters": ["h", "r"],
+               "per_letter": {n: {"h": {"learned": [2.0]}, "r": {"learned": [0.5]}} for n in ("10", "20", "30")}}
+    chaining = {"paper_letters": {**_evaluation({10: -0.3, 20: -0.2, 30: -0.1}, 0.01), **letters},
+                "other_letters": _evaluation({10: +0.3, 20: +0.2, 30: +0.1}, 0.01),
+                "ambiguity_none": {**_evaluation({10: -0.3, 20: -0.2, 30: +0.05}, 0.01), **letters}}
+    sweeps = {"winner": _sweep([[5, 4, 3, 1], [6, 5, 2, 1]]), "goal": _sweep([[1, 2, 3, 1], [1, 2, 3, 1]])}
+    report = rp.build_report(rp.SCALES["smoke"], learning, sweeps, chaining)
+    assert {claim: v["verdict"] for claim, v in report["verdicts"].items()} == {
+        "R1": "reproduces", "R2_winner": "reproduces", "R2_goal": "not reproduced", "R3": "partly",
+        "R4": "reproduces", "R4_other_letters": "reversed: random lower"}
+    assert report["chaining_controls"]["ambiguity_none"]["verdict"] == "partly: pooled learned lower, not at every size"
+    assert report["default_variant"] == "probe_step" and report["scale"]["name"] == "smoke"
+
+
 # --------------------------------------------------------------------------
 # The pipeline, end to end, at smoke scale
 # --------------------------------------------------------------------------
@@ -101,6 +138,7 @@ def _reproduce(out, *extra):
                            "--out", str(out), *extra], capture_output=True, text=True, timeout=1200)
 
 
+@pytest.mark.slow
 def test_reproduce_smoke_writes_the_report_and_resumes(tmp_path):
     out = tmp_path / "study"
     proc = _reproduce(out)
@@ -108,9 +146,14 @@ def test_reproduce_smoke_writes_the_report_and_resumes(tmp_path):
     assert "[1/10]" in proc.stderr and "[10/10]" in proc.stderr  # progress, stage by stage
     report = json.loads((out / "report.json").read_text())
     assert set(report["verdicts"]) == {"R1", "R2_winner", "R2_goal", "R3", "R4", "R4_other_letters"}
-    for v in report["verdicts"].values():
-        assert v["verdict"].split(":")[0] in ("reproduces", "partly", "not reproduced", "reversed") or \
-            v["verdict"].startswith("not measured")
+    # Each verdict is its rule applied to the report's own numbers (the rules' answers are tested above);
+    # compared as JSON text, where NaN (a rho of one size) equals itself.
+    learned = report["learning"][report["default_variant"]]
+    recomputed = {"R1": rp.r1_verdict(learned), "R2_winner": rp.r2_verdict(report["sweeps"]["winner"]),
+                  "R2_goal": rp.r2_verdict(report["sweeps"]["goal"]), "R3": rp.r3_verdict(learned),
+                  "R4": rp.r4_verdict(report["chaining"]["paper_letters"]),
+                  "R4_other_letters": rp.r4_verdict(report["chaining"]["other_letters"])}
+    assert json.dumps(report["verdicts"], sort_keys=True) == json.dumps(recomputed, sort_keys=True)
     assert report["targets"] == rp.TARGETS and report["scale"]["name"] == "smoke"
     assert report["default_variant"] == rp.default_variant()
     assert [r["seed"] for r in report["learning"][rp.default_variant()]] == [0, 1]
@@ -121,7 +164,7 @@ def test_reproduce_smoke_writes_the_report_and_resumes(tmp_path):
     assert md.startswith("# fep-bullet") and "fep-bullet reproduce --out" in md and "| R3," in md
     for name in ("beta_sweep", "late_climb", "training_curves_seed0", "primitives_seed1", "chaining_paper_letters",
                  "chaining_other_letters", "chaining_ambiguity_none", "chaining_letter_size_0.5"):
-        assert (out / "figures" / f"{name}.png").read_bytes()[:4] == b"\x89PNG", name
+        assert_png_drawn(out / "figures" / f"{name}.png")
 
     # Run again: every run is finished with the same config, so nothing is learned again.
     stamps = {p: p.stat().st_mtime_ns for p in out.rglob("metrics.json")}
@@ -141,7 +184,7 @@ def test_reproduce_smoke_writes_the_report_and_resumes(tmp_path):
     (["--seeds", "1"], "--seeds must be >= 2, got 1."),
     (["--methods", "fep,bogus"], "unknown method 'bogus' in --methods; choose among"),
 ])
-def test_bad_values_are_refused_before_the_folder_is_made(tmp_path, args, sentence):
-    proc = _reproduce(tmp_path / "s", *args)
-    assert proc.returncode == 2 and sentence in proc.stderr and "Traceback" not in proc.stderr
-    assert proc.stderr.count("\n") == 1 and not (tmp_path / "s").exists()
+def test_bad_values_are_refused_before_the_folder_is_made(tmp_path, capsys, args, sentence):
+    result = run_main(capsys, "reproduce", "--scale", "smoke", "--workers", "1", "--out", str(tmp_path / "s"), *args)
+    assert_user_error(result, sentence)
+    assert result.stderr.count("\n") == 1 and not (tmp_path / "s").exists()
