@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, settings
 
-from helpers import small_chain_setup
+from helpers import RECORDED_PLATFORM, pinned_platform, small_chain_setup
 
 #: The Hypothesis profiles: fuzz counts are written for ``thorough`` (Hypothesis's own 100 examples a
 #: test), and tests/test_fuzz.py scales them by the active profile's max_examples / 100.
@@ -26,6 +26,14 @@ _COMMON = {"derandomize": True, "database": None, "deadline": None, "print_blob"
 settings.register_profile("thorough", max_examples=100, **_COMMON)
 settings.register_profile("fast", max_examples=5, **_COMMON)
 settings.load_profile("fast")  # ``--hypothesis-profile NAME`` loads another after this file
+
+
+def pytest_report_header(config: pytest.Config) -> str:
+    """Which platform the bit-identity guard (tests/test_bit_identity.py) computes as, and how."""
+    pinned, how = pinned_platform()
+    if pinned is None:
+        return f"bit identity: skipped, {how}"
+    return f"bit identity: platform {RECORDED_PLATFORM}; pinned with {how}"
 
 
 @pytest.fixture(scope="session")

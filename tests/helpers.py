@@ -152,3 +152,33 @@ def square_after(task: tuple[int, float]) -> tuple[int, float]:
     x, seconds = task
     time.sleep(seconds)
     return x * x, time.monotonic()
+
+
+#: The platform the digests of tests/test_bit_identity.py were recorded on, as pinned_platform pins it.
+RECORDED_PLATFORM = "x86-64 with AVX2 and FMA3: numpy's SIMD kernels up to AVX2/FMA3, OpenBLAS's Haswell kernels"
+
+
+def pinned_platform() -> tuple[dict[str, str] | None, str]:
+    """The environment variables that make this machine compute like RECORDED_PLATFORM, and a one-line
+    description; (None, why not) where it cannot.  numpy dispatches tanh, exp ... to the best SIMD kernels
+    the CPU has (AVX-512 ones give other last bits): NPY_DISABLE_CPU_FEATURES turns off every dispatched
+    target above AVX2/FMA3 this CPU has, computed from numpy's own lists, so any numpy version works.
+    OpenBLAS picks its kernels by CPU (OPENBLAS_CORETYPE) and numba compiles for the host CPU
+    (NUMBA_CPU_NAME with NUMBA_CPU_FEATURES empty: that CPU's own features)."""
+    import platform
+
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    except ImportError:  # numpy 1
+        from numpy.core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    machine = platform.machine().lower()
+    if machine not in ("x86_64", "amd64"):
+        return None, f"the digests were recorded on x86-64 ({RECORDED_PLATFORM}); this machine is {machine}"
+    missing = [name for name in ("AVX2", "FMA3") if not __cpu_features__.get(name)]
+    if missing:
+        return None, f"this CPU lacks {' and '.join(missing)}, so it cannot run the kernels of {RECORDED_PLATFORM}"
+    above = [name for name in __cpu_dispatch__ if name.startswith(("AVX512", "X86_V4", "AVX10"))
+             and __cpu_features__.get(name)]
+    env = {"NPY_DISABLE_CPU_FEATURES": " ".join(above), "OPENBLAS_CORETYPE": "Haswell",
+           "NUMBA_CPU_NAME": "haswell", "NUMBA_CPU_FEATURES": ""}
+    return env, " ".join(f"{k}={v!r}" if not v or " " in v else f"{k}={v}" for k, v in env.items())

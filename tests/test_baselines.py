@@ -124,11 +124,11 @@ def test_each_method_learns_n_distinct_finite_primitives_on_its_budget_determini
 
 
 # ---------------------------------------------------------------- the comparison command
-def test_comparison_command_end_to_end(tmp_path, capsys):
+def test_comparison_command_end_to_end(tmp_path, capsys, letters_file):
     out = tmp_path / "cmp"
     code = main(["evaluate-chaining", "--methods", "random,fep,map-elites,diayn-objective", "--sizes", "4",
                  "--repertoires", "2", "--letters", "c", "l", "--iterations", "24", "--workers", "1",
-                 "--out", str(out)])
+                 "--data", str(letters_file), "--out", str(out)])
     assert code == 0
     printed = capsys.readouterr().out
     for m in ("fep", "random", "map-elites", "diayn-objective"):

@@ -6,8 +6,11 @@ redesign) by running this file with ``FEP_BULLET_PRINT_DIGESTS=1``.  A change th
 these outputs, even in the last bit, fails here: update the digests only for a change that is meant
 to alter results, and say so in the commit.
 
-Floating-point sums in OpenBLAS depend on the kernel chosen for the CPU, so the digests hold for the
-architecture they were recorded on; elsewhere the test is skipped with that reason.
+The last bits of tanh, exp and of BLAS sums depend on the SIMD kernels numpy, OpenBLAS and numba pick
+for the CPU.  The digests hold for helpers.RECORDED_PLATFORM; the runs here pin it with the environment
+of helpers.pinned_platform (on an AVX-512 CPU numpy's AVX-512 kernels are turned off), and the session's
+header says so.  A machine that cannot reach it (not x86-64, no AVX2/FMA3, an OpenBLAS that ignores
+OPENBLAS_CORETYPE) skips with that reason.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-RECORDED_ON = "Haswell"
+from helpers import RECORDED_PLATFORM, pinned_platform
 
 #: Run-dependent fields: wall times and the folders a run was written to.
 VOLATILE = {"wall_seconds", "rollouts_per_second", "ms_per_step", "learned_dir", "repertoire"}
@@ -48,10 +51,32 @@ inaccuracy = "winner"
 """
 
 
-def _blas_architecture() -> str:
-    from threadpoolctl import threadpool_info
+#: Run in a child with the pinned environment: the BLAS kernels and the numpy SIMD targets in use there.
+_PROBE = """import json
+from threadpoolctl import threadpool_info
+try:
+    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+except ImportError:
+    from numpy.core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+blas = [i.get("architecture", "") for i in threadpool_info() if i.get("user_api") == "blas"]
+print(json.dumps({"blas": blas, "simd": [f for f in __cpu_dispatch__ if __cpu_features__.get(f)]}))"""
 
-    return next((i.get("architecture", "") for i in threadpool_info() if i.get("user_api") == "blas"), "")
+
+def _pinned_environment() -> dict[str, str]:
+    """os.environ with helpers.pinned_platform's variables, once a child has shown that they reach the
+    recorded platform; else the test skips with the reason."""
+    pinned, how = pinned_platform()
+    if pinned is None:
+        pytest.skip(how)
+    env = {**os.environ, "MPLBACKEND": "Agg", **pinned}
+    proc = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout)
+    if got["blas"] != ["Haswell"]:
+        pytest.skip(f"with {how}, OpenBLAS runs {got['blas']} kernels, not those of {RECORDED_PLATFORM}")
+    if any(f.startswith(("AVX512", "X86_V4", "AVX10")) for f in got["simd"]):
+        pytest.skip(f"with {how}, numpy still dispatches {got['simd']}, not the kernels of {RECORDED_PLATFORM}")
+    return env
 
 
 def _strip(value):
@@ -92,27 +117,26 @@ def _run_digest(folder: Path) -> str:
     return h.hexdigest()
 
 
-def _cli(tmp: Path, *args: str) -> None:
-    env = {**os.environ, "MPLBACKEND": "Agg"}
+def _cli(tmp: Path, env: dict[str, str], *args: str) -> None:
     proc = subprocess.run([sys.executable, "-m", "fep_bullet", *args], cwd=tmp, env=env,
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
 
 
 @pytest.fixture(scope="module")
-def digests(tmp_path_factory):
-    arch = _blas_architecture()
-    if arch != RECORDED_ON and not os.environ.get("FEP_BULLET_PRINT_DIGESTS"):
-        pytest.skip(f"digests were recorded with OpenBLAS's {RECORDED_ON} kernels; this machine uses {arch!r}")
+def digests(tmp_path_factory, letters_file):
+    env = _pinned_environment()
+    data = ("--data", str(letters_file))  # the bundled copy, whatever this machine's FEP_BULLET_DATA says
     tmp = tmp_path_factory.mktemp("bits")
     (tmp / "variant.toml").write_text(VARIANT_TOML)
-    _cli(tmp, "learn", "--primitives", "8", "--iterations", "300", "--seed", "5", "--out", "A")
-    _cli(tmp, "learn", "--config", "variant.toml", "--primitives", "6", "--iterations", "200", "--seed", "2",
+    _cli(tmp, env, "learn", "--primitives", "8", "--iterations", "300", "--seed", "5", "--out", "A")
+    _cli(tmp, env, "learn", "--config", "variant.toml", "--primitives", "6", "--iterations", "200", "--seed", "2",
          "--out", "B")
-    _cli(tmp, "chain", "--repertoire", "A/repertoire.npz", "--letter", "c", "--classes", "paper", "--out", "C")
-    _cli(tmp, "chain", "--repertoire", "B/repertoire.npz", "--letter", "s", "--out", "D")
-    _cli(tmp, "evaluate-chaining", "--sizes", "4", "--repertoires", "2", "--iterations", "60", "--letters", "c",
-         "s", "--workers", "1", "--out", "E")
+    _cli(tmp, env, "chain", "--repertoire", "A/repertoire.npz", "--letter", "c", "--classes", "paper", *data,
+         "--out", "C")
+    _cli(tmp, env, "chain", "--repertoire", "B/repertoire.npz", "--letter", "s", *data, "--out", "D")
+    _cli(tmp, env, "evaluate-chaining", "--sizes", "4", "--repertoires", "2", "--iterations", "60", "--letters", "c",
+         "s", "--workers", "1", *data, "--out", "E")
     got = {name: _run_digest(tmp / folder) for name, folder in
            zip(DIGESTS, ("A", "B", "C", "D", "E"))}
     if os.environ.get("FEP_BULLET_PRINT_DIGESTS"):

@@ -123,6 +123,30 @@ def test_sigterm_checkpoints_and_exits_143(reference, tmp_path):
     _same(reference, out)
 
 
+def test_the_run_lock_refuses_a_second_writer_and_is_taken_over_from_a_dead_one(tmp_path):
+    from fep_bullet.errors import ConfigError
+    from fep_bullet.io import RunLock
+
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time\nfrom fep_bullet.io import RunLock\n"
+                               f"with RunLock({str(tmp_path)!r}):\n    print(flush=True)\n    time.sleep(60)"],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == "\n"  # the child holds the lock
+        with pytest.raises(ConfigError) as info:
+            with RunLock(tmp_path):
+                pass
+        assert str(info.value) == (f"{tmp_path} is being written by a live run (pid {holder.pid}); wait for it to "
+                                   "finish or stop it first.")
+    finally:
+        holder.kill()
+        holder.wait()
+    assert (tmp_path / ".lock").read_text() == f"{holder.pid}\n"  # left behind by the killed writer ...
+    with RunLock(tmp_path):  # ... and taken over
+        assert (tmp_path / ".lock").read_text() == f"{os.getpid()}\n"
+    assert not (tmp_path / ".lock").exists()
+
+
+@pytest.mark.slow
 def test_a_live_writer_is_not_disturbed_and_a_dead_ones_lock_is_taken_over(tmp_path):
     out = tmp_path / "run"
     first = learn("--out", str(out), *ARGS)

@@ -87,6 +87,7 @@ def test_random_primitives_of_6_and_7_dof_arms_draw_strokes_of_a_tenth_of_the_ca
     assert np.median(length) >= 0.10, np.median(length)
 
 
+@pytest.mark.slow  # 11 learning runs; the default tier learns on UR5 in the next test
 @pytest.mark.parametrize("name", sorted(ARMS))
 def test_short_learning_run_writes_every_output_with_real_strokes(name, tmp_path):
     out = tmp_path / name
