@@ -105,10 +105,11 @@ def test_usage_error_is_exit_2():
     assert last.startswith("fep-bullet") and "error: " in last and "--out" in last, proc.stderr
 
 
-def test_data_info_of_a_new_user_reads_the_bundled_copy(new_user):
+def test_data_info_of_a_new_user_reads_the_bundled_copy(new_user, tmp_path):
     from fep_bullet.letters import bundled_file
 
-    proc = run_cli("data", "info")  # the subprocess inherits new_user's environment
+    # The child inherits new_user's environment; run outside the checkout, it imports the installed package.
+    proc = run_cli("data", "info", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.splitlines()
     assert lines[0] == (f"2858 samples from {bundled_file()} (the copy installed with fep-bullet; FEP_BULLET_DATA "
