@@ -6,7 +6,7 @@ import json
 import subprocess
 import sys
 
-from helpers import assert_png_drawn
+from helpers import assert_png_drawn, assert_user_error, run_main
 
 
 def _bench(*args: str) -> subprocess.CompletedProcess:
@@ -81,8 +81,7 @@ def test_bench_scaling_writes_json_and_png_with_every_point(tmp_path):
     assert_png_drawn(tmp_path / "scaling.png", figsize=(9, 3.6))
 
 
-def test_bench_refuses_bad_values_with_exit_2():
+def test_bench_refuses_bad_values_with_exit_2(capsys):
     for args, fragment in ((("--repeats", "0"), "--repeats"), (("--iterations", "3", "--repeats", "5"), "--iterations"),
                            (("--workers", "0"), "--workers")):
-        proc = _bench("--no-rss", *args)
-        assert proc.returncode == 2 and fragment in proc.stderr and "Traceback" not in proc.stderr
+        assert_user_error(run_main(capsys, "bench", "--no-rss", *args), fragment)

@@ -16,6 +16,8 @@ from fep_bullet.errors import ConfigError
 from fep_bullet.experiments.chain import EnvWorld, chain_env, run_chain
 from fep_bullet.experiments.pool import ChainPool
 
+from helpers import assert_user_error, run_main
+
 
 def _same(a: ChainResult, b: ChainResult) -> None:
     for name in ("ks", "efe", "q_steps", "q", "images", "rewind_exact", "risk_steps"):
@@ -131,12 +133,7 @@ def test_evaluate_chaining_counts_the_rollouts_it_ran(tmp_path, letters_file):
     assert "chaining_time" not in (tmp_path / "chaining.json").read_text()  # a timing: printed, not written
 
 
-def test_chain_refuses_a_bad_worker_count_with_exit_2(tmp_path):
-    import subprocess
-    import sys
-
-    proc = subprocess.run([sys.executable, "-m", "fep_bullet", "chain", "--repertoire", str(tmp_path / "none.npz"),
-                           "--letter", "s", "--out", str(tmp_path / "out"), "--workers", "0"],
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2 and "--workers must be an integer >= 1, got 0." in proc.stderr
-    assert "Traceback" not in proc.stderr
+def test_chain_refuses_a_bad_worker_count_with_exit_2(tmp_path, capsys):
+    result = run_main(capsys, "chain", "--repertoire", str(tmp_path / "none.npz"), "--letter", "s",
+                      "--out", str(tmp_path / "out"), "--workers", "0")
+    assert_user_error(result, "--workers must be an integer >= 1, got 0.")

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import csv
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -13,6 +11,7 @@ import pytest
 from controllers.random_search import FreeEnergyConfig, KohonenConfig, Learner, SearchConfig
 from controllers.repertoire import Repertoire, RepertoireFileError
 from controllers.reservoir import Reservoir, ReservoirConfig
+from fep_bullet.cli import main
 
 from helpers import assert_png_drawn
 
@@ -99,17 +98,10 @@ METRIC_KEYS = {"mean_index_error", "complexity", "inaccuracy", "free_energy", "d
                "mean_pairwise_iou", "direction_spread"}
 
 
-def learn(out, *extra):
-    return subprocess.run([sys.executable, "-m", "fep_bullet", "learn", "--primitives", "8",
-                           "--iterations", "300", "--seed", "3", "--out", str(out), "--quiet", *extra],
-                          capture_output=True, text=True, timeout=600)
-
-
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("learn") / "run"
-    proc = learn(out)
-    assert proc.returncode == 0, proc.stderr
+    assert main(["learn", "--primitives", "8", "--iterations", "300", "--seed", "3", "--out", str(out), "--quiet"]) == 0
     return out
 
 
@@ -137,10 +129,7 @@ def test_short_learn_writes_every_file(short_run):
 
 def test_same_seed_same_repertoire_and_config_repeats_the_run(short_run, tmp_path):
     again = tmp_path / "again"
-    proc = subprocess.run([sys.executable, "-m", "fep_bullet", "learn", "--config",
-                           str(short_run / "config.toml"), "--out", str(again), "--quiet"],
-                          capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr
+    assert main(["learn", "--config", str(short_run / "config.toml"), "--out", str(again), "--quiet"]) == 0
     a = Repertoire.load(short_run / "repertoire.npz")
     b = Repertoire.load(again / "repertoire.npz")
     for name in ("x", "filters"):

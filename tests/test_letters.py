@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import http.server
-import os
 import socket
 import threading
 from collections.abc import Iterator
