@@ -124,6 +124,7 @@ def test_each_method_learns_n_distinct_finite_primitives_on_its_budget_determini
 
 
 # ---------------------------------------------------------------- the comparison command
+@pytest.mark.slow  # 16 learning runs and 16 chains; the default tier learns each method once above
 def test_comparison_command_end_to_end(tmp_path, capsys, letters_file):
     out = tmp_path / "cmp"
     code = main(["evaluate-chaining", "--methods", "random,fep,map-elites,diayn-objective", "--sizes", "4",

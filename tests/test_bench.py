@@ -6,6 +6,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from helpers import assert_png_drawn, assert_user_error, run_main
 
 
@@ -14,6 +16,7 @@ def _bench(*args: str) -> subprocess.CompletedProcess:
                           timeout=300)
 
 
+@pytest.mark.slow  # the whole bench with its worker pools; --scaling below runs in the default tier
 def test_bench_json_reports_the_floor_ratios_and_stage_shares():
     proc = _bench("--json", "--no-rss", "--repeats", "2", "--iterations", "40", "--workers", "2")
     assert proc.returncode == 0, proc.stderr

@@ -144,6 +144,7 @@ def digests(tmp_path_factory, letters_file):
     return got
 
 
+@pytest.mark.slow  # five command-line runs, about 40 s of CPU: more than the default tier can spend
 @pytest.mark.parametrize("name", list(DIGESTS))
 def test_outputs_are_bit_identical_to_the_recorded_ones(digests, name):
     assert digests[name] == DIGESTS[name]

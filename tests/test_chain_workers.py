@@ -25,7 +25,7 @@ def _same(a: ChainResult, b: ChainResult) -> None:
     assert a.risk == b.risk
 
 
-@pytest.mark.parametrize("name, width", [("greedy", None), ("beam", 3)])
+@pytest.mark.parametrize("name, width", [("greedy", None), pytest.param("beam", 3, marks=pytest.mark.slow)])
 def test_two_workers_give_the_one_process_chain(name, width, small_chain):
     cfg, rep, clf = small_chain(n=7, seed=3, letters=("a", "b", "c"))
     env = chain_env(cfg, CHAIN_CANVAS)
@@ -95,6 +95,7 @@ def test_run_chain_refuses_a_bad_worker_count(small_chain):
         env.close()
 
 
+@pytest.mark.slow  # three worker processes; the default tier runs greedy through a pool of two
 def test_beam_through_the_pool_matches_beam_in_one_world(small_chain):
     cfg, rep, clf = small_chain(n=4, seed=5, letters=("a", "b", "c"))
     A = rep.commands(cfg.search.steps)

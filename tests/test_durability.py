@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 
 ARGS = ["--primitives", "6", "--iterations", "700", "--seed", "4", "--quiet", "--checkpoint-every", "25"]
+#: A shorter run for the default tier's SIGTERM test: still about 270 iterations left after the first checkpoint.
+SHORT = ["--primitives", "6", "--iterations", "300", "--seed", "4", "--quiet", "--checkpoint-every", "25"]
 
 
 def learn(*args: str, env: dict | None = None) -> subprocess.Popen:
@@ -20,22 +22,32 @@ def learn(*args: str, env: dict | None = None) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True, env=env)
 
 
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory) -> Path:
+def _uninterrupted(tmp_path_factory, args: list[str]) -> Path:
+    """The run of `args`, uninterrupted (in this process)."""
+    from fep_bullet.cli import main
+
     out = tmp_path_factory.mktemp("ref") / "run"
-    proc = learn("--out", str(out), *ARGS)
-    _, err = proc.communicate(timeout=600)
-    assert proc.returncode == 0, err
+    assert main(["learn", "--out", str(out), *args]) == 0
     return out
 
 
-def _finish(out: Path, env: dict) -> None:
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> Path:
+    return _uninterrupted(tmp_path_factory, ARGS)
+
+
+@pytest.fixture(scope="module")
+def short_reference(tmp_path_factory) -> Path:
+    return _uninterrupted(tmp_path_factory, SHORT)
+
+
+def _finish(out: Path, env: dict, args: list[str] = ARGS) -> None:
     """Resume (or restart, if the kill came before config.toml existed) until the run ends."""
     for _ in range(5):
         if (out / "config.toml").is_file():
             proc = learn("--resume", str(out), "--quiet", env=env)
         else:
-            proc = learn("--out", str(out), "--overwrite", *ARGS, env=env)
+            proc = learn("--out", str(out), "--overwrite", *args, env=env)
         _, err = proc.communicate(timeout=600)
         if proc.returncode == 0 and (out / "metrics.json").is_file():
             return
@@ -108,9 +120,9 @@ def test_sigkill_while_a_checkpoint_is_being_written(reference, tmp_path):
     assert hit >= 1
 
 
-def test_sigterm_checkpoints_and_exits_143(reference, tmp_path):
+def test_sigterm_checkpoints_and_exits_143(short_reference, tmp_path):
     out = tmp_path / "run"
-    proc = learn("--out", str(out), *ARGS)
+    proc = learn("--out", str(out), *SHORT)
     _wait_for_checkpoint(proc, out)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
@@ -119,8 +131,8 @@ def test_sigterm_checkpoints_and_exits_143(reference, tmp_path):
     assert proc.returncode == 143, err
     assert "fep-bullet learn --resume" in err and "Traceback" not in err
     assert (out / "checkpoint.npz").is_file()
-    _finish(out, dict(os.environ))
-    _same(reference, out)
+    _finish(out, dict(os.environ), SHORT)
+    _same(short_reference, out)
 
 
 def test_the_run_lock_refuses_a_second_writer_and_is_taken_over_from_a_dead_one(tmp_path):

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from controllers.reservoir import Reservoir
+from fep_bullet.cli import main
 from fep_bullet.config import RunConfig
 from fep_bullet.experiments.pool import PhysicsPool
 from fep_bullet.experiments.world import PrimitiveWorld, make_env
@@ -34,17 +35,13 @@ def _same(a: Path, b: Path) -> None:
 @pytest.fixture(scope="module")
 def one_worker(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("w1") / "run"
-    proc = learn("--out", str(out), "--workers", "1", *ARGS)
-    _, err = proc.communicate(timeout=600)
-    assert proc.returncode == 0, err
+    assert main(["learn", "--out", str(out), "--workers", "1", *ARGS]) == 0
     return out
 
 
 def test_two_workers_give_the_bits_of_one(one_worker, tmp_path):
     out = tmp_path / "run"
-    proc = learn("--out", str(out), "--workers", "2", *ARGS)
-    _, err = proc.communicate(timeout=600)
-    assert proc.returncode == 0, err
+    assert main(["learn", "--out", str(out), "--workers", "2", *ARGS]) == 0  # spawns its two workers from here
     _same(one_worker, out)
 
 

@@ -65,6 +65,7 @@ def test_verify_third_party_two_joint_arm_passes(data_path):
     assert all(v == "pass" for _, v in table(proc.stdout).values())
 
 
+@pytest.mark.slow
 def test_verify_kuka_draws_from_its_derived_start_but_not_from_straight_up(data_path):
     """The iiwa's kinematics agree.  Its derived start posture is away from singularities, so the pen can move in
     the canvas plane there; at q = 0 all its joints line up on the vertical, so the pen moves along one
