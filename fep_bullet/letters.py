@@ -53,7 +53,8 @@ UCI_SHA256 = "00ab9af03f74167b5ddee9d5f3e7ed3da8df0bc49d2e9c4078c51857fdc13ebe" 
 DATA_ENV_VAR = "FEP_BULLET_DATA"
 MAT_FILENAME = "mixoutALL_shifted.mat"
 PACKED_NAME = "character_trajectories.npz"
-PACKED_SHA256 = "55ae0ed8669250fcf0b8c9656e6f9bdec7e44c9ee91483f325c7c171b7a37297"  # of fep_bullet/data/character_trajectories.npz, as `fep-bullet data pack` prints it
+#: sha256 of bundled_file(), as `fep-bullet data pack` printed it; checked each time the file is read.
+PACKED_SHA256 = "55ae0ed8669250fcf0b8c9656e6f9bdec7e44c9ee91483f325c7c171b7a37297"
 MAX_BYTES = 64 * 2**20  # larger data files are refused unread (the real ones have under 2 MB)
 
 _DIMENSION_NAME = "CharacterTrajectoriesDimension{dim}_{split}.arff"
@@ -415,7 +416,7 @@ def read_uci_mat(path: str | os.PathLike[str]) -> CharacterTrajectories:
 
 _PACK_FORMAT = 1
 _PACK_SCALE = 10**6  # the UEA files give every step with at most 6 decimals: step = integer / 10**6, exactly
-_PACK_ORDER = 6  # differences of the integers, sample by sample, before compression (the smallest file of 1..9)
+_PACK_ORDER = 6  # differences of the integers, sample by sample: the steps are smooth, the residuals small
 _PACK_MEMBERS = {"format": "i", "scale": "i", "order": "i", "labels": "u", "splits": "u", "lengths": "u",
                  "residuals": "u", "attribution": "U"}
 PACKED_ATTRIBUTION = (
@@ -469,10 +470,12 @@ def pack(folder: str | os.PathLike[str], out: str | os.PathLike[str]) -> str:
         for row, k in enumerate(n):
             steps = np.stack((x[row, :k], y[row, :k]))
             scaled = np.round(steps * _PACK_SCALE)
-            for axis, step in np.argwhere(scaled / _PACK_SCALE != steps)[:1]:
+            bad = np.argwhere(scaled / _PACK_SCALE != steps)
+            if len(bad):
+                axis, step = bad[0]
                 raise DataError(f"{folder}: the {'xy'[axis]} step {step} of {split} row {row + 1} is "
-                                f"{float(steps[axis, step])!r}, not a whole number of millionths, so it cannot be packed "
-                                "exactly.")
+                                f"{float(steps[axis, step])!r}, not a whole number of millionths, so it cannot be "
+                                "packed exactly.")
             ints.append(scaled.astype(np.int64))
         lengths += list(n)
         labels += list(rows)
@@ -480,7 +483,7 @@ def pack(folder: str | os.PathLike[str], out: str | os.PathLike[str]) -> str:
     lengths = np.array(lengths, dtype=np.uint16)
     residuals = _differences(np.concatenate(ints, axis=1), lengths.astype(np.int64), _PACK_ORDER)
     _check(np.abs(residuals).max() < 2**31, f"the steps in {folder} are too large to pack into 32-bit integers.")
-    # Byte planes (all the lowest bytes, then the next ...) compress about 6% better than whole integers.
+    # As byte planes (every lowest byte, then every next one ...), which compress better than whole integers.
     planes = residuals.astype("<i4").view(np.uint8).reshape(2, -1, 4).transpose(0, 2, 1)
     arrays = {"format": np.int64(_PACK_FORMAT), "scale": np.int64(_PACK_SCALE), "order": np.int64(_PACK_ORDER),
               "labels": np.array(labels, dtype=np.uint8), "splits": np.array(splits, dtype=np.uint8),

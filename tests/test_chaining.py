@@ -291,8 +291,8 @@ def test_chain_command_beam_planner_ends_no_worse_than_greedy(tmp_path, letters_
     final = {}
     for name, extra in (("greedy", []), ("beam", ["--beam-width", "2"])):
         args = _parser().parse_args(["chain", "--repertoire", str(tmp_path / "repertoire.npz"), "--letter", "c",
-                                     "--steps", "2", "--classes", "paper", "--data", str(letters_file), "--planner", name,
-                                     *extra, "--out", str(tmp_path / name)])
+                                     "--steps", "2", "--classes", "paper", "--data", str(letters_file),
+                                     "--planner", name, *extra, "--out", str(tmp_path / name)])
         assert args.func(args) == 0
         summary = json.loads((tmp_path / name / "chain_c.json").read_text())
         assert len(summary["ks"]) == 2 and summary["replay_exact"]

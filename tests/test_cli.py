@@ -128,7 +128,8 @@ def test_data_download_keeps_nothing_that_fails_the_checksum(tmp_path, capsys):
 
 
 def test_data_missing_folder(tmp_path, capsys):
-    assert_user_error(run_main(capsys, "data", "info", "--data", str(tmp_path / "nope")), "no Character Trajectories data")
+    result = run_main(capsys, "data", "info", "--data", str(tmp_path / "nope"))
+    assert_user_error(result, "no Character Trajectories data")
 
 
 def test_a_run_prints_its_summary_and_not_pybullets_build_banner(tmp_path):

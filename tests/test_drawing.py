@@ -25,7 +25,8 @@ def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_pat
     base = RunConfig().replace(search={"iterations": 20, "steps": 30})
     out = tmp_path / "eval"
     out.mkdir()
-    report = evaluate_chaining(base, [3], 1, ["c", "s"], out, workers=1, data=str(letters_file), steps=2, classes="paper")
+    report = evaluate_chaining(base, [3], 1, ["c", "s"], out, workers=1, data=str(letters_file), steps=2,
+                               classes="paper")
     quality = DrawingQuality.load(out / "quality.npz")
     assert quality.letters == ("c", "s")
     saved = json.loads((out / "chaining.json").read_text())

@@ -26,6 +26,8 @@ from fep_bullet.letters import (
     read_uci_mat,
 )
 
+from helpers import run_main
+
 NAN = float("nan")
 STEPS = 6  # time-step attributes in the small test files
 
@@ -353,6 +355,23 @@ def test_pack_gives_back_the_arff_paths_and_the_same_bytes(tmp_path: Path) -> No
     assert letters.pack(folder, tmp_path / "b.npz") == sha  # the same files give the same bytes
     assert packed.digest() == read_arff_dimensions(folder).digest() != read_uci_mat(
         write_mat(tmp_path / "m.mat")).digest()  # the .mat has split "all"
+
+
+def test_data_pack_and_info_commands(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    folder = write_dimension_folder(tmp_path / "uea")
+    out = tmp_path / "small.npz"
+    result = run_main(capsys, "data", "pack", str(folder), "--out", str(out))
+    sha = hashlib.sha256(out.read_bytes()).hexdigest()
+    assert result.returncode == 0 and result.stderr == ""
+    assert result.stdout == (f"packed 3 samples from {folder} into {out}: {out.stat().st_size} bytes, sha256 {sha} "
+                             "(not the bundled copy's)\n")
+    info = run_main(capsys, "data", "info", "--data", str(out))
+    assert info.returncode == 0
+    assert info.stdout.splitlines() == [
+        f"3 samples from {out} (the given location)",
+        "per letter: " + " ".join(f"{L}={int(L in 'agz')}" for L in LETTERS),
+        "per split: train=2 test=1",
+        f"sha256 of the paths: {read_arff_dimensions(folder).digest()}"]
 
 
 def test_pack_refuses_a_step_that_is_not_a_whole_number_of_millionths(tmp_path: Path) -> None:
