@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -120,6 +121,37 @@ def test_sigkill_while_a_checkpoint_is_being_written(reference, tmp_path):
     assert hit >= 1
 
 
+def test_sigterm_in_process_checkpoints_returns_143_and_resumes_bit_for_bit(short_reference, tmp_path, capsys):
+    """The signal path of learn, in this process: a thread sends SIGTERM once the first checkpoint exists."""
+    from fep_bullet.cli import main
+
+    out = tmp_path / "run"
+
+    def terminate_after_the_first_checkpoint() -> None:
+        deadline = time.time() + 120
+        while not (out / "checkpoint.npz").exists() and time.time() < deadline:
+            time.sleep(0.002)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    # learn catches SIGTERM while it runs; this handler takes a signal that would land after it returned.
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: None)
+    sender = threading.Thread(target=terminate_after_the_first_checkpoint)
+    try:
+        sender.start()
+        code = main(["learn", "--out", str(out), *SHORT])
+        sender.join()
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    err = capsys.readouterr().err
+    if code == 0:
+        pytest.fail("the run finished before SIGTERM arrived; lengthen it")
+    assert code == 143, err
+    assert "fep-bullet learn --resume" in err and (out / "checkpoint.npz").is_file()
+    assert main(["learn", "--resume", str(out), "--quiet"]) == 0
+    _same(short_reference, out)
+
+
+@pytest.mark.slow  # the same through the command line's exit code, in a child process
 def test_sigterm_checkpoints_and_exits_143(short_reference, tmp_path):
     out = tmp_path / "run"
     proc = learn("--out", str(out), *SHORT)

@@ -148,6 +148,7 @@ def test_mean_stroke_length_is_the_pen_path_length_in_pixels(short_run):
     for block in ("initial", "final", "random"):
         assert 1.0 < m[block]["mean_stroke_length"] < 64 * 4, m[block]
 
+
 def test_summary_line_says_how_many_filters_won_against_chance(short_run):
     from fep_bullet.experiments.learn import chance_index_error, summary_line
 
