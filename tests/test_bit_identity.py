@@ -1,5 +1,5 @@
 """Refactoring guard: short runs of `learn`, `chain` and `evaluate-chaining` give the same bits as the
-recorded ones.
+recorded ones (the five commands run one after the other in one child process).
 
 The digests below were recorded with the code of commit f79f2c3 (the last one before the module
 redesign) by running this file with ``FEP_BULLET_PRINT_DIGESTS=1``.  A change that alters any of
@@ -117,26 +117,32 @@ def _run_digest(folder: Path) -> str:
     return h.hexdigest()
 
 
-def _cli(tmp: Path, env: dict[str, str], *args: str) -> None:
-    proc = subprocess.run([sys.executable, "-m", "fep_bullet", *args], cwd=tmp, env=env,
-                          capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
+#: Runs each command line of argv[1] (JSON) with fep_bullet.cli.main, one after the other, in one process.
+_DRIVER = """import json, sys
+from fep_bullet.cli import main
+for args in json.loads(sys.argv[1]):
+    if main(args) != 0:
+        sys.exit(f"fep-bullet {' '.join(args)} failed")"""
 
 
 @pytest.fixture(scope="module")
 def digests(tmp_path_factory, letters_file):
     env = _pinned_environment()
-    data = ("--data", str(letters_file))  # the bundled copy, whatever this machine's FEP_BULLET_DATA says
+    data = ["--data", str(letters_file)]  # the bundled copy, whatever this machine's FEP_BULLET_DATA says
     tmp = tmp_path_factory.mktemp("bits")
     (tmp / "variant.toml").write_text(VARIANT_TOML)
-    _cli(tmp, env, "learn", "--primitives", "8", "--iterations", "300", "--seed", "5", "--out", "A")
-    _cli(tmp, env, "learn", "--config", "variant.toml", "--primitives", "6", "--iterations", "200", "--seed", "2",
-         "--out", "B")
-    _cli(tmp, env, "chain", "--repertoire", "A/repertoire.npz", "--letter", "c", "--classes", "paper", *data,
-         "--out", "C")
-    _cli(tmp, env, "chain", "--repertoire", "B/repertoire.npz", "--letter", "s", *data, "--out", "D")
-    _cli(tmp, env, "evaluate-chaining", "--sizes", "4", "--repertoires", "2", "--iterations", "60", "--letters", "c",
-         "s", "--workers", "1", *data, "--out", "E")
+    commands = [
+        ["learn", "--primitives", "8", "--iterations", "300", "--seed", "5", "--out", "A"],
+        ["learn", "--config", "variant.toml", "--primitives", "6", "--iterations", "200", "--seed", "2", "--out", "B"],
+        ["chain", "--repertoire", "A/repertoire.npz", "--letter", "c", "--classes", "paper", *data, "--out", "C"],
+        ["chain", "--repertoire", "B/repertoire.npz", "--letter", "s", *data, "--out", "D"],
+        ["evaluate-chaining", "--sizes", "4", "--repertoires", "2", "--iterations", "60", "--letters", "c", "s",
+         "--workers", "1", *data, "--out", "E"],
+    ]
+    # One child for the five commands: the pinned environment must be set before numpy loads.
+    proc = subprocess.run([sys.executable, "-c", _DRIVER, json.dumps(commands)], cwd=tmp, env=env,
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
     got = {name: _run_digest(tmp / folder) for name, folder in
            zip(DIGESTS, ("A", "B", "C", "D", "E"))}
     if os.environ.get("FEP_BULLET_PRINT_DIGESTS"):
@@ -144,7 +150,6 @@ def digests(tmp_path_factory, letters_file):
     return got
 
 
-@pytest.mark.slow  # five command-line runs, about 40 s of CPU: more than the default tier can spend
 @pytest.mark.parametrize("name", list(DIGESTS))
 def test_outputs_are_bit_identical_to_the_recorded_ones(digests, name):
     assert digests[name] == DIGESTS[name]
