@@ -144,13 +144,18 @@ def assert_png_drawn(path, figsize: tuple[float, float] | None = None, min_ink: 
     return grey
 
 
-def square_after(task: tuple[int, float]) -> tuple[int, float]:
-    """A cheap task for a process pool: sleep ``task[1]`` seconds, then return ``task[0]`` squared and the
-    time it finished (time.monotonic, one clock for every process of the machine)."""
+def square_after(task: tuple[int, str, tuple[int, ...]]) -> tuple[int, float]:
+    """A cheap task for a process pool: ``(x, folder, others)`` waits (at most 60 s) until the tasks `others`
+    have left their marks in `folder`, leaves its own, and returns x squared and the time it finished
+    (time.monotonic, one clock for every process of the machine)."""
     import time
+    from pathlib import Path
 
-    x, seconds = task
-    time.sleep(seconds)
+    x, folder, others = task
+    deadline = time.monotonic() + 60.0
+    while not all((Path(folder) / f"{k}.done").exists() for k in others) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    (Path(folder) / f"{x}.done").touch()
     return x * x, time.monotonic()
 
 

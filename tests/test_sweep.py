@@ -28,15 +28,18 @@ def strip_times(s: dict) -> dict:
     return s
 
 
-def test_parallel_map_returns_results_in_task_order_when_they_finish_out_of_order():
-    # Task 0 sleeps 1.5 s in one worker while the other worker finishes tasks 1-5: the pool's completion
+def test_parallel_map_returns_results_in_task_order_when_they_finish_out_of_order(tmp_path):
+    # Task 0 waits in one worker until the other worker has finished tasks 1-5: the pool's completion
     # order is not the task order, and the results still come back in task order.
-    tasks = [(x, 1.5 if x == 0 else 0.0) for x in range(6)]
+    tasks = [(0, str(tmp_path / "two"), (1, 2, 3, 4, 5))] + [(x, str(tmp_path / "two"), ()) for x in range(1, 6)]
+    (tmp_path / "two").mkdir()
     out = parallel_map(square_after, tasks, workers=2)
     assert [value for value, _ in out] == [0, 1, 4, 9, 16, 25]
     finished = [stamp for _, stamp in out]
     assert finished[0] > max(finished[1:])  # task 0 really finished last
-    assert [value for value, _ in parallel_map(square_after, tasks, workers=1)] == [0, 1, 4, 9, 16, 25]
+    (tmp_path / "one").mkdir()
+    in_order = [(x, str(tmp_path / "one"), tuple(range(x))) for x in range(6)]  # each waits for those before it
+    assert [value for value, _ in parallel_map(square_after, in_order, workers=1)] == [0, 1, 4, 9, 16, 25]
 
 
 @pytest.mark.slow
