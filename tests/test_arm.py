@@ -13,8 +13,8 @@ from fep_bullet.errors import InputError, PenFrameError, URDFError
 from fep_bullet.testing import (assert_fk_matches_pybullet, assert_fk_matches_yourdfpy,
                                 assert_jacobian_matches_finite_differences, random_configurations)
 
-from conftest import (branching_urdf, closed_form_2dof, continuous_urdf, planar_3dof_urdf,
-                      spatial_3dof_urdf)
+from helpers import (branching_urdf, closed_form_2dof, continuous_urdf, planar_3dof_urdf,
+                     spatial_3dof_urdf)
 
 
 def test_default_arm_is_installed_and_found():
@@ -429,7 +429,7 @@ def test_an_arm_needs_two_joints_that_move(write_urdf, capsys):
 def test_the_derived_posture_lifts_a_pen_that_the_middle_of_the_range_puts_below_the_base(write_urdf):
     """A shoulder pitching about y in [-0.4, 1.6] rad (positive turns the arm down): the middle of its range,
     0.6 rad, puts the pen below the base; the derived posture keeps it above."""
-    from conftest import _joint, _link
+    from helpers import _joint, _link
 
     body = _link("base", 0.1) + _link("l1", 0.1) + _link("l2", 0.5) + _link("l3", 0.4) + _link("pen", 0.01)
     body += _joint("yaw", "base", "l1", "0 0 0", "0 0 1")

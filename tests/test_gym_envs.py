@@ -6,10 +6,11 @@ import dataclasses
 import math
 import warnings
 
-import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
+
+gym = pytest.importorskip("gymnasium")  # the `gym` extra (also in `test`)
+from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 from controllers.planning import planner
 from controllers.reservoir import Reservoir
@@ -20,7 +21,7 @@ from fep_bullet.errors import InputError
 from fep_bullet.experiments.chain import EnvWorld
 from fep_bullet.gym_envs import ENV_IDS, ChainEnv, DrawEnv, random_repertoire
 
-from conftest import planar_3dof_urdf
+from helpers import planar_3dof_urdf
 
 T = 30  # control steps per primitive: short chains
 
