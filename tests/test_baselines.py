@@ -16,6 +16,8 @@ from fep_bullet.cli import main
 from fep_bullet.config import RunConfig
 from fep_bullet.experiments.learn import run_learning
 
+from helpers import assert_png_drawn
+
 pytest.importorskip("ribs")
 
 
@@ -122,11 +124,12 @@ def test_each_method_learns_n_distinct_finite_primitives_on_its_budget_determini
 
 
 # ---------------------------------------------------------------- the comparison command
-def test_comparison_command_end_to_end(tmp_path, capsys):
+@pytest.mark.slow  # 16 learning runs and 16 chains; the default tier learns each method once above
+def test_comparison_command_end_to_end(tmp_path, capsys, letters_file):
     out = tmp_path / "cmp"
     code = main(["evaluate-chaining", "--methods", "random,fep,map-elites,diayn-objective", "--sizes", "4",
                  "--repertoires", "2", "--letters", "c", "l", "--iterations", "24", "--workers", "1",
-                 "--out", str(out)])
+                 "--data", str(letters_file), "--out", str(out)])
     assert code == 0
     printed = capsys.readouterr().out
     for m in ("fep", "random", "map-elites", "diayn-objective"):
@@ -141,7 +144,8 @@ def test_comparison_command_end_to_end(tmp_path, capsys):
         assert d["units"] == 2
         assert d["mean_difference"] == pytest.approx(per[m]["mean"] - per["fep"]["mean"], abs=1e-12)
     assert rep["statistics"]["hit"]["pooled_minus_fep"]["random"]["units"] == 2
-    assert (out / "comparison.png").is_file() and (out / "drawings.png").is_file()
+    assert_png_drawn(out / "comparison.png", figsize=(11, 3.8))
+    assert_png_drawn(out / "drawings.png")
 
 
 @pytest.mark.parametrize("methods, fragment", [("fep,pso", "unknown method 'pso'"),

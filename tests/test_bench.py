@@ -6,12 +6,17 @@ import json
 import subprocess
 import sys
 
+import pytest
+
+from helpers import assert_png_drawn, assert_user_error, run_main
+
 
 def _bench(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "fep_bullet", "bench", *args], capture_output=True, text=True,
                           timeout=300)
 
 
+@pytest.mark.slow  # the whole bench with its worker pools; --scaling below runs in the default tier
 def test_bench_json_reports_the_floor_ratios_and_stage_shares():
     proc = _bench("--json", "--no-rss", "--repeats", "2", "--iterations", "40", "--workers", "2")
     assert proc.returncode == 0, proc.stderr
@@ -81,11 +86,10 @@ def test_bench_scaling_writes_json_and_png_with_every_point(tmp_path):
     for p in r["by_n"] + r["by_dof"]:
         assert p["seconds_per_iteration"] > 0 and p["floor_seconds_per_rollout"] > 0
         assert p["ratio_to_floor"] == 2 * p["floor_seconds_per_rollout"] / p["seconds_per_iteration"]
-    assert (tmp_path / "scaling.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert_png_drawn(tmp_path / "scaling.png", figsize=(9, 3.6))
 
 
-def test_bench_refuses_bad_values_with_exit_2():
+def test_bench_refuses_bad_values_with_exit_2(capsys):
     for args, fragment in ((("--repeats", "0"), "--repeats"), (("--iterations", "3", "--repeats", "5"), "--iterations"),
                            (("--workers", "0"), "--workers")):
-        proc = _bench("--no-rss", *args)
-        assert proc.returncode == 2 and fragment in proc.stderr and "Traceback" not in proc.stderr
+        assert_user_error(run_main(capsys, "bench", "--no-rss", *args), fragment)

@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,14 +15,13 @@ from controllers.errors import ParameterError
 from controllers.repertoire import Repertoire
 from controllers.reservoir import Reservoir, ReservoirConfig
 from fep_bullet.canvas import CanvasConfig
-from fep_bullet.classifier import CHAIN_CANVAS, LetterClassifier
+from fep_bullet.classifier import CHAIN_CANVAS
 from fep_bullet.config import RunConfig, to_toml
 from fep_bullet.errors import ConfigError, DataError, RepertoireError
 from fep_bullet.experiments import chain
 from fep_bullet.experiments.chain import EnvWorld, chain_env, executed, replay_chain
 
-DATA = Path(os.environ.get("FEP_BULLET_DATA") or
-            Path(__file__).resolve().parents[1].parent / "shared" / "data" / "character_trajectories")
+from helpers import assert_png_drawn
 
 
 # --------------------------------------------------------------------------
@@ -173,19 +170,8 @@ def test_greedy_chain_reports_an_inexact_rewind():
 # --------------------------------------------------------------------------
 
 
-def _small_setup(n: int = 6, T: int = 40, seed: int = 0):
-    cfg = RunConfig().replace(search={"steps": T, "primitives": max(n, 2)})
-    res = Reservoir(ReservoirConfig(n_units=40, seed=seed), 2)
-    rng = np.random.default_rng(seed)
-    rep = Repertoire(rng.normal(0.0, 1.0, size=(n, 40)), res, np.zeros((n, 4)), to_toml(cfg))
-    d = CHAIN_CANVAS.size ** 2
-    means = np.clip(rng.uniform(0.0, 0.4, size=(2, d)), 0, 1)
-    clf = LetterClassifier(("a", "b"), means, temperature=7.0, canvas=CHAIN_CANVAS)
-    return cfg, rep, clf
-
-
-def test_greedy_step_equals_brute_force_for_one_step():
-    cfg, rep, clf = _small_setup()
+def test_greedy_step_equals_brute_force_for_one_step(small_chain):
+    cfg, rep, clf = small_chain()
     score = clf.scorer("a")
     A = rep.commands(cfg.search.steps)
     env = chain_env(cfg, CHAIN_CANVAS)
@@ -203,8 +189,8 @@ def test_greedy_step_equals_brute_force_for_one_step():
     assert len(set(np.round(brute, 9))) == rep.n  # the candidates really differ
 
 
-def test_rewind_leaves_no_trace():
-    cfg, rep, clf = _small_setup(seed=1)
+def test_rewind_leaves_no_trace(small_chain):
+    cfg, rep, clf = small_chain(seed=1)
     A = rep.commands(cfg.search.steps)
     env = chain_env(cfg, CHAIN_CANVAS)
     try:
@@ -241,8 +227,8 @@ def test_rewind_leaves_no_trace():
         env.close()
 
 
-def test_canvas_mismatch_is_refused():
-    cfg, rep, clf = _small_setup()
+def test_canvas_mismatch_is_refused(small_chain):
+    cfg, rep, clf = small_chain()
     env = chain_env(cfg, CanvasConfig(size=64, extent=4.0))  # not the classifier's canvas
     try:
         with pytest.raises(ConfigError, match="canvas"):
@@ -262,14 +248,14 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def test_chain_command_writes_its_files(tmp_path):
+def test_chain_command_writes_its_files(tmp_path, letters_file):
     cfg = RunConfig().replace(search={"steps": 30, "primitives": 6})
     res = Reservoir(ReservoirConfig(n_units=30, seed=4), 2)
     rep = Repertoire(np.random.default_rng(4).normal(size=(6, 30)), res, np.zeros((6, 4)), to_toml(cfg))
     rep.save(tmp_path / "repertoire.npz")
     out = tmp_path / "out"
     args = _parser().parse_args(["chain", "--repertoire", str(tmp_path / "repertoire.npz"), "--letter", "s",
-                                 "--steps", "2", "--classes", "paper", "--data", str(DATA), "--gif", "--out",
+                                 "--steps", "2", "--classes", "paper", "--data", str(letters_file), "--gif", "--out",
                                  str(out)])
     assert args.func(args) == 0
     summary = json.loads((out / "chain_s.json").read_text())
@@ -289,7 +275,15 @@ def test_chain_command_writes_its_files(tmp_path):
     assert summary["classes"] == "paper"
     assert summary["chamfer_px"] > 0 and 0.5 < summary["quality_threshold"] < 1.0
     assert summary["looks_like"] == (summary["quality"] >= summary["quality_threshold"])
-    assert (out / "chain_s.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # The judge, which never sees the planner's model, reads the drawing the .npy holds.
+    from fep_bullet.judge import Judge
+
+    drawing = np.load(out / "chain_s.npy", allow_pickle=False)
+    reading = Judge.default().read(drawing)[0]
+    assert drawing.shape == (64, 64) and drawing.reshape(-1).tolist() == summary_image(summary, out)
+    assert (summary["read_as"], summary["legible"]) == (reading.read_as, reading.legible("s"))
+    assert summary["confidence"] == pytest.approx(reading.confidence)
+    assert_png_drawn(out / "chain_s.png", figsize=(11.5, 4.0))
     from PIL import Image
 
     with Image.open(out / "chain_s.gif") as gif:
@@ -297,7 +291,7 @@ def test_chain_command_writes_its_files(tmp_path):
         assert gif.size == (320, 320)
 
 
-def test_chain_command_beam_planner_ends_no_worse_than_greedy(tmp_path):
+def test_chain_command_beam_planner_ends_no_worse_than_greedy(tmp_path, letters_file):
     cfg = RunConfig().replace(search={"steps": 30, "primitives": 5})
     res = Reservoir(ReservoirConfig(n_units=30, seed=7), 2)
     rep = Repertoire(np.random.default_rng(7).normal(size=(5, 30)), res, np.zeros((5, 4)), to_toml(cfg))
@@ -305,8 +299,8 @@ def test_chain_command_beam_planner_ends_no_worse_than_greedy(tmp_path):
     final = {}
     for name, extra in (("greedy", []), ("beam", ["--beam-width", "2"])):
         args = _parser().parse_args(["chain", "--repertoire", str(tmp_path / "repertoire.npz"), "--letter", "c",
-                                     "--steps", "2", "--classes", "paper", "--data", str(DATA), "--planner", name,
-                                     *extra, "--out", str(tmp_path / name)])
+                                     "--steps", "2", "--classes", "paper", "--data", str(letters_file),
+                                     "--planner", name, *extra, "--out", str(tmp_path / name)])
         assert args.func(args) == 0
         summary = json.loads((tmp_path / name / "chain_c.json").read_text())
         assert len(summary["ks"]) == 2 and summary["replay_exact"]
@@ -319,14 +313,14 @@ def test_chain_command_beam_planner_ends_no_worse_than_greedy(tmp_path):
         bad.func(bad)
 
 
-def test_chain_command_user_errors(tmp_path):
+def test_chain_command_user_errors(tmp_path, letters_file):
     cfg = RunConfig().replace(search={"steps": 10, "primitives": 2})
     rep = Repertoire(np.zeros((2, 20)), Reservoir(ReservoirConfig(n_units=20), 2), np.zeros((2, 4)), to_toml(cfg))
     rep.save(tmp_path / "r.npz")
     parser = _parser()
 
     def run(*extra):
-        args = parser.parse_args(["chain", "--repertoire", str(tmp_path / "r.npz"), "--data", str(DATA),
+        args = parser.parse_args(["chain", "--repertoire", str(tmp_path / "r.npz"), "--data", str(letters_file),
                                   "--out", str(tmp_path / "o"), *extra])
         return args.func(args)
 
@@ -349,3 +343,32 @@ def test_chain_command_user_errors(tmp_path):
                                   "--out", str(tmp_path / "o")])
         args.func(args)
     assert not (tmp_path / "o").exists()  # nothing written on error
+
+
+def summary_image(summary, out):
+    """The final image a chain's files agree on: the .npy as a flat list (the JSON has no image)."""
+    return np.load(out / f"chain_{summary['letter']}.npy").reshape(-1).tolist()
+
+
+def test_chain_command_with_the_path_model_traces_any_letter_and_the_judge_reads_it(tmp_path, letters_file):
+    cfg = RunConfig().replace(search={"steps": 40, "primitives": 6})
+    res = Reservoir(ReservoirConfig(n_units=30, seed=3), 2)
+    rep = Repertoire(np.random.default_rng(3).normal(size=(6, 30)), res, np.zeros((6, 4)), to_toml(cfg))
+    rep.save(tmp_path / "repertoire.npz")
+    out = tmp_path / "o"
+    args = _parser().parse_args(["chain", "--repertoire", str(tmp_path / "repertoire.npz"), "--letter", "a",
+                                 "--steps", "4", "--exemplars", "1", "--beam-width", "2", "--data", str(letters_file),
+                                 "--out", str(out)])
+    assert args.func(args) == 0
+    summary = json.loads((out / "chain_a.json").read_text())
+    assert summary["model"] == "path" and 1 <= summary["steps"] <= 4 and summary["replay_exact"]
+    assert summary["settings"]["width"] == 2 and summary["settings"]["exemplars"] == 1
+    assert len(summary["durations"]) == summary["steps"] and all(3 <= t <= 40 for t in summary["durations"])
+    assert summary["efe_total"] == pytest.approx(sum(summary["efe"])) and summary["efe_total"] < 0
+    assert 0 < summary["written"] <= 1 and summary["progress"] == sorted(summary["progress"])
+    assert summary["letter_size"] == pytest.approx(0.7) and summary["canvas"]["extent"] == 2.0
+    from fep_bullet.judge import Judge
+
+    reading = Judge.default().read(np.load(out / "chain_a.npy"))[0]
+    assert (summary["read_as"], summary["legible"]) == (reading.read_as, reading.legible("a"))
+    assert_png_drawn(out / "chain_a.png")

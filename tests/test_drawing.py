@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,15 +18,16 @@ from fep_bullet.experiments.evaluate import ChainStudy, evaluate_chaining
 from fep_bullet.letters import LETTERS
 from fep_bullet.quality import DrawingQuality
 
-DATA = Path(os.environ["FEP_BULLET_DATA"])
+from helpers import assert_png_drawn
 
 
-def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_path, capsys):
+
+def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_path, capsys, letters_file):
     base = RunConfig().replace(search={"iterations": 20, "steps": 30})
     out = tmp_path / "eval"
     out.mkdir()
     study = ChainStudy(sizes=(3,), repertoires=1, letters=("c", "s"), model="classes", classes="paper", steps=2)
-    report = evaluate_chaining(base, study, out, data=str(DATA))
+    report = evaluate_chaining(base, study, out, data=str(letters_file))
     quality = DrawingQuality.load(out / "quality.npz")
     assert quality.letters == ("c", "s")
     saved = json.loads((out / "chaining.json").read_text())
@@ -51,7 +50,7 @@ def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_pat
         # The quality's paired statistics are those of the same records.
         assert report["statistics"]["quality"]["per_size"]["3"][kind]["mean"] == pytest.approx(
             dr[kind]["mean_quality"])
-    assert (out / "drawings.png").read_bytes()[:4] == b"\x89PNG"
+    assert_png_drawn(out / "drawings.png")
     # drawing-report counts the same records.
     from fep_bullet.cli import main
 
@@ -59,7 +58,7 @@ def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_pat
     looks = sum(c["looks_like"] for c in saved["chains"])
     assert f"all chains: {looks} of 4 look like their letter" in capsys.readouterr().out
 
-    reach = drawing.reachable(out, chains=15, data_location=str(DATA))
+    reach = drawing.reachable(out, chains=15, data_location=str(letters_file))
     assert set(reach["letter_extent_m"]) == {"c", "s"}
     assert 0.3 < reach["letter_extent_m"]["c"]["median"] < 1.2
     for r in reach["repertoires"]:
@@ -70,15 +69,15 @@ def test_evaluate_chaining_reports_the_drawings_and_reachable_reads_them(tmp_pat
         cell = reach["summary"][f"3 {kind}"]["letters"]["c"]
         r = [x for x in reach["repertoires"] if x["kind"] == kind][0]["letters"]["c"]
         assert cell["mean_best"] == r["best"] and cell["reached"] == int(r["looks_like"] > 0)
-    again = drawing.reachable(out, chains=15, data_location=str(DATA))
+    again = drawing.reachable(out, chains=15, data_location=str(letters_file))
     assert again["repertoires"] == reach["repertoires"]  # seeded
 
     # The classifier of a folder is for one class set: asking for another is refused.
     with pytest.raises(ConfigError, match="--classes all"):
-        evaluate_chaining(base, dataclasses.replace(study, classes="all"), out, data=str(DATA))
+        evaluate_chaining(base, dataclasses.replace(study, classes="all"), out, data=str(letters_file))
 
 
-def test_chain_with_all_twenty_letters_as_hidden_states(tmp_path):
+def test_chain_with_all_twenty_letters_as_hidden_states(tmp_path, letters_file):
     cfg = RunConfig().replace(search={"steps": 30, "primitives": 4})
     res = Reservoir(ReservoirConfig(n_units=30, seed=5), 2)
     Repertoire(np.random.default_rng(5).normal(size=(4, 30)), res, np.zeros((4, 4)), to_toml(cfg)).save(
@@ -86,7 +85,7 @@ def test_chain_with_all_twenty_letters_as_hidden_states(tmp_path):
     parser = argparse.ArgumentParser(prog="fep-bullet")
     chain.register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(["chain", "--repertoire", str(tmp_path / "r.npz"), "--letter", "h", "--steps", "1",
-                              "--classes", "all", "--data", str(DATA), "--out", str(tmp_path / "o")])
+                              "--classes", "all", "--data", str(letters_file), "--out", str(tmp_path / "o")])
     assert args.func(args) == 0
     s = json.loads((tmp_path / "o" / "chain_h.json").read_text())
     assert s["letters"] == list(LETTERS) and s["classes"] == "all"
@@ -123,12 +122,11 @@ def test_classes_criterion_by_hand():
         drawing.compare_classes(paper, {**better, "run_seeds": [7, 8, 9]})
 
 
-def test_none_state_takes_the_blank_canvas_and_scribbles_but_not_letters():
+def test_none_state_takes_the_blank_canvas_and_scribbles_but_not_letters(letters_data):
     from fep_bullet.classifier import NONE_STATE, letter_observations
-    from fep_bullet.letters import load
 
     cfg = RunConfig().replace(search={"steps": 30})
-    data = load(DATA)
+    data = letters_data
     clf = drawing.none_classifier(cfg, data, ("c", "h", "s"), steps=2)
     assert clf.letters == ("c", "h", "s", NONE_STATE)
     assert clf.info["none_seed"] == drawing.NONE_SEED and clf.info["temperature_source"] == "fit on test NLL"

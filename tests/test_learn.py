@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import csv
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -13,6 +11,9 @@ import pytest
 from controllers.random_search import FreeEnergyConfig, KohonenConfig, Learner, SearchConfig
 from controllers.repertoire import Repertoire, RepertoireFileError
 from controllers.reservoir import Reservoir, ReservoirConfig
+from fep_bullet.cli import main
+
+from helpers import assert_png_drawn
 
 
 def toy_observe(A: np.ndarray, size: int = 12) -> np.ndarray:
@@ -97,17 +98,10 @@ METRIC_KEYS = {"mean_index_error", "complexity", "inaccuracy", "free_energy", "d
                "mean_pairwise_iou", "direction_spread"}
 
 
-def learn(out, *extra):
-    return subprocess.run([sys.executable, "-m", "fep_bullet", "learn", "--primitives", "8",
-                           "--iterations", "300", "--seed", "3", "--out", str(out), "--quiet", *extra],
-                          capture_output=True, text=True, timeout=600)
-
-
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("learn") / "run"
-    proc = learn(out)
-    assert proc.returncode == 0, proc.stderr
+    assert main(["learn", "--primitives", "8", "--iterations", "300", "--seed", "3", "--out", str(out), "--quiet"]) == 0
     return out
 
 
@@ -115,6 +109,8 @@ def test_short_learn_writes_every_file(short_run):
     for name in ("config.toml", "repertoire.npz", "history.csv", "metrics.json", "training_curves.png",
                  "primitives.png"):
         assert (short_run / name).is_file() and (short_run / name).stat().st_size > 0, name
+    assert_png_drawn(short_run / "training_curves.png", figsize=(11, 3.8))
+    assert_png_drawn(short_run / "primitives.png")
     m = json.loads((short_run / "metrics.json").read_text())
     for key in ("config", "seed", "iterations", "rollouts", "wall_seconds", "rollouts_per_second", "initial",
                 "final", "random_mean_pairwise_iou", "random_direction_spread"):
@@ -133,10 +129,7 @@ def test_short_learn_writes_every_file(short_run):
 
 def test_same_seed_same_repertoire_and_config_repeats_the_run(short_run, tmp_path):
     again = tmp_path / "again"
-    proc = subprocess.run([sys.executable, "-m", "fep_bullet", "learn", "--config",
-                           str(short_run / "config.toml"), "--out", str(again), "--quiet"],
-                          capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr
+    assert main(["learn", "--config", str(short_run / "config.toml"), "--out", str(again), "--quiet"]) == 0
     a = Repertoire.load(short_run / "repertoire.npz")
     b = Repertoire.load(again / "repertoire.npz")
     for name in ("x", "filters"):
@@ -154,6 +147,7 @@ def test_mean_stroke_length_is_the_pen_path_length_in_pixels(short_run):
     m = json.loads((short_run / "metrics.json").read_text())
     for block in ("initial", "final", "random"):
         assert 1.0 < m[block]["mean_stroke_length"] < 64 * 4, m[block]
+
 
 def test_summary_line_says_how_many_filters_won_against_chance(short_run):
     from fep_bullet.experiments.learn import chance_index_error, summary_line

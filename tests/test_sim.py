@@ -109,7 +109,7 @@ def test_default_arm_moves_bit_for_bit_alike_from_its_file_and_from_the_generate
 # ------------------------------------------------------------------ gravity, braking, motors, the GUI
 def _pendulum_arm(write_urdf, effort: float = 5.0) -> Arm:
     """Two pitch joints about y holding 0.5 kg links out horizontally: gravity loads both."""
-    from conftest import _joint, _link
+    from helpers import _joint, _link
 
     body = _link("base", 0.1) + _link("l1", 0.5) + _link("l2", 0.4) + _link("pen", 0.01)
     body += _joint("j1", "base", "l1", "0 0 0", "0 1 0") + _joint("j2", "l1", "l2", "0.5 0 0", "0 1 0")

@@ -67,6 +67,7 @@ def test_verify_third_party_two_joint_arm_passes(data_path):
     assert all(v == "pass" for _, v in table(proc.stdout).values())
 
 
+@pytest.mark.slow
 def test_verify_kuka_draws_from_its_derived_start_but_not_from_straight_up(data_path):
     """The iiwa's kinematics agree.  Its derived start posture is away from singularities, so the pen can move in
     the canvas plane there; at q = 0 all its joints line up on the vertical, so the pen moves along one
@@ -125,7 +126,7 @@ def test_verify_fails_when_pybullet_gets_a_wrong_joint_axis(write_urdf):
     (["verify", "{default}", "--bullet-urdf", "{three}"], ["has joints j1, j2, j3", "not those of"]),
 ])
 def test_verify_bad_input_gets_one_sentence(args, fragments, write_urdf):
-    from conftest import planar_3dof_urdf
+    from helpers import planar_3dof_urdf
 
     three = write_urdf(planar_3dof_urdf(), "three.urdf")
     args = [a.format(default=default_urdf(), three=three) for a in args]
@@ -177,7 +178,7 @@ def test_configurations_are_within_limits_and_follow_the_seed(data_path):
 def test_two_joints_on_one_axis_cannot_draw_in_the_plane(write_urdf):
     """Two joints about z at the same point turn the pen on one circle: the projected Jacobian's columns are
     equal, rank 1."""
-    from conftest import _joint, _link
+    from helpers import _joint, _link
 
     body = _link("base", 0.1) + _link("l1", 0.01) + _link("l2", 0.5) + _link("pen", 0.01)
     body += _joint("j1", "base", "l1", "0 0 0", "0 0 1") + _joint("j2", "l1", "l2", "0 0 0", "0 0 1")
