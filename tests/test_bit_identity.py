@@ -34,6 +34,11 @@ from helpers import RECORDED_PLATFORM, pinned_platform
 
 #: Run-dependent fields: wall times and the folders a run was written to.
 VOLATILE = {"wall_seconds", "rollouts_per_second", "ms_per_step", "learned_dir", "repertoire"}
+#: Keys the chain and evaluate-chaining outputs gained after these digests were recorded: the judge's verdict on
+#: each drawing (read_as, confidence, legible, and the legible counts and statistics built from it), the model
+#: and the study settings.  They are left out of the digests, so that every recorded result is still checked
+#: bit for bit; tests/test_chaining.py and tests/test_tracing.py check that they are there.
+ADDED_SINCE_RECORDING = {"read_as", "confidence", "legible", "model", "study"}
 #: npz members that are not results: the config's text and the data set's location on this machine.
 NOT_RESULTS = {"config_toml.npy", "info_source.npy"}
 
@@ -84,7 +89,7 @@ def _pinned_environment() -> dict[str, str]:
 
 def _strip(value):
     if isinstance(value, dict):
-        return {k: _strip(v) for k, v in sorted(value.items()) if k not in VOLATILE}
+        return {k: _strip(v) for k, v in sorted(value.items()) if k not in VOLATILE | ADDED_SINCE_RECORDING}
     if isinstance(value, list):
         return [_strip(v) for v in value]
     return value
@@ -138,9 +143,9 @@ def digests(tmp_path_factory, letters_file):
         ["learn", "--primitives", "8", "--iterations", "300", "--seed", "5", "--out", "A"],
         ["learn", "--config", "variant.toml", "--primitives", "6", "--iterations", "200", "--seed", "2", "--out", "B"],
         ["chain", "--repertoire", "A/repertoire.npz", "--letter", "c", "--classes", "paper", *data, "--out", "C"],
-        ["chain", "--repertoire", "B/repertoire.npz", "--letter", "s", *data, "--out", "D"],
+        ["chain", "--repertoire", "B/repertoire.npz", "--letter", "s", "--classes", "none", *data, "--out", "D"],
         ["evaluate-chaining", "--sizes", "4", "--repertoires", "2", "--iterations", "60", "--letters", "c", "s",
-         "--workers", "1", *data, "--out", "E"],
+         "--classes", "none", "--workers", "1", *data, "--out", "E"],
     ]
     # One child for the five commands: the pinned environment must be set before numpy loads.
     proc = subprocess.run([sys.executable, "-c", _DRIVER, json.dumps(commands)], cwd=tmp, env=env,

@@ -19,7 +19,7 @@ from fep_bullet.classifier import CHAIN_CANVAS
 from fep_bullet.config import RunConfig, to_toml
 from fep_bullet.errors import ConfigError, DataError, RepertoireError
 from fep_bullet.experiments import chain
-from fep_bullet.experiments.chain import EnvWorld, chain_env, replay_chain
+from fep_bullet.experiments.chain import EnvWorld, chain_env, executed, replay_chain
 
 from helpers import assert_png_drawn
 
@@ -220,7 +220,7 @@ def test_rewind_leaves_no_trace(small_chain):
         env.reset()
         for m, k in enumerate(res.ks):
             np.testing.assert_array_equal(env.run(A[k]).image.reshape(-1), res.images[m])
-        paths, image = replay_chain(env, A, res.ks)
+        paths, image = replay_chain(env, executed(A, res.ks))
         np.testing.assert_array_equal(image.reshape(-1), res.images[-1])
         assert len(paths) == 3 and np.array_equal(paths[1][0], paths[0][-1])  # the arm state carries over
     finally:
@@ -275,6 +275,14 @@ def test_chain_command_writes_its_files(tmp_path, letters_file):
     assert summary["classes"] == "paper"
     assert summary["chamfer_px"] > 0 and 0.5 < summary["quality_threshold"] < 1.0
     assert summary["looks_like"] == (summary["quality"] >= summary["quality_threshold"])
+    # The judge, which never sees the planner's model, reads the drawing the .npy holds.
+    from fep_bullet.judge import Judge
+
+    drawing = np.load(out / "chain_s.npy", allow_pickle=False)
+    reading = Judge.default().read(drawing)[0]
+    assert drawing.shape == (64, 64) and drawing.reshape(-1).tolist() == summary_image(summary, out)
+    assert (summary["read_as"], summary["legible"]) == (reading.read_as, reading.legible("s"))
+    assert summary["confidence"] == pytest.approx(reading.confidence)
     assert_png_drawn(out / "chain_s.png", figsize=(11.5, 4.0))
     from PIL import Image
 
@@ -300,7 +308,7 @@ def test_chain_command_beam_planner_ends_no_worse_than_greedy(tmp_path, letters_
         final[name] = min(summary["efe"][-1])  # G of the drawing that was executed
     assert final["beam"] <= final["greedy"] + 1e-12
     bad = _parser().parse_args(["chain", "--repertoire", "r.npz", "--letter", "c", "--planner", "greedy",
-                                "--beam-width", "3", "--out", str(tmp_path / "x")])
+                                "--beam-width", "3", "--classes", "paper", "--out", str(tmp_path / "x")])
     with pytest.raises(ParameterError, match="width 3"):  # refused before any file is read
         bad.func(bad)
 
@@ -319,11 +327,15 @@ def test_chain_command_user_errors(tmp_path, letters_file):
     with pytest.raises(DataError, match="'i'.*a b c d e g h l m n o p q r s u v w y z"):
         run("--letter", "i")
     with pytest.raises(DataError, match="'a' is not one of the classifier's letters c h l s r"):
-        run("--letter", "a")
+        run("--letter", "a", "--model", "classes")
     with pytest.raises(DataError, match="'x'"):
-        run("--letter", "c", "--letters", "c", "x")
+        run("--letter", "c", "--letters", "c", "x", "--classes", "none")
     with pytest.raises(ConfigError, match="--temperature.*'hot'"):
-        run("--letter", "c", "--temperature", "hot")
+        run("--letter", "c", "--temperature", "hot", "--classes", "paper")
+    with pytest.raises(ConfigError, match="cannot be used with --model path"):
+        run("--letter", "c", "--model", "path", "--classes", "paper")
+    with pytest.raises(ConfigError, match="--planner greedy keeps one plan"):
+        run("--letter", "a", "--planner", "greedy", "--beam-width", "2")
     with pytest.raises(ConfigError, match="--steps"):
         run("--letter", "c", "--steps", "0")
     with pytest.raises(RepertoireError, match="does not exist"):
@@ -331,3 +343,32 @@ def test_chain_command_user_errors(tmp_path, letters_file):
                                   "--out", str(tmp_path / "o")])
         args.func(args)
     assert not (tmp_path / "o").exists()  # nothing written on error
+
+
+def summary_image(summary, out):
+    """The final image a chain's files agree on: the .npy as a flat list (the JSON has no image)."""
+    return np.load(out / f"chain_{summary['letter']}.npy").reshape(-1).tolist()
+
+
+def test_chain_command_with_the_path_model_traces_any_letter_and_the_judge_reads_it(tmp_path, letters_file):
+    cfg = RunConfig().replace(search={"steps": 40, "primitives": 6})
+    res = Reservoir(ReservoirConfig(n_units=30, seed=3), 2)
+    rep = Repertoire(np.random.default_rng(3).normal(size=(6, 30)), res, np.zeros((6, 4)), to_toml(cfg))
+    rep.save(tmp_path / "repertoire.npz")
+    out = tmp_path / "o"
+    args = _parser().parse_args(["chain", "--repertoire", str(tmp_path / "repertoire.npz"), "--letter", "a",
+                                 "--steps", "4", "--exemplars", "1", "--beam-width", "2", "--data", str(letters_file),
+                                 "--out", str(out)])
+    assert args.func(args) == 0
+    summary = json.loads((out / "chain_a.json").read_text())
+    assert summary["model"] == "path" and 1 <= summary["steps"] <= 4 and summary["replay_exact"]
+    assert summary["settings"]["width"] == 2 and summary["settings"]["exemplars"] == 1
+    assert len(summary["durations"]) == summary["steps"] and all(3 <= t <= 40 for t in summary["durations"])
+    assert summary["efe_total"] == pytest.approx(sum(summary["efe"])) and summary["efe_total"] < 0
+    assert 0 < summary["written"] <= 1 and summary["progress"] == sorted(summary["progress"])
+    assert summary["letter_size"] == pytest.approx(0.7) and summary["canvas"]["extent"] == 2.0
+    from fep_bullet.judge import Judge
+
+    reading = Judge.default().read(np.load(out / "chain_a.npy"))[0]
+    assert (summary["read_as"], summary["legible"]) == (reading.read_as, reading.legible("a"))
+    assert_png_drawn(out / "chain_a.png")
