@@ -274,7 +274,7 @@ def test_a_pen_chain_of_65_revolute_joints_is_one_sentence_and_exit_2(tmp_path, 
 @pytest.mark.slow
 def test_ur5_chains_a_letter_on_its_own_canvas_with_no_size_flags(tmp_path, capsys):
     """`chain` takes the canvas (UR5's reach, 1.24 m) and the letter size (0.35 of it) from the run, and the
-    chain towards 'c' spans more than a quarter of the canvas (22 x 14 px of 64 when recorded)."""
+    traced 'c' spans more than a quarter of the canvas."""
     run, out = tmp_path / "ur5", tmp_path / "chain"
     assert main(["learn", "--urdf", str(ARMS["ur5"][0]), "--preset", "quick", "--out", str(run), "--quiet"]) == 0
     assert main(["chain", "--repertoire", str(run / "repertoire.npz"), "--letter", "c", "--out", str(out)]) == 0
@@ -284,11 +284,14 @@ def test_ur5_chains_a_letter_on_its_own_canvas_with_no_size_flags(tmp_path, caps
     assert summary["canvas"] == {"size": 64, "extent": reach, "stroke_width": 1}
     assert summary["letter_size"] == pytest.approx(0.35 * reach)
     from fep_bullet.canvas import CanvasConfig
-    from fep_bullet.experiments.chain import replay_chain
+    from fep_bullet.experiments.chain import executed, replay_chain
     from fep_bullet.world import chain_env, load_repertoire, repertoire_config
 
     repertoire = load_repertoire(run)
+    runs = executed(repertoire.commands(repertoire_config(repertoire).search.steps), summary["ks"],
+                    summary["durations"])
     with chain_env(repertoire_config(repertoire), CanvasConfig(64, reach, 1)) as env:
-        _, image = replay_chain(env, repertoire.commands(summary["T"]), summary["ks"])
+        _, image = replay_chain(env, runs)
+    np.testing.assert_array_equal(image, np.load(out / "chain_c.npy"))   # the drawing the chain wrote
     ys, xs = np.nonzero(image > 0.5)
     assert max(xs.max() - xs.min(), ys.max() - ys.min()) + 1 >= 64 / 4, (xs.ptp(), ys.ptp())
